@@ -1,0 +1,23 @@
+#!/bin/sh
+# The one command that runs every test: `sh tests/run.sh`.
+# It installs what the tests need when it is missing, then builds once (release).
+set -eu
+cd "$(dirname "$0")/.."
+
+# Headless browser for the web UI end-to-end test (Debian packages).
+if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
+    echo "tests/run.sh: installing chromium and chromium-driver"
+    SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
+    $SUDO apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
+fi
+
+# The firmware core must build for the paper's MCU class (Cortex-M0).
+if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
+    || rustup target add thumbv6m-none-eabi >/dev/null 2>&1; then
+    cargo build -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release
+else
+    echo "tests/run.sh: SKIPPED the thumbv6m-none-eabi build: rustup could not add the target"
+fi
+
+cargo test --workspace --release
