@@ -152,15 +152,14 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
                     mouse.counts[1] += p.dy as i32;
                 }
             }
-            Some(Err(ps2::Ps2Error::Sync)) => {
-                if !mouse.sync_reported {
-                    mouse.sync_reported = true;
-                    self.send(&McuMsg::Fault {
-                        code: FaultCode::MouseSync,
-                        detail: m as u32,
-                    });
-                }
+            Some(Err(ps2::Ps2Error::Sync)) if !mouse.sync_reported => {
+                mouse.sync_reported = true;
+                self.send(&McuMsg::Fault {
+                    code: FaultCode::MouseSync,
+                    detail: m as u32,
+                });
             }
+            Some(Err(ps2::Ps2Error::Sync)) => {}
         }
     }
 
@@ -200,9 +199,9 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
         let mut mice = [[0i16; 2]; 2];
         let mut flags = self.latched;
         for (m, mouse) in self.mice.iter_mut().enumerate() {
-            for axis in 0..2 {
-                mice[m][axis] = mouse.counts[axis].clamp(i16::MIN as i32, i16::MAX as i32) as i16;
-                mouse.counts[axis] = 0;
+            for (out, count) in mice[m].iter_mut().zip(&mut mouse.counts) {
+                *out = (*count).clamp(i16::MIN as i32, i16::MAX as i32) as i16;
+                *count = 0;
             }
             if mouse.timed_out {
                 flags = flags.with(Flags::mouse_timeout(m));

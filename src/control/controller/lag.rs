@@ -1,0 +1,140 @@
+//! `lag`: the paper's controller, as published (DIGEST §4, §5).
+//!
+//! P heading control has priority; otherwise θ = α + ψ goes through the LA-G
+//! table and the P position output PosCO = PosKp·e is shared out by the
+//! gains: M1 = M4 = PosCO·g14, M2 = M3 = PosCO·g23.
+//!
+//! PosCO saturates at the linearizer's limit (37 mm/s): the gains' ratio is
+//! what sets the direction of motion, and clamping each pair separately
+//! would turn every long step into a 45° or axis-aligned dash.
+
+use super::{ControlInput, ControlOutput, Controller, ControllerKind};
+use crate::control::angle_gain::{gains, theta_deg};
+use crate::control::heading::{HeadingDeadband, HeadingPriority, rotation_wheels};
+
+/// LA-G with P position control and P heading control with priority.
+#[derive(Debug, Clone, Default)]
+pub struct Lag {
+    heading: HeadingPriority,
+}
+
+impl Lag {
+    /// With a heading deadband other than the default.
+    pub fn with_deadband(deadband: HeadingDeadband) -> Self {
+        Self {
+            heading: HeadingPriority::new(deadband),
+        }
+    }
+}
+
+impl Controller for Lag {
+    fn kind(&self) -> ControllerKind {
+        ControllerKind::Lag
+    }
+
+    fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
+        let v_max = input.v_max();
+        let err_deg = input.heading_error_deg();
+        let head_co = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
+        if self.heading.update(err_deg, head_co, input.v_min_all()) {
+            return ControlOutput {
+                wheel_v_mm_s: rotation_wheels(head_co),
+                rotating: true,
+            };
+        }
+        let robot = input.pose.pos;
+        let target = input.target.pos;
+        let g = gains(theta_deg(robot, target, input.pose.psi_deg()));
+        let pos_co = (input.gains.pos_kp * (robot - target).norm()).min(v_max);
+        let (m14, m23) = (pos_co * g.g14, pos_co * g.g23);
+        ControlOutput {
+            wheel_v_mm_s: [m14, m23, m23, m14],
+            rotating: false,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::control::controller::Gains;
+    use crate::control::linearizer::Linearizer;
+    use crate::control::path::{Nearest, Path};
+    use crate::control::reference::RefPoint;
+    use crate::geometry::{Pose, Vec2};
+    use proptest::prelude::*;
+
+    fn input<'a>(
+        path: &'a Path,
+        lin: &'a Linearizer,
+        pose: Pose,
+        target: Vec2,
+    ) -> ControlInput<'a> {
+        ControlInput {
+            dt_s: 0.015,
+            pose,
+            target: RefPoint {
+                pos: target,
+                vel: Vec2::ZERO,
+                s_mm: 0.0,
+                at_end: false,
+            },
+            path,
+            progress: Nearest {
+                distance_mm: 0.0,
+                s_mm: 0.0,
+                point: Vec2::ZERO,
+            },
+            heading_setpoint_rad: pose.heading_rad,
+            linearizer: lin,
+            gains: Gains::default(),
+        }
+    }
+
+    #[test]
+    fn worked_example_k2_wheels() {
+        let path = Path::new(vec![Vec2::ZERO, Vec2::new(-14.0, -14.0)]).unwrap();
+        let lin = Linearizer::paper();
+        // k = 2 of DIGEST §4.3, with its heading as the setpoint so priority stays off.
+        let pose = Pose {
+            pos: Vec2::new(-8.0, -11.0),
+            heading_rad: 15.3f64.to_radians(),
+        };
+        let out = Lag::default().update(&input(&path, &lin, pose, Vec2::new(-14.0, -14.0)));
+        // θ from the positions is 26.57 − 15.3 = 11.27° (the paper prints α = 26.7°).
+        let w = out.wheel_v_mm_s;
+        assert!(
+            (w[0] - 5.04).abs() < 0.05 && (w[1] + 8.38).abs() < 0.05,
+            "{w:?}"
+        );
+    }
+
+    #[test]
+    fn heading_error_takes_priority() {
+        let path = Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap();
+        let lin = Linearizer::paper();
+        let pose = Pose {
+            pos: Vec2::ZERO,
+            heading_rad: 0.0,
+        };
+        let mut inp = input(&path, &lin, pose, Vec2::new(0.0, 50.0));
+        inp.heading_setpoint_rad = 5f64.to_radians();
+        let out = Lag::default().update(&inp);
+        assert!(out.rotating);
+        assert_eq!(out.wheel_v_mm_s, [5.0, -5.0, 5.0, -5.0]);
+    }
+
+    proptest! {
+        /// Pairs share a command (M1 = M4, M2 = M3) and nothing exceeds the limit.
+        #[test]
+        fn pairs_and_limit(x in -500.0f64..500.0, y in -500.0f64..500.0, h in -3.0f64..3.0) {
+            let path = Path::new(vec![Vec2::ZERO, Vec2::new(1.0, 0.0)]).unwrap();
+            let lin = Linearizer::paper();
+            let pose = Pose { pos: Vec2::new(x, y), heading_rad: h };
+            let w = Lag::default().update(&input(&path, &lin, pose, Vec2::ZERO)).wheel_v_mm_s;
+            prop_assert_eq!(w[0], w[3]);
+            prop_assert_eq!(w[1], w[2]);
+            prop_assert!(w.iter().all(|v| v.abs() <= lin.v_max_mm_s + 1e-12));
+        }
+    }
+}

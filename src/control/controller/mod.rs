@@ -1,0 +1,158 @@
+//! Path-tracking controllers behind one small trait, chosen per run.
+//!
+//! A controller turns the pose and the reference into four wheel velocity
+//! commands (45° pair velocities, mm/s); the run hands them to the
+//! linearizer. Three are provided:
+//!
+//! - [`lag::Lag`]: the paper's — LA-G with P position control and P heading
+//!   control with priority;
+//! - [`ik::Ik`]: the conventional baseline the paper argues against — body
+//!   velocity P control through Mecanum inverse kinematics;
+//! - [`lag_plus::LagPlus`]: this project's answer to the weaknesses the paper
+//!   names (see its module docs).
+
+pub mod ik;
+pub mod lag;
+pub mod lag_plus;
+
+use serde::{Deserialize, Serialize};
+
+use crate::control::linearizer::Linearizer;
+use crate::control::path::{Nearest, Path};
+use crate::control::reference::RefPoint;
+use crate::geometry::{Pose, wrap_deg_180};
+use crate::robot::{Actuation, WheelGeometry};
+
+/// Which controller a run uses.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum ControllerKind {
+    /// Paper-faithful LA-G.
+    #[default]
+    Lag,
+    /// Inverse-kinematics baseline.
+    Ik,
+    /// LA-G improved.
+    LagPlus,
+}
+
+impl ControllerKind {
+    /// All kinds, in report order.
+    pub const ALL: [ControllerKind; 3] = [
+        ControllerKind::Lag,
+        ControllerKind::Ik,
+        ControllerKind::LagPlus,
+    ];
+
+    /// The API name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ControllerKind::Lag => "lag",
+            ControllerKind::Ik => "ik",
+            ControllerKind::LagPlus => "lag_plus",
+        }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+
+    /// A fresh controller of this kind. `geometry` is used by `ik` only.
+    pub fn build(self, geometry: WheelGeometry) -> Box<dyn Controller> {
+        match self {
+            ControllerKind::Lag => Box::new(lag::Lag::default()),
+            ControllerKind::Ik => Box::new(ik::Ik::new(geometry)),
+            ControllerKind::LagPlus => Box::new(lag_plus::LagPlus::default()),
+        }
+    }
+}
+
+/// The two gains of the paper, tunable live.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Gains {
+    /// Position P gain, 1/s (mm/s of command per mm of error). Paper: 2.0.
+    pub pos_kp: f64,
+    /// Heading P gain, mm/s of wheel command per degree of error. Paper: 1.0.
+    pub head_kp: f64,
+}
+
+impl Default for Gains {
+    fn default() -> Self {
+        Self {
+            pos_kp: 2.0,
+            head_kp: 1.0,
+        }
+    }
+}
+
+/// Everything a controller may look at in one tick.
+#[derive(Debug, Clone, Copy)]
+pub struct ControlInput<'a> {
+    /// Time since the previous tick, s.
+    pub dt_s: f64,
+    /// Estimated pose.
+    pub pose: Pose,
+    /// The reference now.
+    pub target: RefPoint,
+    /// The path being tracked.
+    pub path: &'a Path,
+    /// The robot's projection onto the path (local search, so it follows
+    /// progress through self-crossings).
+    pub progress: Nearest,
+    /// Heading to hold, radians (counter-clockwise).
+    pub heading_setpoint_rad: f64,
+    /// The run's linearizer (its limit and dead zones).
+    pub linearizer: &'a Linearizer,
+    /// Gains.
+    pub gains: Gains,
+}
+
+impl ControlInput<'_> {
+    /// Heading error, degrees, counter-clockwise positive, in [−180°, 180°).
+    pub fn heading_error_deg(&self) -> f64 {
+        wrap_deg_180((self.heading_setpoint_rad - self.pose.heading_rad).to_degrees())
+    }
+
+    /// Largest wheel command, mm/s.
+    pub fn v_max(&self) -> f64 {
+        self.linearizer.v_max_mm_s
+    }
+
+    /// The slowest speed every actuation can turn at (the worst dead zone).
+    pub fn v_min_all(&self) -> f64 {
+        Actuation::ALL
+            .iter()
+            .map(|a| self.linearizer.v_min_mm_s(*a))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// A controller's decision for one tick.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ControlOutput {
+    /// Wheel velocity commands, 45° mm/s, wheels 1..4.
+    pub wheel_v_mm_s: [f64; 4],
+    /// Whether the heading loop has priority (the robot only rotates).
+    pub rotating: bool,
+}
+
+/// A path-tracking controller.
+pub trait Controller: Send {
+    /// Which kind this is.
+    fn kind(&self) -> ControllerKind;
+    /// One control tick.
+    fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput;
+}
+
+/// Scales `v` so that no wheel exceeds `v_max`, keeping the ratios (and so
+/// the direction of motion).
+pub fn scale_to_limit(v: [f64; 4], v_max: f64) -> [f64; 4] {
+    let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    if m > v_max && m > 0.0 {
+        v.map(|x| x * v_max / m)
+    } else {
+        v
+    }
+}

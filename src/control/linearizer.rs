@@ -1,0 +1,189 @@
+//! Velocity → PWM, one cubic per elementary actuation (DIGEST §3, eqs. 9–12).
+//!
+//! The path controllers speak 45° pair velocities in mm/s; the motors take
+//! PWM. Each actuation's measured characteristic, swapped to PWM(v) and fitted
+//! by a cubic, sits between them and makes the actuators look linear.
+
+use serde::{Deserialize, Serialize};
+
+use crate::robot::Actuation;
+
+/// `PWM = c3·v³ + c2·v² + c1·v + c0`, v in mm/s.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Cubic {
+    /// `[c3, c2, c1, c0]`, highest power first as the paper prints them.
+    pub coeffs: [f64; 4],
+}
+
+impl Cubic {
+    /// A cubic from `[c3, c2, c1, c0]`.
+    pub const fn new(coeffs: [f64; 4]) -> Self {
+        Self { coeffs }
+    }
+
+    /// PWM at velocity `v`.
+    pub fn eval(&self, v: f64) -> f64 {
+        let [c3, c2, c1, c0] = self.coeffs;
+        ((c3 * v + c2) * v + c1) * v + c0
+    }
+
+    /// d PWM / dv at `v`.
+    pub fn slope(&self, v: f64) -> f64 {
+        let [c3, c2, c1, _] = self.coeffs;
+        (3.0 * c3 * v + 2.0 * c2) * v + c1
+    }
+
+    /// The velocity in `[0, v_hi]` whose PWM is `pwm`, by bisection (the
+    /// cubics are monotonic there); `None` if `pwm` is outside the range.
+    pub fn solve_v(&self, pwm: f64, v_hi: f64) -> Option<f64> {
+        let (mut lo, mut hi) = (0.0, v_hi);
+        if pwm < self.eval(lo) || pwm > self.eval(hi) {
+            return None;
+        }
+        for _ in 0..60 {
+            let mid = 0.5 * (lo + hi);
+            if self.eval(mid) < pwm {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        Some(0.5 * (lo + hi))
+    }
+
+    /// Whether PWM(v) is strictly increasing on `[0, v_hi]` (checked on a fine grid).
+    pub fn is_monotonic(&self, v_hi: f64) -> bool {
+        (0..=400).all(|i| self.slope(v_hi * i as f64 / 400.0) > 0.0)
+    }
+}
+
+/// The paper's fits, eqs. 9–12, in [`Actuation::ALL`] order.
+pub const PAPER_CUBICS: [Cubic; 4] = [
+    Cubic::new([0.0056, -0.1603, 2.8629, 43.4929]),
+    Cubic::new([0.0077, -0.2702, 4.0447, 43.4521]),
+    Cubic::new([0.0061, -0.2335, 3.4245, 53.9554]),
+    Cubic::new([0.0055, -0.1041, 1.7440, 54.96069]),
+];
+
+/// First PWM that moves the paper's robot, per actuation (45 for W1W4, 55 for W2W3).
+pub const PAPER_DEAD_ZONES: [u8; 4] = [45, 45, 55, 55];
+
+/// The paper's velocity limit: the slowest actuation (W2W3_B) tops out near 37.5 mm/s.
+pub const PAPER_V_MAX_MM_S: f64 = 37.0;
+
+/// Below this magnitude a command is "zero": the motor is switched off.
+pub const V_ZERO_MM_S: f64 = 1e-6;
+
+/// One actuation's inverse characteristic.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ActuationCurve {
+    /// PWM(v).
+    pub cubic: Cubic,
+    /// First PWM that moves the robot.
+    pub dead_zone_pwm: u8,
+}
+
+/// The four linearization elements and the velocity limit.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Linearizer {
+    /// Per actuation, [`Actuation::ALL`] order.
+    pub curves: [ActuationCurve; 4],
+    /// Commands are clamped to `±v_max_mm_s`.
+    pub v_max_mm_s: f64,
+}
+
+impl Default for Linearizer {
+    /// The paper's eqs. 9–12, dead zones and 37 mm/s limit.
+    fn default() -> Self {
+        Self::paper()
+    }
+}
+
+impl Linearizer {
+    /// The paper's coefficients.
+    pub fn paper() -> Self {
+        let curves = std::array::from_fn(|i| ActuationCurve {
+            cubic: PAPER_CUBICS[i],
+            dead_zone_pwm: PAPER_DEAD_ZONES[i],
+        });
+        Self {
+            curves,
+            v_max_mm_s: PAPER_V_MAX_MM_S,
+        }
+    }
+
+    /// The curve of one actuation.
+    pub fn curve(&self, a: Actuation) -> &ActuationCurve {
+        &self.curves[a.index()]
+    }
+
+    /// Signed PWM for wheel `index` (0-based) commanded at 45° velocity `v_mm_s`
+    /// (negative = backward). `|v|` is clamped to `v_max`; zero (or NaN) is off.
+    pub fn pwm(&self, index: usize, v_mm_s: f64) -> i16 {
+        if v_mm_s.is_nan() || v_mm_s.abs() < V_ZERO_MM_S {
+            return 0;
+        }
+        let a = Actuation::of_wheel(index, v_mm_s);
+        let v = v_mm_s.abs().min(self.v_max_mm_s);
+        let pwm = self.curves[a.index()]
+            .cubic
+            .eval(v)
+            .round()
+            .clamp(0.0, 255.0) as i16;
+        if v_mm_s < 0.0 { -pwm } else { pwm }
+    }
+
+    /// PWM for all four wheels.
+    pub fn pwm4(&self, v_mm_s: [f64; 4]) -> [i16; 4] {
+        std::array::from_fn(|i| self.pwm(i, v_mm_s[i]))
+    }
+
+    /// The smallest |v| this actuation turns at: where its cubic reaches the dead zone.
+    pub fn v_min_mm_s(&self, a: Actuation) -> f64 {
+        let c = self.curve(a);
+        c.cubic
+            .solve_v(c.dead_zone_pwm as f64, self.v_max_mm_s)
+            .unwrap_or(0.0)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_values() {
+        let l = Linearizer::paper();
+        // eq. 9 at 20 mm/s: 0.0056·8000 − 0.1603·400 + 2.8629·20 + 43.4929 = 81.43
+        assert_eq!(l.pwm(0, 20.0), 81);
+        // Wheel 2 backward uses W2W3_B (eq. 12).
+        let e12 = PAPER_CUBICS[3].eval(10.0).round() as i16;
+        assert_eq!(l.pwm(1, -10.0), -e12);
+        assert_eq!(
+            l.pwm(2, 0.0),
+            0,
+            "zero velocity is motor off, not the offset"
+        );
+        assert_eq!(l.pwm(3, f64::NAN), 0);
+        // Clamped: 39.6 mm/s (the paper's own example) gives the 37 mm/s PWM.
+        assert_eq!(l.pwm(0, 39.6), l.pwm(0, 37.0));
+    }
+
+    #[test]
+    fn paper_cubics_are_monotonic_and_reach_about_37() {
+        for (i, c) in PAPER_CUBICS.iter().enumerate() {
+            assert!(c.is_monotonic(45.0), "curve {i}");
+        }
+        let v255 = PAPER_CUBICS[3].solve_v(255.0, 60.0).unwrap();
+        assert!((36.5..38.5).contains(&v255), "W2W3_B tops out at {v255}");
+    }
+
+    #[test]
+    fn solve_inverts_eval() {
+        let c = PAPER_CUBICS[1];
+        let v = c.solve_v(c.eval(12.3), 50.0).unwrap();
+        assert!((v - 12.3).abs() < 1e-9);
+        assert_eq!(c.solve_v(10.0, 50.0), None, "below the offset");
+    }
+}

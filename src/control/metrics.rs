@@ -1,0 +1,56 @@
+//! Tracking metrics of a run: cross-track error integrals (paper Tables 1–2).
+
+use serde::{Deserialize, Serialize};
+
+/// IAE, ISE, max, RMS and duration of a run's cross-track error.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct TrackingMetrics {
+    /// Integral of absolute error, mm·s: Σ|e|·Δt.
+    pub iae: f64,
+    /// Integral of squared error, mm²·s: Σe²·Δt.
+    pub ise: f64,
+    /// Largest error, mm.
+    pub max_error_mm: f64,
+    /// Root mean square error over time, mm: √(ISE / duration).
+    pub rms_error_mm: f64,
+    /// Time covered, s.
+    pub duration_s: f64,
+}
+
+impl TrackingMetrics {
+    /// Adds one tick: error `e_mm` held for `dt_s`.
+    pub fn add(&mut self, e_mm: f64, dt_s: f64) {
+        if !(e_mm.is_finite() && dt_s.is_finite() && dt_s >= 0.0) {
+            return;
+        }
+        let e = e_mm.abs();
+        self.iae += e * dt_s;
+        self.ise += e * e * dt_s;
+        self.max_error_mm = self.max_error_mm.max(e);
+        self.duration_s += dt_s;
+        self.rms_error_mm = if self.duration_s > 0.0 {
+            (self.ise / self.duration_s).sqrt()
+        } else {
+            0.0
+        };
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integrals() {
+        let mut m = TrackingMetrics::default();
+        m.add(2.0, 0.5);
+        m.add(-4.0, 0.5);
+        assert_eq!(
+            (m.iae, m.ise, m.max_error_mm, m.duration_s),
+            (3.0, 10.0, 4.0, 1.0)
+        );
+        assert!((m.rms_error_mm - 10f64.sqrt()).abs() < 1e-12);
+        m.add(f64::NAN, 1.0);
+        assert_eq!(m.duration_s, 1.0, "non-finite samples are ignored");
+    }
+}

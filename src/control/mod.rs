@@ -1,0 +1,21 @@
+//! The paper's method, sans-IO: no clock, no serial, no async. The daemon,
+//! the twin's lockstep runner, calibration and the benchmarks all drive it.
+//!
+//! - [`localization`]: pose from two ball mice (DIGEST §2).
+//! - [`linearizer`]: velocity → PWM per elementary actuation (§3).
+//! - [`angle_gain`]: the LA-G map θ → pair gains (§4.1–4.3).
+//! - [`heading`]: heading P control with priority (§4.4).
+//! - [`path`], [`reference`]: what to track (§4.5, §5).
+//! - [`controller`]: `lag`, `ik`, `lag_plus` behind one trait.
+//! - [`metrics`]: IAE, ISE, max, RMS.
+//! - [`run`]: a run from start to outcome.
+
+pub mod angle_gain;
+pub mod controller;
+pub mod heading;
+pub mod linearizer;
+pub mod localization;
+pub mod metrics;
+pub mod path;
+pub mod reference;
+pub mod run;

@@ -1,0 +1,352 @@
+//! Reference paths: polylines in world millimetres, and the generators for
+//! the paper's experiments (DIGEST §5).
+
+use serde::{Deserialize, Serialize};
+
+use crate::geometry::Vec2;
+
+/// Most points a path may have.
+pub const MAX_POINTS: usize = 100_000;
+
+/// Why a path was refused.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PathError {
+    /// Fewer than two distinct points.
+    #[error("a path needs at least two distinct points")]
+    TooShort,
+    /// More than [`MAX_POINTS`].
+    #[error("a path may have at most {MAX_POINTS} points, this one has {0}")]
+    TooLong(usize),
+    /// A coordinate is NaN or infinite.
+    #[error("point {0} has a coordinate that is not a finite number")]
+    NotFinite(usize),
+    /// A preset parameter is out of range.
+    #[error("{0}")]
+    BadPreset(String),
+}
+
+/// A polyline with its cumulative arc length.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Path {
+    points: Vec<Vec2>,
+    cum_mm: Vec<f64>,
+}
+
+/// The point of a path nearest to a query.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Nearest {
+    /// Distance to the path, mm.
+    pub distance_mm: f64,
+    /// Arc length of the nearest point, mm.
+    pub s_mm: f64,
+    /// The nearest point.
+    pub point: Vec2,
+}
+
+impl Path {
+    /// A path through `points`; consecutive duplicates are dropped.
+    pub fn new(points: Vec<Vec2>) -> Result<Path, PathError> {
+        if points.len() > MAX_POINTS {
+            return Err(PathError::TooLong(points.len()));
+        }
+        if let Some(i) = points.iter().position(|p| !p.is_finite()) {
+            return Err(PathError::NotFinite(i));
+        }
+        let mut pts: Vec<Vec2> = Vec::with_capacity(points.len());
+        for p in points {
+            if pts.last().is_none_or(|q| (p - *q).norm() > 1e-9) {
+                pts.push(p);
+            }
+        }
+        if pts.len() < 2 {
+            return Err(PathError::TooShort);
+        }
+        let mut cum = Vec::with_capacity(pts.len());
+        let mut s = 0.0;
+        cum.push(0.0);
+        for w in pts.windows(2) {
+            s += (w[1] - w[0]).norm();
+            cum.push(s);
+        }
+        Ok(Path {
+            points: pts,
+            cum_mm: cum,
+        })
+    }
+
+    /// The vertices.
+    pub fn points(&self) -> &[Vec2] {
+        &self.points
+    }
+
+    /// Total length, mm.
+    pub fn length_mm(&self) -> f64 {
+        *self.cum_mm.last().unwrap_or(&0.0)
+    }
+
+    /// First point.
+    pub fn start(&self) -> Vec2 {
+        self.points[0]
+    }
+
+    /// Last point.
+    pub fn end(&self) -> Vec2 {
+        *self.points.last().unwrap_or(&self.points[0])
+    }
+
+    fn segment_at(&self, s_mm: f64) -> usize {
+        let i = self.cum_mm.partition_point(|&c| c <= s_mm);
+        i.saturating_sub(1).min(self.points.len() - 2)
+    }
+
+    /// The point at arc length `s_mm` (clamped to the path).
+    pub fn point_at(&self, s_mm: f64) -> Vec2 {
+        let s = s_mm.clamp(0.0, self.length_mm());
+        let i = self.segment_at(s);
+        let (a, b) = (self.points[i], self.points[i + 1]);
+        let len = self.cum_mm[i + 1] - self.cum_mm[i];
+        a + (b - a).scale((s - self.cum_mm[i]) / len)
+    }
+
+    /// Unit tangent at arc length `s_mm`.
+    pub fn tangent_at(&self, s_mm: f64) -> Vec2 {
+        let i = self.segment_at(s_mm.clamp(0.0, self.length_mm()));
+        let d = self.points[i + 1] - self.points[i];
+        d.scale(1.0 / d.norm())
+    }
+
+    /// Nearest point over segments `first..last` (indices of segment starts).
+    fn nearest_in(&self, p: Vec2, first: usize, last: usize) -> Nearest {
+        let mut best = Nearest {
+            distance_mm: f64::INFINITY,
+            s_mm: 0.0,
+            point: self.points[0],
+        };
+        for i in first..last {
+            let (a, b) = (self.points[i], self.points[i + 1]);
+            let ab = b - a;
+            let len2 = ab.dot(ab);
+            let t = ((p - a).dot(ab) / len2).clamp(0.0, 1.0);
+            let q = a + ab.scale(t);
+            let d = (p - q).norm();
+            if d < best.distance_mm {
+                best = Nearest {
+                    distance_mm: d,
+                    s_mm: self.cum_mm[i] + t * len2.sqrt(),
+                    point: q,
+                };
+            }
+        }
+        best
+    }
+
+    /// Nearest point of the whole path: the cross-track error of a tracker at `p`.
+    pub fn nearest(&self, p: Vec2) -> Nearest {
+        self.nearest_in(p, 0, self.points.len() - 1)
+    }
+
+    /// Nearest point within `window_mm` of arc length around `s_hint_mm`:
+    /// for following progress along a path that crosses itself (the 8, the ∞)
+    /// without jumping to the other branch at the crossing.
+    pub fn nearest_around(&self, p: Vec2, s_hint_mm: f64, window_mm: f64) -> Nearest {
+        let first = self.segment_at((s_hint_mm - window_mm).max(0.0));
+        let last = (self.segment_at(s_hint_mm + window_mm) + 1).min(self.points.len() - 1);
+        self.nearest_in(p, first, last.max(first + 1))
+    }
+
+    /// The path moved by `offset`.
+    pub fn translated(&self, offset: Vec2) -> Path {
+        Path {
+            points: self.points.iter().map(|p| *p + offset).collect(),
+            cum_mm: self.cum_mm.clone(),
+        }
+    }
+}
+
+/// A generated path (the API's `preset`), every shape starting at the origin.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum Preset {
+    /// A straight line from the origin. `alpha0_deg` is measured as the paper's
+    /// α: the start as seen from the end, so the line runs toward α0 + 180°
+    /// (α0 = 0° drives in −x, 90° in −y, 270° in +y).
+    Line {
+        /// The paper's α0, degrees.
+        alpha0_deg: f64,
+        /// Length, mm (default 300).
+        #[serde(default = "default_line_length")]
+        length_mm: f64,
+    },
+    /// An "8": a vertical lemniscate of Gerono, `size_mm` tall and half as
+    /// wide, crossing itself at the origin.
+    Eight {
+        /// Height, mm (default 200).
+        #[serde(default = "default_size")]
+        size_mm: f64,
+    },
+    /// An "∞": a horizontal lemniscate of Gerono, `size_mm` wide and half as tall.
+    Infinity {
+        /// Width, mm (default 200).
+        #[serde(default = "default_size")]
+        size_mm: f64,
+    },
+    /// A circle through the origin, clockwise, centred at (radius, 0).
+    Circle {
+        /// Radius, mm (default 100).
+        #[serde(default = "default_radius")]
+        radius_mm: f64,
+    },
+}
+
+fn default_line_length() -> f64 {
+    300.0
+}
+fn default_size() -> f64 {
+    200.0
+}
+fn default_radius() -> f64 {
+    100.0
+}
+
+/// Vertices per closed curve: about 1 mm apart on the default shapes.
+const CURVE_POINTS: usize = 720;
+
+impl Preset {
+    /// Builds the polyline.
+    pub fn build(&self) -> Result<Path, PathError> {
+        let check = |name: &str, v: f64, max: f64| {
+            if v.is_finite() && v > 0.0 && v <= max {
+                Ok(v)
+            } else {
+                Err(PathError::BadPreset(format!(
+                    "{name} must be a number in (0, {max}], got {v}"
+                )))
+            }
+        };
+        let curve = |f: &dyn Fn(f64) -> Vec2| {
+            (0..=CURVE_POINTS)
+                .map(|i| f(std::f64::consts::TAU * i as f64 / CURVE_POINTS as f64))
+                .collect()
+        };
+        let pts: Vec<Vec2> = match *self {
+            Preset::Line {
+                alpha0_deg,
+                length_mm,
+            } => {
+                let l = check("length_mm", length_mm, 100_000.0)?;
+                if !alpha0_deg.is_finite() {
+                    return Err(PathError::BadPreset(
+                        "alpha0_deg must be a finite number".into(),
+                    ));
+                }
+                let dir = Vec2::from_angle((alpha0_deg + 180.0).to_radians());
+                vec![Vec2::ZERO, dir.scale(l)]
+            }
+            Preset::Eight { size_mm } => {
+                let h = check("size_mm", size_mm, 100_000.0)? / 2.0;
+                curve(&|t| Vec2::new(0.5 * h * (2.0 * t).sin(), h * t.sin()))
+            }
+            Preset::Infinity { size_mm } => {
+                let w = check("size_mm", size_mm, 100_000.0)? / 2.0;
+                curve(&|t| Vec2::new(w * t.sin(), 0.5 * w * (2.0 * t).sin()))
+            }
+            Preset::Circle { radius_mm } => {
+                let r = check("radius_mm", radius_mm, 100_000.0)?;
+                curve(&|t| Vec2::new(r - r * t.cos(), r * t.sin()))
+            }
+        };
+        Path::new(pts)
+    }
+}
+
+/// The paper's straight-path angles: 0°, 5.625°, …, 84.375° and 180°, …, 264.375°.
+pub fn paper_line_angles() -> Vec<f64> {
+    (0..16)
+        .map(|i| i as f64 * 5.625)
+        .chain((0..16).map(|i| 180.0 + i as f64 * 5.625))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn line_direction_follows_the_papers_alpha() {
+        let p = Preset::Line {
+            alpha0_deg: 0.0,
+            length_mm: 300.0,
+        }
+        .build()
+        .unwrap();
+        assert!((p.end() - Vec2::new(-300.0, 0.0)).norm() < 1e-9);
+        let p = Preset::Line {
+            alpha0_deg: 270.0,
+            length_mm: 300.0,
+        }
+        .build()
+        .unwrap();
+        assert!((p.end() - Vec2::new(0.0, 300.0)).norm() < 1e-9);
+        assert_eq!(paper_line_angles().len(), 32);
+    }
+
+    #[test]
+    fn shapes_start_at_the_origin_and_span_their_size() {
+        for preset in [
+            Preset::Eight { size_mm: 200.0 },
+            Preset::Infinity { size_mm: 200.0 },
+        ] {
+            let p = preset.build().unwrap();
+            assert!(p.start().norm() < 1e-9 && p.end().norm() < 1e-9);
+            let span_x = p.points().iter().map(|q| q.x).fold(f64::MIN, f64::max)
+                - p.points().iter().map(|q| q.x).fold(f64::MAX, f64::min);
+            let span_y = p.points().iter().map(|q| q.y).fold(f64::MIN, f64::max)
+                - p.points().iter().map(|q| q.y).fold(f64::MAX, f64::min);
+            assert!(
+                (span_x.max(span_y) - 200.0).abs() < 0.1,
+                "{preset:?}: {span_x} × {span_y}"
+            );
+        }
+        let c = Preset::Circle { radius_mm: 50.0 }.build().unwrap();
+        assert!((c.length_mm() - std::f64::consts::TAU * 50.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn nearest_and_arc_length() {
+        let p = Path::new(vec![
+            Vec2::ZERO,
+            Vec2::new(10.0, 0.0),
+            Vec2::new(10.0, 10.0),
+        ])
+        .unwrap();
+        assert_eq!(p.length_mm(), 20.0);
+        assert_eq!(p.point_at(15.0), Vec2::new(10.0, 5.0));
+        let n = p.nearest(Vec2::new(13.0, 4.0));
+        assert!((n.distance_mm - 3.0).abs() < 1e-12 && (n.s_mm - 14.0).abs() < 1e-12);
+        assert_eq!(p.tangent_at(12.0), Vec2::new(0.0, 1.0));
+    }
+
+    #[test]
+    fn bad_input_is_refused_with_a_reason() {
+        assert_eq!(
+            Path::new(vec![Vec2::ZERO, Vec2::ZERO]),
+            Err(PathError::TooShort)
+        );
+        assert_eq!(
+            Path::new(vec![Vec2::ZERO, Vec2::new(f64::NAN, 0.0)]),
+            Err(PathError::NotFinite(1))
+        );
+        assert!(matches!(
+            Preset::Circle { radius_mm: -1.0 }.build(),
+            Err(PathError::BadPreset(_))
+        ));
+        let preset: Preset = serde_json::from_str(r#"{"kind":"line","alpha0_deg":45}"#).unwrap();
+        assert_eq!(
+            preset,
+            Preset::Line {
+                alpha0_deg: 45.0,
+                length_mm: 300.0
+            }
+        );
+    }
+}

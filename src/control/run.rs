@@ -1,0 +1,233 @@
+//! One run: a path, a reference, a controller and the linearizer, ticked by
+//! whoever owns the clock (the daemon's loop, the lockstep twin).
+//!
+//! A run **completes** when the reference has reached the end of the path
+//! and the robot has stayed within `tolerance_mm` of the end point, stopped,
+//! for `settle_s`; it **fails** on timeout; it can be **aborted** at any
+//! time. Once it has an outcome it commands zero.
+
+use std::sync::Arc;
+
+use serde::{Deserialize, Serialize};
+
+use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
+use super::linearizer::Linearizer;
+use super::metrics::TrackingMetrics;
+use super::path::Path;
+use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
+use crate::geometry::{Pose, Vec2};
+use crate::robot::WheelGeometry;
+
+/// How a run is driven.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RunConfig {
+    /// Controller. Default `lag`.
+    pub controller: ControllerKind,
+    /// Reference. Default `ramp`.
+    pub reference: ReferenceKind,
+    /// Ramp speed, mm/s. Default 20.
+    pub speed_mm_s: f64,
+    /// Gains. Default the paper's (2.0, 1.0).
+    pub gains: Gains,
+    /// Arrival tolerance at the end point, mm. Default 3.
+    pub tolerance_mm: f64,
+    /// How long the robot must stay arrived and stopped, s. Default 0.3.
+    pub settle_s: f64,
+    /// Give up after this long, s; `None` = derived from the path. Default `None`.
+    pub timeout_s: Option<f64>,
+    /// Leash of the ramp target, mm. Default 25.
+    pub max_lead_mm: f64,
+}
+
+impl Default for RunConfig {
+    fn default() -> Self {
+        Self {
+            controller: ControllerKind::Lag,
+            reference: ReferenceKind::Ramp,
+            speed_mm_s: 20.0,
+            gains: Gains::default(),
+            tolerance_mm: 3.0,
+            settle_s: 0.3,
+            timeout_s: None,
+            max_lead_mm: DEFAULT_MAX_LEAD_MM,
+        }
+    }
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "state", content = "reason", rename_all = "snake_case")]
+pub enum Outcome {
+    /// Reached the end and stopped.
+    Completed,
+    /// Stopped by request (API, e-stop) or by a fault.
+    Aborted(String),
+    /// Did not finish: timeout.
+    Failed(String),
+}
+
+/// What one tick decided.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RunTick {
+    /// Seconds since the run started.
+    pub t_s: f64,
+    /// The reference point.
+    pub target: RefPoint,
+    /// Cross-track error of the estimated pose, mm.
+    pub error_mm: f64,
+    /// Wheel velocity commands, mm/s.
+    pub wheel_v_mm_s: [f64; 4],
+    /// PWM sent to the motors.
+    pub pwm: [i16; 4],
+    /// Heading priority active.
+    pub rotating: bool,
+}
+
+/// A run in progress (or finished).
+pub struct Run {
+    path: Arc<Path>,
+    cfg: RunConfig,
+    controller: Box<dyn Controller>,
+    reference: Reference,
+    start_s: Option<f64>,
+    last_s: f64,
+    heading_setpoint_rad: f64,
+    progress_s: f64,
+    metrics: TrackingMetrics,
+    settled_s: f64,
+    last_pos: Vec2,
+    speed_ema_mm_s: f64,
+    timeout_s: f64,
+    outcome: Option<Outcome>,
+}
+
+impl Run {
+    /// A run of `path`, not yet started (the first tick starts it).
+    pub fn new(path: Arc<Path>, cfg: RunConfig, geometry: WheelGeometry) -> Self {
+        let expected_s = match cfg.reference {
+            ReferenceKind::Ramp => path.length_mm() / cfg.speed_mm_s.max(1.0),
+            ReferenceKind::Step => path.length_mm() / 10.0,
+        };
+        Self {
+            controller: cfg.controller.build(geometry),
+            reference: Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm),
+            timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
+            path,
+            cfg,
+            start_s: None,
+            last_s: 0.0,
+            heading_setpoint_rad: 0.0,
+            progress_s: 0.0,
+            metrics: TrackingMetrics::default(),
+            settled_s: 0.0,
+            last_pos: Vec2::ZERO,
+            speed_ema_mm_s: 0.0,
+            outcome: None,
+        }
+    }
+
+    /// The path.
+    pub fn path(&self) -> &Arc<Path> {
+        &self.path
+    }
+
+    /// The configuration (with live changes applied).
+    pub fn config(&self) -> &RunConfig {
+        &self.cfg
+    }
+
+    /// Metrics of the estimated pose so far.
+    pub fn metrics(&self) -> &TrackingMetrics {
+        &self.metrics
+    }
+
+    /// The outcome, once there is one.
+    pub fn outcome(&self) -> Option<&Outcome> {
+        self.outcome.as_ref()
+    }
+
+    /// Live tuning: gains.
+    pub fn set_gains(&mut self, gains: Gains) {
+        self.cfg.gains = gains;
+    }
+
+    /// Live tuning: ramp speed.
+    pub fn set_speed(&mut self, speed_mm_s: f64) {
+        self.cfg.speed_mm_s = speed_mm_s;
+        self.reference.set_speed(speed_mm_s);
+    }
+
+    /// Ends the run now (no effect if it already ended).
+    pub fn abort(&mut self, reason: impl Into<String>) {
+        if self.outcome.is_none() {
+            self.outcome = Some(Outcome::Aborted(reason.into()));
+        }
+    }
+
+    /// One control tick at time `now_s` with the estimated `pose`.
+    pub fn tick(&mut self, now_s: f64, pose: Pose, linearizer: &Linearizer) -> RunTick {
+        let start = *self.start_s.get_or_insert_with(|| {
+            self.heading_setpoint_rad = pose.heading_rad;
+            self.last_s = now_s;
+            self.last_pos = pose.pos;
+            now_s
+        });
+        let t = now_s - start;
+        let dt = (now_s - self.last_s).max(0.0);
+        self.last_s = now_s;
+
+        let target = self.reference.update(&self.path, t, pose.pos);
+        let error_mm = self.path.nearest(pose.pos).distance_mm;
+        let progress = self.path.nearest_around(pose.pos, self.progress_s, 40.0);
+        self.progress_s = progress.s_mm;
+
+        let mut out = ControlOutput::default();
+        if self.outcome.is_none() {
+            self.metrics.add(error_mm, dt);
+            let input = ControlInput {
+                dt_s: dt,
+                pose,
+                target,
+                path: &self.path,
+                progress,
+                heading_setpoint_rad: self.heading_setpoint_rad,
+                linearizer,
+                gains: self.cfg.gains,
+            };
+            out = self.controller.update(&input);
+            self.check_end(t, dt, pose.pos, &target);
+        }
+        if self.outcome.is_some() {
+            out = ControlOutput::default();
+        }
+        RunTick {
+            t_s: t,
+            target,
+            error_mm,
+            wheel_v_mm_s: out.wheel_v_mm_s,
+            pwm: linearizer.pwm4(out.wheel_v_mm_s),
+            rotating: out.rotating,
+        }
+    }
+
+    fn check_end(&mut self, t: f64, dt: f64, pos: Vec2, target: &RefPoint) {
+        if dt > 0.0 {
+            let v = (pos - self.last_pos).norm() / dt;
+            let a = (dt / 0.1).min(1.0);
+            self.speed_ema_mm_s += (v - self.speed_ema_mm_s) * a;
+        }
+        self.last_pos = pos;
+        let arrived = target.at_end && (pos - self.path.end()).norm() <= self.cfg.tolerance_mm;
+        if arrived && self.speed_ema_mm_s < 1.0 {
+            self.settled_s += dt;
+        } else {
+            self.settled_s = 0.0;
+        }
+        if self.settled_s >= self.cfg.settle_s {
+            self.outcome = Some(Outcome::Completed);
+        } else if t > self.timeout_s {
+            self.outcome = Some(Outcome::Failed(format!("timeout after {:.1} s", t)));
+        }
+    }
+}

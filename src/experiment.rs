@@ -1,0 +1,148 @@
+//! One tracking trial on the lockstep twin, measured against the truth.
+//!
+//! The shared harness of the closed-loop tests, calibration checks and
+//! `mwr bench paper`: build a twin, drive a run to its outcome, and score the
+//! cross-track error of both the estimated and the true pose.
+
+use std::sync::Arc;
+
+use serde::Serialize;
+
+use crate::control::linearizer::Linearizer;
+use crate::control::metrics::TrackingMetrics;
+use crate::control::path::{Path, Preset};
+use crate::control::reference::ReferenceKind;
+use crate::control::run::{Outcome, Run, RunConfig};
+use crate::geometry::Vec2;
+use crate::sim::lockstep::LockstepError;
+use crate::sim::{FaultEvent, Lockstep, TwinConfig};
+
+/// A trial to run.
+#[derive(Debug, Clone)]
+pub struct Trial {
+    /// The robot.
+    pub twin: TwinConfig,
+    /// The path.
+    pub path: Arc<Path>,
+    /// How to drive it.
+    pub run: RunConfig,
+    /// Keep every tick (for plots)?
+    pub keep_trace: bool,
+}
+
+/// One tick of a trace.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct TracePoint {
+    /// Time since the start of the run, s.
+    pub t_s: f64,
+    /// Twin time, s (the clock fault schedules use).
+    pub twin_t_s: f64,
+    /// Estimated position.
+    pub est: Vec2,
+    /// True position.
+    pub truth: Vec2,
+    /// Reference point.
+    pub target: Vec2,
+    /// Cross-track error of the estimate, mm.
+    pub est_error_mm: f64,
+    /// Cross-track error of the truth, mm.
+    pub true_error_mm: f64,
+    /// Commanded PWM.
+    pub pwm: [i16; 4],
+}
+
+/// How a trial went.
+#[derive(Debug, Clone)]
+pub struct TrialResult {
+    /// The run's outcome.
+    pub outcome: Outcome,
+    /// Metrics of the estimated pose (what the robot believes).
+    pub est: TrackingMetrics,
+    /// Metrics of the true pose (what happened).
+    pub truth: TrackingMetrics,
+    /// Distance between estimate and truth at the end, mm.
+    pub final_drift_mm: f64,
+    /// Distance the true robot travelled, mm.
+    pub distance_mm: f64,
+    /// Every tick, if asked for.
+    pub trace: Vec<TracePoint>,
+}
+
+impl TrialResult {
+    /// Whether the run completed.
+    pub fn completed(&self) -> bool {
+        self.outcome == Outcome::Completed
+    }
+}
+
+/// The paper's protocol (DIGEST §5) for a path: straight lines tracked with a
+/// step reference, complex shapes with a ramp at 20 mm/s.
+pub fn paper_run_config(preset: &Preset) -> RunConfig {
+    let reference = match preset {
+        Preset::Line { .. } => ReferenceKind::Step,
+        _ => ReferenceKind::Ramp,
+    };
+    RunConfig {
+        reference,
+        speed_mm_s: 20.0,
+        ..RunConfig::default()
+    }
+}
+
+/// Runs a trial to its outcome.
+pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, LockstepError> {
+    let mut ls = Lockstep::new(trial.twin.clone())?;
+    let mut run = Run::new(trial.path.clone(), trial.run, trial.twin.geometry);
+    let mut truth_m = TrackingMetrics::default();
+    let mut trace = Vec::new();
+    let mut last_t: Option<f64> = None;
+    let mut last_pos = Vec2::ZERO;
+    let mut distance = 0.0;
+    let path = trial.path.clone();
+    let outcome = ls.drive(&mut run, linearizer, |rec| {
+        let true_err = path.nearest(rec.truth.pose.pos).distance_mm;
+        let dt = last_t.map_or(0.0, |t| rec.tick.t_s - t);
+        last_t = Some(rec.tick.t_s);
+        truth_m.add(true_err, dt);
+        distance += (rec.truth.pose.pos - last_pos).norm();
+        last_pos = rec.truth.pose.pos;
+        if trial.keep_trace {
+            trace.push(TracePoint {
+                t_s: rec.tick.t_s,
+                twin_t_s: rec.truth.t_s,
+                est: rec.est.pos,
+                truth: rec.truth.pose.pos,
+                target: rec.tick.target.pos,
+                est_error_mm: rec.tick.error_mm,
+                true_error_mm: true_err,
+                pwm: rec.tick.pwm,
+            });
+        }
+    });
+    // The tick that found the outcome is not part of the run.
+    let est = *run.metrics();
+    let final_drift_mm = (ls.session.pose().pos - ls.twin.truth().pose.pos).norm();
+    Ok(TrialResult {
+        outcome,
+        est,
+        truth: truth_m,
+        final_drift_mm,
+        distance_mm: distance,
+        trace,
+    })
+}
+
+/// Convenience: a trial of a preset with the paper's protocol.
+pub fn paper_trial(preset: &Preset, run: RunConfig, seed: u64, faults: Vec<FaultEvent>) -> Trial {
+    let mut twin = TwinConfig {
+        seed,
+        ..TwinConfig::default()
+    };
+    twin.faults.events = faults;
+    Trial {
+        twin,
+        path: Arc::new(preset.build().expect("valid preset")),
+        run,
+        keep_trace: false,
+    }
+}

@@ -1,0 +1,16 @@
+//! mwr: host daemon for a Mecanum-wheeled robot — ball-mouse localization,
+//! linearized actuation and LA-G path tracking (see `../shared/paper`).
+//!
+//! - [`geometry`], [`robot`]: conventions and kinematics, written once.
+//! - [`control`]: the method, sans-IO.
+//! - [`session`]: the host side of the wire protocol, sans-IO.
+//! - [`sim`]: the twin, a simulated robot running the real firmware core.
+//! - [`experiment`]: one tracking trial on the twin, scored against the truth.
+#![warn(missing_docs)]
+
+pub mod control;
+pub mod experiment;
+pub mod geometry;
+pub mod robot;
+pub mod session;
+pub mod sim;

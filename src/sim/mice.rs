@@ -1,0 +1,104 @@
+//! Two ball mice: quantised, jittered, noisy, and speaking PS/2.
+//!
+//! A ball mouse's encoder wheels turn with the floor under the mouse, so a
+//! mouse reports its *own point's* displacement in its own (robot-aligned)
+//! frame, in whole counts. The sub-count remainder stays in the wheel and is
+//! reported later, so counts integrate to the true travel. Noise is read
+//! jitter on the encoder position: it does not accumulate.
+
+use firmware_proto::mcu::ps2::Ps2Packet;
+
+use super::config::MiceConfig;
+use super::rng::Rng;
+use crate::geometry::Vec2;
+
+/// What can be wrong with one mouse right now.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MouseCondition {
+    /// Fraction of the motion the ball follows (1 normal, 0 lifted).
+    pub follow: f64,
+    /// No packets at all (cable cut).
+    pub unplugged: bool,
+}
+
+impl Default for MouseCondition {
+    fn default() -> Self {
+        Self {
+            follow: 1.0,
+            unplugged: false,
+        }
+    }
+}
+
+/// One simulated mouse.
+#[derive(Debug, Clone)]
+pub struct MouseSim {
+    counts_per_mm: f64,
+    position_counts: [f64; 2],
+    last_read: [i64; 2],
+    next_report_us: u64,
+    period_us: u32,
+    jitter_us: u32,
+    noise_counts: f64,
+    rng: Rng,
+    /// Current fault condition.
+    pub condition: MouseCondition,
+}
+
+impl MouseSim {
+    /// Mouse `index` (0 or 1) as configured.
+    pub fn new(cfg: &MiceConfig, index: usize, seed: u64) -> Self {
+        let scale = 1.0 + cfg.scale_error.get(index).copied().unwrap_or(0.0);
+        let mut rng = Rng::derive(seed, 10 + index as u64);
+        let first = rng.range(0.0, cfg.report_period_us as f64) as u64;
+        Self {
+            counts_per_mm: 1000.0 / cfg.um_per_count.max(1) as f64 * scale,
+            position_counts: [0.0; 2],
+            last_read: [0; 2],
+            next_report_us: first,
+            period_us: cfg.report_period_us.max(100),
+            jitter_us: cfg.report_jitter_us.min(cfg.report_period_us.max(100) - 50),
+            noise_counts: cfg.noise_counts,
+            rng,
+            condition: MouseCondition::default(),
+        }
+    }
+
+    /// The floor moved under the mouse by `d_mm` (mouse frame).
+    pub fn roll(&mut self, d_mm: Vec2) {
+        let k = self.counts_per_mm * self.condition.follow;
+        self.position_counts[0] += d_mm.x * k;
+        self.position_counts[1] += d_mm.y * k;
+    }
+
+    /// If a report is due at `now_us`, its PS/2 packet.
+    pub fn poll(&mut self, now_us: u64) -> Option<Ps2Packet> {
+        if now_us < self.next_report_us {
+            return None;
+        }
+        let j = self.jitter_us as f64;
+        self.next_report_us += (self.period_us as f64 + self.rng.range(-j, j)) as u64;
+        if self.condition.unplugged {
+            return None;
+        }
+        let mut delta = [0i64; 2];
+        for (axis, d) in delta.iter_mut().enumerate() {
+            let noise = if self.noise_counts > 0.0 {
+                self.noise_counts * self.rng.normal()
+            } else {
+                0.0
+            };
+            let read = (self.position_counts[axis] + noise).floor() as i64;
+            *d = read - self.last_read[axis];
+            self.last_read[axis] = read;
+        }
+        let ovf = |d: i64| !(-256..=255).contains(&d);
+        Some(Ps2Packet {
+            dx: delta[0].clamp(-256, 255) as i16,
+            dy: delta[1].clamp(-256, 255) as i16,
+            x_overflow: ovf(delta[0]),
+            y_overflow: ovf(delta[1]),
+            buttons: 0,
+        })
+    }
+}

@@ -1,0 +1,204 @@
+//! The physical robot: four motors with the paper's characteristics, a
+//! rigid body on the plane, and the ground truth.
+//!
+//! Per wheel, the duty applied `dead_time` ago selects a steady-state surface
+//! speed — √2 × the 45° velocity at which the actuation's measured cubic
+//! gives that PWM, zero below its dead zone — times the wheel's share of its
+//! pair's imbalance; a first-order lag follows it; zero-mean slip perturbs
+//! what reaches the floor. Forward kinematics gives the body twist, which is
+//! integrated with the heading at mid-step.
+
+use super::config::TwinConfig;
+use super::rng::Rng;
+use crate::geometry::{Pose, Vec2};
+use crate::robot::{Actuation, SQRT_2, Twist, WheelGeometry};
+
+/// Steady-state 45° velocity for every |PWM| 0..=255 of one actuation, mm/s.
+pub type SpeedTable = [f64; 256];
+
+/// The twin's true characteristic: velocity for each PWM, per actuation.
+pub fn speed_tables(cfg: &TwinConfig) -> [SpeedTable; 4] {
+    let a = &cfg.actuators;
+    std::array::from_fn(|i| {
+        let mut t = [0.0; 256];
+        for (pwm, v) in t.iter_mut().enumerate() {
+            if pwm >= a.dead_zone_pwm[i] as usize {
+                // Above the cubic's top (PWM 255 at ~37–40 mm/s) the motor is saturated.
+                *v = a.cubics[i].solve_v(pwm as f64, 80.0).unwrap_or(0.0) * a.speed_scale;
+            }
+        }
+        t
+    })
+}
+
+/// What the plant did during one step, for the mice.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct StepMotion {
+    /// Body-frame displacement of mouse 1's point (the centre), mm.
+    pub mouse1_mm: Vec2,
+    /// Body-frame displacement of mouse 2's point, mm.
+    pub mouse2_mm: Vec2,
+}
+
+/// Rigid body, motors and battery.
+#[derive(Debug, Clone)]
+pub struct Plant {
+    geometry: WheelGeometry,
+    mouse_spacing_mm: f64,
+    dt_s: f64,
+    tables: [SpeedTable; 4],
+    gain: [f64; 4],
+    delay: Vec<[i16; 4]>,
+    delay_head: usize,
+    lag_alpha: f64,
+    wheel_mm_s: [f64; 4],
+    slip: [f64; 4],
+    slip_rng: Rng,
+    slip_decay: f64,
+    slip_kick: f64,
+    slip_countdown: u32,
+    pose: Pose,
+    cos_h: f64,
+    sin_h: f64,
+    steps: u64,
+    battery_mv: f64,
+    battery_cfg: super::config::BatteryConfig,
+    twist: Twist,
+}
+
+/// Slip is re-drawn every this many steps (it is slow; drawing it each step costs time).
+const SLIP_EVERY: u32 = 10;
+
+impl Plant {
+    /// A robot at the origin, at rest.
+    pub fn new(cfg: &TwinConfig) -> Self {
+        let dt_s = cfg.physics_step_us as f64 * 1e-6;
+        let a = &cfg.actuators;
+        let mut rng = Rng::derive(cfg.seed, 1);
+        let e14 = rng.range(-a.pair_imbalance, a.pair_imbalance);
+        let e23 = rng.range(-a.pair_imbalance, a.pair_imbalance);
+        let delay_len = (a.dead_time_ms * 1e-3 / dt_s).round().max(0.0) as usize;
+        let slip_dt = dt_s * SLIP_EVERY as f64;
+        let slip_tau = (a.slip_tau_ms * 1e-3).max(1e-6);
+        let slip_decay = (-slip_dt / slip_tau).exp();
+        Self {
+            geometry: cfg.geometry,
+            mouse_spacing_mm: cfg.mouse_spacing_mm,
+            dt_s,
+            tables: speed_tables(cfg),
+            gain: [1.0 + e14, 1.0 + e23, 1.0 - e23, 1.0 - e14],
+            delay: vec![[0; 4]; delay_len],
+            delay_head: 0,
+            lag_alpha: 1.0 - (-dt_s / (a.motor_tau_ms * 1e-3).max(1e-9)).exp(),
+            wheel_mm_s: [0.0; 4],
+            slip: [0.0; 4],
+            slip_rng: Rng::derive(cfg.seed, 2),
+            slip_decay,
+            // Stationary standard deviation of the discrete OU process = slip_sigma.
+            slip_kick: a.slip_sigma * (1.0 - slip_decay * slip_decay).sqrt(),
+            slip_countdown: 0,
+            pose: Pose::ORIGIN,
+            cos_h: 1.0,
+            sin_h: 0.0,
+            steps: 0,
+            battery_mv: cfg.battery.nominal_mv,
+            battery_cfg: cfg.battery.clone(),
+            twist: Twist::default(),
+        }
+    }
+
+    /// Advances one physics step with `duty` applied by the MCU now.
+    pub fn step(&mut self, duty: [i16; 4]) -> StepMotion {
+        let effective = if self.delay.is_empty() {
+            duty
+        } else {
+            let d = std::mem::replace(&mut self.delay[self.delay_head], duty);
+            self.delay_head = (self.delay_head + 1) % self.delay.len();
+            d
+        };
+        self.update_battery(effective);
+        let volt = if self.battery_cfg.speed_follows_voltage {
+            self.battery_mv / self.battery_cfg.nominal_mv
+        } else {
+            1.0
+        };
+        if self.slip_countdown == 0 {
+            self.slip_countdown = SLIP_EVERY;
+            for s in &mut self.slip {
+                *s = *s * self.slip_decay + self.slip_kick * self.slip_rng.normal();
+            }
+        }
+        self.slip_countdown -= 1;
+
+        let mut ground = [0.0; 4];
+        for j in 0..4 {
+            let d = effective[j];
+            let a = Actuation::of_wheel(j, d as f64);
+            let v45 = self.tables[a.index()][d.unsigned_abs().min(255) as usize];
+            let target = a.sign() * SQRT_2 * v45 * self.gain[j] * volt;
+            self.wheel_mm_s[j] += (target - self.wheel_mm_s[j]) * self.lag_alpha;
+            ground[j] = self.wheel_mm_s[j] * (1.0 + self.slip[j]);
+        }
+        let t = self.geometry.forward(ground);
+        self.twist = t;
+        let dt = self.dt_s;
+        let d_body = t.v_mm_s.scale(dt);
+        let dphi = t.omega_rad_s * dt;
+
+        // World displacement with the heading at mid-step (second order in dφ).
+        let half = 0.5 * dphi;
+        let (cm, sm) = (
+            self.cos_h - self.sin_h * half,
+            self.sin_h + self.cos_h * half,
+        );
+        self.pose.pos += Vec2::new(cm * d_body.x - sm * d_body.y, sm * d_body.x + cm * d_body.y);
+        self.pose.heading_rad += dphi;
+        let (c, s) = (self.cos_h, self.sin_h);
+        let (cd, sd) = (1.0 - 0.5 * dphi * dphi, dphi - dphi * dphi * dphi / 6.0);
+        self.cos_h = c * cd - s * sd;
+        self.sin_h = s * cd + c * sd;
+        self.steps += 1;
+        if self.steps.is_multiple_of(1024) {
+            let (s, c) = self.pose.heading_rad.sin_cos();
+            self.cos_h = c;
+            self.sin_h = s;
+        }
+        // A point at robot-frame r moves at v + ω × r; mouse 2 is at (0, D).
+        StepMotion {
+            mouse1_mm: d_body,
+            mouse2_mm: Vec2::new(d_body.x - dphi * self.mouse_spacing_mm, d_body.y),
+        }
+    }
+
+    fn update_battery(&mut self, duty: [i16; 4]) {
+        let b = &self.battery_cfg;
+        let amps: f64 = duty.iter().map(|d| d.unsigned_abs() as f64 / 255.0).sum();
+        let drained = b.drain_mv_per_min * self.steps as f64 * self.dt_s / 60.0;
+        self.battery_mv = b.nominal_mv - drained - amps * b.internal_resistance_mohm;
+    }
+
+    /// True pose (ground truth; never given to a controller).
+    pub fn pose(&self) -> Pose {
+        self.pose
+    }
+
+    /// True wheel surface speeds, mm/s (motor output, before slip).
+    pub fn wheel_mm_s(&self) -> [f64; 4] {
+        self.wheel_mm_s
+    }
+
+    /// True body twist of the last step.
+    pub fn twist(&self) -> Twist {
+        self.twist
+    }
+
+    /// Battery voltage, mV.
+    pub fn battery_mv(&self) -> f64 {
+        self.battery_mv
+    }
+
+    /// Per-wheel gain (1 ± the pair's ε).
+    pub fn wheel_gain(&self) -> [f64; 4] {
+        self.gain
+    }
+}

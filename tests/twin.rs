@@ -1,0 +1,177 @@
+//! The twin against the paper's robot (issue: the twin's *Done when*).
+
+use firmware_proto::{Flags, HostMsg};
+use mwr::control::linearizer::PAPER_CUBICS;
+use mwr::geometry::Vec2;
+use mwr::robot::Actuation;
+use mwr::session::Event;
+use mwr::sim::{Lockstep, TwinConfig};
+
+fn lockstep(cfg: TwinConfig) -> Lockstep {
+    Lockstep::new(cfg).expect("handshake")
+}
+
+/// Mean 45° velocity (robot frame, along the actuation's direction) over the
+/// second half of a `secs`-second open-loop step.
+fn step_velocity(a: Actuation, pwm: u8, secs: f64) -> f64 {
+    let mut ls = lockstep(TwinConfig::default());
+    let dir = a.direction();
+    let (mut sum, mut n) = (0.0, 0);
+    let mut t = 0.0;
+    ls.hold_pwm(a.duties(pwm), (secs * 1e6) as u64, |truth, _| {
+        t += 0.015;
+        if t > secs / 2.0 {
+            sum += truth.twist.v_mm_s.dot(dir);
+            n += 1;
+        }
+    });
+    sum / n as f64
+}
+
+#[test]
+fn open_loop_steps_follow_the_papers_curves_within_2_percent() {
+    for a in Actuation::ALL {
+        for pwm in [60u8, 100, 160, 255] {
+            let want = PAPER_CUBICS[a.index()].solve_v(pwm as f64, 80.0).unwrap();
+            let got = step_velocity(a, pwm, 4.0);
+            let rel = (got - want).abs() / want;
+            assert!(
+                rel < 0.02,
+                "{} at PWM {pwm}: {got:.3} mm/s, paper {want:.3} ({:.2} %)",
+                a.name(),
+                rel * 100.0
+            );
+        }
+    }
+}
+
+#[test]
+fn nothing_moves_below_the_dead_zone() {
+    for (a, pwm) in [
+        (Actuation::W1W4F, 44),
+        (Actuation::W1W4B, 44),
+        (Actuation::W2W3F, 54),
+        (Actuation::W2W3B, 54),
+    ] {
+        let mut ls = lockstep(TwinConfig::default());
+        ls.hold_pwm(a.duties(pwm), 2_000_000, |_, _| {});
+        let t = ls.twin.truth();
+        assert_eq!(t.pose.pos, Vec2::ZERO, "{} at {pwm} moved", a.name());
+        assert_eq!(t.wheel_mm_s, [0.0; 4]);
+        // And one step above, it does move.
+        let mut ls = lockstep(TwinConfig::default());
+        ls.hold_pwm(a.duties(pwm + 1), 2_000_000, |_, _| {});
+        assert!(
+            ls.twin.truth().pose.pos.norm() > 0.02,
+            "{} at {} did not move",
+            a.name(),
+            pwm + 1
+        );
+    }
+}
+
+#[test]
+fn a_diagonal_drive_slowly_turns_the_robot() {
+    let mut ls = lockstep(TwinConfig::default());
+    ls.hold_pwm(Actuation::W1W4F.duties(120), 5_000_000, |_, _| {});
+    let h = ls.twin.truth().pose.heading_deg();
+    assert!(h.abs() > 0.05 && h.abs() < 10.0, "heading after 5 s: {h}°");
+}
+
+#[test]
+fn watchdog_stops_the_wheels_after_the_last_command() {
+    let cfg = TwinConfig::default();
+    let (dead_ms, tau_ms) = (cfg.actuators.dead_time_ms, cfg.actuators.motor_tau_ms);
+    let mut ls = lockstep(cfg);
+    ls.hold_pwm([200, 200, 200, 200], 1_000_000, |_, _| {});
+    let before = ls.twin.truth().wheel_mm_s;
+    assert!(before.iter().all(|w| *w > 30.0), "{before:?}");
+    // Silence: after the 100 ms watchdog, the dead time and four time constants
+    // of the motor lag, the wheels are at rest (e^-4 < 2 %).
+    let quiet_us = ((100.0 + dead_ms + 4.0 * tau_ms) * 1000.0) as u64;
+    ls.run_for_us(90_000);
+    assert_ne!(ls.twin.truth().duty, [0; 4], "must not trip before 100 ms");
+    ls.run_for_us(quiet_us - 90_000);
+    let after = ls.twin.truth().wheel_mm_s;
+    for (b, a) in before.iter().zip(after) {
+        assert!(a.abs() < 0.02 * b, "wheel still at {a} mm/s (from {b})");
+    }
+    let events = ls.take_events();
+    assert!(
+        events
+            .iter()
+            .any(|e| matches!(e, Event::Sample(s) if s.flags.contains(Flags::WATCHDOG_TRIPPED)))
+    );
+}
+
+#[test]
+fn same_seed_is_bit_identical_and_another_seed_is_not() {
+    let trace = |seed: u64| {
+        let mut ls = lockstep(TwinConfig {
+            seed,
+            ..TwinConfig::default()
+        });
+        let mut out = Vec::new();
+        for (i, a) in Actuation::ALL.iter().enumerate() {
+            ls.hold_pwm(a.duties(90 + 30 * i as u8), 700_000, |t, est| {
+                out.push((
+                    t.pose.pos.x.to_bits(),
+                    t.pose.pos.y.to_bits(),
+                    t.pose.heading_rad.to_bits(),
+                ));
+                out.push((
+                    est.pos.x.to_bits(),
+                    est.pos.y.to_bits(),
+                    est.heading_rad.to_bits(),
+                ));
+            });
+        }
+        out
+    };
+    let a = trace(7);
+    assert_eq!(a, trace(7));
+    assert_ne!(a, trace(8));
+}
+
+#[test]
+fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
+    let mut cfg = TwinConfig::default();
+    cfg.mice.noise_counts = 0.0;
+    cfg.mice.scale_error = [0.0, 0.0];
+    let mut ls = lockstep(cfg);
+    let mut counts = [[0i64; 2]; 2];
+    let collect = |ls: &mut Lockstep, counts: &mut [[i64; 2]; 2]| {
+        for e in ls.take_events() {
+            if let Event::Sample(s) = e {
+                for (total, got) in counts.iter_mut().flatten().zip(s.mice.iter().flatten()) {
+                    *total += *got as i64;
+                }
+            }
+        }
+    };
+    for (duty, us) in [
+        ([150, -60, 150, -60], 2_000_000),
+        ([-90, 200, 100, -255], 3_000_000),
+    ] {
+        ls.hold_pwm(duty, us, |_, _| {});
+        collect(&mut ls, &mut counts);
+    }
+    // Let the last reports out, then compare.
+    ls.send(&HostMsg::Stop);
+    ls.run_for_us(500_000);
+    collect(&mut ls, &mut counts);
+    let travel = ls.twin.mouse_travel_mm();
+    for m in 0..2 {
+        let got = Vec2::new(counts[m][0] as f64 * 0.01, counts[m][1] as f64 * 0.01);
+        let err = got - travel[m];
+        assert!(
+            err.x.abs() <= 0.01 && err.y.abs() <= 0.01,
+            "mouse {m}: counted {got:?}, travelled {:?}",
+            travel[m]
+        );
+        assert!(
+            travel[m].norm() > 20.0,
+            "the test must actually move the robot"
+        );
+    }
+}
