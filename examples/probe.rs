@@ -13,13 +13,7 @@ fn main() {
         ("infinity".into(), Preset::Infinity { size_mm: 200.0 }),
     ];
     for a in paper_line_angles() {
-        presets.push((
-            format!("line_{a}"),
-            Preset::Line {
-                alpha0_deg: a,
-                length_mm: 300.0,
-            },
-        ));
+        presets.push((format!("line_{a}"), Preset::Line { alpha0_deg: a, length_mm: 300.0 }));
     }
     for (name, p) in &presets {
         if which != "all" && !name.starts_with(which) {
@@ -27,10 +21,7 @@ fn main() {
         }
         let mut line = format!("{name:14}");
         for k in ControllerKind::ALL {
-            let cfg = RunConfig {
-                controller: k,
-                ..paper_run_config(p)
-            };
+            let cfg = RunConfig { controller: k, ..paper_run_config(p) };
             let t = std::time::Instant::now();
             let r = run_trial(&paper_trial(p, cfg, 1, vec![]), &lin).unwrap();
             line += &format!(

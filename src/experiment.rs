@@ -82,11 +82,7 @@ pub fn paper_run_config(preset: &Preset) -> RunConfig {
         Preset::Line { .. } => ReferenceKind::Step,
         _ => ReferenceKind::Ramp,
     };
-    RunConfig {
-        reference,
-        speed_mm_s: 20.0,
-        ..RunConfig::default()
-    }
+    RunConfig { reference, speed_mm_s: 20.0, ..RunConfig::default() }
 }
 
 /// Runs a trial to its outcome.
@@ -122,27 +118,12 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
     // The tick that found the outcome is not part of the run.
     let est = *run.metrics();
     let final_drift_mm = (ls.session.pose().pos - ls.twin.truth().pose.pos).norm();
-    Ok(TrialResult {
-        outcome,
-        est,
-        truth: truth_m,
-        final_drift_mm,
-        distance_mm: distance,
-        trace,
-    })
+    Ok(TrialResult { outcome, est, truth: truth_m, final_drift_mm, distance_mm: distance, trace })
 }
 
 /// Convenience: a trial of a preset with the paper's protocol.
 pub fn paper_trial(preset: &Preset, run: RunConfig, seed: u64, faults: Vec<FaultEvent>) -> Trial {
-    let mut twin = TwinConfig {
-        seed,
-        ..TwinConfig::default()
-    };
+    let mut twin = TwinConfig { seed, ..TwinConfig::default() };
     twin.faults.events = faults;
-    Trial {
-        twin,
-        path: Arc::new(preset.build().expect("valid preset")),
-        run,
-        keep_trace: false,
-    }
+    Trial { twin, path: Arc::new(preset.build().expect("valid preset")), run, keep_trace: false }
 }

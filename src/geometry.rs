@@ -54,10 +54,7 @@ impl Vec2 {
     /// Rotated counter-clockwise by `angle_rad`.
     pub fn rotated(self, angle_rad: f64) -> Self {
         let (s, c) = angle_rad.sin_cos();
-        Self {
-            x: c * self.x - s * self.y,
-            y: s * self.x + c * self.y,
-        }
+        Self { x: c * self.x - s * self.y, y: s * self.x + c * self.y }
     }
 
     /// Angle counter-clockwise from +x, in (−π, π].
@@ -67,10 +64,7 @@ impl Vec2 {
 
     /// `self * k`.
     pub fn scale(self, k: f64) -> Self {
-        Self {
-            x: self.x * k,
-            y: self.y * k,
-        }
+        Self { x: self.x * k, y: self.y * k }
     }
 
     /// Whether both components are finite.
@@ -82,20 +76,14 @@ impl Vec2 {
 impl std::ops::Add for Vec2 {
     type Output = Vec2;
     fn add(self, o: Vec2) -> Vec2 {
-        Vec2 {
-            x: self.x + o.x,
-            y: self.y + o.y,
-        }
+        Vec2 { x: self.x + o.x, y: self.y + o.y }
     }
 }
 
 impl std::ops::Sub for Vec2 {
     type Output = Vec2;
     fn sub(self, o: Vec2) -> Vec2 {
-        Vec2 {
-            x: self.x - o.x,
-            y: self.y - o.y,
-        }
+        Vec2 { x: self.x - o.x, y: self.y - o.y }
     }
 }
 
@@ -117,10 +105,7 @@ pub struct Pose {
 
 impl Pose {
     /// The origin, facing +y.
-    pub const ORIGIN: Pose = Pose {
-        pos: Vec2::ZERO,
-        heading_rad: 0.0,
-    };
+    pub const ORIGIN: Pose = Pose { pos: Vec2::ZERO, heading_rad: 0.0 };
 
     /// Heading in degrees, counter-clockwise, wrapped to [−180°, 180°).
     pub fn heading_deg(&self) -> f64 {
@@ -166,20 +151,14 @@ mod tests {
 
     #[test]
     fn heading_conventions() {
-        let p = Pose {
-            pos: Vec2::ZERO,
-            heading_rad: 10f64.to_radians(),
-        };
+        let p = Pose { pos: Vec2::ZERO, heading_rad: 10f64.to_radians() };
         assert!((p.heading_deg() - 10.0).abs() < 1e-12);
         assert!((p.psi_deg() + 10.0).abs() < 1e-12);
         // Facing +y at heading 0: robot forward is world +y, robot right is world +x.
         let p0 = Pose::ORIGIN;
         assert_eq!(p0.to_world(Vec2::new(0.0, 1.0)), Vec2::new(0.0, 1.0));
         // Turned 90° counter-clockwise: robot forward points to world −x.
-        let p90 = Pose {
-            pos: Vec2::ZERO,
-            heading_rad: std::f64::consts::FRAC_PI_2,
-        };
+        let p90 = Pose { pos: Vec2::ZERO, heading_rad: std::f64::consts::FRAC_PI_2 };
         let f = p90.to_world(Vec2::new(0.0, 1.0));
         assert!((f.x + 1.0).abs() < 1e-12 && f.y.abs() < 1e-12);
         let back = p90.to_robot(f);

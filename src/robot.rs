@@ -63,12 +63,7 @@ pub enum Actuation {
 
 impl Actuation {
     /// All four, in the paper's order (eqs. 9–12).
-    pub const ALL: [Actuation; 4] = [
-        Actuation::W1W4F,
-        Actuation::W1W4B,
-        Actuation::W2W3F,
-        Actuation::W2W3B,
-    ];
+    pub const ALL: [Actuation; 4] = [Actuation::W1W4F, Actuation::W1W4B, Actuation::W2W3F, Actuation::W2W3B];
 
     /// Index into arrays ordered like [`Actuation::ALL`].
     pub const fn index(self) -> usize {
@@ -154,10 +149,7 @@ pub struct WheelGeometry {
 impl Default for WheelGeometry {
     /// A small robot of the paper's class: 180 mm wheelbase, 210 mm track.
     fn default() -> Self {
-        Self {
-            half_wheelbase_mm: 90.0,
-            half_track_mm: 105.0,
-        }
+        Self { half_wheelbase_mm: 90.0, half_track_mm: 105.0 }
     }
 }
 
@@ -206,19 +198,13 @@ mod tests {
         let g = WheelGeometry::default();
         let t = g.forward([5.0, -5.0, 5.0, -5.0]);
         assert!(t.v_mm_s.norm() < 1e-12);
-        assert!(
-            t.omega_rad_s > 0.0,
-            "1 and 3 forward turns counter-clockwise"
-        );
+        assert!(t.omega_rad_s > 0.0, "1 and 3 forward turns counter-clockwise");
     }
 
     #[test]
     fn inverse_undoes_forward() {
         let g = WheelGeometry::default();
-        let t = Twist {
-            v_mm_s: Vec2::new(3.0, -7.0),
-            omega_rad_s: 0.05,
-        };
+        let t = Twist { v_mm_s: Vec2::new(3.0, -7.0), omega_rad_s: 0.05 };
         let back = g.forward(g.inverse(t));
         assert!((back.v_mm_s - t.v_mm_s).norm() < 1e-12);
         assert!((back.omega_rad_s - t.omega_rad_s).abs() < 1e-15);
@@ -228,10 +214,7 @@ mod tests {
     fn actuation_names_round_trip() {
         for a in Actuation::ALL {
             assert_eq!(Actuation::from_name(a.name()), Some(a));
-            assert_eq!(
-                serde_json::to_string(&a).unwrap(),
-                format!("\"{}\"", a.name())
-            );
+            assert_eq!(serde_json::to_string(&a).unwrap(), format!("\"{}\"", a.name()));
         }
         assert_eq!(Actuation::of_wheel(1, -3.0), Actuation::W2W3B);
         assert_eq!(Actuation::W2W3B.duties(60), [0, -60, -60, 0]);

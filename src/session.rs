@@ -6,8 +6,8 @@
 //! therefore run exactly this code.
 
 use firmware_proto::{
-    DecoderStats, FaultCode, Flags, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION,
-    Sample, StreamDecoder, encode_frame,
+    DecoderStats, FaultCode, Flags, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample,
+    StreamDecoder, encode_frame,
 };
 
 use crate::control::localization::{Localizer, LocalizerConfig};
@@ -104,9 +104,7 @@ impl Session {
     pub fn hello(&mut self) -> HostMsg {
         self.phase = Phase::Handshaking;
         self.decoder.reset();
-        HostMsg::Hello {
-            protocol_version: PROTOCOL_VERSION,
-        }
+        HostMsg::Hello { protocol_version: PROTOCOL_VERSION }
     }
 
     /// Handshake state.
@@ -122,10 +120,7 @@ impl Session {
     /// The next `SetPwm`, with a fresh sequence number.
     pub fn set_pwm(&mut self, duty: [i16; 4]) -> HostMsg {
         self.cmd_seq = self.cmd_seq.wrapping_add(1);
-        HostMsg::SetPwm {
-            seq: self.cmd_seq,
-            duty,
-        }
+        HostMsg::SetPwm { seq: self.cmd_seq, duty }
     }
 
     /// Sequence number of the last `SetPwm` produced.
@@ -150,12 +145,8 @@ impl Session {
                     self.localizer.set_um_per_count(r.um_per_count as f64);
                     events.push(Event::Ready(r));
                 } else {
-                    self.phase = Phase::Mismatch {
-                        robot: r.protocol_version,
-                    };
-                    events.push(Event::VersionMismatch {
-                        robot: r.protocol_version,
-                    });
+                    self.phase = Phase::Mismatch { robot: r.protocol_version };
+                    events.push(Event::VersionMismatch { robot: r.protocol_version });
                 }
             }
             McuMsg::Sample(s) => {
@@ -177,13 +168,9 @@ impl Session {
             }
             McuMsg::Fault { code, detail } => events.push(Event::McuFault { code, detail }),
             McuMsg::Pong { nonce } => events.push(Event::Pong(nonce)),
-            McuMsg::Configured {
-                watchdog_ms,
-                sample_period_us,
-            } => events.push(Event::Configured {
-                watchdog_ms,
-                sample_period_us,
-            }),
+            McuMsg::Configured { watchdog_ms, sample_period_us } => {
+                events.push(Event::Configured { watchdog_ms, sample_period_us })
+            }
         }
     }
 
@@ -222,11 +209,7 @@ impl Session {
 
     /// Counters.
     pub fn stats(&self) -> LinkStats {
-        LinkStats {
-            decoder: *self.decoder.stats(),
-            samples_lost: self.samples_lost,
-            samples: self.samples,
-        }
+        LinkStats { decoder: *self.decoder.stats(), samples_lost: self.samples_lost, samples: self.samples }
     }
 }
 

@@ -10,16 +10,8 @@ use mwr::sim::{FaultEvent, FaultKind};
 
 const SEED: u64 = 11;
 
-fn trial(
-    preset: &Preset,
-    controller: ControllerKind,
-    faults: Vec<FaultEvent>,
-    trace: bool,
-) -> TrialResult {
-    let cfg = RunConfig {
-        controller,
-        ..paper_run_config(preset)
-    };
+fn trial(preset: &Preset, controller: ControllerKind, faults: Vec<FaultEvent>, trace: bool) -> TrialResult {
+    let cfg = RunConfig { controller, ..paper_run_config(preset) };
     let mut t = paper_trial(preset, cfg, SEED, faults);
     t.keep_trace = trace;
     run_trial(&t, &Linearizer::paper()).expect("twin handshake")
@@ -32,10 +24,7 @@ fn infinity() -> Preset {
     Preset::Infinity { size_mm: 200.0 }
 }
 fn line(a: f64) -> Preset {
-    Preset::Line {
-        alpha0_deg: a,
-        length_mm: 300.0,
-    }
+    Preset::Line { alpha0_deg: a, length_mm: 300.0 }
 }
 
 #[test]
@@ -47,53 +36,31 @@ fn lag_completes_every_paper_path_and_stays_within_10mm_on_the_complex_ones() {
     for p in [eight(), infinity()] {
         let r = trial(&p, ControllerKind::Lag, vec![], false);
         assert!(r.completed(), "{p:?}: {:?}", r.outcome);
-        assert!(
-            r.truth.max_error_mm <= 10.0,
-            "{p:?}: true max error {:.2} mm",
-            r.truth.max_error_mm
-        );
+        assert!(r.truth.max_error_mm <= 10.0, "{p:?}: true max error {:.2} mm", r.truth.max_error_mm);
     }
 }
 
 #[test]
 fn localization_drift_over_the_eight_is_under_1_percent_of_the_distance() {
     let r = trial(&eight(), ControllerKind::Lag, vec![], true);
-    let worst = r
-        .trace
-        .iter()
-        .map(|p| (p.est - p.truth).norm())
-        .fold(0.0, f64::max);
+    let worst = r.trace.iter().map(|p| (p.est - p.truth).norm()).fold(0.0, f64::max);
     assert!(r.distance_mm > 500.0);
-    assert!(
-        worst < 0.01 * r.distance_mm,
-        "drift {worst:.2} mm over {:.0} mm",
-        r.distance_mm
-    );
+    assert!(worst < 0.01 * r.distance_mm, "drift {worst:.2} mm over {:.0} mm", r.distance_mm);
 }
 
 #[test]
 fn a_lifted_mouse_is_detected_within_half_a_second() {
     for mouse in [0, 1] {
         let at_s = 6.0;
-        let lift = FaultEvent {
-            at_s,
-            duration_s: 20.0,
-            kind: FaultKind::MouseLifted { mouse },
-        };
+        let lift = FaultEvent { at_s, duration_s: 20.0, kind: FaultKind::MouseLifted { mouse } };
         let r = trial(&eight(), ControllerKind::Lag, vec![lift], true);
         let Outcome::Aborted(reason) = &r.outcome else {
             panic!("mouse {mouse}: not aborted: {:?}", r.outcome)
         };
         assert!(reason.contains("mouse"), "{reason}");
         let latency = r.trace.last().unwrap().twin_t_s - at_s;
-        eprintln!(
-            "mouse {mouse} lifted: detected after {:.0} ms",
-            latency * 1e3
-        );
-        assert!(
-            (0.0..0.5).contains(&latency),
-            "mouse {mouse}: detected {latency:.3} s after the lift"
-        );
+        eprintln!("mouse {mouse} lifted: detected after {:.0} ms", latency * 1e3);
+        assert!((0.0..0.5).contains(&latency), "mouse {mouse}: detected {latency:.3} s after the lift");
     }
 }
 

@@ -47,12 +47,9 @@ fn open_loop_steps_follow_the_papers_curves_within_2_percent() {
 
 #[test]
 fn nothing_moves_below_the_dead_zone() {
-    for (a, pwm) in [
-        (Actuation::W1W4F, 44),
-        (Actuation::W1W4B, 44),
-        (Actuation::W2W3F, 54),
-        (Actuation::W2W3B, 54),
-    ] {
+    for (a, pwm) in
+        [(Actuation::W1W4F, 44), (Actuation::W1W4B, 44), (Actuation::W2W3F, 54), (Actuation::W2W3B, 54)]
+    {
         let mut ls = lockstep(TwinConfig::default());
         ls.hold_pwm(a.duties(pwm), 2_000_000, |_, _| {});
         let t = ls.twin.truth();
@@ -61,21 +58,33 @@ fn nothing_moves_below_the_dead_zone() {
         // And one step above, it does move.
         let mut ls = lockstep(TwinConfig::default());
         ls.hold_pwm(a.duties(pwm + 1), 2_000_000, |_, _| {});
-        assert!(
-            ls.twin.truth().pose.pos.norm() > 0.02,
-            "{} at {} did not move",
-            a.name(),
-            pwm + 1
-        );
+        assert!(ls.twin.truth().pose.pos.norm() > 0.02, "{} at {} did not move", a.name(), pwm + 1);
     }
 }
 
+/// A "pure" diagonal drive turns the robot at the rate its within-pair
+/// imbalance predicts, while its 45° velocity follows the paper's curve.
 #[test]
-fn a_diagonal_drive_slowly_turns_the_robot() {
-    let mut ls = lockstep(TwinConfig::default());
-    ls.hold_pwm(Actuation::W1W4F.duties(120), 5_000_000, |_, _| {});
-    let h = ls.twin.truth().pose.heading_deg();
-    assert!(h.abs() > 0.05 && h.abs() < 10.0, "heading after 5 s: {h}°");
+fn a_diagonal_drive_slowly_turns_the_robot_by_its_imbalance() {
+    for seed in 1..6 {
+        // Slip off: its random walk is of the same order as the drift over 8 s.
+        let mut cfg = TwinConfig { seed, ..TwinConfig::default() };
+        cfg.actuators.slip_sigma = 0.0;
+        let lever = cfg.geometry.lever_mm();
+        let mut ls = lockstep(cfg);
+        let secs = 8.0;
+        ls.hold_pwm(Actuation::W1W4F.duties(120), (secs * 1e6) as u64, |_, _| {});
+        let g = ls.twin.plant().wheel_gain();
+        let s = std::f64::consts::SQRT_2 * PAPER_CUBICS[0].solve_v(120.0, 80.0).unwrap();
+        // ω = (w1 − w4)/(4L); the motors take ~0.15 s (dead time + lag) to get going.
+        let want = ((g[0] - g[3]) * s / (4.0 * lever) * (secs - 0.15)).to_degrees();
+        let got = ls.twin.truth().pose.heading_deg();
+        assert!(want.abs() > 0.0 && want.abs() < 10.0);
+        assert!(
+            (got - want).abs() < 0.15 * want.abs() + 0.05,
+            "seed {seed}: turned {got:.3}°, imbalance predicts {want:.3}°"
+        );
+    }
 }
 
 #[test]
@@ -98,32 +107,19 @@ fn watchdog_stops_the_wheels_after_the_last_command() {
     }
     let events = ls.take_events();
     assert!(
-        events
-            .iter()
-            .any(|e| matches!(e, Event::Sample(s) if s.flags.contains(Flags::WATCHDOG_TRIPPED)))
+        events.iter().any(|e| matches!(e, Event::Sample(s) if s.flags.contains(Flags::WATCHDOG_TRIPPED)))
     );
 }
 
 #[test]
 fn same_seed_is_bit_identical_and_another_seed_is_not() {
     let trace = |seed: u64| {
-        let mut ls = lockstep(TwinConfig {
-            seed,
-            ..TwinConfig::default()
-        });
+        let mut ls = lockstep(TwinConfig { seed, ..TwinConfig::default() });
         let mut out = Vec::new();
         for (i, a) in Actuation::ALL.iter().enumerate() {
             ls.hold_pwm(a.duties(90 + 30 * i as u8), 700_000, |t, est| {
-                out.push((
-                    t.pose.pos.x.to_bits(),
-                    t.pose.pos.y.to_bits(),
-                    t.pose.heading_rad.to_bits(),
-                ));
-                out.push((
-                    est.pos.x.to_bits(),
-                    est.pos.y.to_bits(),
-                    est.heading_rad.to_bits(),
-                ));
+                out.push((t.pose.pos.x.to_bits(), t.pose.pos.y.to_bits(), t.pose.heading_rad.to_bits()));
+                out.push((est.pos.x.to_bits(), est.pos.y.to_bits(), est.heading_rad.to_bits()));
             });
         }
         out
@@ -149,10 +145,7 @@ fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
             }
         }
     };
-    for (duty, us) in [
-        ([150, -60, 150, -60], 2_000_000),
-        ([-90, 200, 100, -255], 3_000_000),
-    ] {
+    for (duty, us) in [([150, -60, 150, -60], 2_000_000), ([-90, 200, 100, -255], 3_000_000)] {
         ls.hold_pwm(duty, us, |_, _| {});
         collect(&mut ls, &mut counts);
     }
@@ -169,9 +162,6 @@ fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
             "mouse {m}: counted {got:?}, travelled {:?}",
             travel[m]
         );
-        assert!(
-            travel[m].norm() > 20.0,
-            "the test must actually move the robot"
-        );
+        assert!(travel[m].norm() > 20.0, "the test must actually move the robot");
     }
 }

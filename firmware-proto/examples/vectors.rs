@@ -2,10 +2,7 @@
 use firmware_proto::*;
 
 fn hex(b: &[u8]) -> String {
-    b.iter()
-        .map(|x| format!("{x:02x}"))
-        .collect::<Vec<_>>()
-        .join(" ")
+    b.iter().map(|x| format!("{x:02x}")).collect::<Vec<_>>().join(" ")
 }
 
 fn show<T: serde::Serialize + core::fmt::Debug>(m: &T) {

@@ -77,9 +77,7 @@ pub enum FrameError {
 /// returns the number of bytes written.
 pub fn encode_frame<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
     let mut body = [0u8; MAX_BODY_LEN];
-    let n = postcard::to_slice(msg, &mut body[..MAX_MSG_LEN])
-        .map_err(|_| EncodeError::MessageTooLong)?
-        .len();
+    let n = postcard::to_slice(msg, &mut body[..MAX_MSG_LEN]).map_err(|_| EncodeError::MessageTooLong)?.len();
     let crc = CRC.checksum(&body[..n]);
     body[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
     let body = &body[..n + CRC_LEN];
@@ -131,10 +129,7 @@ mod tests {
 
     #[test]
     fn round_trip_and_delimiters() {
-        let msg = HostMsg::SetPwm {
-            seq: 7,
-            duty: [255, -255, 0, 1],
-        };
+        let msg = HostMsg::SetPwm { seq: 7, duty: [255, -255, 0, 1] };
         let mut out = [0u8; MAX_FRAME_LEN];
         let n = encode_frame(&msg, &mut out).unwrap();
         assert_eq!(out[0], 0);
@@ -146,10 +141,7 @@ mod tests {
     #[test]
     fn short_buffer_is_an_error_not_a_panic() {
         let mut out = [0u8; 4];
-        assert_eq!(
-            encode_frame(&HostMsg::Stop, &mut out),
-            Err(EncodeError::BufferTooSmall)
-        );
+        assert_eq!(encode_frame(&HostMsg::Stop, &mut out), Err(EncodeError::BufferTooSmall));
     }
 
     #[test]
@@ -161,10 +153,7 @@ mod tests {
         raw[2..].copy_from_slice(&CRC.checksum(&body).to_le_bytes());
         let mut enc = [0u8; 8];
         let m = cobs::try_encode(&raw, &mut enc).unwrap();
-        assert_eq!(
-            decode_frame::<HostMsg>(&mut enc[..m]),
-            Err(FrameError::TrailingBytes(1))
-        );
+        assert_eq!(decode_frame::<HostMsg>(&mut enc[..m]), Err(FrameError::TrailingBytes(1)));
     }
 
     #[test]
@@ -176,9 +165,6 @@ mod tests {
         raw[1..].copy_from_slice(&CRC.checksum(&body).to_le_bytes());
         let mut enc = [0u8; 8];
         let m = cobs::try_encode(&raw, &mut enc).unwrap();
-        assert_eq!(
-            decode_frame::<McuMsg>(&mut enc[..m]),
-            Err(FrameError::Decode)
-        );
+        assert_eq!(decode_frame::<McuMsg>(&mut enc[..m]), Err(FrameError::Decode));
     }
 }

@@ -23,9 +23,7 @@ pub mod message;
 pub mod stream;
 
 pub use decoder::{DecoderStats, FrameDecoder};
-pub use frame::{
-    CRC, EncodeError, FrameError, MAX_ENCODED_LEN, MAX_FRAME_LEN, decode_frame, encode_frame,
-};
+pub use frame::{CRC, EncodeError, FrameError, MAX_ENCODED_LEN, MAX_FRAME_LEN, decode_frame, encode_frame};
 pub use message::{FaultCode, Flags, HelloReply, HostMsg, MAX_DUTY, McuMsg, Sample};
 #[cfg(feature = "std")]
 pub use stream::StreamDecoder;

@@ -153,20 +153,12 @@ impl Flags {
 
     /// The overflow flag of mouse `m` (0 or 1).
     pub const fn mouse_overflow(m: usize) -> Self {
-        if m == 0 {
-            Self::MOUSE1_OVERFLOW
-        } else {
-            Self::MOUSE2_OVERFLOW
-        }
+        if m == 0 { Self::MOUSE1_OVERFLOW } else { Self::MOUSE2_OVERFLOW }
     }
 
     /// The timeout flag of mouse `m` (0 or 1).
     pub const fn mouse_timeout(m: usize) -> Self {
-        if m == 0 {
-            Self::MOUSE1_TIMEOUT
-        } else {
-            Self::MOUSE2_TIMEOUT
-        }
+        if m == 0 { Self::MOUSE1_TIMEOUT } else { Self::MOUSE2_TIMEOUT }
     }
 }
 

@@ -27,10 +27,7 @@ impl<T: DeserializeOwned> Default for StreamDecoder<T> {
 impl<T: DeserializeOwned> StreamDecoder<T> {
     /// An empty decoder.
     pub fn new() -> Self {
-        Self {
-            inner: FrameDecoder::new(),
-            ready: VecDeque::new(),
-        }
+        Self { inner: FrameDecoder::new(), ready: VecDeque::new() }
     }
 
     /// Appends received bytes; completed frames become available to [`Self::next_frame`].

@@ -5,8 +5,7 @@ use firmware_proto::mcu::hal::{Battery, Clock, Pwm, SerialTx};
 use firmware_proto::mcu::ps2::Ps2Packet;
 use firmware_proto::mcu::{DEFAULT_SAMPLE_PERIOD_US, Firmware, MOUSE_TIMEOUT_US};
 use firmware_proto::{
-    FaultCode, Flags, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample, StreamDecoder,
-    encode_frame,
+    FaultCode, Flags, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample, StreamDecoder, encode_frame,
 };
 
 struct FakeClock(u32);
@@ -49,17 +48,8 @@ impl Bench {
         Self::at(0)
     }
     fn at(t_us: u32) -> Self {
-        let fw = Firmware::new(
-            FakeClock(t_us),
-            FakePwm::default(),
-            FakeTx::default(),
-            FakeBattery,
-        );
-        Self {
-            fw,
-            host: StreamDecoder::new(),
-            t_us,
-        }
+        let fw = Firmware::new(FakeClock(t_us), FakePwm::default(), FakeTx::default(), FakeBattery);
+        Self { fw, host: StreamDecoder::new(), t_us }
     }
     fn send(&mut self, msg: &HostMsg) {
         let mut buf = [0u8; MAX_FRAME_LEN];
@@ -88,13 +78,7 @@ impl Bench {
     fn samples(&mut self) -> Vec<Sample> {
         self.received()
             .into_iter()
-            .filter_map(|m| {
-                if let McuMsg::Sample(s) = m {
-                    Some(s)
-                } else {
-                    None
-                }
-            })
+            .filter_map(|m| if let McuMsg::Sample(s) = m { Some(s) } else { None })
             .collect()
     }
     fn mouse(&mut self, m: usize, pkt: Ps2Packet) {
@@ -105,13 +89,7 @@ impl Bench {
 }
 
 fn pkt(dx: i16, dy: i16) -> Ps2Packet {
-    Ps2Packet {
-        dx,
-        dy,
-        x_overflow: false,
-        y_overflow: false,
-        buttons: 0,
-    }
+    Ps2Packet { dx, dy, x_overflow: false, y_overflow: false, buttons: 0 }
 }
 
 #[test]
@@ -121,18 +99,11 @@ fn boots_with_motors_off_and_reset_flag_until_hello() {
     b.run_ms(12);
     let s = b.samples();
     assert_eq!(s.len(), 2, "one sample per 5 ms");
-    assert!(
-        s.iter()
-            .all(|s| s.flags.contains(Flags::RESET) && s.flags.contains(Flags::MOTORS_IDLE))
-    );
-    b.send(&HostMsg::Hello {
-        protocol_version: PROTOCOL_VERSION,
-    });
+    assert!(s.iter().all(|s| s.flags.contains(Flags::RESET) && s.flags.contains(Flags::MOTORS_IDLE)));
+    b.send(&HostMsg::Hello { protocol_version: PROTOCOL_VERSION });
     b.run_ms(5);
     let msgs = b.received();
-    let McuMsg::HelloReply(r) = msgs[0] else {
-        panic!("expected HelloReply, got {msgs:?}")
-    };
+    let McuMsg::HelloReply(r) = msgs[0] else { panic!("expected HelloReply, got {msgs:?}") };
     assert_eq!(r.protocol_version, PROTOCOL_VERSION);
     assert_eq!(r.um_per_count, 10);
     assert_eq!(r.sample_period_us, DEFAULT_SAMPLE_PERIOD_US);
@@ -143,17 +114,12 @@ fn boots_with_motors_off_and_reset_flag_until_hello() {
 #[test]
 fn protocol_mismatch_is_reported() {
     let mut b = Bench::new();
-    b.send(&HostMsg::Hello {
-        protocol_version: PROTOCOL_VERSION + 1,
-    });
+    b.send(&HostMsg::Hello { protocol_version: PROTOCOL_VERSION + 1 });
     let msgs = b.received();
     assert!(matches!(msgs[0], McuMsg::HelloReply(r) if r.protocol_version == PROTOCOL_VERSION));
     assert_eq!(
         msgs[1],
-        McuMsg::Fault {
-            code: FaultCode::ProtocolMismatch,
-            detail: (PROTOCOL_VERSION + 1) as u32
-        }
+        McuMsg::Fault { code: FaultCode::ProtocolMismatch, detail: (PROTOCOL_VERSION + 1) as u32 }
     );
 }
 
@@ -162,15 +128,10 @@ fn protocol_mismatch_is_reported() {
 #[test]
 fn watchdog_trips_at_100ms_and_rearms() {
     let mut b = Bench::new();
-    b.send(&HostMsg::Hello {
-        protocol_version: PROTOCOL_VERSION,
-    });
+    b.send(&HostMsg::Hello { protocol_version: PROTOCOL_VERSION });
     b.run_ms(3);
     let t_cmd = b.t_us;
-    b.send(&HostMsg::SetPwm {
-        seq: 1,
-        duty: [100, -100, 100, -100],
-    });
+    b.send(&HostMsg::SetPwm { seq: 1, duty: [100, -100, 100, -100] });
     assert_eq!(b.fw.duty(), [100, -100, 100, -100]);
     let mut tripped_at = None;
     for _ in 0..200 {
@@ -182,30 +143,15 @@ fn watchdog_trips_at_100ms_and_rearms() {
     }
     let dt = tripped_at.expect("watchdog never tripped");
     let period = DEFAULT_SAMPLE_PERIOD_US;
-    assert!(
-        (100_000 - period..=100_000 + period).contains(&dt),
-        "tripped after {dt} µs"
-    );
+    assert!((100_000 - period..=100_000 + period).contains(&dt), "tripped after {dt} µs");
     b.run_ms(6);
     let msgs = b.received();
-    assert!(msgs.contains(&McuMsg::Fault {
-        code: FaultCode::WatchdogTripped,
-        detail: 1
-    }));
-    let last = msgs.iter().rev().find_map(|m| {
-        if let McuMsg::Sample(s) = m {
-            Some(*s)
-        } else {
-            None
-        }
-    });
+    assert!(msgs.contains(&McuMsg::Fault { code: FaultCode::WatchdogTripped, detail: 1 }));
+    let last = msgs.iter().rev().find_map(|m| if let McuMsg::Sample(s) = m { Some(*s) } else { None });
     assert!(last.unwrap().flags.contains(Flags::WATCHDOG_TRIPPED));
 
     // Re-arm: a new command drives again, clears the flag, and trips again later.
-    b.send(&HostMsg::SetPwm {
-        seq: 2,
-        duty: [50; 4],
-    });
+    b.send(&HostMsg::SetPwm { seq: 2, duty: [50; 4] });
     assert_eq!(b.fw.duty(), [50; 4]);
     b.run_ms(6);
     let s = b.samples();
@@ -228,52 +174,25 @@ fn commands_every_15ms_keep_the_motors_running() {
 #[test]
 fn stop_disarms_without_a_trip() {
     let mut b = Bench::new();
-    b.send(&HostMsg::SetPwm {
-        seq: 1,
-        duty: [80; 4],
-    });
+    b.send(&HostMsg::SetPwm { seq: 1, duty: [80; 4] });
     b.send(&HostMsg::Stop);
     assert_eq!(b.fw.duty(), [0; 4]);
     b.run_ms(300);
     let msgs = b.received();
-    let trip = McuMsg::Fault {
-        code: FaultCode::WatchdogTripped,
-        detail: 1,
-    };
+    let trip = McuMsg::Fault { code: FaultCode::WatchdogTripped, detail: 1 };
     assert!(!msgs.contains(&trip), "{msgs:?}");
-    let samples: Vec<&Sample> = msgs
-        .iter()
-        .filter_map(|m| {
-            if let McuMsg::Sample(s) = m {
-                Some(s)
-            } else {
-                None
-            }
-        })
-        .collect();
+    let samples: Vec<&Sample> =
+        msgs.iter().filter_map(|m| if let McuMsg::Sample(s) = m { Some(s) } else { None }).collect();
     assert_eq!(samples.len(), 60);
-    assert!(
-        !samples
-            .iter()
-            .any(|s| s.flags.contains(Flags::WATCHDOG_TRIPPED))
-    );
+    assert!(!samples.iter().any(|s| s.flags.contains(Flags::WATCHDOG_TRIPPED)));
 }
 
 #[test]
 fn out_of_range_duty_is_refused() {
     let mut b = Bench::new();
-    b.send(&HostMsg::SetPwm {
-        seq: 9,
-        duty: [256, 0, 0, 0],
-    });
+    b.send(&HostMsg::SetPwm { seq: 9, duty: [256, 0, 0, 0] });
     assert_eq!(b.fw.duty(), [0; 4]);
-    assert_eq!(
-        b.received(),
-        vec![McuMsg::Fault {
-            code: FaultCode::InvalidDuty,
-            detail: 9
-        }]
-    );
+    assert_eq!(b.received(), vec![McuMsg::Fault { code: FaultCode::InvalidDuty, detail: 9 }]);
 }
 
 #[test]
@@ -288,37 +207,21 @@ fn mouse_packets_accumulate_into_samples() {
     assert_eq!(s.len(), 1);
     assert_eq!(s[0].mice, [[10 - 256, -20 + 255], [-1, 7]]);
     b.run_ms(5);
-    assert_eq!(
-        b.samples()[0].mice,
-        [[0, 0], [0, 0]],
-        "counts reset after each sample"
-    );
+    assert_eq!(b.samples()[0].mice, [[0, 0], [0, 0]], "counts reset after each sample");
 }
 
 #[test]
 fn overflow_packets_are_flagged_and_their_axis_dropped() {
     let mut b = Bench::new();
     b.run_ms(4);
-    b.mouse(
-        1,
-        Ps2Packet {
-            dx: 255,
-            dy: 3,
-            x_overflow: true,
-            y_overflow: false,
-            buttons: 0,
-        },
-    );
+    b.mouse(1, Ps2Packet { dx: 255, dy: 3, x_overflow: true, y_overflow: false, buttons: 0 });
     b.run_ms(1);
     let s = b.samples()[0];
     assert_eq!(s.mice[1], [0, 3]);
     assert!(s.flags.contains(Flags::MOUSE2_OVERFLOW));
     assert!(!s.flags.contains(Flags::MOUSE1_OVERFLOW));
     b.run_ms(5);
-    assert!(
-        !b.samples()[0].flags.contains(Flags::MOUSE2_OVERFLOW),
-        "latched for one sample only"
-    );
+    assert!(!b.samples()[0].flags.contains(Flags::MOUSE2_OVERFLOW), "latched for one sample only");
 }
 
 #[test]
@@ -330,43 +233,21 @@ fn silent_mouse_times_out_and_recovers() {
         b.run_ms(1);
     }
     let msgs = b.received();
-    assert!(msgs.contains(&McuMsg::Fault {
-        code: FaultCode::MouseTimeout,
-        detail: 1
-    }));
-    let last = msgs.iter().rev().find_map(|m| {
-        if let McuMsg::Sample(s) = m {
-            Some(*s)
-        } else {
-            None
-        }
-    });
+    assert!(msgs.contains(&McuMsg::Fault { code: FaultCode::MouseTimeout, detail: 1 }));
+    let last = msgs.iter().rev().find_map(|m| if let McuMsg::Sample(s) = m { Some(*s) } else { None });
     let flags = last.unwrap().flags;
     assert!(flags.contains(Flags::MOUSE2_TIMEOUT) && !flags.contains(Flags::MOUSE1_TIMEOUT));
     b.mouse(1, pkt(1, 1));
     b.mouse(0, pkt(0, 0));
     b.run_ms(5);
-    assert!(
-        !b.samples()
-            .last()
-            .unwrap()
-            .flags
-            .contains(Flags::MOUSE2_TIMEOUT)
-    );
+    assert!(!b.samples().last().unwrap().flags.contains(Flags::MOUSE2_TIMEOUT));
 }
 
 #[test]
 fn corrupt_command_raises_rx_error_and_is_ignored() {
     let mut b = Bench::new();
     let mut buf = [0u8; MAX_FRAME_LEN];
-    let n = encode_frame(
-        &HostMsg::SetPwm {
-            seq: 1,
-            duty: [99; 4],
-        },
-        &mut buf,
-    )
-    .unwrap();
+    let n = encode_frame(&HostMsg::SetPwm { seq: 1, duty: [99; 4] }, &mut buf).unwrap();
     buf[4] ^= 0x01;
     for &x in &buf[..n] {
         b.fw.on_uart_byte(x);
@@ -380,17 +261,8 @@ fn corrupt_command_raises_rx_error_and_is_ignored() {
 #[test]
 fn configure_clamps_and_applies() {
     let mut b = Bench::new();
-    b.send(&HostMsg::Configure {
-        watchdog_ms: 1,
-        sample_period_us: 10_000,
-    });
-    assert_eq!(
-        b.received(),
-        vec![McuMsg::Configured {
-            watchdog_ms: 20,
-            sample_period_us: 10_000
-        }]
-    );
+    b.send(&HostMsg::Configure { watchdog_ms: 1, sample_period_us: 10_000 });
+    assert_eq!(b.received(), vec![McuMsg::Configured { watchdog_ms: 20, sample_period_us: 10_000 }]);
     b.run_ms(100);
     assert_eq!(b.samples().len(), 10);
 }

@@ -1,8 +1,8 @@
 //! The decoder against a hostile line: arbitrary bytes, bit flips, garbage bursts.
 
 use firmware_proto::{
-    Flags, FrameDecoder, FrameError, HostMsg, MAX_ENCODED_LEN, MAX_FRAME_LEN, McuMsg, Sample,
-    StreamDecoder, encode_frame,
+    Flags, FrameDecoder, FrameError, HostMsg, MAX_ENCODED_LEN, MAX_FRAME_LEN, McuMsg, Sample, StreamDecoder,
+    encode_frame,
 };
 use proptest::prelude::*;
 
@@ -63,11 +63,7 @@ proptest! {
 /// Flip every single bit of every vector frame: nothing may decode.
 #[test]
 fn every_single_bit_flip_is_rejected() {
-    let frames: Vec<Vec<u8>> = msgs::HOST
-        .iter()
-        .map(wire)
-        .chain(msgs::MCU.iter().map(wire))
-        .collect();
+    let frames: Vec<Vec<u8>> = msgs::HOST.iter().map(wire).chain(msgs::MCU.iter().map(wire)).collect();
     let mut flips = 0;
     for f in &frames {
         for i in 0..f.len() {
@@ -83,10 +79,7 @@ fn every_single_bit_flip_is_rejected() {
                 // close it, as the next frame's leading delimiter would.
                 a.feed::<HostMsg>(&[0], |r| ok += r.is_ok() as usize);
                 b.feed::<McuMsg>(&[0], |r| ok += r.is_ok() as usize);
-                assert_eq!(
-                    ok, 0,
-                    "frame {f:02x?} with byte {i} bit {bit} flipped decoded"
-                );
+                assert_eq!(ok, 0, "frame {f:02x?} with byte {i} bit {bit} flipped decoded");
                 flips += 1;
             }
         }
@@ -111,10 +104,7 @@ fn corrupt_frames_are_counted_by_kind() {
     f[3] ^= 0x10; // a data byte: CRC error
     dec.extend(&f);
     dec.extend(&[0, 0x05, 0x01, 0]); // COBS code runs past the end
-    assert!(matches!(
-        dec.next_frame(),
-        Some(Err(FrameError::Crc { .. }))
-    ));
+    assert!(matches!(dec.next_frame(), Some(Err(FrameError::Crc { .. }))));
     assert!(matches!(dec.next_frame(), Some(Err(FrameError::Cobs))));
     let s = dec.stats();
     assert_eq!((s.crc_errors, s.cobs_errors, s.frames_ok), (1, 1, 0));

@@ -1,22 +1,18 @@
 //! Every message survives encode → decode, for arbitrary field values.
 
 use firmware_proto::{
-    FaultCode, Flags, FrameDecoder, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, Sample,
-    decode_frame, encode_frame,
+    FaultCode, Flags, FrameDecoder, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, Sample, decode_frame,
+    encode_frame,
 };
 use proptest::prelude::*;
 
 fn host_msg() -> impl Strategy<Value = HostMsg> {
     prop_oneof![
-        any::<u16>().prop_map(|v| HostMsg::Hello {
-            protocol_version: v
-        }),
+        any::<u16>().prop_map(|v| HostMsg::Hello { protocol_version: v }),
         (any::<u32>(), any::<[i16; 4]>()).prop_map(|(seq, duty)| HostMsg::SetPwm { seq, duty }),
         Just(HostMsg::Stop),
-        (any::<u16>(), any::<u32>()).prop_map(|(w, s)| HostMsg::Configure {
-            watchdog_ms: w,
-            sample_period_us: s
-        }),
+        (any::<u16>(), any::<u32>())
+            .prop_map(|(w, s)| HostMsg::Configure { watchdog_ms: w, sample_period_us: s }),
         any::<u32>().prop_map(|nonce| HostMsg::Ping { nonce }),
     ]
 }
@@ -33,28 +29,16 @@ fn fault_code() -> impl Strategy<Value = FaultCode> {
 
 fn mcu_msg() -> impl Strategy<Value = McuMsg> {
     prop_oneof![
-        (
-            any::<u16>(),
-            any::<[u8; 3]>(),
-            any::<u16>(),
-            any::<u32>(),
-            any::<u16>()
-        )
-            .prop_map(|(p, f, u, s, w)| McuMsg::HelloReply(HelloReply {
+        (any::<u16>(), any::<[u8; 3]>(), any::<u16>(), any::<u32>(), any::<u16>()).prop_map(
+            |(p, f, u, s, w)| McuMsg::HelloReply(HelloReply {
                 protocol_version: p,
                 firmware_version: f,
                 um_per_count: u,
                 sample_period_us: s,
                 watchdog_ms: w,
-            })),
-        (
-            any::<u32>(),
-            any::<u32>(),
-            any::<[[i16; 2]; 2]>(),
-            any::<u32>(),
-            any::<u8>(),
-            any::<u16>()
-        )
+            })
+        ),
+        (any::<u32>(), any::<u32>(), any::<[[i16; 2]; 2]>(), any::<u32>(), any::<u8>(), any::<u16>())
             .prop_map(|(seq, t_us, mice, a, f, b)| McuMsg::Sample(Sample {
                 seq,
                 t_us,
@@ -65,10 +49,8 @@ fn mcu_msg() -> impl Strategy<Value = McuMsg> {
             })),
         any::<u32>().prop_map(|nonce| McuMsg::Pong { nonce }),
         (fault_code(), any::<u32>()).prop_map(|(code, detail)| McuMsg::Fault { code, detail }),
-        (any::<u16>(), any::<u32>()).prop_map(|(w, s)| McuMsg::Configured {
-            watchdog_ms: w,
-            sample_period_us: s
-        }),
+        (any::<u16>(), any::<u32>())
+            .prop_map(|(w, s)| McuMsg::Configured { watchdog_ms: w, sample_period_us: s }),
     ]
 }
 
@@ -129,10 +111,7 @@ fn worst_case_sizes_fit() {
     });
     let body = postcard::to_stdvec(&big_sample).unwrap();
     assert_eq!(body.len(), 32, "largest message, as PROTOCOL.md states");
-    let set = HostMsg::SetPwm {
-        seq: u32::MAX,
-        duty: [i16::MIN; 4],
-    };
+    let set = HostMsg::SetPwm { seq: u32::MAX, duty: [i16::MIN; 4] };
     assert!(postcard::to_stdvec(&set).unwrap().len() <= 32);
     let mut out = [0u8; MAX_FRAME_LEN];
     assert!(encode_frame(&big_sample, &mut out).is_ok());

@@ -6,9 +6,7 @@ mod msgs;
 use firmware_proto::{HostMsg, MAX_FRAME_LEN, McuMsg, decode_frame, encode_frame};
 
 fn unhex(s: &str) -> Vec<u8> {
-    s.split_whitespace()
-        .map(|b| u8::from_str_radix(b, 16).unwrap())
-        .collect()
+    s.split_whitespace().map(|b| u8::from_str_radix(b, 16).unwrap()).collect()
 }
 
 /// Same order as `msgs::HOST`, then `msgs::MCU`; copied from PROTOCOL.md.

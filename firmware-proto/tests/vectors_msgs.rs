@@ -3,18 +3,10 @@
 use firmware_proto::{FaultCode, Flags, HelloReply, HostMsg, McuMsg, Sample};
 
 pub const HOST: &[HostMsg] = &[
-    HostMsg::Hello {
-        protocol_version: 1,
-    },
-    HostMsg::SetPwm {
-        seq: 300,
-        duty: [120, -120, 0, -255],
-    },
+    HostMsg::Hello { protocol_version: 1 },
+    HostMsg::SetPwm { seq: 300, duty: [120, -120, 0, -255] },
     HostMsg::Stop,
-    HostMsg::Configure {
-        watchdog_ms: 100,
-        sample_period_us: 5000,
-    },
+    HostMsg::Configure { watchdog_ms: 100, sample_period_us: 5000 },
     HostMsg::Ping { nonce: 0xDEAD_BEEF },
 ];
 
@@ -35,12 +27,6 @@ pub const MCU: &[McuMsg] = &[
         battery_mv: 12_200,
     }),
     McuMsg::Pong { nonce: 0xDEAD_BEEF },
-    McuMsg::Fault {
-        code: FaultCode::InvalidDuty,
-        detail: 300,
-    },
-    McuMsg::Configured {
-        watchdog_ms: 100,
-        sample_period_us: 5000,
-    },
+    McuMsg::Fault { code: FaultCode::InvalidDuty, detail: 300 },
+    McuMsg::Configured { watchdog_ms: 100, sample_period_us: 5000 },
 ];

@@ -29,14 +29,7 @@ struct Segment {
 
 /// DIGEST §4.2 (the paper's eqs. 14–15).
 const TABLE: [Segment; 5] = [
-    Segment {
-        from: 0.0,
-        to: 45.0,
-        theta_lb: 0.0,
-        theta_ub: 44.9,
-        g14: (0.50, 0.01),
-        g23: (-0.50, -0.99),
-    },
+    Segment { from: 0.0, to: 45.0, theta_lb: 0.0, theta_ub: 44.9, g14: (0.50, 0.01), g23: (-0.50, -0.99) },
     Segment {
         from: 45.0,
         to: 135.0,
@@ -53,14 +46,7 @@ const TABLE: [Segment; 5] = [
         g14: (-1.00, -0.01),
         g23: (0.0, 0.99),
     },
-    Segment {
-        from: 225.0,
-        to: 315.0,
-        theta_lb: 225.0,
-        theta_ub: 314.9,
-        g14: (0.0, 0.99),
-        g23: (1.00, 0.01),
-    },
+    Segment { from: 225.0, to: 315.0, theta_lb: 225.0, theta_ub: 314.9, g14: (0.0, 0.99), g23: (1.00, 0.01) },
     Segment {
         from: 315.0,
         to: 360.0,
@@ -74,17 +60,9 @@ const TABLE: [Segment; 5] = [
 /// eq. 13 for both pairs; θ in degrees, any value (wrapped to [0°, 360°)).
 pub fn gains(theta_deg: f64) -> PairGains {
     let theta = wrap_deg_360(theta_deg);
-    let seg = TABLE
-        .iter()
-        .find(|s| theta >= s.from && theta < s.to)
-        .unwrap_or(&TABLE[0]);
-    let lerp = |(lb, ub): (f64, f64)| {
-        (theta - seg.theta_lb) * (ub - lb) / (seg.theta_ub - seg.theta_lb) + lb
-    };
-    PairGains {
-        g14: lerp(seg.g14),
-        g23: lerp(seg.g23),
-    }
+    let seg = TABLE.iter().find(|s| theta >= s.from && theta < s.to).unwrap_or(&TABLE[0]);
+    let lerp = |(lb, ub): (f64, f64)| (theta - seg.theta_lb) * (ub - lb) / (seg.theta_ub - seg.theta_lb) + lb;
+    PairGains { g14: lerp(seg.g14), g23: lerp(seg.g23) }
 }
 
 /// α: direction of `robot` as seen from `target`, degrees in [0°, 360°).
@@ -110,42 +88,9 @@ mod tests {
         let kp = 2.0;
         // (robot, ψ, α printed, θ printed, g14, g23, e, PosCO, M1, M2)
         let rows = [
-            (
-                Vec2::new(0.0, 0.0),
-                0.0,
-                45.0,
-                45.0,
-                0.0,
-                -1.0,
-                19.80,
-                39.60,
-                0.0,
-                -39.60,
-            ),
-            (
-                Vec2::new(-7.0, -3.0),
-                8.9,
-                57.5,
-                66.4,
-                -0.2357,
-                -0.7643,
-                13.04,
-                26.08,
-                -6.15,
-                -19.93,
-            ),
-            (
-                Vec2::new(-8.0, -11.0),
-                -15.3,
-                26.7,
-                11.4,
-                0.3756,
-                -0.6244,
-                6.71,
-                13.42,
-                5.04,
-                -8.38,
-            ),
+            (Vec2::new(0.0, 0.0), 0.0, 45.0, 45.0, 0.0, -1.0, 19.80, 39.60, 0.0, -39.60),
+            (Vec2::new(-7.0, -3.0), 8.9, 57.5, 66.4, -0.2357, -0.7643, 13.04, 26.08, -6.15, -19.93),
+            (Vec2::new(-8.0, -11.0), -15.3, 26.7, 11.4, 0.3756, -0.6244, 6.71, 13.42, 5.04, -8.38),
         ];
         for (robot, psi, alpha, theta, g14, g23, e, posco, m1, m2) in rows {
             // α from the positions agrees with the printed value (the paper rounds loosely).

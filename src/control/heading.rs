@@ -23,10 +23,7 @@ pub struct HeadingDeadband {
 
 impl Default for HeadingDeadband {
     fn default() -> Self {
-        Self {
-            enter_deg: 1.0,
-            exit_deg: 0.3,
-        }
+        Self { enter_deg: 1.0, exit_deg: 0.3 }
     }
 }
 
@@ -41,10 +38,7 @@ pub struct HeadingPriority {
 impl HeadingPriority {
     /// A switch with the given deadband, not rotating.
     pub const fn new(deadband: HeadingDeadband) -> Self {
-        Self {
-            deadband,
-            active: false,
-        }
+        Self { deadband, active: false }
     }
 
     /// Whether rotation has priority now, given the heading error (degrees,
@@ -86,9 +80,6 @@ mod tests {
         assert!(p.update(0.6, 0.6, 0.5), "stays on inside the band");
         assert!(!p.update(0.2, 0.2, 0.1), "off below exit");
         assert!(p.update(-2.0, -2.0, 0.5));
-        assert!(
-            !p.update(-0.8, -0.4, 0.5),
-            "off once the command cannot move the motors"
-        );
+        assert!(!p.update(-0.8, -0.4, 0.5), "off once the command cannot move the motors");
     }
 }

@@ -43,11 +43,7 @@ impl Cubic {
         }
         for _ in 0..60 {
             let mid = 0.5 * (lo + hi);
-            if self.eval(mid) < pwm {
-                lo = mid
-            } else {
-                hi = mid
-            }
+            if self.eval(mid) < pwm { lo = mid } else { hi = mid }
         }
         Some(0.5 * (lo + hi))
     }
@@ -107,10 +103,7 @@ impl Linearizer {
             cubic: PAPER_CUBICS[i],
             dead_zone_pwm: PAPER_DEAD_ZONES[i],
         });
-        Self {
-            curves,
-            v_max_mm_s: PAPER_V_MAX_MM_S,
-        }
+        Self { curves, v_max_mm_s: PAPER_V_MAX_MM_S }
     }
 
     /// The curve of one actuation.
@@ -126,11 +119,7 @@ impl Linearizer {
         }
         let a = Actuation::of_wheel(index, v_mm_s);
         let v = v_mm_s.abs().min(self.v_max_mm_s);
-        let pwm = self.curves[a.index()]
-            .cubic
-            .eval(v)
-            .round()
-            .clamp(0.0, 255.0) as i16;
+        let pwm = self.curves[a.index()].cubic.eval(v).round().clamp(0.0, 255.0) as i16;
         if v_mm_s < 0.0 { -pwm } else { pwm }
     }
 
@@ -142,9 +131,7 @@ impl Linearizer {
     /// The smallest |v| this actuation turns at: where its cubic reaches the dead zone.
     pub fn v_min_mm_s(&self, a: Actuation) -> f64 {
         let c = self.curve(a);
-        c.cubic
-            .solve_v(c.dead_zone_pwm as f64, self.v_max_mm_s)
-            .unwrap_or(0.0)
+        c.cubic.solve_v(c.dead_zone_pwm as f64, self.v_max_mm_s).unwrap_or(0.0)
     }
 }
 
@@ -160,11 +147,7 @@ mod tests {
         // Wheel 2 backward uses W2W3_B (eq. 12).
         let e12 = PAPER_CUBICS[3].eval(10.0).round() as i16;
         assert_eq!(l.pwm(1, -10.0), -e12);
-        assert_eq!(
-            l.pwm(2, 0.0),
-            0,
-            "zero velocity is motor off, not the offset"
-        );
+        assert_eq!(l.pwm(2, 0.0), 0, "zero velocity is motor off, not the offset");
         assert_eq!(l.pwm(3, f64::NAN), 0);
         // Clamped: 39.6 mm/s (the paper's own example) gives the 37 mm/s PWM.
         assert_eq!(l.pwm(0, 39.6), l.pwm(0, 37.0));

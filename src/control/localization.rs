@@ -231,16 +231,8 @@ mod tests {
     fn arc_is_integrated_exactly() {
         // Forward at 0.05 mm and 0.0005 rad per sample: an arc of radius 100 mm.
         let (dy, dphi) = (0.05, 0.0005);
-        for method in [
-            Integration::Exact,
-            Integration::Midpoint,
-            Integration::Paper,
-        ] {
-            let cfg = LocalizerConfig {
-                integration: method,
-                um_per_count: 0.01,
-                ..Default::default()
-            };
+        for method in [Integration::Exact, Integration::Midpoint, Integration::Paper] {
+            let cfg = LocalizerConfig { integration: method, um_per_count: 0.01, ..Default::default() };
             let mut l = Localizer::new(cfg);
             let c = |mm: f64| (mm / 1e-5).round() as i16;
             let n = (std::f64::consts::PI / dphi).round() as usize; // half a circle
@@ -258,16 +250,8 @@ mod tests {
             };
             assert!(err < tol, "{method:?}: ended at {:?}", p.pos);
             // The paper's variant is first order: it lags by about half a step per step.
-            let htol = if method == Integration::Paper {
-                3e-3
-            } else {
-                1e-6
-            };
-            assert!(
-                (p.heading_rad - phi).abs() < htol,
-                "{method:?}: heading {}",
-                p.heading_rad
-            );
+            let htol = if method == Integration::Paper { 3e-3 } else { 1e-6 };
+            assert!((p.heading_rad - phi).abs() < htol, "{method:?}: heading {}", p.heading_rad);
         }
     }
 

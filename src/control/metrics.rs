@@ -28,11 +28,7 @@ impl TrackingMetrics {
         self.ise += e * e * dt_s;
         self.max_error_mm = self.max_error_mm.max(e);
         self.duration_s += dt_s;
-        self.rms_error_mm = if self.duration_s > 0.0 {
-            (self.ise / self.duration_s).sqrt()
-        } else {
-            0.0
-        };
+        self.rms_error_mm = if self.duration_s > 0.0 { (self.ise / self.duration_s).sqrt() } else { 0.0 };
     }
 }
 
@@ -45,10 +41,7 @@ mod tests {
         let mut m = TrackingMetrics::default();
         m.add(2.0, 0.5);
         m.add(-4.0, 0.5);
-        assert_eq!(
-            (m.iae, m.ise, m.max_error_mm, m.duration_s),
-            (3.0, 10.0, 4.0, 1.0)
-        );
+        assert_eq!((m.iae, m.ise, m.max_error_mm, m.duration_s), (3.0, 10.0, 4.0, 1.0));
         assert!((m.rms_error_mm - 10f64.sqrt()).abs() < 1e-12);
         m.add(f64::NAN, 1.0);
         assert_eq!(m.duration_s, 1.0, "non-finite samples are ignored");

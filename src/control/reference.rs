@@ -52,13 +52,7 @@ pub const DEFAULT_MAX_LEAD_MM: f64 = 25.0;
 impl Reference {
     /// A reference of `kind` at `speed_mm_s`, starting at the path's start.
     pub fn new(kind: ReferenceKind, speed_mm_s: f64, max_lead_mm: f64) -> Self {
-        Self {
-            kind,
-            speed_mm_s,
-            max_lead_mm,
-            s_mm: 0.0,
-            last_t_s: None,
-        }
+        Self { kind, speed_mm_s, max_lead_mm, s_mm: 0.0, last_t_s: None }
     }
 
     /// Changes the ramp speed (live tuning).
@@ -70,12 +64,7 @@ impl Reference {
     pub fn update(&mut self, path: &Path, t_s: f64, robot: Vec2) -> RefPoint {
         let len = path.length_mm();
         match self.kind {
-            ReferenceKind::Step => RefPoint {
-                pos: path.end(),
-                vel: Vec2::ZERO,
-                s_mm: len,
-                at_end: true,
-            },
+            ReferenceKind::Step => RefPoint { pos: path.end(), vel: Vec2::ZERO, s_mm: len, at_end: true },
             ReferenceKind::Ramp => {
                 let dt = self.last_t_s.map_or(0.0, |t0| (t_s - t0).max(0.0));
                 self.last_t_s = Some(t_s);
@@ -90,12 +79,7 @@ impl Reference {
                 } else {
                     path.tangent_at(self.s_mm).scale(self.speed_mm_s)
                 };
-                RefPoint {
-                    pos: path.point_at(self.s_mm),
-                    vel,
-                    s_mm: self.s_mm,
-                    at_end,
-                }
+                RefPoint { pos: path.point_at(self.s_mm), vel, s_mm: self.s_mm, at_end }
             }
         }
     }
@@ -130,11 +114,7 @@ mod tests {
             t += 0.015;
         }
         let q = r.update(&p, t, Vec2::ZERO);
-        assert!(
-            q.s_mm < 25.5 && q.s_mm >= 25.0,
-            "held at the leash: {}",
-            q.s_mm
-        );
+        assert!(q.s_mm < 25.5 && q.s_mm >= 25.0, "held at the leash: {}", q.s_mm);
         let q = r.update(&p, t + 0.1, Vec2::new(20.0, 0.0));
         assert!(q.s_mm > 26.0, "resumes once the robot catches up");
     }

@@ -15,7 +15,8 @@ use super::rng::Rng;
 pub struct Line {
     byte_us: f64,
     free_at_us: f64,
-    bytes: VecDeque<u8>,
+    bytes: Vec<u8>,
+    read_pos: usize,
     chunks: VecDeque<(u64, usize)>,
     rng: Rng,
     corrupt_rate: f64,
@@ -34,7 +35,8 @@ impl Line {
         Self {
             byte_us: 10.0 * 1e6 / baud.max(1) as f64,
             free_at_us: 0.0,
-            bytes: VecDeque::new(),
+            bytes: Vec::new(),
+            read_pos: 0,
             chunks: VecDeque::new(),
             rng,
             corrupt_rate,
@@ -66,10 +68,10 @@ impl Line {
                     b ^= 1 << (self.rng.next_u64() % 8);
                     self.corrupted += 1;
                 }
-                self.bytes.push_back(b);
+                self.bytes.push(b);
             }
         } else {
-            self.bytes.extend(data);
+            self.bytes.extend_from_slice(data);
         }
         let n = self.bytes.len() - before;
         let start = self.free_at_us.max(now_us as f64);
@@ -78,13 +80,19 @@ impl Line {
     }
 
     /// Appends to `out` every byte that has arrived by `now_us`.
+    #[inline]
     pub fn receive(&mut self, now_us: u64, out: &mut Vec<u8>) {
         while let Some(&(due, n)) = self.chunks.front() {
             if due > now_us {
                 break;
             }
             self.chunks.pop_front();
-            out.extend(self.bytes.drain(..n));
+            out.extend_from_slice(&self.bytes[self.read_pos..self.read_pos + n]);
+            self.read_pos += n;
+        }
+        if self.read_pos == self.bytes.len() {
+            self.bytes.clear();
+            self.read_pos = 0;
         }
     }
 
@@ -118,10 +126,7 @@ mod tests {
         l.send(&[0u8; 100], 0);
         let mut out = Vec::new();
         l.receive(u64::MAX, &mut out);
-        assert!(
-            out.iter().all(|b| b.count_ones() == 1),
-            "every byte has one bit flipped"
-        );
+        assert!(out.iter().all(|b| b.count_ones() == 1), "every byte has one bit flipped");
         l.cut = true;
         l.send(&[1, 2, 3], 0);
         out.clear();

@@ -52,10 +52,7 @@ pub struct Lockstep {
 impl Lockstep {
     /// Boots a twin and completes the handshake.
     pub fn new(cfg: TwinConfig) -> Result<Self, LockstepError> {
-        let localizer = LocalizerConfig {
-            mouse_spacing_mm: cfg.mouse_spacing_mm,
-            ..Default::default()
-        };
+        let localizer = LocalizerConfig { mouse_spacing_mm: cfg.mouse_spacing_mm, ..Default::default() };
         let mut ls = Self {
             twin: Twin::new(cfg),
             session: Session::new(localizer),
@@ -110,12 +107,7 @@ impl Lockstep {
     /// Holds `duty` open-loop for `duration_us`, re-sending it every control
     /// period as the daemon would (so the watchdog stays fed), calling
     /// `each_tick` with the truth and estimate at every period.
-    pub fn hold_pwm(
-        &mut self,
-        duty: [i16; 4],
-        duration_us: u64,
-        mut each_tick: impl FnMut(&Truth, Pose),
-    ) {
+    pub fn hold_pwm(&mut self, duty: [i16; 4], duration_us: u64, mut each_tick: impl FnMut(&Truth, Pose)) {
         let end = self.twin.time_us() + duration_us;
         while self.twin.time_us() < end {
             let msg = self.session.set_pwm(duty);
@@ -136,11 +128,7 @@ impl Lockstep {
         loop {
             let est = self.session.pose();
             let tick = run.tick(self.time_s(), est, lin);
-            observe(&TickRecord {
-                tick,
-                est,
-                truth: self.twin.truth(),
-            });
+            observe(&TickRecord { tick, est, truth: self.twin.truth() });
             if let Some(outcome) = run.outcome().cloned() {
                 self.send(&HostMsg::Stop);
                 self.run_for_us(CONTROL_PERIOD_US);

@@ -23,10 +23,7 @@ pub struct MouseCondition {
 
 impl Default for MouseCondition {
     fn default() -> Self {
-        Self {
-            follow: 1.0,
-            unplugged: false,
-        }
+        Self { follow: 1.0, unplugged: false }
     }
 }
 
@@ -65,6 +62,7 @@ impl MouseSim {
     }
 
     /// The floor moved under the mouse by `d_mm` (mouse frame).
+    #[inline]
     pub fn roll(&mut self, d_mm: Vec2) {
         let k = self.counts_per_mm * self.condition.follow;
         self.position_counts[0] += d_mm.x * k;
@@ -72,10 +70,16 @@ impl MouseSim {
     }
 
     /// If a report is due at `now_us`, its PS/2 packet.
+    #[inline]
     pub fn poll(&mut self, now_us: u64) -> Option<Ps2Packet> {
         if now_us < self.next_report_us {
             return None;
         }
+        self.report()
+    }
+
+    #[inline(never)]
+    fn report(&mut self) -> Option<Ps2Packet> {
         let j = self.jitter_us as f64;
         self.next_report_us += (self.period_us as f64 + self.rng.range(-j, j)) as u64;
         if self.condition.unplugged {
@@ -83,11 +87,7 @@ impl MouseSim {
         }
         let mut delta = [0i64; 2];
         for (axis, d) in delta.iter_mut().enumerate() {
-            let noise = if self.noise_counts > 0.0 {
-                self.noise_counts * self.rng.normal()
-            } else {
-                0.0
-            };
+            let noise = if self.noise_counts > 0.0 { self.noise_counts * self.rng.normal() } else { 0.0 };
             let read = (self.position_counts[axis] + noise).floor() as i64;
             *d = read - self.last_read[axis];
             self.last_read[axis] = read;

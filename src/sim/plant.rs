@@ -11,7 +11,7 @@
 use super::config::TwinConfig;
 use super::rng::Rng;
 use crate::geometry::{Pose, Vec2};
-use crate::robot::{Actuation, SQRT_2, Twist, WheelGeometry};
+use crate::robot::{Actuation, SQRT_2, Twist};
 
 /// Steady-state 45° velocity for every |PWM| 0..=255 of one actuation, mm/s.
 pub type SpeedTable = [f64; 256];
@@ -43,11 +43,12 @@ pub struct StepMotion {
 /// Rigid body, motors and battery.
 #[derive(Debug, Clone)]
 pub struct Plant {
-    geometry: WheelGeometry,
     mouse_spacing_mm: f64,
     dt_s: f64,
-    tables: [SpeedTable; 4],
+    /// Per wheel, forward then backward: √2 × gain × the actuation's speed, mm/s.
+    wheel_tables: Box<[[SpeedTable; 2]; 4]>,
     gain: [f64; 4],
+    inv_4l: f64,
     delay: Vec<[i16; 4]>,
     delay_head: usize,
     lag_alpha: f64,
@@ -63,6 +64,8 @@ pub struct Plant {
     steps: u64,
     battery_mv: f64,
     battery_cfg: super::config::BatteryConfig,
+    /// Whether the battery model does anything (it costs time every step).
+    battery_active: bool,
     twist: Twist,
 }
 
@@ -81,12 +84,20 @@ impl Plant {
         let slip_dt = dt_s * SLIP_EVERY as f64;
         let slip_tau = (a.slip_tau_ms * 1e-3).max(1e-6);
         let slip_decay = (-slip_dt / slip_tau).exp();
+        let gain = [1.0 + e14, 1.0 + e23, 1.0 - e23, 1.0 - e14];
+        let tables = speed_tables(cfg);
+        let wheel_tables = Box::new(std::array::from_fn(|j| {
+            [1.0, -1.0].map(|dir| {
+                let a = Actuation::of_wheel(j, dir);
+                tables[a.index()].map(|v| SQRT_2 * v * gain[j])
+            })
+        }));
         Self {
-            geometry: cfg.geometry,
             mouse_spacing_mm: cfg.mouse_spacing_mm,
             dt_s,
-            tables: speed_tables(cfg),
-            gain: [1.0 + e14, 1.0 + e23, 1.0 - e23, 1.0 - e14],
+            wheel_tables,
+            gain,
+            inv_4l: 1.0 / (4.0 * cfg.geometry.lever_mm()),
             delay: vec![[0; 4]; delay_len],
             delay_head: 0,
             lag_alpha: 1.0 - (-dt_s / (a.motor_tau_ms * 1e-3).max(1e-9)).exp(),
@@ -103,22 +114,32 @@ impl Plant {
             steps: 0,
             battery_mv: cfg.battery.nominal_mv,
             battery_cfg: cfg.battery.clone(),
+            battery_active: cfg.battery.internal_resistance_mohm != 0.0
+                || cfg.battery.drain_mv_per_min != 0.0,
             twist: Twist::default(),
         }
     }
 
     /// Advances one physics step with `duty` applied by the MCU now.
+    #[inline]
     pub fn step(&mut self, duty: [i16; 4]) -> StepMotion {
         let effective = if self.delay.is_empty() {
             duty
         } else {
             let d = std::mem::replace(&mut self.delay[self.delay_head], duty);
-            self.delay_head = (self.delay_head + 1) % self.delay.len();
+            self.delay_head += 1;
+            if self.delay_head == self.delay.len() {
+                self.delay_head = 0;
+            }
             d
         };
-        self.update_battery(effective);
-        let volt = if self.battery_cfg.speed_follows_voltage {
-            self.battery_mv / self.battery_cfg.nominal_mv
+        let volt = if self.battery_active {
+            self.update_battery(effective);
+            if self.battery_cfg.speed_follows_voltage {
+                self.battery_mv / self.battery_cfg.nominal_mv
+            } else {
+                1.0
+            }
         } else {
             1.0
         };
@@ -133,13 +154,17 @@ impl Plant {
         let mut ground = [0.0; 4];
         for j in 0..4 {
             let d = effective[j];
-            let a = Actuation::of_wheel(j, d as f64);
-            let v45 = self.tables[a.index()][d.unsigned_abs().min(255) as usize];
-            let target = a.sign() * SQRT_2 * v45 * self.gain[j] * volt;
+            let mag = d.unsigned_abs().min(255) as usize;
+            let target =
+                if d >= 0 { self.wheel_tables[j][0][mag] } else { -self.wheel_tables[j][1][mag] } * volt;
             self.wheel_mm_s[j] += (target - self.wheel_mm_s[j]) * self.lag_alpha;
             ground[j] = self.wheel_mm_s[j] * (1.0 + self.slip[j]);
         }
-        let t = self.geometry.forward(ground);
+        let [g1, g2, g3, g4] = ground;
+        let t = Twist {
+            v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
+            omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l,
+        };
         self.twist = t;
         let dt = self.dt_s;
         let d_body = t.v_mm_s.scale(dt);
@@ -147,10 +172,7 @@ impl Plant {
 
         // World displacement with the heading at mid-step (second order in dφ).
         let half = 0.5 * dphi;
-        let (cm, sm) = (
-            self.cos_h - self.sin_h * half,
-            self.sin_h + self.cos_h * half,
-        );
+        let (cm, sm) = (self.cos_h - self.sin_h * half, self.sin_h + self.cos_h * half);
         self.pose.pos += Vec2::new(cm * d_body.x - sm * d_body.y, sm * d_body.x + cm * d_body.y);
         self.pose.heading_rad += dphi;
         let (c, s) = (self.cos_h, self.sin_h);

@@ -8,16 +8,12 @@
 #[derive(Debug, Clone)]
 pub struct Rng {
     state: u64,
-    spare_normal: Option<f64>,
 }
 
 impl Rng {
     /// A generator from a seed.
     pub const fn new(seed: u64) -> Self {
-        Self {
-            state: seed,
-            spare_normal: None,
-        }
+        Self { state: seed }
     }
 
     /// An independent stream derived from this seed and a label, so adding a
@@ -52,17 +48,14 @@ impl Rng {
         p > 0.0 && self.uniform() < p
     }
 
-    /// Standard normal (Box–Muller, both values used).
+    /// Approximately standard normal: the sum of four uniforms, centred and
+    /// scaled to unit variance (Irwin–Hall), from the four 16-bit lanes of one draw. Its tails stop at ±3.46σ, which
+    /// suits the twin's noise and slip, at a tenth of Box–Muller's cost.
     pub fn normal(&mut self) -> f64 {
-        if let Some(z) = self.spare_normal.take() {
-            return z;
-        }
-        let u1 = 1.0 - self.uniform();
-        let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
-        self.spare_normal = Some(r * s);
-        r * c
+        let x = self.next_u64();
+        let lanes = [x >> 48, (x >> 32) & 0xFFFF, (x >> 16) & 0xFFFF, x & 0xFFFF];
+        let sum = lanes.iter().map(|&l| l as f64 + 0.5).sum::<f64>() * (1.0 / 65_536.0);
+        (sum - 2.0) * 3f64.sqrt()
     }
 }
 
@@ -75,20 +68,13 @@ mod tests {
         let mut a = Rng::new(42);
         let mut b = Rng::new(42);
         let xs: Vec<f64> = (0..10_000).map(|_| a.uniform()).collect();
-        assert!(
-            xs.iter()
-                .zip((0..).map(|_| b.uniform()))
-                .all(|(x, y)| *x == y)
-        );
+        assert!(xs.iter().zip((0..).map(|_| b.uniform())).all(|(x, y)| *x == y));
         let mean = xs.iter().sum::<f64>() / xs.len() as f64;
         assert!((mean - 0.5).abs() < 0.01);
         let mut n = Rng::new(7);
         let zs: Vec<f64> = (0..20_000).map(|_| n.normal()).collect();
         let m = zs.iter().sum::<f64>() / zs.len() as f64;
         let var = zs.iter().map(|z| (z - m) * (z - m)).sum::<f64>() / zs.len() as f64;
-        assert!(
-            m.abs() < 0.03 && (var - 1.0).abs() < 0.05,
-            "mean {m} var {var}"
-        );
+        assert!(m.abs() < 0.03 && (var - 1.0).abs() < 0.05, "mean {m} var {var}");
     }
 }

@@ -96,24 +96,11 @@ impl Twin {
     /// A twin at rest at the origin, its MCU just booted.
     pub fn new(cfg: TwinConfig) -> Self {
         let f = &cfg.faults;
-        let to_mcu = Line::new(
-            cfg.baud,
-            f.corrupt_byte_rate,
-            f.drop_byte_rate,
-            Rng::derive(cfg.seed, 20),
-        );
-        let to_host = Line::new(
-            cfg.baud,
-            f.corrupt_byte_rate,
-            f.drop_byte_rate,
-            Rng::derive(cfg.seed, 21),
-        );
+        let to_mcu = Line::new(cfg.baud, f.corrupt_byte_rate, f.drop_byte_rate, Rng::derive(cfg.seed, 20));
+        let to_host = Line::new(cfg.baud, f.corrupt_byte_rate, f.drop_byte_rate, Rng::derive(cfg.seed, 21));
         let mut twin = Self {
             plant: Plant::new(&cfg),
-            mice: [
-                MouseSim::new(&cfg.mice, 0, cfg.seed),
-                MouseSim::new(&cfg.mice, 1, cfg.seed),
-            ],
+            mice: [MouseSim::new(&cfg.mice, 0, cfg.seed), MouseSim::new(&cfg.mice, 1, cfg.seed)],
             fw: boot(0, cfg.battery.nominal_mv),
             to_mcu,
             to_host,
@@ -172,7 +159,10 @@ impl Twin {
                 }
             }
         }
-        self.fw.battery_mut().0 = self.plant.battery_mv().clamp(0.0, 65_535.0) as u16;
+        let mv = self.plant.battery_mv().clamp(0.0, 65_535.0) as u16;
+        if self.fw.battery_mut().0 != mv {
+            self.fw.battery_mut().0 = mv;
+        }
         self.fw.poll();
 
         let tx = &mut self.fw.tx_mut().0;
@@ -234,11 +224,7 @@ impl Twin {
     /// Injects a fault starting now.
     pub fn inject(&mut self, kind: FaultKind, duration_s: f64) {
         let at_s = self.t_us as f64 * 1e-6;
-        self.schedule(&FaultEvent {
-            at_s,
-            duration_s,
-            kind,
-        });
+        self.schedule(&FaultEvent { at_s, duration_s, kind });
     }
 
     /// Ends every fault now (the scheduled ones too).
@@ -250,12 +236,7 @@ impl Twin {
     fn schedule(&mut self, e: &FaultEvent) {
         let start_us = (e.at_s.max(0.0) * 1e6) as u64;
         let end_us = start_us + (e.duration_s.max(0.0) * 1e6) as u64;
-        self.faults.push(Scheduled {
-            start_us,
-            end_us,
-            kind: e.kind,
-            fired: false,
-        });
+        self.faults.push(Scheduled { start_us, end_us, kind: e.kind, fired: false });
     }
 
     fn apply_faults(&mut self, now: u64) {
@@ -290,8 +271,7 @@ impl Twin {
                 }
             }
         }
-        self.faults
-            .retain(|f| now < f.end_us || (f.kind == FaultKind::McuReset && !f.fired));
+        self.faults.retain(|f| now < f.end_us || (f.kind == FaultKind::McuReset && !f.fired));
         self.to_mcu.cut = cut;
         self.to_host.cut = cut;
         for (m, c) in self.mice.iter_mut().zip(mice) {

@@ -67,10 +67,7 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
     pub fn new(clock: C, mut pwm: P, tx: T, battery: B) -> Self {
         pwm.set_duty([0; 4]);
         let now = clock.now_us();
-        let mouse = Mouse {
-            last_packet_us: now,
-            ..Mouse::default()
-        };
+        let mouse = Mouse { last_packet_us: now, ..Mouse::default() };
         Self {
             clock,
             pwm,
@@ -154,10 +151,7 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
             }
             Some(Err(ps2::Ps2Error::Sync)) if !mouse.sync_reported => {
                 mouse.sync_reported = true;
-                self.send(&McuMsg::Fault {
-                    code: FaultCode::MouseSync,
-                    detail: m as u32,
-                });
+                self.send(&McuMsg::Fault { code: FaultCode::MouseSync, detail: m as u32 });
             }
             Some(Err(ps2::Ps2Error::Sync)) => {}
         }
@@ -169,19 +163,13 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
         if self.watchdog.check(now) {
             self.apply_duty([0; 4]);
             let detail = self.applied_cmd_seq;
-            self.send(&McuMsg::Fault {
-                code: FaultCode::WatchdogTripped,
-                detail,
-            });
+            self.send(&McuMsg::Fault { code: FaultCode::WatchdogTripped, detail });
         }
         for m in 0..2 {
             let mouse = &mut self.mice[m];
             if !mouse.timed_out && now.wrapping_sub(mouse.last_packet_us) > MOUSE_TIMEOUT_US {
                 mouse.timed_out = true;
-                self.send(&McuMsg::Fault {
-                    code: FaultCode::MouseTimeout,
-                    detail: m as u32,
-                });
+                self.send(&McuMsg::Fault { code: FaultCode::MouseTimeout, detail: m as u32 });
             }
         }
         // Signed difference: due when `now` is at or past `next_sample_us`.
@@ -244,18 +232,12 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
                 }));
                 if protocol_version != PROTOCOL_VERSION {
                     let detail = protocol_version as u32;
-                    self.send(&McuMsg::Fault {
-                        code: FaultCode::ProtocolMismatch,
-                        detail,
-                    });
+                    self.send(&McuMsg::Fault { code: FaultCode::ProtocolMismatch, detail });
                 }
             }
             HostMsg::SetPwm { seq, duty } => {
                 if duty.iter().any(|d| d.unsigned_abs() > MAX_DUTY as u16) {
-                    self.send(&McuMsg::Fault {
-                        code: FaultCode::InvalidDuty,
-                        detail: seq,
-                    });
+                    self.send(&McuMsg::Fault { code: FaultCode::InvalidDuty, detail: seq });
                     return;
                 }
                 self.applied_cmd_seq = seq;
@@ -266,19 +248,13 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
                 self.apply_duty([0; 4]);
                 self.watchdog.disarm();
             }
-            HostMsg::Configure {
-                watchdog_ms,
-                sample_period_us,
-            } => {
+            HostMsg::Configure { watchdog_ms, sample_period_us } => {
                 let wd = watchdog_ms.clamp(WATCHDOG_MS_RANGE.0, WATCHDOG_MS_RANGE.1);
                 let sp = sample_period_us.clamp(SAMPLE_PERIOD_US_RANGE.0, SAMPLE_PERIOD_US_RANGE.1);
                 self.watchdog.set_timeout_ms(wd);
                 self.sample_period_us = sp;
                 self.next_sample_us = self.clock.now_us().wrapping_add(sp);
-                self.send(&McuMsg::Configured {
-                    watchdog_ms: wd,
-                    sample_period_us: sp,
-                });
+                self.send(&McuMsg::Configured { watchdog_ms: wd, sample_period_us: sp });
             }
             HostMsg::Ping { nonce } => self.send(&McuMsg::Pong { nonce }),
         }

@@ -81,11 +81,7 @@ pub struct Ps2Decoder {
 impl Ps2Decoder {
     /// A decoder waiting for the first byte of a packet.
     pub const fn new() -> Self {
-        Self {
-            bytes: [0; 3],
-            idx: 0,
-            last_byte_us: 0,
-        }
+        Self { bytes: [0; 3], idx: 0, last_byte_us: 0 }
     }
 
     /// Pushes one byte received at `now_us`; returns a packet when one completes.
@@ -150,13 +146,7 @@ mod tests {
     fn encode_decode_every_value() {
         for dx in -256..=255i16 {
             for dy in [-256i16, -1, 0, 1, 255] {
-                let pkt = Ps2Packet {
-                    dx,
-                    dy,
-                    x_overflow: false,
-                    y_overflow: dy == 255,
-                    buttons: 1,
-                };
+                let pkt = Ps2Packet { dx, dy, x_overflow: false, y_overflow: dy == 255, buttons: 1 };
                 assert_eq!(decode(pkt.to_bytes()), pkt);
             }
         }

@@ -16,12 +16,7 @@ pub struct Watchdog {
 impl Watchdog {
     /// A disarmed watchdog with the given timeout.
     pub const fn new(timeout_ms: u16) -> Self {
-        Self {
-            timeout_us: timeout_ms as u32 * 1000,
-            last_feed_us: 0,
-            armed: false,
-            tripped: false,
-        }
+        Self { timeout_us: timeout_ms as u32 * 1000, last_feed_us: 0, armed: false, tripped: false }
     }
 
     /// Changes the timeout; the current arming is kept.

@@ -37,16 +37,10 @@ impl Controller for Ik {
         // the robot at ω = √2·h / L.
         let h = input.gains.head_kp * input.heading_error_deg();
         let omega = SQRT_2 * h / self.geometry.lever_mm();
-        let twist = Twist {
-            v_mm_s: input.pose.to_robot(v_world),
-            omega_rad_s: omega,
-        };
+        let twist = Twist { v_mm_s: input.pose.to_robot(v_world), omega_rad_s: omega };
         let surface = self.geometry.inverse(twist);
         let v45 = surface.map(|w| w / SQRT_2);
-        ControlOutput {
-            wheel_v_mm_s: scale_to_limit(v45, v_max),
-            rotating: false,
-        }
+        ControlOutput { wheel_v_mm_s: scale_to_limit(v45, v_max), rotating: false }
     }
 }
 
@@ -68,18 +62,9 @@ mod tests {
         let input = ControlInput {
             dt_s: 0.015,
             pose: Pose::ORIGIN,
-            target: RefPoint {
-                pos: Vec2::new(5.0, 0.0),
-                vel: Vec2::ZERO,
-                s_mm: 0.0,
-                at_end: false,
-            },
+            target: RefPoint { pos: Vec2::new(5.0, 0.0), vel: Vec2::ZERO, s_mm: 0.0, at_end: false },
             path: &path,
-            progress: Nearest {
-                distance_mm: 0.0,
-                s_mm: 0.0,
-                point: Vec2::ZERO,
-            },
+            progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
             heading_setpoint_rad: 0.0,
             linearizer: &lin,
             gains: Gains::default(),

@@ -21,9 +21,7 @@ pub struct Lag {
 impl Lag {
     /// With a heading deadband other than the default.
     pub fn with_deadband(deadband: HeadingDeadband) -> Self {
-        Self {
-            heading: HeadingPriority::new(deadband),
-        }
+        Self { heading: HeadingPriority::new(deadband) }
     }
 }
 
@@ -37,20 +35,14 @@ impl Controller for Lag {
         let err_deg = input.heading_error_deg();
         let head_co = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
         if self.heading.update(err_deg, head_co, input.v_min_all()) {
-            return ControlOutput {
-                wheel_v_mm_s: rotation_wheels(head_co),
-                rotating: true,
-            };
+            return ControlOutput { wheel_v_mm_s: rotation_wheels(head_co), rotating: true };
         }
         let robot = input.pose.pos;
         let target = input.target.pos;
         let g = gains(theta_deg(robot, target, input.pose.psi_deg()));
         let pos_co = (input.gains.pos_kp * (robot - target).norm()).min(v_max);
         let (m14, m23) = (pos_co * g.g14, pos_co * g.g23);
-        ControlOutput {
-            wheel_v_mm_s: [m14, m23, m23, m14],
-            rotating: false,
-        }
+        ControlOutput { wheel_v_mm_s: [m14, m23, m23, m14], rotating: false }
     }
 }
 
@@ -64,27 +56,13 @@ mod tests {
     use crate::geometry::{Pose, Vec2};
     use proptest::prelude::*;
 
-    fn input<'a>(
-        path: &'a Path,
-        lin: &'a Linearizer,
-        pose: Pose,
-        target: Vec2,
-    ) -> ControlInput<'a> {
+    fn input<'a>(path: &'a Path, lin: &'a Linearizer, pose: Pose, target: Vec2) -> ControlInput<'a> {
         ControlInput {
             dt_s: 0.015,
             pose,
-            target: RefPoint {
-                pos: target,
-                vel: Vec2::ZERO,
-                s_mm: 0.0,
-                at_end: false,
-            },
+            target: RefPoint { pos: target, vel: Vec2::ZERO, s_mm: 0.0, at_end: false },
             path,
-            progress: Nearest {
-                distance_mm: 0.0,
-                s_mm: 0.0,
-                point: Vec2::ZERO,
-            },
+            progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
             heading_setpoint_rad: pose.heading_rad,
             linearizer: lin,
             gains: Gains::default(),
@@ -96,27 +74,18 @@ mod tests {
         let path = Path::new(vec![Vec2::ZERO, Vec2::new(-14.0, -14.0)]).unwrap();
         let lin = Linearizer::paper();
         // k = 2 of DIGEST §4.3, with its heading as the setpoint so priority stays off.
-        let pose = Pose {
-            pos: Vec2::new(-8.0, -11.0),
-            heading_rad: 15.3f64.to_radians(),
-        };
+        let pose = Pose { pos: Vec2::new(-8.0, -11.0), heading_rad: 15.3f64.to_radians() };
         let out = Lag::default().update(&input(&path, &lin, pose, Vec2::new(-14.0, -14.0)));
         // θ from the positions is 26.57 − 15.3 = 11.27° (the paper prints α = 26.7°).
         let w = out.wheel_v_mm_s;
-        assert!(
-            (w[0] - 5.04).abs() < 0.05 && (w[1] + 8.38).abs() < 0.05,
-            "{w:?}"
-        );
+        assert!((w[0] - 5.04).abs() < 0.05 && (w[1] + 8.38).abs() < 0.05, "{w:?}");
     }
 
     #[test]
     fn heading_error_takes_priority() {
         let path = Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap();
         let lin = Linearizer::paper();
-        let pose = Pose {
-            pos: Vec2::ZERO,
-            heading_rad: 0.0,
-        };
+        let pose = Pose { pos: Vec2::ZERO, heading_rad: 0.0 };
         let mut inp = input(&path, &lin, pose, Vec2::new(0.0, 50.0));
         inp.heading_setpoint_rad = 5f64.to_radians();
         let out = Lag::default().update(&inp);

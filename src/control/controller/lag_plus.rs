@@ -80,10 +80,7 @@ pub struct LagPlus {
 impl LagPlus {
     /// With a custom configuration.
     pub fn new(cfg: LagPlusConfig) -> Self {
-        Self {
-            cfg,
-            ..Self::default()
-        }
+        Self { cfg, ..Self::default() }
     }
 }
 
@@ -98,10 +95,7 @@ impl Controller for LagPlus {
         let err_deg = input.heading_error_deg();
         let h = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
         if err_deg.abs() > c.heading_priority_deg {
-            return ControlOutput {
-                wheel_v_mm_s: rotation_wheels(h),
-                rotating: true,
-            };
+            return ControlOutput { wheel_v_mm_s: rotation_wheels(h), rotating: true };
         }
 
         // Path frame at the robot's projection.
@@ -112,9 +106,7 @@ impl Controller for LagPlus {
         let e_ct = to_path.dot(normal);
         if !self.last_saturated && e_ct.abs() < c.ct_i_zone_mm {
             self.ct_integral_mm_s += c.ct_ki * e_ct * input.dt_s;
-            self.ct_integral_mm_s = self
-                .ct_integral_mm_s
-                .clamp(-c.ct_i_max_mm_s, c.ct_i_max_mm_s);
+            self.ct_integral_mm_s = self.ct_integral_mm_s.clamp(-c.ct_i_max_mm_s, c.ct_i_max_mm_s);
         }
         let correction = normal.scale(c.ct_kp * e_ct + self.ct_integral_mm_s);
 
@@ -125,10 +117,7 @@ impl Controller for LagPlus {
             Vec2::ZERO
         } else {
             let s_ahead = input.target.s_mm + input.target.vel.norm() * c.preview_s;
-            input
-                .path
-                .tangent_at(s_ahead)
-                .scale(input.target.vel.norm())
+            input.path.tangent_at(s_ahead).scale(input.target.vel.norm())
         };
         let mut along = along_err.scale(input.gains.pos_kp) + ff;
 
@@ -153,19 +142,14 @@ impl Controller for LagPlus {
         for (j, v) in w.iter_mut().enumerate() {
             *v = compensate_dead_zone(input, j, *v, c.dead_zone_floor_mm_s);
         }
-        ControlOutput {
-            wheel_v_mm_s: w,
-            rotating: false,
-        }
+        ControlOutput { wheel_v_mm_s: w, rotating: false }
     }
 }
 
 /// Largest pair velocity a world-frame command needs.
 fn pair_peak(input: &ControlInput<'_>, v_world: Vec2) -> f64 {
     let u = input.pose.to_robot(v_world);
-    u.dot(Pair::W1W4.forward_dir())
-        .abs()
-        .max(u.dot(Pair::W2W3.forward_dir()).abs())
+    u.dot(Pair::W1W4.forward_dir()).abs().max(u.dot(Pair::W2W3.forward_dir()).abs())
 }
 
 /// Largest k in [0, 1] with `pair_peak(corr + k·along) ≤ budget`, by bisection.
@@ -173,11 +157,7 @@ fn shrink_to_fit(input: &ControlInput<'_>, corr: Vec2, along: Vec2, budget: f64)
     let (mut lo, mut hi) = (0.0, 1.0);
     for _ in 0..30 {
         let mid = 0.5 * (lo + hi);
-        if pair_peak(input, corr + along.scale(mid)) <= budget {
-            lo = mid
-        } else {
-            hi = mid
-        }
+        if pair_peak(input, corr + along.scale(mid)) <= budget { lo = mid } else { hi = mid }
     }
     lo
 }
@@ -187,9 +167,5 @@ fn compensate_dead_zone(input: &ControlInput<'_>, wheel: usize, v: f64, floor: f
         return 0.0;
     }
     let v_min = input.linearizer.v_min_mm_s(Actuation::of_wheel(wheel, v));
-    if v.abs() < v_min {
-        v_min.copysign(v)
-    } else {
-        v
-    }
+    if v.abs() < v_min { v_min.copysign(v) } else { v }
 }

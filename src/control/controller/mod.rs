@@ -38,11 +38,7 @@ pub enum ControllerKind {
 
 impl ControllerKind {
     /// All kinds, in report order.
-    pub const ALL: [ControllerKind; 3] = [
-        ControllerKind::Lag,
-        ControllerKind::Ik,
-        ControllerKind::LagPlus,
-    ];
+    pub const ALL: [ControllerKind; 3] = [ControllerKind::Lag, ControllerKind::Ik, ControllerKind::LagPlus];
 
     /// The API name.
     pub const fn name(self) -> &'static str {
@@ -80,10 +76,7 @@ pub struct Gains {
 
 impl Default for Gains {
     fn default() -> Self {
-        Self {
-            pos_kp: 2.0,
-            head_kp: 1.0,
-        }
+        Self { pos_kp: 2.0, head_kp: 1.0 }
     }
 }
 
@@ -122,10 +115,7 @@ impl ControlInput<'_> {
 
     /// The slowest speed every actuation can turn at (the worst dead zone).
     pub fn v_min_all(&self) -> f64 {
-        Actuation::ALL
-            .iter()
-            .map(|a| self.linearizer.v_min_mm_s(*a))
-            .fold(0.0, f64::max)
+        Actuation::ALL.iter().map(|a| self.linearizer.v_min_mm_s(*a)).fold(0.0, f64::max)
     }
 }
 
@@ -150,9 +140,5 @@ pub trait Controller: Send {
 /// the direction of motion).
 pub fn scale_to_limit(v: [f64; 4], v_max: f64) -> [f64; 4] {
     let m = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    if m > v_max && m > 0.0 {
-        v.map(|x| x * v_max / m)
-    } else {
-        v
-    }
+    if m > v_max && m > 0.0 { v.map(|x| x * v_max / m) } else { v }
 }
