@@ -6,15 +6,18 @@
 //! - [`line`]: UART timing and line faults.
 //! - [`twin`]: all of it around the firmware core.
 //! - [`lockstep`]: twin + host session on twin time, for tests and benchmarks.
+//! - [`pty`]: the twin in real time behind a pseudo-terminal.
 
 pub mod config;
 pub mod line;
 pub mod lockstep;
 pub mod mice;
 pub mod plant;
+pub mod pty;
 pub mod rng;
 pub mod twin;
 
 pub use config::{FaultEvent, FaultKind, TwinConfig};
 pub use lockstep::{Lockstep, TickRecord};
 pub use twin::{Truth, Twin};
+pub use pty::PtyTwin;

@@ -1,0 +1,42 @@
+//! Subcommands of `mwr`.
+
+mod sim;
+
+use clap::{Parser, Subcommand};
+
+/// Host daemon for a Mecanum-wheeled robot: ball-mouse localization,
+/// linearized actuation and LA-G path tracking.
+#[derive(Debug, Parser)]
+#[command(name = "mwr", version, about, long_about = None)]
+pub struct Cli {
+    /// More logging (-v debug, -vv trace); RUST_LOG overrides.
+    #[arg(short, long, action = clap::ArgAction::Count, global = true)]
+    pub verbose: u8,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the simulated robot behind a pseudo-terminal; prints its device path.
+    Sim(sim::SimArgs),
+}
+
+/// Logs to stderr; `RUST_LOG` wins over `-v`.
+pub fn init_tracing(verbose: u8) {
+    let default = match verbose {
+        0 => "info",
+        1 => "debug",
+        _ => "trace",
+    };
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+}
+
+/// Runs the chosen subcommand.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Sim(a) => sim::run(a),
+    }
+}

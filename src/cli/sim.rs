@@ -1,0 +1,53 @@
+//! `mwr sim`: the twin in real time behind a pseudo-terminal.
+
+use std::io::Write;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use mwr::sim::{PtyTwin, TwinConfig};
+
+/// Arguments of `mwr sim`.
+#[derive(Debug, clap::Args)]
+pub struct SimArgs {
+    /// Twin configuration, JSON (see `TwinConfig`); defaults to the paper's robot.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// Seed of the twin's random processes (overrides the file).
+    #[arg(long)]
+    seed: Option<u64>,
+    /// UART speed to model, baud (overrides the file).
+    #[arg(long)]
+    baud: Option<u32>,
+}
+
+/// Loads a twin configuration from JSON, or the defaults.
+pub fn load_twin_config(path: Option<&PathBuf>) -> anyhow::Result<TwinConfig> {
+    match path {
+        None => Ok(TwinConfig::default()),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            serde_json::from_str(&text).with_context(|| format!("parsing twin config {}", p.display()))
+        }
+    }
+}
+
+/// Prints the device path on the first line of stdout, then serves until killed.
+pub fn run(args: SimArgs) -> anyhow::Result<()> {
+    let mut cfg = load_twin_config(args.config.as_ref())?;
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    if let Some(b) = args.baud {
+        anyhow::ensure!(b >= 1200, "--baud must be at least 1200, got {b}");
+        cfg.baud = b;
+    }
+    let twin = PtyTwin::spawn(cfg).context("opening a pseudo-terminal for the twin")?;
+    let mut out = std::io::stdout().lock();
+    writeln!(out, "{}", twin.path().display())?;
+    out.flush()?;
+    drop(out);
+    tracing::info!(path = %twin.path().display(), "twin running; stop with Ctrl-C");
+    loop {
+        std::thread::park();
+    }
+}
