@@ -81,12 +81,12 @@ pub struct ActuationCurve {
 }
 
 /// The four linearization elements and the velocity limit.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq)]
 pub struct Linearizer {
-    /// Per actuation, [`Actuation::ALL`] order.
-    pub curves: [ActuationCurve; 4],
-    /// Commands are clamped to `±v_max_mm_s`.
-    pub v_max_mm_s: f64,
+    curves: [ActuationCurve; 4],
+    v_max_mm_s: f64,
+    /// Where each cubic reaches its dead zone; solved once, read every tick.
+    v_min_mm_s: [f64; 4],
 }
 
 impl Default for Linearizer {
@@ -97,13 +97,32 @@ impl Default for Linearizer {
 }
 
 impl Linearizer {
+    /// A linearizer from four curves ([`Actuation::ALL`] order) and a limit.
+    pub fn new(curves: [ActuationCurve; 4], v_max_mm_s: f64) -> Self {
+        let v_min_mm_s = std::array::from_fn(|i| {
+            let c = &curves[i];
+            c.cubic.solve_v(c.dead_zone_pwm as f64, v_max_mm_s).unwrap_or(0.0)
+        });
+        Self { curves, v_max_mm_s, v_min_mm_s }
+    }
+
     /// The paper's coefficients.
     pub fn paper() -> Self {
         let curves = std::array::from_fn(|i| ActuationCurve {
             cubic: PAPER_CUBICS[i],
             dead_zone_pwm: PAPER_DEAD_ZONES[i],
         });
-        Self { curves, v_max_mm_s: PAPER_V_MAX_MM_S }
+        Self::new(curves, PAPER_V_MAX_MM_S)
+    }
+
+    /// The four curves, [`Actuation::ALL`] order.
+    pub fn curves(&self) -> &[ActuationCurve; 4] {
+        &self.curves
+    }
+
+    /// Commands are clamped to `±v_max_mm_s`.
+    pub fn v_max_mm_s(&self) -> f64 {
+        self.v_max_mm_s
     }
 
     /// The curve of one actuation.
@@ -130,8 +149,7 @@ impl Linearizer {
 
     /// The smallest |v| this actuation turns at: where its cubic reaches the dead zone.
     pub fn v_min_mm_s(&self, a: Actuation) -> f64 {
-        let c = self.curve(a);
-        c.cubic.solve_v(c.dead_zone_pwm as f64, self.v_max_mm_s).unwrap_or(0.0)
+        self.v_min_mm_s[a.index()]
     }
 }
 

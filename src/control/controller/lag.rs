@@ -103,7 +103,7 @@ mod tests {
             let w = Lag::default().update(&input(&path, &lin, pose, Vec2::ZERO)).wheel_v_mm_s;
             prop_assert_eq!(w[0], w[3]);
             prop_assert_eq!(w[1], w[2]);
-            prop_assert!(w.iter().all(|v| v.abs() <= lin.v_max_mm_s + 1e-12));
+            prop_assert!(w.iter().all(|v| v.abs() <= lin.v_max_mm_s() + 1e-12));
         }
     }
 }

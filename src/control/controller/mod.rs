@@ -110,12 +110,12 @@ impl ControlInput<'_> {
 
     /// Largest wheel command, mm/s.
     pub fn v_max(&self) -> f64 {
-        self.linearizer.v_max_mm_s
+        self.linearizer.v_max_mm_s()
     }
 
     /// The slowest speed every actuation can turn at (the worst dead zone).
     pub fn v_min_all(&self) -> f64 {
-        Actuation::ALL.iter().map(|a| self.linearizer.v_min_mm_s(*a)).fold(0.0, f64::max)
+        Actuation::ALL.into_iter().map(|a| self.linearizer.v_min_mm_s(a)).fold(0.0, f64::max)
     }
 }
 
