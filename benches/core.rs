@@ -37,7 +37,12 @@ fn control_tick(bencher: Bencher, kind: ControllerKind) {
         let input = ControlInput {
             dt_s: 0.015,
             pose,
-            target: RefPoint { pos: Vec2::new(5.0, 20.0), vel: Vec2::new(0.0, 20.0), s_mm: 20.0, at_end: false },
+            target: RefPoint {
+                pos: Vec2::new(5.0, 20.0),
+                vel: Vec2::new(0.0, 20.0),
+                s_mm: 20.0,
+                at_end: false,
+            },
             path: &path,
             progress,
             heading_setpoint_rad: 0.0,

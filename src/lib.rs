@@ -6,11 +6,15 @@
 //! - [`session`]: the host side of the wire protocol, sans-IO.
 //! - [`sim`]: the twin, a simulated robot running the real firmware core.
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
+//! - [`calibrate`]: the linearizer from open-loop step responses (paper §III).
+//! - [`svg`]: the figures.
 #![warn(missing_docs)]
 
+pub mod calibrate;
 pub mod control;
 pub mod experiment;
 pub mod geometry;
 pub mod robot;
 pub mod session;
 pub mod sim;
+pub mod svg;

@@ -1,5 +1,6 @@
 //! Subcommands of `mwr`.
 
+mod calibrate;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -20,6 +21,8 @@ pub struct Cli {
 enum Command {
     /// Run the simulated robot behind a pseudo-terminal; prints its device path.
     Sim(sim::SimArgs),
+    /// Build the linearizer from open-loop step responses (paper §III).
+    Calibrate(calibrate::CalibrateArgs),
 }
 
 /// Logs to stderr; `RUST_LOG` wins over `-v`.
@@ -38,5 +41,6 @@ pub fn init_tracing(verbose: u8) {
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Sim(a) => sim::run(a),
+        Command::Calibrate(a) => calibrate::run(a),
     }
 }

@@ -1,0 +1,183 @@
+//! The calibration file: versioned JSON the daemon loads (`--calibration`,
+//! `PUT /api/calibration`).
+//!
+//! ```json
+//! { "version": 1, "name": "...", "v_max_mm_s": 37.0,
+//!   "actuations": { "W1W4_F": { "coeffs": [c3, c2, c1, c0], "dead_zone_pwm": 45,
+//!                               "r2": 0.999, "rmse_pwm": 0.8 }, ... },
+//!   "steps": [ raw step data ] }
+//! ```
+//! with PWM = c3·v³ + c2·v² + c1·v + c0, v in mm/s.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+use super::step::StepRecord;
+use crate::control::linearizer::{ActuationCurve, Cubic, Linearizer};
+use crate::robot::Actuation;
+
+/// The only version this build reads and writes.
+pub const CALIBRATION_VERSION: u32 = 1;
+
+/// One actuation's entry.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ActuationFit {
+    /// `[c3, c2, c1, c0]`.
+    pub coeffs: [f64; 4],
+    /// First PWM that moves.
+    pub dead_zone_pwm: u8,
+    /// Coefficient of determination of the fit (absent in hand-written files).
+    #[serde(default)]
+    pub r2: Option<f64>,
+    /// RMS residual, PWM.
+    #[serde(default)]
+    pub rmse_pwm: Option<f64>,
+    /// Moving steps used.
+    #[serde(default)]
+    pub points: usize,
+    /// Steps left out as outliers, by PWM.
+    #[serde(default)]
+    pub outlier_pwms: Vec<u8>,
+}
+
+/// A calibration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationFile {
+    /// Format version, [`CALIBRATION_VERSION`].
+    pub version: u32,
+    /// A label for people ("twin seed 1", "lab floor 2026-12-13").
+    #[serde(default)]
+    pub name: String,
+    /// Velocity limit, mm/s.
+    pub v_max_mm_s: f64,
+    /// Per actuation, keyed `W1W4_F`, `W1W4_B`, `W2W3_F`, `W2W3_B`.
+    pub actuations: BTreeMap<String, ActuationFit>,
+    /// The raw steps (may be empty in hand-written files).
+    #[serde(default)]
+    pub steps: Vec<StepRecord>,
+    /// False when the procedure was stopped before the end.
+    #[serde(default = "yes")]
+    pub complete: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+/// Why a calibration file was refused.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrationError {
+    /// Not JSON of this shape.
+    #[error("not a calibration file: {0}")]
+    Parse(#[from] serde_json::Error),
+    /// Another version.
+    #[error("calibration version {0} is not supported (this build reads version {CALIBRATION_VERSION})")]
+    Version(u32),
+    /// An actuation is missing.
+    #[error("the calibration has no entry for {0}")]
+    Missing(&'static str),
+    /// A value is unusable.
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl CalibrationFile {
+    /// The paper's coefficients (eqs. 9–12) as a calibration.
+    pub fn paper() -> Self {
+        Self::from_linearizer("paper eqs. 9-12", &Linearizer::paper())
+    }
+
+    /// A file holding `lin`'s curves, without step data.
+    pub fn from_linearizer(name: &str, lin: &Linearizer) -> Self {
+        let actuations = Actuation::ALL
+            .iter()
+            .map(|a| {
+                let c = lin.curve(*a);
+                let fit = ActuationFit {
+                    coeffs: c.cubic.coeffs,
+                    dead_zone_pwm: c.dead_zone_pwm,
+                    r2: None,
+                    rmse_pwm: None,
+                    points: 0,
+                    outlier_pwms: Vec::new(),
+                };
+                (a.name().to_string(), fit)
+            })
+            .collect();
+        Self {
+            version: CALIBRATION_VERSION,
+            name: name.to_string(),
+            v_max_mm_s: lin.v_max_mm_s(),
+            actuations,
+            steps: Vec::new(),
+            complete: true,
+        }
+    }
+
+    /// Parses and validates.
+    pub fn from_json(text: &str) -> Result<Self, CalibrationError> {
+        let f: CalibrationFile = serde_json::from_str(text)?;
+        f.linearizer()?;
+        Ok(f)
+    }
+
+    /// The linearizer this file describes, after checking it.
+    pub fn linearizer(&self) -> Result<Linearizer, CalibrationError> {
+        if self.version != CALIBRATION_VERSION {
+            return Err(CalibrationError::Version(self.version));
+        }
+        if !(self.v_max_mm_s.is_finite() && self.v_max_mm_s > 0.0 && self.v_max_mm_s <= 1000.0) {
+            return Err(CalibrationError::Invalid(format!(
+                "v_max_mm_s must be in (0, 1000], got {}",
+                self.v_max_mm_s
+            )));
+        }
+        let mut curves = Vec::with_capacity(4);
+        for a in Actuation::ALL {
+            let e = self.actuations.get(a.name()).ok_or(CalibrationError::Missing(a.name()))?;
+            if e.coeffs.iter().any(|c| !c.is_finite()) {
+                return Err(CalibrationError::Invalid(format!("{}: coefficients must be finite", a.name())));
+            }
+            let cubic = Cubic::new(e.coeffs);
+            if !cubic.is_monotonic(self.v_max_mm_s) {
+                return Err(CalibrationError::Invalid(format!(
+                    "{}: PWM(v) must increase over 0..{} mm/s, or the linearizer is ambiguous",
+                    a.name(),
+                    self.v_max_mm_s
+                )));
+            }
+            curves.push(ActuationCurve { cubic, dead_zone_pwm: e.dead_zone_pwm });
+        }
+        let curves: [ActuationCurve; 4] = curves.try_into().expect("four actuations");
+        Ok(Linearizer::new(curves, self.v_max_mm_s))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_round_trips_through_json() {
+        let f = CalibrationFile::paper();
+        let text = serde_json::to_string_pretty(&f).unwrap();
+        assert!(text.contains("\"W2W3_B\"") && text.contains("\"coeffs\""));
+        let back = CalibrationFile::from_json(&text).unwrap();
+        assert_eq!(back.linearizer().unwrap(), Linearizer::paper());
+    }
+
+    #[test]
+    fn bad_files_say_what_is_wrong() {
+        let mut f = CalibrationFile::paper();
+        f.version = 2;
+        assert!(f.linearizer().unwrap_err().to_string().contains("version 2"));
+        let mut f = CalibrationFile::paper();
+        f.actuations.remove("W1W4_B");
+        assert!(f.linearizer().unwrap_err().to_string().contains("W1W4_B"));
+        let mut f = CalibrationFile::paper();
+        f.actuations.get_mut("W2W3_F").unwrap().coeffs = [0.0, 0.0, -1.0, 60.0];
+        assert!(f.linearizer().unwrap_err().to_string().contains("must increase"));
+        assert!(CalibrationFile::from_json("{}").is_err());
+    }
+}

@@ -1,0 +1,116 @@
+//! Calibration: build the linearizer from open-loop step responses (paper §III).
+//!
+//! - [`procedure`]: the sweep as a sans-IO state machine, ticked like a run.
+//! - [`step`]: one step response and its eq. 8 velocity.
+//! - [`fit`]: least-squares cubic PWM(v) with R², RMSE and outliers.
+//! - [`file`]: the versioned JSON calibration file.
+//! - [`plots`]: SVG figures after the paper's Figs. 4, 5 and 7.
+//!
+//! [`lockstep`] runs the whole procedure on the twin.
+
+pub mod file;
+pub mod fit;
+pub mod plots;
+pub mod procedure;
+pub mod step;
+
+use std::collections::BTreeMap;
+
+use file::{ActuationFit, CALIBRATION_VERSION, CalibrationFile};
+use fit::{FitError, fit_cubic};
+use procedure::{CalCommand, CalibrationConfig, Calibrator, Progress};
+use step::StepRecord;
+
+use crate::control::linearizer::Linearizer;
+use crate::robot::Actuation;
+use crate::sim::lockstep::{CONTROL_PERIOD_US, LockstepError};
+use crate::sim::{Lockstep, TwinConfig};
+
+/// Why no calibration came out.
+#[derive(Debug, thiserror::Error)]
+pub enum CalibrateError {
+    /// An actuation could not be fitted.
+    #[error("{actuation}: {source}")]
+    Fit {
+        /// Which one.
+        actuation: &'static str,
+        /// Why.
+        source: FitError,
+    },
+    /// The twin did not come up.
+    #[error(transparent)]
+    Twin(#[from] LockstepError),
+}
+
+/// Fits every actuation from the step records; marks outliers in them.
+pub fn build_file(
+    name: &str,
+    mut steps: Vec<StepRecord>,
+    complete: bool,
+) -> Result<CalibrationFile, CalibrateError> {
+    let mut actuations = BTreeMap::new();
+    let mut v_top = f64::INFINITY;
+    for a in Actuation::ALL {
+        let idx: Vec<usize> =
+            (0..steps.len()).filter(|&i| steps[i].actuation == a && steps[i].moved).collect();
+        let points: Vec<(f64, f64)> = idx.iter().map(|&i| (steps[i].v_mm_s, steps[i].pwm as f64)).collect();
+        let fit = fit_cubic(&points).map_err(|source| CalibrateError::Fit { actuation: a.name(), source })?;
+        for &o in &fit.outliers {
+            steps[idx[o]].outlier = true;
+        }
+        let dead_zone_pwm = idx.iter().map(|&i| steps[i].pwm).min().unwrap_or(0);
+        let top = idx.iter().filter(|&&i| !steps[i].outlier).map(|&i| steps[i].v_mm_s).fold(0.0, f64::max);
+        v_top = v_top.min(top);
+        let outlier_pwms = fit.outliers.iter().map(|&o| steps[idx[o]].pwm).collect();
+        actuations.insert(
+            a.name().to_string(),
+            ActuationFit {
+                coeffs: fit.cubic.coeffs,
+                dead_zone_pwm,
+                r2: Some(fit.r2),
+                rmse_pwm: Some(fit.rmse_pwm),
+                points: points.len(),
+                outlier_pwms,
+            },
+        );
+    }
+    // Like the paper's 37 mm/s under W2W3_B's 37.5: the slowest actuation's top, rounded down.
+    let v_max_mm_s = (v_top * 2.0).floor() / 2.0;
+    Ok(CalibrationFile {
+        version: CALIBRATION_VERSION,
+        name: name.to_string(),
+        v_max_mm_s,
+        actuations,
+        steps,
+        complete,
+    })
+}
+
+/// Runs the procedure on a lockstep twin; `progress` is called after each step.
+pub fn lockstep(
+    twin: TwinConfig,
+    cfg: CalibrationConfig,
+    active: Linearizer,
+    mut progress: impl FnMut(&Progress),
+) -> Result<CalibrationFile, CalibrateError> {
+    let name = format!("twin seed {}", twin.seed);
+    let mut ls = Lockstep::new(twin)?;
+    let mut cal = Calibrator::new(cfg, active);
+    let mut done = 0;
+    loop {
+        match cal.tick(ls.time_s(), ls.session.pose()) {
+            CalCommand::Done => break,
+            CalCommand::Pwm(duty) => {
+                let msg = ls.session.set_pwm(duty);
+                ls.send(&msg);
+            }
+        }
+        ls.run_for_us(CONTROL_PERIOD_US);
+        if cal.records().len() != done {
+            done = cal.records().len();
+            progress(&cal.progress());
+        }
+    }
+    ls.send(&firmware_proto::HostMsg::Stop);
+    build_file(&name, cal.records().to_vec(), true)
+}

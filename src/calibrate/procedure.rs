@@ -1,0 +1,309 @@
+//! The calibration procedure as a sans-IO state machine, ticked like a run.
+//!
+//! For every PWM of the sweep, the four actuations are stepped in the order
+//! W1W4_F, W1W4_B, W2W3_F, W2W3_B: each backward step undoes most of the
+//! forward one, so the robot stays near its start. Before every step the
+//! robot is **aligned**: the heading is turned back to where it started and,
+//! if it has wandered more than `return_tolerance_mm`, the robot drives back.
+//! After the sweep each dead zone is narrowed by bisection between the last
+//! PWM that did not move and the first that did.
+
+use serde::{Deserialize, Serialize};
+
+use super::step::StepRecord;
+use crate::control::heading::rotation_wheels;
+use crate::control::linearizer::Linearizer;
+use crate::geometry::{Pose, Vec2, wrap_deg_180};
+use crate::robot::{Actuation, Pair};
+
+/// What to sweep and how.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct CalibrationConfig {
+    /// First PWM of the sweep. Default 30.
+    pub pwm_from: u8,
+    /// Last PWM of the regular sweep. Default 250.
+    pub pwm_to: u8,
+    /// Sweep increment. Default 10.
+    pub pwm_step: u8,
+    /// Also step at 255 (full duty). Default true.
+    pub include_255: bool,
+    /// Duration of each open-loop step, s. Default 2.0.
+    pub step_s: f64,
+    /// Zero command after each step before measuring the next, s. Default 0.5.
+    pub settle_s: f64,
+    /// Drive back to the start when farther than this, mm. Default 15.
+    pub return_tolerance_mm: f64,
+    /// Re-align the heading when off by more than this, degrees. Default 0.5.
+    pub heading_tolerance_deg: f64,
+    /// Give up aligning after this long (the step runs anyway), s. Default 10.
+    pub align_timeout_s: f64,
+    /// Narrow each dead zone by bisection after the sweep. Default true.
+    pub refine_dead_zones: bool,
+}
+
+impl Default for CalibrationConfig {
+    fn default() -> Self {
+        Self {
+            pwm_from: 30,
+            pwm_to: 250,
+            pwm_step: 10,
+            include_255: true,
+            step_s: 2.0,
+            settle_s: 0.5,
+            return_tolerance_mm: 15.0,
+            heading_tolerance_deg: 0.5,
+            align_timeout_s: 10.0,
+            refine_dead_zones: true,
+        }
+    }
+}
+
+impl CalibrationConfig {
+    /// The sweep's PWM values.
+    pub fn pwms(&self) -> Vec<u8> {
+        let mut v: Vec<u8> = (self.pwm_from..=self.pwm_to).step_by(self.pwm_step.max(1) as usize).collect();
+        if self.include_255 && v.last() != Some(&255) {
+            v.push(255);
+        }
+        v
+    }
+
+    /// Rough duration of the whole procedure on a real robot, s.
+    pub fn estimated_duration_s(&self) -> f64 {
+        let steps = self.pwms().len() * 4 + if self.refine_dead_zones { 16 } else { 0 };
+        steps as f64 * (self.step_s + self.settle_s + 1.0)
+    }
+
+    /// Half-side of the square the robot stays in, mm: the longest step at
+    /// `v_max` plus the return tolerance.
+    pub fn area_half_side_mm(&self, v_max_mm_s: f64) -> f64 {
+        v_max_mm_s * 1.1 * self.step_s + self.return_tolerance_mm + 20.0
+    }
+}
+
+/// What the robot should do this tick.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CalCommand {
+    /// Apply these duties.
+    Pwm([i16; 4]),
+    /// Finished (or stopped): motors off.
+    Done,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Phase {
+    Align { since_s: f64, still_s: f64 },
+    Step { since_s: f64 },
+    Settle { since_s: f64 },
+    Done,
+}
+
+/// Progress for a progress bar or the API.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Progress {
+    /// Steps finished.
+    pub steps_done: usize,
+    /// Steps planned (grows a little while dead zones are refined).
+    pub steps_total: usize,
+    /// What is being stepped now.
+    pub current: Option<(Actuation, u8)>,
+}
+
+/// The procedure in progress.
+pub struct Calibrator {
+    cfg: CalibrationConfig,
+    lin: Linearizer,
+    queue: std::collections::VecDeque<(Actuation, u8)>,
+    refine_planned: bool,
+    records: Vec<StepRecord>,
+    phase: Phase,
+    start: Option<Pose>,
+    step_origin: Pose,
+    trace: Vec<[f64; 3]>,
+    last_pos: Vec2,
+    last_t: f64,
+    speed_ema: f64,
+}
+
+impl Calibrator {
+    /// A procedure that aligns and returns using `lin` (the active linearizer).
+    pub fn new(cfg: CalibrationConfig, lin: Linearizer) -> Self {
+        let mut queue = std::collections::VecDeque::new();
+        for pwm in cfg.pwms() {
+            for a in Actuation::ALL {
+                queue.push_back((a, pwm));
+            }
+        }
+        Self {
+            cfg,
+            lin,
+            queue,
+            refine_planned: false,
+            records: Vec::new(),
+            phase: Phase::Align { since_s: f64::NAN, still_s: 0.0 },
+            start: None,
+            step_origin: Pose::ORIGIN,
+            trace: Vec::new(),
+            last_pos: Vec2::ZERO,
+            last_t: f64::NAN,
+            speed_ema: 0.0,
+        }
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &CalibrationConfig {
+        &self.cfg
+    }
+
+    /// Steps measured so far.
+    pub fn records(&self) -> &[StepRecord] {
+        &self.records
+    }
+
+    /// Whether the procedure has finished.
+    pub fn is_done(&self) -> bool {
+        self.phase == Phase::Done
+    }
+
+    /// Stops now; what was measured is kept.
+    pub fn stop(&mut self) {
+        self.phase = Phase::Done;
+    }
+
+    /// Progress.
+    pub fn progress(&self) -> Progress {
+        let refine = if self.cfg.refine_dead_zones && !self.refine_planned { 12 } else { 0 };
+        let current = match self.phase {
+            Phase::Done => None,
+            _ => self.queue.front().copied(),
+        };
+        Progress {
+            steps_done: self.records.len(),
+            steps_total: self.records.len() + self.queue.len() + refine,
+            current,
+        }
+    }
+
+    /// One tick at `now_s` with the estimated pose.
+    pub fn tick(&mut self, now_s: f64, pose: Pose) -> CalCommand {
+        let start = *self.start.get_or_insert(pose);
+        let dt = if self.last_t.is_nan() { 0.0 } else { (now_s - self.last_t).max(0.0) };
+        if dt > 0.0 {
+            let v = (pose.pos - self.last_pos).norm() / dt;
+            self.speed_ema += (v - self.speed_ema) * (dt / 0.1).min(1.0);
+        }
+        self.last_t = now_s;
+        self.last_pos = pose.pos;
+
+        match self.phase {
+            Phase::Done => CalCommand::Done,
+            Phase::Align { since_s, still_s } => {
+                let since_s = if since_s.is_nan() { now_s } else { since_s };
+                let cmd = self.align(start, pose);
+                let still_s = if cmd.is_none() && self.speed_ema < 0.5 { still_s + dt } else { 0.0 };
+                let timed_out = now_s - since_s > self.cfg.align_timeout_s;
+                if (still_s >= 0.2 || timed_out) && self.begin_step(now_s, pose) {
+                    return self.step_command();
+                }
+                if self.phase == Phase::Done {
+                    return CalCommand::Done;
+                }
+                self.phase = Phase::Align { since_s, still_s };
+                CalCommand::Pwm(cmd.unwrap_or([0; 4]))
+            }
+            Phase::Step { since_s } => {
+                let t = now_s - since_s;
+                self.record(t, pose);
+                if t >= self.cfg.step_s {
+                    self.phase = Phase::Settle { since_s: now_s };
+                    return CalCommand::Pwm([0; 4]);
+                }
+                self.step_command()
+            }
+            Phase::Settle { since_s } => {
+                let t = now_s - since_s;
+                self.record(t + self.cfg.step_s, pose);
+                if t >= self.cfg.settle_s {
+                    let (a, pwm) = self.queue.pop_front().expect("a step was running");
+                    let trace = std::mem::take(&mut self.trace);
+                    self.records.push(StepRecord::new(a, pwm, self.cfg.step_s, trace));
+                    self.phase = Phase::Align { since_s: f64::NAN, still_s: 0.0 };
+                }
+                CalCommand::Pwm([0; 4])
+            }
+        }
+    }
+
+    fn record(&mut self, t: f64, pose: Pose) {
+        let d = self.step_origin.to_robot(pose.pos - self.step_origin.pos);
+        self.trace.push([t, d.x, d.y]);
+    }
+
+    fn step_command(&self) -> CalCommand {
+        match self.queue.front() {
+            Some(&(a, pwm)) => CalCommand::Pwm(a.duties(pwm)),
+            None => CalCommand::Done,
+        }
+    }
+
+    /// Starts the next step, planning dead-zone refinement when the sweep is
+    /// over; `false` (and `Done`) when nothing is left.
+    fn begin_step(&mut self, now_s: f64, pose: Pose) -> bool {
+        if self.queue.is_empty() && self.cfg.refine_dead_zones {
+            self.plan_refinement();
+        }
+        if self.queue.is_empty() {
+            self.phase = Phase::Done;
+            return false;
+        }
+        self.step_origin = pose;
+        self.trace.clear();
+        self.record(0.0, pose);
+        self.phase = Phase::Step { since_s: now_s };
+        true
+    }
+
+    /// One bisection round per actuation: between the highest PWM that did
+    /// not move below the lowest that did.
+    fn plan_refinement(&mut self) {
+        self.refine_planned = true;
+        for a in Actuation::ALL {
+            let steps: Vec<&StepRecord> = self.records.iter().filter(|r| r.actuation == a).collect();
+            let Some(hi) = steps.iter().filter(|r| r.moved).map(|r| r.pwm).min() else { continue };
+            let lo = steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
+            if hi - lo > 1 {
+                self.queue.push_back((a, lo + (hi - lo) / 2));
+            }
+        }
+    }
+
+    /// Heading first, then position; `None` once both are within tolerance.
+    fn align(&self, start: Pose, pose: Pose) -> Option<[i16; 4]> {
+        let v_floor = Actuation::ALL.into_iter().map(|a| self.lin.v_min_mm_s(a)).fold(0.0, f64::max) + 0.3;
+        let err_deg = wrap_deg_180((start.heading_rad - pose.heading_rad).to_degrees());
+        if err_deg.abs() > self.cfg.heading_tolerance_deg {
+            let h = err_deg.signum() * err_deg.abs().clamp(v_floor, 8.0);
+            return Some(self.lin.pwm4(rotation_wheels(h)));
+        }
+        let to_start = start.pos - pose.pos;
+        if to_start.norm() > self.cfg.return_tolerance_mm * 0.3 && self.returning(to_start) {
+            let speed = (2.0 * to_start.norm()).clamp(v_floor, 20.0);
+            let u = pose.to_robot(to_start.scale(speed / to_start.norm()));
+            let m14 = u.dot(Pair::W1W4.forward_dir());
+            let m23 = u.dot(Pair::W2W3.forward_dir());
+            let bump = |v: f64| if v.abs() < 0.5 { 0.0 } else { v.signum() * v.abs().max(v_floor) };
+            return Some(self.lin.pwm4([bump(m14), bump(m23), bump(m23), bump(m14)]));
+        }
+        None
+    }
+
+    /// Returning starts beyond the tolerance and, once started, goes on until
+    /// close (hysteresis, so the robot does not stop right at the edge).
+    fn returning(&self, to_start: Vec2) -> bool {
+        let far = to_start.norm() > self.cfg.return_tolerance_mm;
+        let started =
+            matches!(self.phase, Phase::Align { still_s, .. } if still_s == 0.0) && self.speed_ema > 0.5;
+        far || started
+    }
+}

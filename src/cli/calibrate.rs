@@ -1,0 +1,160 @@
+//! `mwr calibrate`: the linearizer from open-loop step responses.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use mwr::calibrate::file::CalibrationFile;
+use mwr::calibrate::procedure::{CalibrationConfig, Progress};
+use mwr::calibrate::{self, plots};
+use mwr::control::linearizer::Linearizer;
+use mwr::robot::Actuation;
+
+use super::sim::load_twin_config;
+
+/// Arguments of `mwr calibrate`.
+#[derive(Debug, clap::Args)]
+pub struct CalibrateArgs {
+    /// Calibrate the lockstep twin (simulated, as fast as the CPU allows).
+    #[arg(long)]
+    sim: bool,
+    /// Twin configuration for `--sim`, JSON.
+    #[arg(long, requires = "sim")]
+    twin_config: Option<PathBuf>,
+    /// Twin seed for `--sim`.
+    #[arg(long, requires = "sim")]
+    seed: Option<u64>,
+    /// Where to write the calibration file.
+    #[arg(long, default_value = "calibration.json")]
+    out: PathBuf,
+    /// Directory for the SVG figures.
+    #[arg(long, default_value = "calibration-plots")]
+    plots: PathBuf,
+    /// Linearizer used to align between steps (a calibration file); default the paper's.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+    /// Sweep start PWM.
+    #[arg(long, default_value_t = 30)]
+    pwm_from: u8,
+    /// Sweep end PWM.
+    #[arg(long, default_value_t = 250)]
+    pwm_to: u8,
+    /// Sweep increment.
+    #[arg(long, default_value_t = 10)]
+    pwm_step: u8,
+    /// Duration of each step, seconds.
+    #[arg(long, default_value_t = 2.0)]
+    step_s: f64,
+}
+
+impl CalibrateArgs {
+    fn procedure(&self) -> anyhow::Result<CalibrationConfig> {
+        anyhow::ensure!(self.pwm_step > 0, "--pwm-step must be at least 1");
+        anyhow::ensure!(self.pwm_from < self.pwm_to, "--pwm-from must be below --pwm-to");
+        anyhow::ensure!(
+            self.step_s.is_finite() && (0.5..=20.0).contains(&self.step_s),
+            "--step-s must be between 0.5 and 20 s"
+        );
+        Ok(CalibrationConfig {
+            pwm_from: self.pwm_from,
+            pwm_to: self.pwm_to,
+            pwm_step: self.pwm_step,
+            step_s: self.step_s,
+            ..CalibrationConfig::default()
+        })
+    }
+}
+
+/// Loads a calibration file into a linearizer, or the paper's.
+pub fn load_linearizer(path: Option<&PathBuf>) -> anyhow::Result<(String, Linearizer)> {
+    match path {
+        None => Ok(("paper eqs. 9-12".into(), Linearizer::paper())),
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let f = CalibrationFile::from_json(&text).with_context(|| format!("loading {}", p.display()))?;
+            let lin = f.linearizer()?;
+            Ok((if f.name.is_empty() { p.display().to_string() } else { f.name }, lin))
+        }
+    }
+}
+
+fn progress_bar() -> ProgressBar {
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} steps {msg}")
+            .expect("valid template")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+fn show(bar: &ProgressBar, p: &Progress) {
+    bar.set_length(p.steps_total as u64);
+    bar.set_position(p.steps_done as u64);
+    if let Some((a, pwm)) = p.current {
+        bar.set_message(format!("{} at PWM {pwm}", a.name()));
+    }
+}
+
+/// Runs `mwr calibrate`.
+pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.sim, "choose a robot: --sim (the lockstep twin)");
+    let cfg = args.procedure()?;
+    let (_, active) = load_linearizer(args.calibration.as_ref())?;
+    let mut twin = load_twin_config(args.twin_config.as_ref())?;
+    if let Some(s) = args.seed {
+        twin.seed = s;
+    }
+    let bar = progress_bar();
+    let t0 = Instant::now();
+    let file = calibrate::lockstep(twin, cfg, active, |p| show(&bar, p))?;
+    bar.finish_and_clear();
+    let wall = t0.elapsed();
+    finish(&file, &args, Some(wall.as_secs_f64()))
+}
+
+/// Writes the file and the plots, prints the summary table.
+pub fn finish(file: &CalibrationFile, args: &CalibrateArgs, wall_s: Option<f64>) -> anyhow::Result<()> {
+    std::fs::write(&args.out, serde_json::to_string_pretty(file)?)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let figures = plots::write(file, &args.plots)
+        .with_context(|| format!("writing plots to {}", args.plots.display()))?;
+    println!("{}", summary(file));
+    if let Some(w) = wall_s {
+        println!("{} steps in {:.2} s wall", file.steps.len(), w);
+    }
+    println!("calibration: {}", args.out.display());
+    for f in figures {
+        println!("plot:        {}", f.display());
+    }
+    Ok(())
+}
+
+/// The table SysId users expect: fit quality per actuation.
+pub fn summary(file: &CalibrationFile) -> String {
+    let mut s = format!(
+        "{:<9} {:>9} {:>8} {:>10} {:>6} {:>9}  PWM(v) = c3·v³ + c2·v² + c1·v + c0\n",
+        "actuation", "dead zone", "R²", "RMSE [PWM]", "steps", "outliers"
+    );
+    for a in Actuation::ALL {
+        if let Some(e) = file.actuations.get(a.name()) {
+            let [c3, c2, c1, c0] = e.coeffs;
+            s += &format!(
+                "{:<9} {:>9} {:>8.5} {:>10.2} {:>6} {:>9}  {c3:.5} v³ {c2:+.4} v² {c1:+.4} v {c0:+.3}\n",
+                a.name(),
+                e.dead_zone_pwm,
+                e.r2.unwrap_or(f64::NAN),
+                e.rmse_pwm.unwrap_or(f64::NAN),
+                e.points,
+                e.outlier_pwms.len(),
+            );
+        }
+    }
+    s += &format!(
+        "v_max: {} mm/s{}",
+        file.v_max_mm_s,
+        if file.complete { "" } else { "  (INCOMPLETE: stopped early)" }
+    );
+    s
+}

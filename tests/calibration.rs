@@ -1,0 +1,81 @@
+//! Calibration on the lockstep twin (the calibration issue's *Done when*).
+
+use std::sync::Arc;
+
+use mwr::calibrate::{self, procedure::CalibrationConfig};
+use mwr::control::controller::ControllerKind;
+use mwr::control::linearizer::{Cubic, Linearizer};
+use mwr::control::path::Preset;
+use mwr::control::run::RunConfig;
+use mwr::experiment::{Trial, paper_run_config, run_trial};
+use mwr::robot::Actuation;
+use mwr::sim::TwinConfig;
+use mwr::sim::config::ActuatorConfig;
+
+/// The twin's true 45° velocity at a (continuous) PWM.
+fn true_velocity(a: &ActuatorConfig, act: Actuation, pwm: f64) -> f64 {
+    a.cubics[act.index()].solve_v(pwm, 80.0).unwrap_or(0.0) * a.speed_scale
+}
+
+#[test]
+fn recovers_the_default_twins_characteristics() {
+    let twin = TwinConfig::default();
+    let truth = twin.actuators.clone();
+    let cfg = CalibrationConfig::default();
+    let file = calibrate::lockstep(twin, cfg.clone(), Linearizer::paper(), |_| {}).unwrap();
+    assert!(file.complete);
+    for a in Actuation::ALL {
+        let e = &file.actuations[a.name()];
+        let fit = Cubic::new(e.coeffs);
+        for k in 0..=60 {
+            let v = 5.0 + k as f64 * 0.5;
+            let got = true_velocity(&truth, a, fit.eval(v));
+            let rel = (got - v).abs() / v;
+            assert!(
+                rel < 0.03,
+                "{}: commanding {v} mm/s gives {got:.3} mm/s ({:.1} % off)",
+                a.name(),
+                rel * 100.0
+            );
+        }
+        let true_dz = truth.dead_zone_pwm[a.index()] as i32;
+        let dz_err = (e.dead_zone_pwm as i32 - true_dz).abs();
+        assert!(dz_err <= cfg.pwm_step as i32, "{}: dead zone {} vs {true_dz}", a.name(), e.dead_zone_pwm);
+        let r2 = e.r2.expect("R² reported");
+        assert!(r2 > 0.99, "{}: R² {r2}", a.name());
+        assert!(e.rmse_pwm.is_some());
+    }
+    // The file round-trips through JSON and loads as a linearizer.
+    let text = serde_json::to_string(&file).unwrap();
+    let back = calibrate::file::CalibrationFile::from_json(&text).unwrap();
+    assert!(back.linearizer().is_ok() && !back.steps.is_empty());
+}
+
+/// Motors 15 % faster and dead zones moved (each curve shifted by a few PWM,
+/// so the characteristic stays continuous): the calibrated linearizer tracks
+/// the 8 with well under 60 % of the paper coefficients' IAE.
+#[test]
+fn calibration_pays_off_on_a_perturbed_twin() {
+    let mut twin = TwinConfig { seed: 3, ..TwinConfig::default() };
+    twin.actuators.speed_scale = 1.15;
+    for (i, shift) in [5.0, -5.0, 8.0, -6.0].into_iter().enumerate() {
+        twin.actuators.cubics[i].coeffs[3] += shift;
+        twin.actuators.dead_zone_pwm[i] = (twin.actuators.dead_zone_pwm[i] as f64 + shift) as u8;
+    }
+    let file =
+        calibrate::lockstep(twin.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+    let calibrated = file.linearizer().unwrap();
+    let eight = Preset::Eight { size_mm: 200.0 };
+    let run = RunConfig { controller: ControllerKind::Lag, ..paper_run_config(&eight) };
+    let trial = Trial { twin, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
+    let paper = run_trial(&trial, &Linearizer::paper()).unwrap();
+    let ours = run_trial(&trial, &calibrated).unwrap();
+    assert!(ours.completed(), "{:?}", ours.outcome);
+    let ratio = ours.truth.iae / paper.truth.iae;
+    assert!(
+        ratio <= 0.6,
+        "IAE calibrated {:.1} vs paper {:.1} (×{ratio:.2})",
+        ours.truth.iae,
+        paper.truth.iae
+    );
+}
