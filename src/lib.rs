@@ -8,10 +8,12 @@
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
 //! - [`calibrate`]: the linearizer from open-loop step responses (paper §III).
 //! - [`svg`]: the figures.
+//! - [`daemon`]: `mwr serve` — control loop, serial link, storage, HTTP/WebSocket API.
 #![warn(missing_docs)]
 
 pub mod calibrate;
 pub mod control;
+pub mod daemon;
 pub mod experiment;
 pub mod geometry;
 pub mod robot;

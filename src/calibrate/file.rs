@@ -115,6 +115,21 @@ impl CalibrationFile {
         }
     }
 
+    /// JSON for people: the summary indented, each raw step on one line
+    /// (indenting the traces would make the file ten times larger).
+    pub fn to_json_pretty(&self) -> String {
+        let head = CalibrationFile { steps: Vec::new(), ..self.clone() };
+        let mut text = serde_json::to_string_pretty(&head).unwrap_or_default();
+        let steps: Vec<String> = self.steps.iter().filter_map(|s| serde_json::to_string(s).ok()).collect();
+        let list = if steps.is_empty() {
+            "[]".to_string()
+        } else {
+            format!("[\n    {}\n  ]", steps.join(",\n    "))
+        };
+        text = text.replacen("\"steps\": []", &format!("\"steps\": {list}"), 1);
+        text
+    }
+
     /// Parses and validates.
     pub fn from_json(text: &str) -> Result<Self, CalibrationError> {
         let f: CalibrationFile = serde_json::from_str(text)?;
@@ -165,6 +180,17 @@ mod tests {
         assert!(text.contains("\"W2W3_B\"") && text.contains("\"coeffs\""));
         let back = CalibrationFile::from_json(&text).unwrap();
         assert_eq!(back.linearizer().unwrap(), Linearizer::paper());
+    }
+
+    #[test]
+    fn pretty_json_keeps_every_step() {
+        let mut f = CalibrationFile::paper();
+        f.steps.push(StepRecord::new(Actuation::W1W4F, 80, 2.0, vec![[0.0, 0.0, 0.0], [1.0, -1.0, 1.0]]));
+        f.steps.push(StepRecord::new(Actuation::W2W3B, 90, 2.0, vec![[0.0, 0.0, 0.0]]));
+        let text = f.to_json_pretty();
+        let back: CalibrationFile = serde_json::from_str(&text).unwrap();
+        assert_eq!(back, f);
+        assert!(text.contains("\n  \"actuations\""), "summary indented");
     }
 
     #[test]

@@ -237,7 +237,10 @@ impl Calibrator {
 
     fn record(&mut self, t: f64, pose: Pose) {
         let d = self.step_origin.to_robot(pose.pos - self.step_origin.pos);
-        self.trace.push([t, d.x, d.y]);
+        // 0.1 ms and 1 µm: finer than the clock and the mice (10 µm), and it
+        // keeps a full sweep's file a few hundred kB instead of megabytes.
+        let r = |v: f64, k: f64| (v * k).round() / k;
+        self.trace.push([r(t, 1e4), r(d.x, 1e3), r(d.y, 1e3)]);
     }
 
     fn step_command(&self) -> CalCommand {

@@ -91,6 +91,11 @@ impl StepRecord {
             (v > 0.0 && (0.0..self.t_f).contains(&t)).then_some(t)
         });
         let t_s = self.t_s.or(self.dead_time_s).unwrap_or(0.0);
+        if self.t_f - t_s < 0.1 {
+            // Motion only at the very end: too short to give a velocity.
+            self.moved = false;
+            return;
+        }
         // eq. 8
         let h = d_f.norm();
         let angle = (self.y_f / self.x_f).abs().atan();

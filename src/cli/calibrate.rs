@@ -116,7 +116,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
 
 /// Writes the file and the plots, prints the summary table.
 pub fn finish(file: &CalibrationFile, args: &CalibrateArgs, wall_s: Option<f64>) -> anyhow::Result<()> {
-    std::fs::write(&args.out, serde_json::to_string_pretty(file)?)
+    std::fs::write(&args.out, file.to_json_pretty())
         .with_context(|| format!("writing {}", args.out.display()))?;
     let figures = plots::write(file, &args.plots)
         .with_context(|| format!("writing plots to {}", args.plots.display()))?;

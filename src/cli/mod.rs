@@ -1,6 +1,7 @@
 //! Subcommands of `mwr`.
 
 mod calibrate;
+mod serve;
 mod sim;
 
 use clap::{Parser, Subcommand};
@@ -19,6 +20,8 @@ pub struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Run the daemon: the robot (or the embedded twin), the API and the web UI.
+    Serve(serve::ServeArgs),
     /// Run the simulated robot behind a pseudo-terminal; prints its device path.
     Sim(sim::SimArgs),
     /// Build the linearizer from open-loop step responses (paper §III).
@@ -40,6 +43,7 @@ pub fn init_tracing(verbose: u8) {
 /// Runs the chosen subcommand.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
+        Command::Serve(a) => serve::run(a),
         Command::Sim(a) => sim::run(a),
         Command::Calibrate(a) => calibrate::run(a),
     }

@@ -152,6 +152,14 @@ impl Run {
         self.cfg.gains = gains;
     }
 
+    /// Live tuning: switch controller (a fresh one; no-op if unchanged).
+    pub fn set_controller(&mut self, kind: ControllerKind, geometry: WheelGeometry) {
+        if kind != self.cfg.controller {
+            self.cfg.controller = kind;
+            self.controller = kind.build(geometry);
+        }
+    }
+
     /// Live tuning: ramp speed.
     pub fn set_speed(&mut self, speed_mm_s: f64) {
         self.cfg.speed_mm_s = speed_mm_s;

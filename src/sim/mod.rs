@@ -19,5 +19,5 @@ pub mod twin;
 
 pub use config::{FaultEvent, FaultKind, TwinConfig};
 pub use lockstep::{Lockstep, TickRecord};
-pub use pty::PtyTwin;
+pub use pty::{PtyTwin, TwinDriver};
 pub use twin::{Truth, Twin};

@@ -2,11 +2,11 @@
 //!
 //! A pty's slave end looks exactly like a USB serial adapter (`/dev/pts/N`),
 //! so the daemon reaches the twin through the same serial code it uses for a
-//! real robot. The twin thread owns the master end, steps the physics to the
-//! wall clock every millisecond, and models UART byte timing itself (a pty
-//! delivers instantly whatever baud rate is set).
+//! real robot. The [`TwinDriver`] owns the master end, steps the physics to
+//! the wall clock every millisecond, and models UART byte timing itself (a
+//! pty delivers instantly whatever baud rate is set).
 //!
-//! The thread also holds a slave descriptor open, in raw mode: without it,
+//! The driver also holds a slave descriptor open, in raw mode: without it,
 //! the line discipline would echo the twin's own output back to it before
 //! any client has configured the port, and reads on the master would fail
 //! with `EIO` whenever no client is connected.
@@ -42,18 +42,42 @@ pub struct PtyTwin {
 }
 
 impl PtyTwin {
-    /// Opens a pty and starts the twin behind it.
+    /// Opens a pty and starts the twin behind it on its own thread.
     pub fn spawn(cfg: TwinConfig) -> io::Result<PtyTwin> {
+        let (mut twin, driver) = Self::open(cfg)?;
+        let stop = twin.stop.clone();
+        let thread =
+            std::thread::Builder::new().name("twin".into()).spawn(move || driver.run_blocking(&stop))?;
+        twin.thread = Some(thread);
+        Ok(twin)
+    }
+
+    /// Opens a pty and returns the handle and the driver, for a caller that
+    /// runs the twin on a thread of its own choosing ([`TwinDriver::run`]).
+    ///
+    /// The daemon runs its embedded twin on the control loop's thread: on a
+    /// machine whose CPUs can be stalled one at a time (a busy VM host), a
+    /// twin on another thread could be frozen while the loop runs, and the
+    /// loop would rightly call the link dead; sharing a thread, they stall
+    /// together, as a robot and its host never would.
+    pub fn open(cfg: TwinConfig) -> io::Result<(PtyTwin, TwinDriver)> {
         let (master, slave, path) = open_pty()?;
         let stop = Arc::new(AtomicBool::new(false));
         let shared = Arc::new(Mutex::new(Shared::default()));
-        let thread = {
-            let (stop, shared) = (stop.clone(), shared.clone());
-            std::thread::Builder::new()
-                .name("twin".into())
-                .spawn(move || serve(Twin::new(cfg), master, slave, &stop, &shared))?
+        let now = Instant::now();
+        let driver = TwinDriver {
+            twin: Twin::new(cfg),
+            master: File::from(master),
+            _slave: slave,
+            shared: shared.clone(),
+            start: now,
+            frozen: Duration::ZERO,
+            last_wake: now,
+            rx: vec![0u8; 1024],
+            tx: Vec::with_capacity(4096),
+            iterations: 0,
         };
-        Ok(PtyTwin { path, stop, shared, thread: Some(thread) })
+        Ok((PtyTwin { path, stop, shared, thread: None }, driver))
     }
 
     /// The device path to open, e.g. `/dev/pts/7`.
@@ -84,6 +108,11 @@ impl PtyTwin {
     pub fn resets(&self) -> u32 {
         self.shared.lock().map(|s| s.resets).unwrap_or(0)
     }
+
+    /// The flag that stops the driver (set on drop).
+    pub fn stop_flag(&self) -> Arc<AtomicBool> {
+        self.stop.clone()
+    }
 }
 
 impl Drop for PtyTwin {
@@ -95,35 +124,74 @@ impl Drop for PtyTwin {
     }
 }
 
-fn serve(mut twin: Twin, master: OwnedFd, _slave: OwnedFd, stop: &AtomicBool, shared: &Mutex<Shared>) {
-    let mut master = File::from(master);
-    let start = Instant::now();
-    let mut rx = [0u8; 1024];
-    let mut tx = Vec::with_capacity(4096);
-    let mut tick: u64 = 0;
-    while !stop.load(Ordering::Relaxed) {
+/// A wall-clock gap longer than this means the driver was not running (a
+/// stalled or paused machine): the twin's world stands still for it instead
+/// of lurching forward.
+const FREEZE_AFTER: Duration = Duration::from_millis(20);
+
+/// Moves bytes between the pty and the twin, and keeps the twin on the clock.
+pub struct TwinDriver {
+    twin: Twin,
+    master: File,
+    _slave: OwnedFd,
+    shared: Arc<Mutex<Shared>>,
+    start: Instant,
+    frozen: Duration,
+    last_wake: Instant,
+    rx: Vec<u8>,
+    tx: Vec<u8>,
+    iterations: u64,
+}
+
+impl TwinDriver {
+    /// One round: read the host's bytes, step the physics to now, write what
+    /// the MCU sent. Returns how long to sleep until the next round.
+    pub fn service(&mut self) -> Duration {
         loop {
-            match master.read(&mut rx) {
+            match self.master.read(&mut self.rx) {
                 Ok(0) => break,
-                Ok(n) => twin.host_send(&rx[..n]),
+                Ok(n) => self.twin.host_send(&self.rx[..n]),
                 Err(e) if e.kind() == io::ErrorKind::Interrupted => continue,
                 Err(_) => break, // WouldBlock, or EIO while no client is attached
             }
         }
-        let now_us = start.elapsed().as_micros() as u64;
-        twin.advance_to(now_us);
-        tx.clear();
-        twin.host_recv(&mut tx);
-        write_or_drop(&mut master, &tx);
-
-        tick += 1;
-        if tick.is_multiple_of(10) {
-            exchange(&mut twin, shared);
+        let wake = Instant::now();
+        let gap = wake - self.last_wake;
+        if gap > FREEZE_AFTER {
+            tracing::debug!(
+                gap_ms = gap.as_secs_f64() * 1e3,
+                "twin driver was stalled; freezing the twin's clock"
+            );
+            self.frozen += gap - Duration::from_millis(1);
         }
-        // Sleep to the next millisecond boundary of the schedule.
-        let next = Duration::from_micros((now_us / 1000 + 1) * 1000);
-        if let Some(d) = next.checked_sub(start.elapsed()) {
+        self.last_wake = wake;
+        let now_us = (wake - self.start - self.frozen).as_micros() as u64;
+        self.twin.advance_to(now_us);
+        self.tx.clear();
+        self.twin.host_recv(&mut self.tx);
+        write_or_drop(&mut self.master, &self.tx);
+
+        self.iterations += 1;
+        if self.iterations.is_multiple_of(10) {
+            exchange(&mut self.twin, &self.shared);
+        }
+        let next = Duration::from_micros((now_us / 1000 + 1) * 1000) + self.frozen;
+        next.saturating_sub(self.start.elapsed())
+    }
+
+    /// Runs on the current thread until `stop` is set.
+    pub fn run_blocking(mut self, stop: &AtomicBool) {
+        while !stop.load(Ordering::Relaxed) {
+            let d = self.service();
             std::thread::sleep(d);
+        }
+    }
+
+    /// Runs as a task of the current tokio runtime until `stop` is set.
+    pub async fn run(mut self, stop: Arc<AtomicBool>) {
+        while !stop.load(Ordering::Relaxed) {
+            let d = self.service();
+            tokio::time::sleep(d.max(Duration::from_micros(500))).await;
         }
     }
 }

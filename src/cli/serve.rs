@@ -1,0 +1,124 @@
+//! `mwr serve`: the daemon.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use mwr::daemon::{ServeConfig, serve};
+use serde::Deserialize;
+
+use super::sim::load_twin_config;
+
+/// Arguments of `mwr serve`; any of them may also come from `--config FILE` (TOML).
+#[derive(Debug, clap::Args)]
+pub struct ServeArgs {
+    /// Serial device of the robot (e.g. /dev/ttyUSB0); without it the embedded twin is started.
+    #[arg(long)]
+    serial: Option<PathBuf>,
+    /// Baud rate.
+    #[arg(long)]
+    baud: Option<u32>,
+    /// Listen address.
+    #[arg(long)]
+    bind: Option<SocketAddr>,
+    /// Bearer token for mutating requests (required for a non-loopback bind).
+    #[arg(long, env = "MWR_TOKEN", hide_env_values = true)]
+    token: Option<String>,
+    /// Data directory (SQLite database).
+    #[arg(long)]
+    data: Option<PathBuf>,
+    /// Calibration file to load and make active.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+    /// Control period, ms.
+    #[arg(long)]
+    period_ms: Option<f64>,
+    /// No sample for this long is a fault, ms.
+    #[arg(long)]
+    stale_ms: Option<f64>,
+    /// Configuration of the embedded twin (JSON).
+    #[arg(long)]
+    twin_config: Option<PathBuf>,
+    /// TOML file with any of the options above (command-line flags win).
+    #[arg(long)]
+    config: Option<PathBuf>,
+}
+
+/// The TOML file: the same names as the flags, with underscores.
+#[derive(Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct FileConfig {
+    serial: Option<PathBuf>,
+    baud: Option<u32>,
+    bind: Option<SocketAddr>,
+    token: Option<String>,
+    data: Option<PathBuf>,
+    calibration: Option<PathBuf>,
+    period_ms: Option<f64>,
+    stale_ms: Option<f64>,
+    twin_config: Option<PathBuf>,
+}
+
+fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
+    let f: FileConfig = match &a.config {
+        Some(p) => {
+            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            toml::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
+        }
+        None => FileConfig::default(),
+    };
+    let period_ms = a.period_ms.or(f.period_ms).unwrap_or(15.0);
+    anyhow::ensure!(
+        period_ms.is_finite() && (1.0..=1000.0).contains(&period_ms),
+        "--period-ms must be in 1..1000"
+    );
+    let stale_ms = a.stale_ms.or(f.stale_ms).unwrap_or(50.0);
+    anyhow::ensure!(
+        stale_ms.is_finite() && (10.0..=10_000.0).contains(&stale_ms),
+        "--stale-ms must be in 10..10000"
+    );
+    let baud = a.baud.or(f.baud).unwrap_or(115_200);
+    anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
+    let twin = load_twin_config(a.twin_config.as_ref().or(f.twin_config.as_ref()))?;
+    Ok(ServeConfig {
+        bind: a.bind.or(f.bind).unwrap_or_else(|| "127.0.0.1:8080".parse().expect("literal")),
+        token: a.token.or(f.token).filter(|t| !t.is_empty()),
+        data_dir: a.data.or(f.data).unwrap_or_else(|| PathBuf::from("data")),
+        serial: a.serial.or(f.serial),
+        baud,
+        period: Duration::from_secs_f64(period_ms / 1e3),
+        stale_after: Duration::from_secs_f64(stale_ms / 1e3),
+        calibration: a.calibration.or(f.calibration),
+        geometry: twin.geometry,
+        localizer: mwr::control::localization::LocalizerConfig {
+            mouse_spacing_mm: twin.mouse_spacing_mm,
+            ..Default::default()
+        },
+        twin,
+    })
+}
+
+/// Runs the daemon until SIGINT or SIGTERM.
+pub fn run(args: ServeArgs) -> anyhow::Result<()> {
+    let cfg = resolve(args)?;
+    cfg.check()?;
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    rt.block_on(async move {
+        let listener =
+            tokio::net::TcpListener::bind(cfg.bind).await.with_context(|| format!("binding {}", cfg.bind))?;
+        let cfg = ServeConfig { bind: listener.local_addr()?, ..cfg };
+        println!("mwr listening on http://{}/", cfg.bind);
+        serve(cfg, listener, shutdown_signal()).await?;
+        anyhow::Ok(())
+    })
+}
+
+async fn shutdown_signal() {
+    use tokio::signal::unix::{SignalKind, signal};
+    let mut term = signal(SignalKind::terminate()).expect("SIGTERM handler");
+    tokio::select! {
+        _ = tokio::signal::ctrl_c() => {}
+        _ = term.recv() => {}
+    }
+}

@@ -1,0 +1,177 @@
+//! The serial port: opening, reconnecting with backoff, non-blocking writes.
+//!
+//! The same code talks to a USB serial adapter and to the embedded twin's
+//! pseudo-terminal. Writes never wait: a command that the port cannot take
+//! right now is dropped and counted — the next tick sends a fresher one, and
+//! the MCU's watchdog covers a silence.
+
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use serde::Serialize;
+use std::os::fd::AsRawFd;
+use tokio::io::AsyncReadExt;
+use tokio_serial::{SerialPort, SerialPortBuilderExt, SerialStream};
+
+/// Where the link stands.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkState {
+    /// No port open; retrying with backoff.
+    Disconnected,
+    /// Port open, waiting for the handshake reply.
+    Handshaking,
+    /// Handshake done, samples flowing.
+    Ready,
+    /// Port open but samples stopped: the run was aborted.
+    Stale,
+    /// The robot speaks another protocol version; nothing is driven.
+    Mismatch,
+}
+
+impl LinkState {
+    /// The API name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LinkState::Disconnected => "disconnected",
+            LinkState::Handshaking => "handshaking",
+            LinkState::Ready => "ready",
+            LinkState::Stale => "stale",
+            LinkState::Mismatch => "mismatch",
+        }
+    }
+}
+
+const BACKOFF_MIN: Duration = Duration::from_millis(100);
+const BACKOFF_MAX: Duration = Duration::from_secs(2);
+
+/// The serial port and its counters.
+pub struct Link {
+    path: PathBuf,
+    baud: u32,
+    port: Option<SerialStream>,
+    backoff: Duration,
+    next_attempt: Instant,
+    /// Reopens after the first successful open.
+    pub reopens: u64,
+    /// Bytes read.
+    pub bytes_in: u64,
+    /// Bytes written.
+    pub bytes_out: u64,
+    /// Writes dropped because the port was busy.
+    pub writes_dropped: u64,
+    /// The last open error, for the status page.
+    pub last_error: Option<String>,
+    opened_once: bool,
+}
+
+impl Link {
+    /// A link to `path`, not yet open.
+    pub fn new(path: &Path, baud: u32) -> Self {
+        Self {
+            path: path.to_path_buf(),
+            baud,
+            port: None,
+            backoff: BACKOFF_MIN,
+            next_attempt: Instant::now(),
+            reopens: 0,
+            bytes_in: 0,
+            bytes_out: 0,
+            writes_dropped: 0,
+            last_error: None,
+            opened_once: false,
+        }
+    }
+
+    /// The device path.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// Whether a port is open.
+    pub fn is_open(&self) -> bool {
+        self.port.is_some()
+    }
+
+    /// Opens the port if it is closed and the backoff has elapsed; returns
+    /// `true` when it was just opened.
+    pub fn try_open(&mut self, now: Instant) -> bool {
+        if self.port.is_some() || now < self.next_attempt {
+            return false;
+        }
+        match tokio_serial::new(self.path.to_string_lossy(), self.baud).open_native_async() {
+            Ok(port) => {
+                // Whatever queued up while nobody listened is stale.
+                let _ = port.clear(tokio_serial::ClearBuffer::Input);
+                self.port = Some(port);
+                self.backoff = BACKOFF_MIN;
+                self.last_error = None;
+                if self.opened_once {
+                    self.reopens += 1;
+                }
+                self.opened_once = true;
+                true
+            }
+            Err(e) => {
+                self.last_error = Some(format!("{}: {e}", self.path.display()));
+                self.next_attempt = now + self.backoff;
+                self.backoff = (self.backoff * 2).min(BACKOFF_MAX);
+                false
+            }
+        }
+    }
+
+    /// Closes the port after an error; the next open waits for the backoff.
+    pub fn close(&mut self, why: String, now: Instant) {
+        if self.port.take().is_some() {
+            tracing::warn!(port = %self.path.display(), reason = %why, "serial link lost");
+        }
+        self.last_error = Some(why);
+        self.next_attempt = now + self.backoff;
+        self.backoff = (self.backoff * 2).min(BACKOFF_MAX);
+    }
+
+    /// Reads what is available (waits while the port is closed: use in `select!`).
+    pub async fn read(&mut self, buf: &mut [u8]) -> std::io::Result<usize> {
+        match self.port.as_mut() {
+            Some(p) => {
+                let n = p.read(buf).await?;
+                self.bytes_in += n as u64;
+                Ok(n)
+            }
+            None => std::future::pending().await,
+        }
+    }
+
+    /// Writes `bytes` if the port takes them right now; otherwise drops them.
+    /// Returns an error only when the port itself failed.
+    ///
+    /// This is a plain non-blocking `write(2)` on the port's descriptor, not
+    /// tokio's writer: the loop never waits for writability, and tokio's
+    /// writer would report a fresh port as not yet writable and drop the
+    /// first frame (the handshake) for nothing.
+    pub fn write_now(&mut self, bytes: &[u8]) -> std::io::Result<()> {
+        let Some(p) = self.port.as_ref() else { return Ok(()) };
+        let fd = p.as_raw_fd();
+        let mut rest = bytes;
+        while !rest.is_empty() {
+            // SAFETY: writing from a valid slice to the port's open descriptor.
+            let n = unsafe { libc::write(fd, rest.as_ptr().cast(), rest.len()) };
+            if n >= 0 {
+                self.bytes_out += n as u64;
+                rest = &rest[n as usize..];
+                continue;
+            }
+            let e = std::io::Error::last_os_error();
+            match e.kind() {
+                std::io::ErrorKind::Interrupted => continue,
+                std::io::ErrorKind::WouldBlock => {
+                    self.writes_dropped += 1;
+                    return Ok(());
+                }
+                _ => return Err(e),
+            }
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,211 @@
+//! `mwr serve`: the daemon.
+//!
+//! - [`control`]: the 15 ms control loop on its own thread (serial, session, jobs).
+//! - [`link`]: the serial port, reconnecting with backoff.
+//! - [`ticker`]: the precise `timerfd` tick.
+//! - [`storage`]: SQLite on its own thread.
+//! - [`telemetry`]: the per-tick message and loop statistics.
+//! - [`api`]: HTTP + WebSocket (axum).
+//!
+//! Without a serial port, the twin is started behind a pseudo-terminal in
+//! this process and reached through the same serial code.
+
+pub mod api;
+pub mod control;
+pub mod link;
+pub mod storage;
+pub mod telemetry;
+pub mod ticker;
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::sync::Arc;
+use std::time::Duration;
+
+use serde::{Deserialize, Serialize};
+use tokio::net::TcpListener;
+use tokio::sync::RwLock;
+
+use crate::calibrate::file::CalibrationFile;
+use crate::control::controller::{ControllerKind, Gains};
+use crate::control::linearizer::Linearizer;
+use crate::control::localization::LocalizerConfig;
+use crate::control::reference::ReferenceKind;
+use crate::robot::WheelGeometry;
+use crate::sim::{PtyTwin, TwinConfig};
+use control::{Command, LoopConfig};
+use storage::{Db, StorageMsg};
+
+/// Defaults for new runs, tunable live through `/api/config`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunDefaults {
+    /// Controller.
+    pub controller: ControllerKind,
+    /// Reference.
+    pub reference: ReferenceKind,
+    /// Ramp speed, mm/s.
+    pub speed_mm_s: f64,
+    /// Position gain.
+    pub pos_kp: f64,
+    /// Heading gain.
+    pub head_kp: f64,
+}
+
+impl Default for RunDefaults {
+    fn default() -> Self {
+        let g = Gains::default();
+        Self {
+            controller: ControllerKind::Lag,
+            reference: ReferenceKind::Ramp,
+            speed_mm_s: 20.0,
+            pos_kp: g.pos_kp,
+            head_kp: g.head_kp,
+        }
+    }
+}
+
+/// Everything `mwr serve` is configured with.
+#[derive(Debug, Clone)]
+pub struct ServeConfig {
+    /// Listen address.
+    pub bind: SocketAddr,
+    /// Bearer token for mutating requests.
+    pub token: Option<String>,
+    /// Data directory (SQLite).
+    pub data_dir: PathBuf,
+    /// Serial device; `None` starts the embedded twin.
+    pub serial: Option<PathBuf>,
+    /// Baud rate.
+    pub baud: u32,
+    /// Control period.
+    pub period: Duration,
+    /// Stale-link limit.
+    pub stale_after: Duration,
+    /// Calibration file to load and activate at start.
+    pub calibration: Option<PathBuf>,
+    /// The embedded twin's configuration.
+    pub twin: TwinConfig,
+    /// Wheel geometry.
+    pub geometry: WheelGeometry,
+    /// Localization.
+    pub localizer: LocalizerConfig,
+}
+
+/// Why the daemon could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum ServeError {
+    /// Refusing an unauthenticated non-loopback bind.
+    #[error(
+        "refusing to listen on {0} without a token: pass --token or set MWR_TOKEN (or bind to 127.0.0.1)"
+    )]
+    NeedToken(SocketAddr),
+    /// Storage.
+    #[error(transparent)]
+    Storage(#[from] storage::StorageError),
+    /// The calibration file.
+    #[error("calibration {0}: {1}")]
+    Calibration(PathBuf, String),
+    /// I/O (pty, threads, sockets).
+    #[error("{0}: {1}")]
+    Io(&'static str, std::io::Error),
+}
+
+impl ServeConfig {
+    /// Refuses configurations that are unsafe to start: a non-loopback bind
+    /// without a token.
+    pub fn check(&self) -> Result<(), ServeError> {
+        if !self.bind.ip().is_loopback() && self.token.is_none() {
+            return Err(ServeError::NeedToken(self.bind));
+        }
+        Ok(())
+    }
+}
+
+/// Runs the daemon on `listener` until `shutdown` resolves; then stops the
+/// robot (waiting for its confirmation), flushes storage and returns.
+pub async fn serve(
+    cfg: ServeConfig,
+    listener: TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    cfg.check()?;
+    let (db, interrupted) = Db::open(&cfg.data_dir)?;
+    if interrupted > 0 {
+        tracing::warn!(runs = interrupted, "found runs cut short by a crash; marked interrupted");
+    }
+    let (cal_name, linearizer) = initial_linearizer(&cfg, &db).await?;
+    let defaults = match db.read(|c| storage::setting(c, "defaults")).await? {
+        Some(json) => serde_json::from_str(&json).unwrap_or_default(),
+        None => RunDefaults::default(),
+    };
+
+    let (serial, twin, driver) = match &cfg.serial {
+        Some(p) => (p.clone(), None, None),
+        None => {
+            let (twin, driver) =
+                PtyTwin::open(cfg.twin.clone()).map_err(|e| ServeError::Io("starting the twin", e))?;
+            tracing::info!(pty = %twin.path().display(), "no --serial: embedded twin started");
+            let stop = twin.stop_flag();
+            (twin.path().to_path_buf(), Some(Arc::new(twin)), Some((driver, stop)))
+        }
+    };
+    let loop_cfg = LoopConfig {
+        period: cfg.period,
+        stale_after: cfg.stale_after,
+        serial_path: serial,
+        baud: cfg.baud,
+        geometry: cfg.geometry,
+        localizer: cfg.localizer,
+        linearizer: (cal_name, linearizer.clone()),
+    };
+    let (control, thread) =
+        control::spawn(loop_cfg, db.clone(), driver).map_err(|e| ServeError::Io("control thread", e))?;
+    let state = Arc::new(api::AppState {
+        control: control.clone(),
+        db: db.clone(),
+        twin,
+        token: cfg.token.clone(),
+        defaults: RwLock::new(defaults),
+        v_max_mm_s: RwLock::new(linearizer.v_max_mm_s()),
+    });
+    let app = api::router(state.clone());
+    tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);
+    let server = axum::serve(listener, app).with_graceful_shutdown(async move {
+        shutdown.await;
+        tracing::info!("shutting down: stopping the robot");
+        let _ = control.ask(Command::Shutdown).await;
+    });
+    let result = server.await.map_err(|e| ServeError::Io("http server", e));
+    // The loop has confirmed the stop (or timed out); make sure it is gone, then flush.
+    let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+    db.flush().await;
+    drop(state);
+    tracing::info!("stopped");
+    result
+}
+
+async fn initial_linearizer(cfg: &ServeConfig, db: &Db) -> Result<(String, Linearizer), ServeError> {
+    if let Some(p) = &cfg.calibration {
+        let text =
+            std::fs::read_to_string(p).map_err(|e| ServeError::Calibration(p.clone(), e.to_string()))?;
+        let file = CalibrationFile::from_json(&text)
+            .map_err(|e| ServeError::Calibration(p.clone(), e.to_string()))?;
+        let lin = file.linearizer().map_err(|e| ServeError::Calibration(p.clone(), e.to_string()))?;
+        let name = if file.name.is_empty() { p.display().to_string() } else { file.name.clone() };
+        let json = serde_json::to_string(&file).unwrap_or_default();
+        let _ = db
+            .ask(|reply| StorageMsg::SaveCalibration { name: name.clone(), json, activate: true, reply })
+            .await?;
+        return Ok((name, lin));
+    }
+    if let Some((_, json)) = db.read(|c| storage::calibration_json(c, None)).await? {
+        if let Ok(file) = CalibrationFile::from_json(&json)
+            && let Ok(lin) = file.linearizer()
+        {
+            return Ok((file.name, lin));
+        }
+        tracing::warn!("the stored active calibration is unusable; using the paper's coefficients");
+    }
+    Ok(("paper eqs. 9-12".into(), Linearizer::paper()))
+}

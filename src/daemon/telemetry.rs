@@ -1,0 +1,185 @@
+//! What the control loop publishes: the per-tick WebSocket message, and the
+//! loop-period statistics behind `/api/status` and `/metrics`.
+
+use serde::Serialize;
+
+use crate::geometry::{Pose, Vec2};
+
+/// A pose as the API speaks it: millimetres, degrees counter-clockwise.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PoseJson {
+    /// World x, mm.
+    pub x_mm: f64,
+    /// World y, mm.
+    pub y_mm: f64,
+    /// Heading, degrees, counter-clockwise positive, 0 = facing +y.
+    pub heading_deg: f64,
+}
+
+impl From<Pose> for PoseJson {
+    fn from(p: Pose) -> Self {
+        Self { x_mm: p.pos.x, y_mm: p.pos.y, heading_deg: p.heading_deg() }
+    }
+}
+
+/// A point as the API speaks it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct PointJson {
+    /// x, mm.
+    pub x_mm: f64,
+    /// y, mm.
+    pub y_mm: f64,
+}
+
+impl From<Vec2> for PointJson {
+    fn from(v: Vec2) -> Self {
+        Self { x_mm: v.x, y_mm: v.y }
+    }
+}
+
+/// Wheel commands of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct WheelsJson {
+    /// Velocity commands, mm/s (45° pair velocities), wheels 1..4.
+    pub v_mm_s: [f64; 4],
+    /// PWM sent, wheels 1..4.
+    pub pwm: [i16; 4],
+}
+
+/// One WebSocket message, sent every control tick.
+#[derive(Debug, Clone, Serialize)]
+pub struct TickMessage {
+    /// Daemon time, s.
+    pub t_s: f64,
+    /// The run being driven, if any.
+    pub run_id: Option<i64>,
+    /// Estimated pose.
+    pub pose: PoseJson,
+    /// The run's reference point.
+    #[serde(rename = "ref")]
+    pub reference: Option<PointJson>,
+    /// Cross-track error, mm.
+    pub error_mm: Option<f64>,
+    /// Wheel commands.
+    pub wheels: WheelsJson,
+    /// Link state name.
+    pub link_state: &'static str,
+    /// Heading priority active.
+    pub rotating: bool,
+    /// E-stop latched.
+    pub estop: bool,
+}
+
+/// Ticks of history kept for the period statistics.
+pub const PERIOD_WINDOW: usize = 4000;
+
+/// Loop period history (the last [`PERIOD_WINDOW`] periods) and counters.
+#[derive(Debug, Clone)]
+pub struct PeriodStats {
+    periods_ms: Vec<f32>,
+    next: usize,
+    /// Ticks handled.
+    pub ticks: u64,
+    /// Ticks that ran late (missed expiries, or took longer than a period).
+    pub overruns: u64,
+    /// Histogram of |period − nominal| for Prometheus, by [`JITTER_BUCKETS_MS`].
+    pub jitter_buckets: [u64; JITTER_BUCKETS_MS.len()],
+}
+
+/// Upper bounds (ms) of the jitter histogram buckets.
+pub const JITTER_BUCKETS_MS: [f64; 8] = [0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 5.0];
+
+impl Default for PeriodStats {
+    fn default() -> Self {
+        Self {
+            periods_ms: Vec::with_capacity(PERIOD_WINDOW),
+            next: 0,
+            ticks: 0,
+            overruns: 0,
+            jitter_buckets: [0; JITTER_BUCKETS_MS.len()],
+        }
+    }
+}
+
+impl PeriodStats {
+    /// Records one period.
+    pub fn record(&mut self, period_ms: f64, nominal_ms: f64) {
+        self.ticks += 1;
+        if self.periods_ms.len() < PERIOD_WINDOW {
+            self.periods_ms.push(period_ms as f32);
+        } else {
+            self.periods_ms[self.next] = period_ms as f32;
+        }
+        self.next = (self.next + 1) % PERIOD_WINDOW;
+        let jitter = (period_ms - nominal_ms).abs();
+        if let Some(i) = JITTER_BUCKETS_MS.iter().position(|b| jitter <= *b) {
+            self.jitter_buckets[i] += 1;
+        }
+    }
+
+    /// The most recent period, ms.
+    pub fn last_ms(&self) -> Option<f64> {
+        if self.periods_ms.is_empty() {
+            return None;
+        }
+        let i = (self.next + PERIOD_WINDOW - 1) % PERIOD_WINDOW;
+        self.periods_ms.get(i.min(self.periods_ms.len() - 1)).map(|&p| p as f64)
+    }
+
+    /// A copy of the window (for a request handler to summarise off the loop).
+    pub fn window(&self) -> Vec<f32> {
+        self.periods_ms.clone()
+    }
+}
+
+/// p50, p99 and max of a set of periods, ms.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct PeriodSummary {
+    /// Median.
+    pub p50: f64,
+    /// 99th percentile.
+    pub p99: f64,
+    /// Largest.
+    pub max: f64,
+    /// Smallest.
+    pub min: f64,
+    /// 99th percentile of |period − nominal|.
+    pub p99_jitter: f64,
+}
+
+/// Summarises periods (sorting a copy: do it off the control loop).
+pub fn summarize(periods_ms: &[f32], nominal_ms: f64) -> PeriodSummary {
+    if periods_ms.is_empty() {
+        return PeriodSummary::default();
+    }
+    let mut v: Vec<f64> = periods_ms.iter().map(|&p| p as f64).collect();
+    v.sort_by(f64::total_cmp);
+    let q = |p: f64| v[((v.len() - 1) as f64 * p).round() as usize];
+    let mut j: Vec<f64> = v.iter().map(|p| (p - nominal_ms).abs()).collect();
+    j.sort_by(f64::total_cmp);
+    PeriodSummary {
+        p50: q(0.5),
+        p99: q(0.99),
+        max: v[v.len() - 1],
+        min: v[0],
+        p99_jitter: j[((j.len() - 1) as f64 * 0.99).round() as usize],
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn window_and_summary() {
+        let mut s = PeriodStats::default();
+        for i in 0..(PERIOD_WINDOW + 100) {
+            s.record(15.0 + if i % 100 == 0 { 1.0 } else { 0.0 }, 15.0);
+        }
+        assert_eq!(s.window().len(), PERIOD_WINDOW);
+        let sum = summarize(&s.window(), 15.0);
+        assert_eq!((sum.p50, sum.max), (15.0, 16.0));
+        assert_eq!(s.ticks, (PERIOD_WINDOW + 100) as u64);
+        assert_eq!(s.jitter_buckets[0], (PERIOD_WINDOW + 100 - 41) as u64);
+    }
+}

@@ -1,0 +1,283 @@
+//! `mwr serve` over real HTTP and WebSocket, with the embedded twin (the
+//! daemon issue's *Done when*).
+//!
+//! The daemons here run with `--stale-ms 250`: CI machines are VMs whose
+//! CPUs the host pauses for tens of milliseconds at a time, and a run that
+//! must complete should not be failed by the machine. Link-loss detection
+//! itself is exercised by cutting the link for seconds.
+
+mod support;
+
+use std::time::{Duration, Instant};
+
+use futures_util::StreamExt;
+use serde_json::Value;
+use support::{Daemon, temp_dir};
+use tokio_tungstenite::tungstenite::Message;
+
+const STALE: [&str; 2] = ["--stale-ms", "250"];
+
+/// The next text message of a WebSocket stream.
+async fn next_text<S>(ws: &mut S) -> Option<String>
+where
+    S: futures_util::Stream<Item = Result<Message, tokio_tungstenite::tungstenite::Error>> + Unpin,
+{
+    loop {
+        match ws.next().await? {
+            Ok(Message::Text(t)) => return Some(t.to_string()),
+            Ok(_) => continue,
+            Err(_) => return None,
+        }
+    }
+}
+
+fn run_state(d: &Daemon, id: i64) -> Value {
+    d.get(&format!("/api/runs/{id}")).1
+}
+
+#[test]
+fn upload_run_stream_complete_and_download() {
+    let d = Daemon::start(&temp_dir("run"), &STALE);
+    let path = d.line(0.0, 60.0);
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path},"controller":"lag_plus"}}"#));
+    assert_eq!(code, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+
+    // Watch it stream over the WebSocket.
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let msgs: Vec<Value> = rt.block_on(async {
+        let (mut ws, _) = tokio_tungstenite::connect_async(format!("ws://{}/api/ws", d.addr)).await.unwrap();
+        let mut out = Vec::new();
+        while out.len() < 40 {
+            let t = tokio::time::timeout(Duration::from_secs(5), next_text(&mut ws)).await.unwrap().unwrap();
+            out.push(serde_json::from_str(&t).unwrap());
+        }
+        out
+    });
+    let with_run: Vec<&Value> = msgs.iter().filter(|m| m["run_id"] == id).collect();
+    assert!(!with_run.is_empty(), "no tick carried the run id");
+    for m in &with_run {
+        assert!(m["pose"]["x_mm"].is_number() && m["pose"]["heading_deg"].is_number());
+        assert!(m["ref"]["x_mm"].is_number() && m["error_mm"].is_number());
+        assert_eq!(m["wheels"]["pwm"].as_array().unwrap().len(), 4);
+        assert_eq!(m["link_state"], "ready");
+    }
+    let ts: Vec<f64> = msgs.iter().map(|m| m["t_s"].as_f64().unwrap()).collect();
+    assert!(ts.windows(2).all(|w| w[1] > w[0]), "ticks in order");
+
+    let done = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(30), |r| r["state"] != "running");
+    assert_eq!(done["state"], "completed", "{done}");
+    let m = &done["metrics"];
+    for k in ["iae", "ise", "max_error_mm", "rms_error_mm", "duration_s"] {
+        assert!(m[k].is_number(), "metric {k} missing: {m}");
+    }
+    assert!(m["duration_s"].as_f64().unwrap() > 2.0 && m["max_error_mm"].as_f64().unwrap() < 10.0, "{m}");
+
+    let (code, csv) = d.get_raw(&format!("/api/runs/{id}/telemetry?format=csv"));
+    assert_eq!(code, 200);
+    let csv = String::from_utf8(csv).unwrap();
+    let mut lines = csv.lines();
+    assert!(lines.next().unwrap().starts_with("t_s,x_mm,y_mm,heading_deg"));
+    let rows = lines.count();
+    assert!(rows > 100, "{rows} telemetry rows");
+    let (code, nd) = d.get_raw(&format!("/api/runs/{id}/telemetry?format=ndjson"));
+    assert_eq!(code, 200);
+    let nd = String::from_utf8(nd).unwrap();
+    assert_eq!(nd.lines().count(), rows);
+    let first: Value = serde_json::from_str(nd.lines().next().unwrap()).unwrap();
+    assert!(first["error_mm"].is_number());
+    let (_, list) = d.get("/api/runs");
+    assert_eq!(list["runs"][0]["id"], id);
+}
+
+#[test]
+fn estop_stops_the_wheels_aborts_and_latches() {
+    let d = Daemon::start(&temp_dir("estop"), &STALE);
+    let path = d.line(270.0, 300.0);
+    let (_, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path},"reference":"step"}}"#));
+    let id = v["id"].as_i64().unwrap();
+    // Wait until the twin's wheels are really turning.
+    d.wait_for("/api/sim/truth", Duration::from_secs(10), |t| {
+        t["wheels"]["surface_mm_s"]
+            .as_array()
+            .is_some_and(|w| w.iter().any(|x| x.as_f64().unwrap().abs() > 10.0))
+    });
+    let (code, _) = d.send("POST", "/api/estop", "");
+    assert_eq!(code, 200);
+    let t0 = Instant::now();
+    d.wait_for("/api/sim/truth", Duration::from_secs(2), |t| {
+        t["wheels"]["surface_mm_s"]
+            .as_array()
+            .is_some_and(|w| w.iter().all(|x| x.as_f64().unwrap().abs() < 0.5))
+    });
+    eprintln!("wheels stopped {:.0} ms after the e-stop", t0.elapsed().as_secs_f64() * 1e3);
+    let r = run_state(&d, id);
+    assert_eq!(r["state"], "aborted");
+    assert!(r["reason"].as_str().unwrap().contains("e-stop"), "{r}");
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    assert_eq!(code, 409, "new runs refused while latched: {v}");
+    assert!(v["error"].as_str().unwrap().contains("e-stop"));
+    d.send("POST", "/api/estop/clear", "");
+    let (code, _) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    assert_eq!(code, 201);
+    // A second run while one is active: 409.
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    assert_eq!(code, 409, "{v}");
+}
+
+#[test]
+fn a_cut_link_aborts_the_run_and_comes_back_by_itself() {
+    let d = Daemon::start(&temp_dir("cut"), &STALE);
+    let path = d.line(0.0, 300.0);
+    let (_, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    let id = v["id"].as_i64().unwrap();
+    std::thread::sleep(Duration::from_millis(800));
+    let (code, v) = d.send("POST", "/api/sim/faults", r#"{"kind":"link_cut","duration_s":2.0}"#);
+    assert_eq!(code, 200, "{v}");
+    let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(5), |r| r["state"] != "running");
+    assert_eq!(r["state"], "aborted");
+    assert!(r["reason"].as_str().unwrap().contains("stale"), "{r}");
+    let s = d.wait_for("/api/status", Duration::from_secs(3), |s| s["link"]["state"] != "ready");
+    assert!(s["link"]["state"] == "stale" || s["link"]["state"] == "handshaking", "{s}");
+    let s = d.wait_for("/api/status", Duration::from_secs(10), |s| s["link"]["state"] == "ready");
+    assert!(s["link"]["reconnects"].as_u64().unwrap() >= 1, "{s}");
+    // And it drives again.
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    assert_eq!(code, 201, "{v}");
+}
+
+#[test]
+fn kill_9_mid_run_is_found_interrupted_with_its_telemetry() {
+    let data = temp_dir("kill9");
+    let d = Daemon::start(&data, &STALE);
+    let path = d.line(0.0, 300.0);
+    let (_, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    let id = v["id"].as_i64().unwrap();
+    std::thread::sleep(Duration::from_millis(2500));
+    d.kill9();
+    let d = Daemon::start(&data, &STALE);
+    let r = run_state(&d, id);
+    assert_eq!(r["state"], "interrupted", "{r}");
+    let (_, csv) = d.get_raw(&format!("/api/runs/{id}/telemetry?format=csv"));
+    let rows = String::from_utf8(csv).unwrap().lines().count() - 1;
+    // 2.5 s at 15 ms is ~166 ticks; at most one 250 ms batch may be lost.
+    assert!(rows >= 100, "only {rows} telemetry rows survived");
+    assert!(r["metrics"]["duration_s"].as_f64().unwrap() > 1.5, "{r}");
+}
+
+#[test]
+fn sigterm_stops_the_robot_and_exits_cleanly() {
+    let data = temp_dir("term");
+    let mut d = Daemon::start(&data, &STALE);
+    let path = d.line(0.0, 300.0);
+    let (_, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    let id = v["id"].as_i64().unwrap();
+    std::thread::sleep(Duration::from_millis(500));
+    support::unsafe_kill(d.child.id(), 15);
+    let status = d.child.wait().unwrap();
+    assert!(status.success(), "exit status {status}");
+    let d = Daemon::start(&data, &STALE);
+    let r = run_state(&d, id);
+    assert_eq!(r["state"], "aborted", "{r}");
+    assert!(r["reason"].as_str().unwrap().contains("shutting down"), "{r}");
+}
+
+#[test]
+fn auth_with_a_token() {
+    let data = temp_dir("auth");
+    // Non-loopback without a token: refused, with the reason.
+    let err = Daemon::try_start(&data, &["--bind", "0.0.0.0:0"]).err().expect("must refuse to start");
+    assert!(err.contains("token"), "{err}");
+    let d = Daemon::start(&data, &["--bind", "0.0.0.0:0", "--token", "s3cret"]);
+    let body = r#"{"name":"l","preset":{"kind":"line","alpha0_deg":0}}"#;
+    assert_eq!(d.send("POST", "/api/paths", body).0, 401);
+    assert_eq!(d.send_with("POST", "/api/paths", body, &[("Authorization", "Bearer nope")]).0, 401);
+    assert_eq!(d.send_with("POST", "/api/paths", body, &[("Authorization", "Bearer s3cret")]).0, 201);
+    assert_eq!(d.get("/api/paths").0, 200, "reads need no token");
+    assert_eq!(d.send("POST", "/api/estop", "").0, 401);
+    let (code, _) = support::request(&d.addr, "GET", "/api/ws", None, &[]).unwrap();
+    assert_eq!(code, 401, "the WebSocket needs the token too");
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    rt.block_on(async {
+        assert!(tokio_tungstenite::connect_async(format!("ws://{}/api/ws", d.addr)).await.is_err());
+        assert!(
+            tokio_tungstenite::connect_async(format!("ws://{}/api/ws?token=s3cret", d.addr)).await.is_ok()
+        );
+    });
+}
+
+#[test]
+fn validation_names_the_problem() {
+    let d = Daemon::start(&temp_dir("valid"), &STALE);
+    let big = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[0,0]"; 200_000].join(","));
+    assert!(big.len() > 1 << 20);
+    assert_eq!(d.send("POST", "/api/paths", &big).0, 413);
+    let cases: &[(&str, &str, u16, &str)] = &[
+        ("/api/paths", r#"{"name":"x","points":[[0,0],[NaN,1]]}"#, 400, "JSON"),
+        ("/api/paths", r#"{"name":"x","points":[[0,0],[1e999,1]]}"#, 400, "JSON"),
+        ("/api/paths", r#"{"name":"x","points":[]}"#, 422, "points"),
+        ("/api/paths", r#"{"name":"x","points":[[1,1]]}"#, 422, "points"),
+        ("/api/paths", r#"{"name":"","points":[[0,0],[1,1]]}"#, 422, "name"),
+        ("/api/paths", r#"{"name":"x","preset":{"kind":"circle","radius_mm":-5}}"#, 422, "radius_mm"),
+        ("/api/paths", r#"{"name":"x","points":[[0,0],["a",1]]}"#, 422, "points"),
+        ("/api/runs", r#"{"path_id":999}"#, 422, "path_id"),
+        ("/api/runs", r#"{"path_id":1,"pos_kp":-1}"#, 422, "pos_kp"),
+        ("/api/runs", r#"{"path_id":1,"speed_mm_s":500}"#, 422, "speed_mm_s"),
+        ("/api/runs", r#"{"path_id":1,"controller":"pid"}"#, 422, "controller"),
+        (
+            "/api/config",
+            r#"{"controller":"lag","reference":"ramp","speed_mm_s":20,"pos_kp":2,"head_kp":99}"#,
+            422,
+            "head_kp",
+        ),
+        ("/api/sim/faults", r#"{"kind":"mouse_lifted","mouse":5,"duration_s":1}"#, 422, "mouse"),
+    ];
+    d.line(0.0, 100.0);
+    for (path, body, code, word) in cases {
+        let method = if *path == "/api/config" { "PUT" } else { "POST" };
+        let (got, v) = d.send(method, path, body);
+        assert_eq!(got, *code, "{path} {body}: {v}");
+        let msg = v["error"].as_str().unwrap_or_default();
+        assert!(msg.contains(word), "{path} {body}: error `{msg}` should name {word}");
+    }
+    let many = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[1.5,2]"; 100_001].join(","));
+    assert!(many.len() < 1 << 20);
+    let (code, v) = d.send("POST", "/api/paths", &many);
+    assert_eq!(code, 422, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("100000"));
+    assert_eq!(d.get("/api/runs/12345").0, 404);
+    assert_eq!(d.get("/api/nope").0, 404);
+    // The daemon is still fine.
+    assert_eq!(d.get("/api/health").0, 200);
+}
+
+#[test]
+fn every_documented_operation_exists_and_metrics_are_exported() {
+    let d = Daemon::start(&temp_dir("docs"), &STALE);
+    let (code, doc) = d.get("/api/openapi.json");
+    assert_eq!(code, 200);
+    let paths = doc["paths"].as_object().unwrap();
+    assert!(paths.len() >= 25);
+    for (path, ops) in paths {
+        for method in ops.as_object().unwrap().keys() {
+            let url = path.replace("{id}", "1").replace("{name}", "fits.svg");
+            let (code, body) =
+                support::request(&d.addr, &method.to_uppercase(), &url, Some(b"{}"), &[]).unwrap();
+            let text = String::from_utf8_lossy(&body);
+            assert!(code != 405 && !text.contains("no endpoint"), "{method} {path}: {code} {text}");
+        }
+    }
+    let (code, docs) = d.get_raw("/api/docs");
+    assert_eq!(code, 200);
+    assert!(String::from_utf8_lossy(&docs).contains("openapi.json"));
+    let (_, m) = d.get_raw("/metrics");
+    let m = String::from_utf8(m).unwrap();
+    for name in [
+        "mwr_loop_jitter_seconds_bucket",
+        "mwr_loop_overruns_total",
+        "mwr_link_frames_ok_total",
+        "mwr_link_reconnects_total",
+    ] {
+        assert!(m.contains(name), "/metrics lacks {name}");
+    }
+}

@@ -1,0 +1,241 @@
+//! The web UI in a real headless Chromium over WebDriver (the web UI
+//! issue's *Done when*): draw a path by clicking the field, save it, start a
+//! run, see the robot move, press E-STOP and see the run aborted, open the
+//! history and see the metrics. Screenshots of the main views are written to
+//! `target/e2e-artifacts/` (not committed).
+//!
+//! Needs Debian's `chromium` and `chromium-driver`; `tests/run.sh` installs
+//! them. Paths can be overridden with `CHROMIUM` and `CHROMEDRIVER`.
+
+mod support;
+
+use std::net::TcpListener;
+use std::path::PathBuf;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use base64::Engine;
+use serde_json::{Value, json};
+use support::{Daemon, request, temp_dir};
+
+const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
+
+struct Driver {
+    child: Child,
+    addr: String,
+    session: String,
+}
+
+impl Drop for Driver {
+    fn drop(&mut self) {
+        let _ = request(&self.addr, "DELETE", &format!("/session/{}", self.session), None, &[]);
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+fn which(env: &str, default: &str) -> String {
+    let p = std::env::var(env).unwrap_or_else(|_| default.to_string());
+    assert!(
+        std::path::Path::new(&p).exists(),
+        "{p} not found: install Debian's chromium and chromium-driver (sh tests/run.sh does), or set {env}"
+    );
+    p
+}
+
+impl Driver {
+    fn start(profile: &std::path::Path) -> Driver {
+        let chromium = which("CHROMIUM", "/usr/bin/chromium");
+        let chromedriver = which("CHROMEDRIVER", "/usr/bin/chromedriver");
+        let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
+        let child = Command::new(chromedriver)
+            .arg(format!("--port={port}"))
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("start chromedriver");
+        let addr = format!("127.0.0.1:{port}");
+        let t = Instant::now();
+        while request(&addr, "GET", "/status", None, &[]).is_err() {
+            assert!(t.elapsed() < Duration::from_secs(20), "chromedriver did not come up");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        let caps = json!({ "capabilities": { "alwaysMatch": {
+            "browserName": "chrome",
+            "goog:chromeOptions": {
+                "binary": chromium,
+                "args": ["--headless=new", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                         "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                         "--disable-dev-shm-usage", "--window-size=1500,900",
+                         format!("--user-data-dir={}", profile.display())]
+            }
+        }}});
+        let mut d = Driver { child, addr, session: String::new() };
+        let v = d.call("POST", "/session", Some(caps));
+        d.session = v["sessionId"].as_str().expect("session id").to_string();
+        d
+    }
+
+    fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+        let body = body.map(|b| b.to_string());
+        let (code, resp) =
+            request(&self.addr, method, path, body.as_deref().map(str::as_bytes), &[]).unwrap();
+        let v: Value = serde_json::from_slice(&resp).unwrap_or(Value::Null);
+        assert!(code == 200, "WebDriver {method} {path}: {code} {v}");
+        v["value"].clone()
+    }
+
+    fn s(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+        self.call(method, &format!("/session/{}{path}", self.session), body)
+    }
+
+    fn goto(&self, url: &str) {
+        self.s("POST", "/url", Some(json!({ "url": url })));
+    }
+
+    fn find(&self, css: &str) -> String {
+        let v = self.s("POST", "/element", Some(json!({ "using": "css selector", "value": css })));
+        v[ELEMENT].as_str().unwrap().to_string()
+    }
+
+    fn click(&self, css: &str) {
+        let e = self.find(css);
+        self.s("POST", &format!("/element/{e}/click"), Some(json!({})));
+    }
+
+    fn text(&self, css: &str) -> String {
+        let e = self.find(css);
+        self.s("GET", &format!("/element/{e}/text"), None).as_str().unwrap_or_default().to_string()
+    }
+
+    fn type_into(&self, css: &str, text: &str) {
+        let e = self.find(css);
+        self.s("POST", &format!("/element/{e}/clear"), Some(json!({})));
+        self.s("POST", &format!("/element/{e}/value"), Some(json!({ "text": text })));
+    }
+
+    fn script(&self, js: &str) -> Value {
+        self.s("POST", "/execute/sync", Some(json!({ "script": js, "args": [] })))
+    }
+
+    /// A left click at (dx, dy) CSS pixels from the element's centre.
+    fn click_at(&self, css: &str, dx: i64, dy: i64) {
+        let e = self.find(css);
+        let actions = json!({ "actions": [{ "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" },
+            "actions": [
+                { "type": "pointerMove", "duration": 0, "origin": { ELEMENT: e }, "x": dx, "y": dy },
+                { "type": "pointerDown", "button": 0 },
+                { "type": "pointerUp", "button": 0 }
+            ] }] });
+        self.s("POST", "/actions", Some(actions));
+    }
+
+    fn wait_text(&self, css: &str, within: Duration, pred: impl Fn(&str) -> bool) -> String {
+        let t = Instant::now();
+        loop {
+            let s = self.text(css);
+            if pred(&s) {
+                return s;
+            }
+            assert!(t.elapsed() < within, "{css}: text stayed {s:?}");
+            std::thread::sleep(Duration::from_millis(100));
+        }
+    }
+
+    fn screenshot(&self, name: &str) -> PathBuf {
+        let b64 = self.s("GET", "/screenshot", None);
+        let png = base64::engine::general_purpose::STANDARD.decode(b64.as_str().unwrap()).unwrap();
+        let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("../e2e-artifacts");
+        std::fs::create_dir_all(&dir).unwrap();
+        let p = dir.join(name);
+        std::fs::write(&p, png).unwrap();
+        p
+    }
+}
+
+#[test]
+fn draw_save_run_estop_and_review_in_a_real_browser() {
+    let daemon = Daemon::start(&temp_dir("web"), &["--stale-ms", "250"]);
+    let browser = Driver::start(&temp_dir("chromium"));
+    browser.goto(&format!("http://{}/", daemon.addr));
+    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+
+    // Draw a closed-ish pentagon by clicking the field, name it, save it.
+    for (dx, dy) in [(-120, -120), (120, -120), (120, 120), (-120, 120), (-160, 0)] {
+        browser.click_at("#field", dx, dy);
+    }
+    let info = browser.text("#path-info");
+    assert!(info.starts_with("5 points"), "editor shows {info:?}");
+    browser.type_into("#path-name", "e2e square");
+    browser.click("#path-save");
+    browser.wait_text("#paths-body", Duration::from_secs(5), |s| s.contains("e2e square"));
+    let (_, paths) = daemon.get("/api/paths");
+    let saved = paths["paths"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "e2e square")
+        .expect("saved on the server");
+    assert_eq!(saved["n_points"], 5);
+    browser.screenshot("1-path-editor.png");
+
+    // Start a run from the Run panel and see the robot move.
+    browser.click("[data-tab=run]");
+    let before = browser.text("#pose");
+    browser.click("#run-start");
+    browser.wait_text("#run-state", Duration::from_secs(5), |s| s.contains("running"));
+    let t = Instant::now();
+    browser.wait_text("#pose", Duration::from_secs(10), |s| s != before && !s.is_empty());
+    eprintln!(
+        "pose changed {:.1} s after start: {before} → {}",
+        t.elapsed().as_secs_f64(),
+        browser.text("#pose")
+    );
+    std::thread::sleep(Duration::from_secs(4));
+    // The page keeps up with telemetry at the control rate: frames and messages per second.
+    let perf = browser.script(
+        "const e = document.getElementById('perf'); return [Number(e.dataset.fps), Number(e.dataset.msgs)];",
+    );
+    let (fps, msgs) = (perf[0].as_f64().unwrap(), perf[1].as_f64().unwrap());
+    eprintln!("page: {fps} frames/s while receiving {msgs} telemetry messages/s");
+    assert!(msgs >= 40.0, "the page received only {msgs} telemetry messages in a second");
+    browser.screenshot("2-run-live.png");
+
+    // E-STOP, then the run shows aborted.
+    browser.click("#estop");
+    browser.wait_text("#run-live", Duration::from_secs(5), |s| s.contains("aborted"));
+    let (_, runs) = daemon.get("/api/runs");
+    let run = &runs["runs"][0];
+    assert_eq!(run["state"], "aborted");
+    assert!(run["reason"].as_str().unwrap().contains("e-stop"));
+    browser.screenshot("3-estop.png");
+    browser.click("#estop-clear");
+
+    // History: the run with its metrics; replay it.
+    browser.click("[data-tab=history]");
+    let table = browser.wait_text("#runs-body", Duration::from_secs(5), |s| s.contains("aborted"));
+    let iae = run["metrics"]["iae"].as_f64().unwrap();
+    assert!(iae > 0.0 && table.contains(&format!("{iae:.2}")), "history shows {table:?}, IAE {iae}");
+    browser.click("#runs-body tr:first-child button");
+    browser.wait_text("#replay-label", Duration::from_secs(5), |s| s.contains("replay run"));
+    browser.screenshot("4-history-replay.png");
+
+    // Calibration view with a calibration made on the lockstep twin.
+    let out = std::env::temp_dir().join(format!("mwr-e2e-cal-{}.json", std::process::id()));
+    let plots = std::env::temp_dir().join(format!("mwr-e2e-plots-{}", std::process::id()));
+    let st = Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["calibrate", "--sim", "--out", out.to_str().unwrap(), "--plots", plots.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .status()
+        .unwrap();
+    assert!(st.success());
+    let (code, v) = daemon.send("PUT", "/api/calibration", &std::fs::read_to_string(&out).unwrap());
+    assert_eq!(code, 200, "{v}");
+    browser.click("[data-tab=calibration]");
+    browser.wait_text("#cals-body", Duration::from_secs(5), |s| s.contains("twin seed"));
+    browser.click("#cals-body tr:first-child button");
+    browser.wait_text("#cal-detail", Duration::from_secs(5), |s| s.contains("W2W3_B"));
+    std::thread::sleep(Duration::from_millis(800));
+    browser.screenshot("5-calibration.png");
+    browser.wait_text("#cal-active", Duration::from_secs(5), |s| s.contains("twin seed"));
+}

@@ -1,0 +1,143 @@
+// Wiring: tabs, the field, the live WebSocket (reconnecting), the status
+// poll, E-STOP (button and space bar), live charts, the frame-rate meter.
+
+import { api, attempt, alertUser, wsUrl } from './api.js';
+import { Field } from './field.js';
+import { Chart } from './charts.js';
+import { PathEditor } from './paths.js';
+import { RunPanel } from './runs.js';
+import { CalibrationView } from './calibration.js';
+
+const $ = id => document.getElementById(id);
+const field = new Field($('field'));
+const editor = new PathEditor(field, id => { $('run-path').value = id; });
+const runs = new RunPanel(field, editor);
+const cal = new CalibrationView();
+const errChart = new Chart($('chart-error'), { series: [{ name: 'error', color: '#d62728' }] });
+const pwmChart = new Chart($('chart-pwm'), {
+  series: ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd'].map((color, i) => ({ name: `w${i + 1}`, color })),
+});
+
+// ---- tabs ----
+for (const b of document.querySelectorAll('.tabs button')) {
+  b.onclick = () => {
+    for (const o of document.querySelectorAll('.tabs button')) o.setAttribute('aria-selected', String(o === b));
+    for (const t of document.querySelectorAll('.tab')) t.classList.toggle('hidden', t.id !== `tab-${b.dataset.tab}`);
+    field.editing = b.dataset.tab === 'path';
+    if (b.dataset.tab === 'history') runs.history();
+    if (b.dataset.tab === 'calibration') cal.refresh();
+  };
+}
+
+// ---- field tools ----
+$('fit').onclick = () => { field.follow = false; field.fit([...editor.points, ...(field.layers.reference || []), ...field.layers.trail.slice(-1)]); };
+$('follow').onclick = () => { field.follow = !field.follow; };
+$('clear-trail').onclick = () => { field.layers.trail = []; };
+field.on('cursor', w => { $('cursor').textContent = `x ${w.x.toFixed(1)} mm, y ${w.y.toFixed(1)} mm`; });
+
+// ---- E-STOP ----
+async function estop() {
+  // Fire first, report after: nothing may delay the request.
+  const req = api('POST', '/api/estop');
+  $('estop').classList.add('latched');
+  await attempt('E-STOP', () => req);
+}
+$('estop').onclick = estop;
+$('estop-clear').onclick = () => attempt('clearing the e-stop', () => api('POST', '/api/estop/clear'));
+document.addEventListener('keydown', e => {
+  const typing = ['INPUT', 'SELECT', 'TEXTAREA'].includes(document.activeElement?.tagName);
+  if (e.code === 'Space' && !typing) { e.preventDefault(); estop(); }
+});
+
+// ---- live telemetry ----
+let messages = 0, frames = 0;
+let lastMsg = null;
+let ws = null, wsBackoff = 250, wsDownSince = null;
+
+function connect() {
+  ws = new WebSocket(wsUrl());
+  ws.onopen = () => {
+    wsBackoff = 250;
+    if (wsDownSince) alertUser('live telemetry reconnected', 'info', 2500);
+    wsDownSince = null;
+  };
+  ws.onmessage = e => {
+    messages++;
+    let m;
+    try { m = JSON.parse(e.data); } catch { return; }
+    lastMsg = m;
+    field.layers.robot = m.pose;
+    if (!runs.replay) field.layers.target = m.ref ? { x: m.ref.x_mm, y: m.ref.y_mm } : null;
+    const trail = field.layers.trail;
+    const last = trail[trail.length - 1];
+    if (!last || Math.hypot(last.x - m.pose.x_mm, last.y - m.pose.y_mm) > 0.3) {
+      trail.push({ x: m.pose.x_mm, y: m.pose.y_mm });
+      if (trail.length > 6000) trail.splice(0, trail.length - 6000);
+    }
+    if (m.error_mm != null) errChart.push(m.t_s, [m.error_mm]); else errChart.push(m.t_s, [NaN]);
+    pwmChart.push(m.t_s, m.wheels.pwm);
+  };
+  ws.onclose = () => {
+    if (!wsDownSince) {
+      wsDownSince = Date.now();
+      alertUser('live telemetry lost; reconnecting…', 'error', 4000);
+    }
+    setTimeout(connect, wsBackoff);
+    wsBackoff = Math.min(wsBackoff * 2, 4000);
+  };
+  ws.onerror = () => ws.close();
+}
+connect();
+
+// ---- rendering at the display's rate, decoupled from telemetry ----
+function frame() {
+  frames++;
+  field.draw();
+  errChart.draw();
+  pwmChart.draw();
+  if (lastMsg) {
+    const p = lastMsg.pose;
+    $('pose').textContent = `${p.x_mm.toFixed(1)}, ${p.y_mm.toFixed(1)} mm, ${p.heading_deg.toFixed(1)}°`;
+  }
+  requestAnimationFrame(frame);
+}
+requestAnimationFrame(frame);
+setInterval(() => {
+  $('perf').textContent = `${frames} fps · ${messages} msg/s`;
+  $('perf').dataset.fps = frames;
+  $('perf').dataset.msgs = messages;
+  frames = 0; messages = 0;
+}, 1000);
+
+// ---- status poll ----
+let statusFailures = 0;
+async function poll() {
+  try {
+    const s = await api('GET', '/api/status');
+    statusFailures = 0;
+    const link = s.link.state;
+    $('link-state').textContent = link;
+    $('link-pill').className = `pill ${link === 'ready' ? 'ok' : link === 'mismatch' || link === 'disconnected' ? 'bad' : 'warn'}`;
+    $('link-pill').title = s.link.last_error ? `last error: ${s.link.last_error}` : `${s.link.port} · ${s.link.frames_ok} frames ok, ${s.link.frames_bad} bad, ${s.link.reconnects} reconnects`;
+    const p99 = s.loop.period_ms.p99;
+    $('loop-p99').textContent = p99.toFixed(2);
+    $('loop-pill').className = `pill ${Math.abs(p99 - s.loop.period_ms.nominal) <= 0.2 ? 'ok' : 'warn'}`;
+    $('estop').classList.toggle('latched', s.estop);
+    $('estop-clear').classList.toggle('hidden', !s.estop);
+    if (s.run) $('run-state').textContent = `#${s.run.id} running`;
+    else if (!runs.activeRun && $('run-state').textContent.endsWith('running')) $('run-state').textContent = 'none';
+    runs.status(s.run);
+    cal.status(s.calibration);
+  } catch (e) {
+    if (++statusFailures === 3) alertUser(`status unavailable: ${e.message}`);
+    $('link-state').textContent = 'daemon unreachable';
+    $('link-pill').className = 'pill bad';
+  }
+}
+setInterval(poll, 500);
+poll();
+
+editor.refresh();
+runs.loadConfig();
+runs.history();
+field.fit([{ x: -250, y: -250 }, { x: 250, y: 250 }]);

@@ -1,0 +1,200 @@
+// The field view: world millimetres (x right, y up) on a canvas, with zoom,
+// pan, a grid, the robot to scale, its trail, the reference and the editor.
+
+// The robot's outline (mm, robot frame: x right, y forward). Wheel centres at
+// ±105 mm across and ±90 mm along, as the twin's default geometry.
+const BODY = { w: 250, l: 230 };
+const WHEELS = [[105, 90], [-105, 90], [105, -90], [-105, -90]]; // wheels 1..4
+const MOUSE2_MM = 100;
+
+export class Field {
+  constructor(canvas) {
+    this.c = canvas;
+    this.scale = 1.2; // px per mm
+    this.center = { x: 0, y: 0 }; // world point at the canvas centre
+    this.follow = true;
+    this.layers = { editor: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
+    this.editing = true;
+    this.handlers = {};
+    this._drag = null;
+    this._bind();
+  }
+
+  on(name, fn) { this.handlers[name] = fn; }
+
+  worldToScreen(p) {
+    const w = this.c.clientWidth, h = this.c.clientHeight;
+    return { x: w / 2 + (p.x - this.center.x) * this.scale, y: h / 2 - (p.y - this.center.y) * this.scale };
+  }
+
+  screenToWorld(s) {
+    const w = this.c.clientWidth, h = this.c.clientHeight;
+    return { x: this.center.x + (s.x - w / 2) / this.scale, y: this.center.y - (s.y - h / 2) / this.scale };
+  }
+
+  fit(points) {
+    const pts = points.filter(Boolean);
+    if (!pts.length) { this.center = { x: 0, y: 0 }; this.scale = 1.2; return; }
+    const xs = pts.map(p => p.x), ys = pts.map(p => p.y);
+    const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+    this.center = { x: (x0 + x1) / 2, y: (y0 + y1) / 2 };
+    const w = this.c.clientWidth, h = this.c.clientHeight;
+    const span = Math.max(x1 - x0 + 400, y1 - y0 + 400);
+    this.scale = Math.min(w, h) / span;
+  }
+
+  _event(e) {
+    const r = this.c.getBoundingClientRect();
+    const s = { x: e.clientX - r.left, y: e.clientY - r.top };
+    return { s, w: this.screenToWorld(s) };
+  }
+
+  _nearestVertex(s) {
+    let best = -1, bd = 10;
+    this.layers.editor.forEach((p, i) => {
+      const q = this.worldToScreen(p);
+      const d = Math.hypot(q.x - s.x, q.y - s.y);
+      if (d < bd) { bd = d; best = i; }
+    });
+    return best;
+  }
+
+  _bind() {
+    const c = this.c;
+    c.addEventListener('contextmenu', e => e.preventDefault());
+    c.addEventListener('wheel', e => {
+      e.preventDefault();
+      const { s, w } = this._event(e);
+      const k = Math.exp(-e.deltaY * 0.0015);
+      this.scale = Math.min(40, Math.max(0.05, this.scale * k));
+      const after = this.screenToWorld(s);
+      this.center.x += w.x - after.x;
+      this.center.y += w.y - after.y;
+      this.follow = false;
+      this.handlers.view?.();
+    }, { passive: false });
+    c.addEventListener('pointerdown', e => {
+      const { s, w } = this._event(e);
+      const v = this.editing ? this._nearestVertex(s) : -1;
+      if (this.editing && v >= 0 && (e.shiftKey || e.button === 2)) {
+        this.handlers.remove?.(v);
+        return;
+      }
+      c.setPointerCapture(e.pointerId);
+      if (this.editing && v >= 0 && e.button === 0) this._drag = { kind: 'vertex', index: v, moved: false };
+      else this._drag = { kind: 'pan', start: s, center: { ...this.center }, moved: false, world: w, button: e.button };
+    });
+    c.addEventListener('pointermove', e => {
+      const { s, w } = this._event(e);
+      this.handlers.cursor?.(w);
+      const d = this._drag;
+      if (!d) { this.layers.hover = this.editing ? this._nearestVertex(s) : -1; return; }
+      if (d.kind === 'vertex') {
+        d.moved = true;
+        this.handlers.move?.(d.index, w);
+      } else {
+        const dx = s.x - d.start.x, dy = s.y - d.start.y;
+        if (Math.hypot(dx, dy) > 4) d.moved = true;
+        if (d.moved) {
+          this.center = { x: d.center.x - dx / this.scale, y: d.center.y + dy / this.scale };
+          this.follow = false;
+          this.handlers.view?.();
+        }
+      }
+    });
+    c.addEventListener('pointerup', e => {
+      const d = this._drag;
+      this._drag = null;
+      if (!d) return;
+      if (d.kind === 'pan' && !d.moved && d.button === 0 && this.editing) this.handlers.add?.(d.world);
+      if (d.kind === 'vertex' && d.moved) this.handlers.moved?.();
+    });
+  }
+
+  draw() {
+    const c = this.c;
+    const dpr = window.devicePixelRatio || 1;
+    const w = c.clientWidth, h = c.clientHeight;
+    if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
+      c.width = Math.round(w * dpr); c.height = Math.round(h * dpr);
+    }
+    const g = c.getContext('2d');
+    g.setTransform(dpr, 0, 0, dpr, 0, 0);
+    g.clearRect(0, 0, w, h);
+    if (this.follow && this.layers.robot) this.center = { x: this.layers.robot.x_mm, y: this.layers.robot.y_mm };
+    this._grid(g, w, h);
+    const L = this.layers;
+    if (L.reference) this._poly(g, L.reference, '#9aa3b5', 2, [6, 4]);
+    if (L.editor.length) {
+      this._poly(g, L.editor, '#1f6feb', 2);
+      L.editor.forEach((p, i) => {
+        const s = this.worldToScreen(p);
+        g.fillStyle = i === L.hover ? '#ff7f0e' : (i === 0 ? '#2e7d32' : '#1f6feb');
+        g.beginPath(); g.arc(s.x, s.y, i === L.hover ? 6 : 4, 0, 7); g.fill();
+        if (L.editor.length < 60) { g.fillStyle = '#335'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x + 6, s.y - 6); }
+      });
+    }
+    // The robot under its trail, so the trail stays readable at any zoom.
+    const robot = L.replay?.robot || L.robot;
+    if (robot) this._robot(g, robot);
+    if (L.trail.length > 1 && !L.replay) this._poly(g, L.trail, '#d62728', 1.5);
+    if (L.replay) {
+      if (L.replay.reference) this._poly(g, L.replay.reference, '#9aa3b5', 2, [6, 4]);
+      this._poly(g, L.replay.path, '#d62728', 1.5);
+    }
+    if (L.target) {
+      const s = this.worldToScreen(L.target);
+      g.strokeStyle = '#2ca02c'; g.lineWidth = 2;
+      g.beginPath(); g.arc(s.x, s.y, 6, 0, 7); g.moveTo(s.x - 9, s.y); g.lineTo(s.x + 9, s.y); g.moveTo(s.x, s.y - 9); g.lineTo(s.x, s.y + 9); g.stroke();
+    }
+  }
+
+  _grid(g, w, h) {
+    const tl = this.screenToWorld({ x: 0, y: 0 }), br = this.screenToWorld({ x: w, y: h });
+    const major = [10, 50, 100, 500, 1000, 5000].find(s => s * this.scale > 70) || 10000;
+    const minor = major / 5;
+    for (const [step, color] of [[minor, '#f1f2f5'], [major, '#dfe2e8']]) {
+      g.strokeStyle = color; g.lineWidth = 1; g.beginPath();
+      for (let x = Math.ceil(tl.x / step) * step; x <= br.x; x += step) { const s = this.worldToScreen({ x, y: 0 }).x; g.moveTo(s, 0); g.lineTo(s, h); }
+      for (let y = Math.ceil(br.y / step) * step; y <= tl.y; y += step) { const s = this.worldToScreen({ x: 0, y }).y; g.moveTo(0, s); g.lineTo(w, s); }
+      g.stroke();
+    }
+    const o = this.worldToScreen({ x: 0, y: 0 });
+    g.strokeStyle = '#9aa'; g.beginPath(); g.moveTo(o.x, 0); g.lineTo(o.x, h); g.moveTo(0, o.y); g.lineTo(w, o.y); g.stroke();
+    g.fillStyle = '#889'; g.font = '11px sans-serif';
+    g.fillText(`grid ${major} mm`, w - 90, h - 8);
+    g.fillText('+x', w - 22, o.y - 4); g.fillText('+y', o.x + 4, 12);
+  }
+
+  _poly(g, pts, color, width, dash) {
+    g.strokeStyle = color; g.lineWidth = width; g.setLineDash(dash || []);
+    g.beginPath();
+    pts.forEach((p, i) => { const s = this.worldToScreen(p); i ? g.lineTo(s.x, s.y) : g.moveTo(s.x, s.y); });
+    g.stroke(); g.setLineDash([]);
+  }
+
+  _robot(g, pose) {
+    // heading_deg is counter-clockwise from world +y.
+    const h = pose.heading_deg * Math.PI / 180;
+    const toWorld = (rx, ry) => ({ x: pose.x_mm + rx * Math.cos(h) - ry * Math.sin(h), y: pose.y_mm + rx * Math.sin(h) + ry * Math.cos(h) });
+    const shape = (pts, fill, stroke) => {
+      g.beginPath();
+      pts.map(([x, y]) => this.worldToScreen(toWorld(x, y))).forEach((s, i) => i ? g.lineTo(s.x, s.y) : g.moveTo(s.x, s.y));
+      g.closePath();
+      if (fill) { g.fillStyle = fill; g.fill(); }
+      if (stroke) { g.strokeStyle = stroke; g.lineWidth = 1.5; g.stroke(); }
+    };
+    const { w, l } = BODY;
+    shape([[-w / 2, -l / 2], [w / 2, -l / 2], [w / 2, l / 2], [-w / 2, l / 2]], '#1f6feb14', '#1f6feb99');
+    WHEELS.forEach(([x, y], i) => {
+      shape([[x - 14, y - 30], [x + 14, y - 30], [x + 14, y + 30], [x - 14, y + 30]], '#3338', null);
+      const s = this.worldToScreen(toWorld(x, y));
+      if (this.scale > 0.5) { g.fillStyle = '#fff'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x - 3, s.y + 3); }
+    });
+    shape([[0, l / 2 + 40], [-18, l / 2 + 5], [18, l / 2 + 5]], '#1f6feb', null); // heading arrow
+    for (const [x, y] of [[0, 0], [0, MOUSE2_MM]]) {
+      const s = this.worldToScreen(toWorld(x, y));
+      g.fillStyle = '#ff7f0e'; g.beginPath(); g.arc(s.x, s.y, 3, 0, 7); g.fill();
+    }
+  }
+}
