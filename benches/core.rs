@@ -5,17 +5,12 @@
 //! - `twin_one_second`: one second of twin time in lockstep (physics at
 //!   1 kHz, mice, the firmware core, UART framing); real-time multiple =
 //!   1 s / the time shown (target ≥ 20,000×, i.e. ≤ 50 µs).
-
-use std::sync::Arc;
+//!
+//! `mwr bench perf` prints the same figures, and the daemon's loop timing.
 
 use divan::{Bencher, black_box};
-use mwr::control::controller::{ControlInput, ControllerKind, Gains};
-use mwr::control::linearizer::Linearizer;
-use mwr::control::localization::{Localizer, LocalizerConfig};
-use mwr::control::path::Preset;
-use mwr::control::reference::RefPoint;
-use mwr::geometry::Vec2;
-use mwr::robot::WheelGeometry;
+use mwr::bench::perf::TickWork;
+use mwr::control::controller::ControllerKind;
 use mwr::sim::{Twin, TwinConfig};
 
 fn main() {
@@ -24,34 +19,8 @@ fn main() {
 
 #[divan::bench(args = ControllerKind::ALL)]
 fn control_tick(bencher: Bencher, kind: ControllerKind) {
-    let path = Arc::new(Preset::Eight { size_mm: 200.0 }.build().unwrap());
-    let lin = Linearizer::paper();
-    let mut loc = Localizer::new(LocalizerConfig::default());
-    let mut ctl = kind.build(WheelGeometry::default());
-    let mut k = 0i16;
-    bencher.bench_local(|| {
-        k = k.wrapping_add(1);
-        loc.update(black_box([[k % 7 - 3, 12], [k % 5 - 2, 12]]));
-        let pose = loc.pose();
-        let progress = path.nearest_around(pose.pos, 10.0, 40.0);
-        let input = ControlInput {
-            dt_s: 0.015,
-            pose,
-            target: RefPoint {
-                pos: Vec2::new(5.0, 20.0),
-                vel: Vec2::new(0.0, 20.0),
-                s_mm: 20.0,
-                at_end: false,
-            },
-            path: &path,
-            progress,
-            heading_setpoint_rad: 0.0,
-            linearizer: &lin,
-            gains: Gains::default(),
-        };
-        let out = ctl.update(&input);
-        black_box(lin.pwm4(out.wheel_v_mm_s))
-    });
+    let mut w = TickWork::new(kind);
+    bencher.bench_local(|| black_box(w.tick()));
 }
 
 #[divan::bench]

@@ -9,8 +9,10 @@
 //! - [`calibrate`]: the linearizer from open-loop step responses (paper §III).
 //! - [`svg`]: the figures.
 //! - [`daemon`]: `mwr serve` — control loop, serial link, storage, HTTP/WebSocket API.
+//! - [`bench`]: the paper's experiments and the performance figures.
 #![warn(missing_docs)]
 
+pub mod bench;
 pub mod calibrate;
 pub mod control;
 pub mod daemon;

@@ -223,14 +223,16 @@ impl Plot {
             for (i, s) in self.series.iter().enumerate().filter(|(_, s)| !s.name.is_empty()) {
                 let y = oy + MT + 12.0 + i as f64 * 14.0;
                 let x = ox + ML + 8.0;
-                let _ = writeln!(
-                    out,
-                    r#"<line x1="{x:.1}" y1="{:.1}" x2="{:.1}" y2="{:.1}" stroke="{}" stroke-width="2"/>"#,
-                    y - 4.0,
-                    x + 16.0,
-                    y - 4.0,
-                    s.color
-                );
+                let (c, ly) = (&s.color, y - 4.0);
+                let key = match s.style {
+                    Style::Markers => format!(r#"<circle cx="{:.1}" cy="{ly:.1}" r="2.6" fill="none" stroke="{c}"/>"#, x + 8.0),
+                    Style::Line => format!(r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2"/>"#, x + 16.0),
+                    Style::Dashed => format!(
+                        r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2" stroke-dasharray="5,4"/>"#,
+                        x + 16.0
+                    ),
+                };
+                let _ = writeln!(out, "{key}");
                 let _ = writeln!(out, r#"<text x="{:.1}" y="{y:.1}">{}</text>"#, x + 20.0, esc(&s.name));
             }
         }

@@ -1,5 +1,6 @@
 //! Subcommands of `mwr`.
 
+mod bench;
 mod calibrate;
 mod serve;
 mod sim;
@@ -26,6 +27,9 @@ enum Command {
     Sim(sim::SimArgs),
     /// Build the linearizer from open-loop step responses (paper §III).
     Calibrate(calibrate::CalibrateArgs),
+    /// Reproduce the paper's experiments, and measure performance.
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
 }
 
 /// Logs to stderr; `RUST_LOG` wins over `-v`.
@@ -46,5 +50,6 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Serve(a) => serve::run(a),
         Command::Sim(a) => sim::run(a),
         Command::Calibrate(a) => calibrate::run(a),
+        Command::Bench(c) => bench::run(c),
     }
 }

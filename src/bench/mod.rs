@@ -1,0 +1,10 @@
+//! `mwr bench`: the paper's experiments, side by side for every controller,
+//! and the performance figures.
+//!
+//! - [`paper`]: the suite on the lockstep twin.
+//! - [`report`]: `results.json`, `tables.md`, SVG figures.
+//! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
+
+pub mod paper;
+pub mod perf;
+pub mod report;

@@ -1,0 +1,212 @@
+//! The paper's experiments (DIGEST §5) on the lockstep twin, for every controller.
+//!
+//! 32 straight paths of 300 mm (α0 = 0°, 5.625°, …, 84.375° and 180°, …,
+//! 264.375°, step reference) and the 8 and the ∞ (200 mm, ramp at 20 mm/s),
+//! each repeated with different seeds. A path and repeat share one seed
+//! across controllers, so they face the same robot.
+
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use serde::Serialize;
+
+use crate::control::controller::ControllerKind;
+use crate::control::linearizer::Linearizer;
+use crate::control::metrics::TrackingMetrics;
+use crate::control::path::{Preset, paper_line_angles};
+use crate::control::run::Outcome;
+use crate::experiment::{TracePoint, paper_run_config, paper_trial, run_trial};
+
+/// One path of the suite.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SuitePath {
+    /// `line_<angle>`, `eight` or `infinity`.
+    pub name: String,
+    /// The straight path's α0, if it is one.
+    pub alpha0_deg: Option<f64>,
+    /// The generator.
+    pub preset: Preset,
+}
+
+/// The paper's 34 paths.
+pub fn suite() -> Vec<SuitePath> {
+    let mut v: Vec<SuitePath> = paper_line_angles()
+        .into_iter()
+        .map(|a| SuitePath {
+            name: format!("line_{a}"),
+            alpha0_deg: Some(a),
+            preset: Preset::Line { alpha0_deg: a, length_mm: 300.0 },
+        })
+        .collect();
+    v.push(SuitePath { name: "eight".into(), alpha0_deg: None, preset: Preset::Eight { size_mm: 200.0 } });
+    v.push(SuitePath { name: "infinity".into(), alpha0_deg: None, preset: Preset::Infinity { size_mm: 200.0 } });
+    v
+}
+
+/// Metrics as `results.json` spells them.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Scores {
+    /// Integral of absolute cross-track error, mm·s.
+    pub iae: f64,
+    /// Integral of squared cross-track error, mm²·s.
+    pub ise: f64,
+    /// Largest cross-track error, mm.
+    pub max_error_mm: f64,
+    /// RMS cross-track error, mm.
+    pub rms_error_mm: f64,
+}
+
+impl From<TrackingMetrics> for Scores {
+    fn from(m: TrackingMetrics) -> Self {
+        Self { iae: m.iae, ise: m.ise, max_error_mm: m.max_error_mm, rms_error_mm: m.rms_error_mm }
+    }
+}
+
+/// One run of the suite.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchRun {
+    /// Controller name.
+    pub controller: &'static str,
+    /// Path name.
+    pub path: String,
+    /// Repeat index.
+    pub repeat: u32,
+    /// Twin seed.
+    pub seed: u64,
+    /// Whether the run completed.
+    pub completed: bool,
+    /// Why not, if it did not.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reason: Option<String>,
+    /// Scores of the true pose.
+    #[serde(rename = "true")]
+    pub truth: Scores,
+    /// Scores of the estimated pose.
+    pub est: Scores,
+    /// Run duration, s.
+    pub duration_s: f64,
+    /// Ticks (kept for the figures; not in `results.json`).
+    #[serde(skip)]
+    pub trace: Vec<TracePoint>,
+}
+
+/// Options of a suite run.
+#[derive(Debug, Clone)]
+pub struct PaperOptions {
+    /// Repeats per path and controller.
+    pub repeats: u32,
+    /// Base seed; repeat r of path p uses `seed + 1000·r + p`.
+    pub seed: u64,
+    /// Controllers to run.
+    pub controllers: Vec<ControllerKind>,
+    /// Worker threads.
+    pub threads: usize,
+}
+
+impl Default for PaperOptions {
+    fn default() -> Self {
+        Self {
+            repeats: 3,
+            seed: 1,
+            controllers: ControllerKind::ALL.to_vec(),
+            threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+        }
+    }
+}
+
+/// Runs the suite; `progress(done, total)` after each run. Traces are kept
+/// for repeat 0 only (they feed the figures).
+pub fn run_suite(opts: &PaperOptions, linearizer: &Linearizer, progress: impl Fn(usize, usize) + Sync) -> Vec<BenchRun> {
+    let paths = suite();
+    let mut jobs = Vec::new();
+    for (pi, p) in paths.iter().enumerate() {
+        for r in 0..opts.repeats {
+            for &c in &opts.controllers {
+                jobs.push((pi, p, r, c));
+            }
+        }
+    }
+    // Long runs first, so the workers finish together.
+    jobs.sort_by_key(|j| j.1.alpha0_deg.is_some());
+    let next = AtomicUsize::new(0);
+    let done = AtomicUsize::new(0);
+    let out = Mutex::new(Vec::with_capacity(jobs.len()));
+    std::thread::scope(|s| {
+        for _ in 0..opts.threads.max(1) {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(pi, p, r, c)) = jobs.get(i) else { break };
+                    let p = p.clone();
+                    let seed = opts.seed + 1000 * r as u64 + pi as u64;
+                    let run = one(p, r, c, seed, linearizer);
+                    if let Ok(mut o) = out.lock() {
+                        o.push((i, run));
+                    }
+                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
+                }
+            });
+        }
+    });
+    let mut v = out.into_inner().unwrap_or_default();
+    v.sort_by_key(|(i, _)| *i);
+    let mut runs: Vec<BenchRun> = v.into_iter().map(|(_, r)| r).collect();
+    // Report order: path (suite order), then repeat, then controller.
+    let order = |r: &BenchRun| {
+        let pi = paths.iter().position(|p| p.name == r.path).unwrap_or(0);
+        let ci = ControllerKind::ALL.iter().position(|c| c.name() == r.controller).unwrap_or(0);
+        (pi, r.repeat, ci)
+    };
+    runs.sort_by_key(order);
+    runs
+}
+
+fn one(p: SuitePath, repeat: u32, controller: ControllerKind, seed: u64, lin: &Linearizer) -> BenchRun {
+    let cfg = crate::control::run::RunConfig { controller, ..paper_run_config(&p.preset) };
+    let mut trial = paper_trial(&p.preset, cfg, seed, Vec::new());
+    trial.keep_trace = repeat == 0;
+    match run_trial(&trial, lin) {
+        Ok(r) => BenchRun {
+            controller: controller.name(),
+            path: p.name.clone(),
+            repeat,
+            seed,
+            completed: r.completed(),
+            reason: match &r.outcome {
+                Outcome::Completed => None,
+                Outcome::Aborted(s) | Outcome::Failed(s) => Some(s.clone()),
+            },
+            truth: r.truth.into(),
+            est: r.est.into(),
+            duration_s: r.truth.duration_s,
+            trace: r.trace,
+        },
+        Err(e) => BenchRun {
+            controller: controller.name(),
+            path: p.name.clone(),
+            repeat,
+            seed,
+            completed: false,
+            reason: Some(e.to_string()),
+            truth: TrackingMetrics::default().into(),
+            est: TrackingMetrics::default().into(),
+            duration_s: 0.0,
+            trace: Vec::new(),
+        },
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn suite_names_follow_the_spec() {
+        let s = suite();
+        assert_eq!(s.len(), 34);
+        let names: Vec<&str> = s.iter().map(|p| p.name.as_str()).collect();
+        for n in ["line_0", "line_5.625", "line_11.25", "line_84.375", "line_180", "line_264.375", "eight", "infinity"] {
+            assert!(names.contains(&n), "{n} missing");
+        }
+    }
+}

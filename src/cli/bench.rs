@@ -1,0 +1,199 @@
+//! `mwr bench paper` and `mwr bench perf`.
+
+use std::io::{BufRead, BufReader};
+use std::path::PathBuf;
+use std::process::{Command, Stdio};
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use indicatif::{ProgressBar, ProgressStyle};
+use mwr::bench::paper::{PaperOptions, run_suite};
+use mwr::bench::perf;
+use mwr::bench::report::{self, stat};
+use mwr::control::controller::ControllerKind;
+use mwr::daemon::telemetry::PeriodSummary;
+
+use super::calibrate::load_linearizer;
+
+/// `mwr bench …`.
+#[derive(Debug, clap::Subcommand)]
+pub enum BenchCommand {
+    /// The paper's experiments (DIGEST §5) on the lockstep twin, for each controller.
+    Paper(PaperArgs),
+    /// Control tick cost, lockstep speed, and the daemon's loop timing under load.
+    Perf(PerfArgs),
+}
+
+/// Arguments of `mwr bench paper`.
+#[derive(Debug, clap::Args)]
+pub struct PaperArgs {
+    /// Repeats per path (different seeds).
+    #[arg(long, default_value_t = 3)]
+    repeats: u32,
+    /// Base seed.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Output directory.
+    #[arg(long, default_value = "bench-results")]
+    out: PathBuf,
+    /// Controllers, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "lag,ik,lag_plus")]
+    controllers: Vec<String>,
+    /// Worker threads (default: one per CPU).
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Linearizer (calibration file); default the paper's coefficients.
+    #[arg(long)]
+    calibration: Option<PathBuf>,
+}
+
+/// Arguments of `mwr bench perf`.
+#[derive(Debug, clap::Args)]
+pub struct PerfArgs {
+    /// A running daemon (host:port); without it one is started with the embedded twin.
+    #[arg(long)]
+    url: Option<String>,
+    /// WebSocket clients.
+    #[arg(long, default_value_t = 100)]
+    clients: usize,
+    /// REST clients (each ~50 requests/s).
+    #[arg(long, default_value_t = 4)]
+    rest: usize,
+    /// Load duration, seconds.
+    #[arg(long, default_value_t = 60.0)]
+    duration_s: f64,
+    /// Bare-timer baseline duration, seconds.
+    #[arg(long, default_value_t = 10.0)]
+    baseline_s: f64,
+}
+
+/// Runs `mwr bench`.
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Paper(a) => paper(a),
+        BenchCommand::Perf(a) => perf_cmd(a),
+    }
+}
+
+fn paper(a: PaperArgs) -> anyhow::Result<()> {
+    let controllers = a
+        .controllers
+        .iter()
+        .map(|c| ControllerKind::from_name(c.trim()).with_context(|| format!("unknown controller {c:?} (lag, ik, lag_plus)")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    anyhow::ensure!(a.repeats >= 1, "--repeats must be at least 1");
+    let (_, lin) = load_linearizer(a.calibration.as_ref())?;
+    let mut opts = PaperOptions { repeats: a.repeats, seed: a.seed, controllers, ..PaperOptions::default() };
+    if let Some(t) = a.threads {
+        opts.threads = t.max(1);
+    }
+    let bar = ProgressBar::new(1);
+    bar.set_style(ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs {elapsed}").expect("template").progress_chars("=> "));
+    let t0 = Instant::now();
+    let runs = run_suite(&opts, &lin, |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    });
+    bar.finish_and_clear();
+    let wall = t0.elapsed().as_secs_f64();
+    let files = report::write_all(&a.out, &runs, &opts, wall).with_context(|| format!("writing {}", a.out.display()))?;
+    println!("{} runs in {wall:.2} s wall ({} threads)\n", runs.len(), opts.threads);
+    println!("{:<9} {:>9} {:>14} {:>14} {:>16} {:>16}", "", "completed", "lines IAE", "near 90/270", "8 IAE (max mm)", "∞ IAE (max mm)");
+    for k in &opts.controllers {
+        let mine: Vec<_> = runs.iter().filter(|r| r.controller == k.name()).collect();
+        let ok = mine.iter().filter(|r| r.completed).count();
+        let lines = stat(&mine.iter().filter(|r| r.path.starts_with("line_")).map(|r| r.truth.iae).collect::<Vec<_>>());
+        let near: Vec<f64> = mine
+            .iter()
+            .filter(|r| ["line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"].contains(&r.path.as_str()))
+            .map(|r| r.truth.iae)
+            .collect();
+        let shape = |p: &str| {
+            let v: Vec<_> = mine.iter().filter(|r| r.path == p).collect();
+            let iae = stat(&v.iter().map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
+            let max = v.iter().map(|r| r.truth.max_error_mm).fold(0.0, f64::max);
+            format!("{iae:.1} ({max:.1})")
+        };
+        println!(
+            "{:<9} {:>9} {:>14.1} {:>14.1} {:>16} {:>16}",
+            k.name(),
+            format!("{ok}/{}", mine.len()),
+            lines.mean,
+            stat(&near).mean,
+            shape("eight"),
+            shape("infinity")
+        );
+    }
+    println!("\n(IAE in mm·s of the true pose, means over repeats)");
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+fn row(name: &str, s: &PeriodSummary, extra: &str) {
+    println!("{name:<34} {:>8.3} {:>8.3} {:>8.3} {:>9.3}  {extra}", s.p50, s.p99, s.max, s.p99_jitter);
+}
+
+fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.duration_s > 0.0 && a.baseline_s > 0.0, "durations must be positive");
+    println!("control tick (localization + controller + linearizer):");
+    for k in ControllerKind::ALL {
+        println!("  {:<9} {:>8.0} ns", k.name(), perf::tick_cost_ns(k, 200_000));
+    }
+    let (alone, session) = perf::lockstep_speed(200.0);
+    println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with the host session\n");
+
+    let period = Duration::from_millis(15);
+    println!("{:<34} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
+    let base = perf::timer_baseline(period, Duration::from_secs_f64(a.baseline_s));
+    row(&format!("bare timerfd thread, {:.0} s", a.baseline_s), &base, "(the machine's floor)");
+
+    let mut child = None;
+    let addr = match &a.url {
+        Some(u) => u.trim_start_matches("http://").trim_end_matches('/').to_string(),
+        None => {
+            let data = std::env::temp_dir().join(format!("mwr-bench-{}", std::process::id()));
+            let mut c = Command::new(std::env::current_exe()?)
+                .args(["serve", "--bind", "127.0.0.1:0", "--data"])
+                .arg(&data)
+                .stdout(Stdio::piped())
+                .stderr(Stdio::null())
+                .spawn()
+                .context("starting a daemon")?;
+            let mut line = String::new();
+            BufReader::new(c.stdout.take().context("daemon stdout")?).read_line(&mut line)?;
+            child = Some((c, data));
+            line.trim().trim_start_matches("mwr listening on http://").trim_end_matches('/').to_string()
+        }
+    };
+    let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let report = rt.block_on(async {
+        // Wait for the robot, then let the loop run idle for a moment.
+        for _ in 0..100 {
+            if let Ok(s) = perf::http::get_json(&addr, "/api/status").await {
+                if s["link"]["state"] == "ready" {
+                    break;
+                }
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        perf::load(&addr, a.clients, a.rest, Duration::from_secs_f64(a.duration_s)).await
+    });
+    if let Some((mut c, data)) = child {
+        let _ = Command::new("kill").arg("-TERM").arg(c.id().to_string()).status();
+        let _ = c.wait();
+        let _ = std::fs::remove_dir_all(data);
+    }
+    let r = report.map_err(|e| anyhow::anyhow!("load test against {addr}: {e}"))?;
+    row(
+        &format!("daemon, {} WS + {} REST, {:.0} s", a.clients, a.rest, a.duration_s),
+        &r.loop_periods,
+        &format!("{} ticks, {} overruns", r.ticks, r.overruns),
+    );
+    println!(
+        "\nWebSocket: {:.1} messages/s per client ({} failures); REST: {:.0} requests/s, latency p50 {:.2} ms, p99 {:.2} ms ({} failed); {} runs driven",
+        r.ws_rate, r.ws_failures, r.rest_rate, r.rest_latency_ms.0, r.rest_latency_ms.1, r.rest_failed, r.runs
+    );
+    Ok(())
+}
