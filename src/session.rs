@@ -82,6 +82,7 @@ pub struct Session {
     last_sample_at_s: Option<f64>,
     samples_lost: u64,
     samples: u64,
+    robot_time_us: u64,
 }
 
 impl Session {
@@ -97,6 +98,7 @@ impl Session {
             last_sample_at_s: None,
             samples_lost: 0,
             samples: 0,
+            robot_time_us: 0,
         }
     }
 
@@ -157,6 +159,12 @@ impl Session {
                     }
                 }
                 self.samples += 1;
+                if let Some(prev) = self.last_sample {
+                    // Unwrap the MCU's 32-bit clock; a reboot (time going
+                    // backwards) adds nothing rather than a near-2³² jump.
+                    let dt = s.t_us.wrapping_sub(prev.t_us) as i32;
+                    self.robot_time_us += dt.max(0) as u64;
+                }
                 self.last_sample = Some(s);
                 self.last_sample_at_s = Some(now_s);
                 self.localizer.update(s.mice);
@@ -177,6 +185,13 @@ impl Session {
     /// The latest sample.
     pub fn last_sample(&self) -> Option<&Sample> {
         self.last_sample.as_ref()
+    }
+
+    /// The robot's own clock, seconds: the MCU's sample timestamps, unwrapped,
+    /// since the first sample of this session. Runs and calibrations are
+    /// timed by it, so host scheduling jitter does not distort velocities.
+    pub fn robot_time_s(&self) -> f64 {
+        self.robot_time_us as f64 * 1e-6
     }
 
     /// Seconds since the last sample arrived (`None` before the first).

@@ -225,8 +225,14 @@ impl Plot {
                 let x = ox + ML + 8.0;
                 let (c, ly) = (&s.color, y - 4.0);
                 let key = match s.style {
-                    Style::Markers => format!(r#"<circle cx="{:.1}" cy="{ly:.1}" r="2.6" fill="none" stroke="{c}"/>"#, x + 8.0),
-                    Style::Line => format!(r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2"/>"#, x + 16.0),
+                    Style::Markers => format!(
+                        r#"<circle cx="{:.1}" cy="{ly:.1}" r="2.6" fill="none" stroke="{c}"/>"#,
+                        x + 8.0
+                    ),
+                    Style::Line => format!(
+                        r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2"/>"#,
+                        x + 16.0
+                    ),
                     Style::Dashed => format!(
                         r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2" stroke-dasharray="5,4"/>"#,
                         x + 16.0

@@ -39,7 +39,11 @@ pub fn suite() -> Vec<SuitePath> {
         })
         .collect();
     v.push(SuitePath { name: "eight".into(), alpha0_deg: None, preset: Preset::Eight { size_mm: 200.0 } });
-    v.push(SuitePath { name: "infinity".into(), alpha0_deg: None, preset: Preset::Infinity { size_mm: 200.0 } });
+    v.push(SuitePath {
+        name: "infinity".into(),
+        alpha0_deg: None,
+        preset: Preset::Infinity { size_mm: 200.0 },
+    });
     v
 }
 
@@ -116,7 +120,11 @@ impl Default for PaperOptions {
 
 /// Runs the suite; `progress(done, total)` after each run. Traces are kept
 /// for repeat 0 only (they feed the figures).
-pub fn run_suite(opts: &PaperOptions, linearizer: &Linearizer, progress: impl Fn(usize, usize) + Sync) -> Vec<BenchRun> {
+pub fn run_suite(
+    opts: &PaperOptions,
+    linearizer: &Linearizer,
+    progress: impl Fn(usize, usize) + Sync,
+) -> Vec<BenchRun> {
     let paths = suite();
     let mut jobs = Vec::new();
     for (pi, p) in paths.iter().enumerate() {
@@ -205,7 +213,16 @@ mod tests {
         let s = suite();
         assert_eq!(s.len(), 34);
         let names: Vec<&str> = s.iter().map(|p| p.name.as_str()).collect();
-        for n in ["line_0", "line_5.625", "line_11.25", "line_84.375", "line_180", "line_264.375", "eight", "infinity"] {
+        for n in [
+            "line_0",
+            "line_5.625",
+            "line_11.25",
+            "line_84.375",
+            "line_180",
+            "line_264.375",
+            "eight",
+            "infinity",
+        ] {
             assert!(names.contains(&n), "{n} missing");
         }
     }

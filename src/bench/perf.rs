@@ -51,7 +51,12 @@ impl TickWork {
         let input = ControlInput {
             dt_s: 0.015,
             pose,
-            target: RefPoint { pos: Vec2::new(5.0, 20.0), vel: Vec2::new(0.0, 20.0), s_mm: 20.0, at_end: false },
+            target: RefPoint {
+                pos: Vec2::new(5.0, 20.0),
+                vel: Vec2::new(0.0, 20.0),
+                s_mm: 20.0,
+                at_end: false,
+            },
             path: &self.path,
             progress,
             heading_setpoint_rad: 0.0,
@@ -164,7 +169,12 @@ pub struct LoadReport {
 
 /// Drives `clients` WebSocket clients and `rest_workers` REST clients
 /// against the daemon at `addr` for `duration`, keeping a run active.
-pub async fn load(addr: &str, clients: usize, rest_workers: usize, duration: Duration) -> Result<LoadReport, String> {
+pub async fn load(
+    addr: &str,
+    clients: usize,
+    rest_workers: usize,
+    duration: Duration,
+) -> Result<LoadReport, String> {
     let status = http::get_json(addr, "/api/status").await?;
     let ticks0 = status["loop"]["ticks"].as_u64().unwrap_or(0);
     let over0 = status["loop"]["overruns"].as_u64().unwrap_or(0);
@@ -233,7 +243,13 @@ async fn ws_client(url: &str, deadline: Instant, c: &LoadCounters) {
     }
 }
 
-async fn rest_client(addr: &str, worker: usize, deadline: Instant, c: &LoadCounters, lat: &std::sync::Mutex<Vec<f64>>) {
+async fn rest_client(
+    addr: &str,
+    worker: usize,
+    deadline: Instant,
+    c: &LoadCounters,
+    lat: &std::sync::Mutex<Vec<f64>>,
+) {
     const PATHS: [&str; 4] = ["/api/status", "/api/runs", "/api/paths", "/metrics"];
     let mut i = worker;
     while Instant::now() < deadline {
@@ -256,8 +272,12 @@ async fn rest_client(addr: &str, worker: usize, deadline: Instant, c: &LoadCount
 
 /// Keeps a run going on a big circle until the deadline; returns how many were started.
 async fn keep_running(addr: &str, deadline: Instant) -> u64 {
-    let Ok(p) =
-        http::post_json(addr, "/api/paths", r#"{"name":"bench circle","preset":{"kind":"circle","radius_mm":150}}"#).await
+    let Ok(p) = http::post_json(
+        addr,
+        "/api/paths",
+        r#"{"name":"bench circle","preset":{"kind":"circle","radius_mm":150}}"#,
+    )
+    .await
     else {
         return 0;
     };

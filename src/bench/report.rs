@@ -29,7 +29,11 @@ pub fn stat(v: &[f64]) -> Stat {
         return Stat { mean: f64::NAN, sd: f64::NAN, cov: f64::NAN };
     }
     let mean = v.iter().sum::<f64>() / n;
-    let sd = if v.len() > 1 { (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt() } else { 0.0 };
+    let sd = if v.len() > 1 {
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
     Stat { mean, sd, cov: if mean != 0.0 { sd / mean } else { f64::NAN } }
 }
 
@@ -92,7 +96,10 @@ pub fn tables_md(runs: &[BenchRun]) -> String {
         md.push('\n');
     }
     let _ = writeln!(md, "## The 8 and the ∞ (ramp, 20 mm/s)\n");
-    let _ = writeln!(md, "| path | controller | completed | IAE mean ± SD [mm·s] | ISE mean ± SD [mm²·s] | max error [mm] (worst repeat) | RMS [mm] |");
+    let _ = writeln!(
+        md,
+        "| path | controller | completed | IAE mean ± SD [mm·s] | ISE mean ± SD [mm²·s] | max error [mm] (worst repeat) | RMS [mm] |"
+    );
     let _ = writeln!(md, "|---|---|---:|---:|---:|---:|---:|");
     for path in ["eight", "infinity"] {
         for k in &ctrls {
@@ -118,10 +125,20 @@ pub fn tables_md(runs: &[BenchRun]) -> String {
     let _ = writeln!(md, "\n## Where the paper struggles: IAE of `lag_plus` and `ik` relative to `lag`\n");
     let _ = writeln!(md, "| path | lag IAE | ik / lag | lag_plus / lag |");
     let _ = writeln!(md, "|---|---:|---:|---:|");
-    for path in ["eight", "infinity", "line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"] {
+    for path in [
+        "eight",
+        "infinity",
+        "line_73.125",
+        "line_78.75",
+        "line_84.375",
+        "line_253.125",
+        "line_258.75",
+        "line_264.375",
+    ] {
         let mean = |k: &str| stat(&of(runs, k, path).map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
         let lag = mean("lag");
-        let _ = writeln!(md, "| {path} | {lag:.2} | {:.2} | {:.2} |", mean("ik") / lag, mean("lag_plus") / lag);
+        let _ =
+            writeln!(md, "| {path} | {lag:.2} | {:.2} | {:.2} |", mean("ik") / lag, mean("lag_plus") / lag);
     }
     let _ = writeln!(md, "\n## Completion and localization\n");
     let _ = writeln!(md, "| controller | runs completed | mean |est − true| IAE difference [mm·s] |");
@@ -146,12 +163,18 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
         let panels: Vec<Plot> = groups
             .iter()
             .map(|&(lo, hi, tag)| {
-                let mut p = Plot::new(&format!("{tag} α0 {lo}°–{}° · {}", hi - 5.625, k.name()), "x [mm]", "y [mm]");
+                let mut p =
+                    Plot::new(&format!("{tag} α0 {lo}°–{}° · {}", hi - 5.625, k.name()), "x [mm]", "y [mm]");
                 p.equal_aspect = true;
                 p.legend = false;
                 for (i, (a, name)) in lines.iter().filter(|(a, _)| *a >= lo && *a < hi).enumerate() {
                     let dir = ((a + 180.0).to_radians().cos(), (a + 180.0).to_radians().sin());
-                    p.series.push(Series::new("", vec![(0.0, 0.0), (300.0 * dir.0, 300.0 * dir.1)], Style::Dashed, "#aaaaaa"));
+                    p.series.push(Series::new(
+                        "",
+                        vec![(0.0, 0.0), (300.0 * dir.0, 300.0 * dir.1)],
+                        Style::Dashed,
+                        "#aaaaaa",
+                    ));
                     if let Some(r) = of(runs, k.name(), name).find(|r| r.repeat == 0) {
                         let pts = r.trace.iter().map(|t| (t.truth.x, t.truth.y)).collect();
                         p.series.push(Series::new(name.as_str(), pts, Style::Line, COLORS[i % COLORS.len()]));
@@ -162,8 +185,11 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
             .collect();
         out.push((format!("fig16_lines_{}.svg", k.name()), grid(&panels, 2)));
     }
-    for (path, preset) in [("eight", Preset::Eight { size_mm: 200.0 }), ("infinity", Preset::Infinity { size_mm: 200.0 })] {
-        let reference: Vec<(f64, f64)> = preset.build().map(|p| p.points().iter().map(|q| (q.x, q.y)).collect()).unwrap_or_default();
+    for (path, preset) in
+        [("eight", Preset::Eight { size_mm: 200.0 }), ("infinity", Preset::Infinity { size_mm: 200.0 })]
+    {
+        let reference: Vec<(f64, f64)> =
+            preset.build().map(|p| p.points().iter().map(|q| (q.x, q.y)).collect()).unwrap_or_default();
         let panels: Vec<Plot> = ctrls
             .iter()
             .map(|k| {
@@ -180,7 +206,8 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
             })
             .collect();
         out.push((format!("fig17_{path}.svg"), grid(&panels, ctrls.len().min(3))));
-        let mut e = Plot::new(&format!("cross-track error over time · {path}"), "time [s]", "error [mm] (true pose)");
+        let mut e =
+            Plot::new(&format!("cross-track error over time · {path}"), "time [s]", "error [mm] (true pose)");
         for (i, k) in ctrls.iter().enumerate() {
             if let Some(r) = of(runs, k.name(), path).find(|r| r.repeat == 0) {
                 let pts = r.trace.iter().map(|t| (t.t_s, t.true_error_mm)).collect();
@@ -191,7 +218,12 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
     }
     let mut iae = Plot::new("IAE by α0 (mean over repeats)", "α0 [°]", "IAE [mm·s] (true pose)");
     for (i, k) in ctrls.iter().enumerate() {
-        let pts = lines.iter().map(|(a, name)| (*a, stat(&of(runs, k.name(), name).map(|r| r.truth.iae).collect::<Vec<_>>()).mean)).collect();
+        let pts = lines
+            .iter()
+            .map(|(a, name)| {
+                (*a, stat(&of(runs, k.name(), name).map(|r| r.truth.iae).collect::<Vec<_>>()).mean)
+            })
+            .collect();
         iae.series.push(Series::new(k.name(), pts, Style::Markers, COLORS[i]));
     }
     out.push(("iae_by_angle.svg".into(), iae.to_svg()));
@@ -199,7 +231,12 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
 }
 
 /// Writes everything into `dir`; returns the paths written.
-pub fn write_all(dir: &Path, runs: &[BenchRun], opts: &PaperOptions, wall_s: f64) -> std::io::Result<Vec<PathBuf>> {
+pub fn write_all(
+    dir: &Path,
+    runs: &[BenchRun],
+    opts: &PaperOptions,
+    wall_s: f64,
+) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let mut written = Vec::new();
     let mut put = |name: &str, body: &str| -> std::io::Result<()> {

@@ -79,7 +79,10 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     let controllers = a
         .controllers
         .iter()
-        .map(|c| ControllerKind::from_name(c.trim()).with_context(|| format!("unknown controller {c:?} (lag, ik, lag_plus)")))
+        .map(|c| {
+            ControllerKind::from_name(c.trim())
+                .with_context(|| format!("unknown controller {c:?} (lag, ik, lag_plus)"))
+        })
         .collect::<anyhow::Result<Vec<_>>>()?;
     anyhow::ensure!(a.repeats >= 1, "--repeats must be at least 1");
     let (_, lin) = load_linearizer(a.calibration.as_ref())?;
@@ -88,7 +91,11 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         opts.threads = t.max(1);
     }
     let bar = ProgressBar::new(1);
-    bar.set_style(ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs {elapsed}").expect("template").progress_chars("=> "));
+    bar.set_style(
+        ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs {elapsed}")
+            .expect("template")
+            .progress_chars("=> "),
+    );
     let t0 = Instant::now();
     let runs = run_suite(&opts, &lin, |done, total| {
         bar.set_length(total as u64);
@@ -96,16 +103,25 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    let files = report::write_all(&a.out, &runs, &opts, wall).with_context(|| format!("writing {}", a.out.display()))?;
+    let files = report::write_all(&a.out, &runs, &opts, wall)
+        .with_context(|| format!("writing {}", a.out.display()))?;
     println!("{} runs in {wall:.2} s wall ({} threads)\n", runs.len(), opts.threads);
-    println!("{:<9} {:>9} {:>14} {:>14} {:>16} {:>16}", "", "completed", "lines IAE", "near 90/270", "8 IAE (max mm)", "∞ IAE (max mm)");
+    println!(
+        "{:<9} {:>9} {:>14} {:>14} {:>16} {:>16}",
+        "", "completed", "lines IAE", "near 90/270", "8 IAE (max mm)", "∞ IAE (max mm)"
+    );
     for k in &opts.controllers {
         let mine: Vec<_> = runs.iter().filter(|r| r.controller == k.name()).collect();
         let ok = mine.iter().filter(|r| r.completed).count();
-        let lines = stat(&mine.iter().filter(|r| r.path.starts_with("line_")).map(|r| r.truth.iae).collect::<Vec<_>>());
+        let lines = stat(
+            &mine.iter().filter(|r| r.path.starts_with("line_")).map(|r| r.truth.iae).collect::<Vec<_>>(),
+        );
         let near: Vec<f64> = mine
             .iter()
-            .filter(|r| ["line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"].contains(&r.path.as_str()))
+            .filter(|r| {
+                ["line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"]
+                    .contains(&r.path.as_str())
+            })
             .map(|r| r.truth.iae)
             .collect();
         let shape = |p: &str| {
@@ -193,7 +209,13 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     );
     println!(
         "\nWebSocket: {:.1} messages/s per client ({} failures); REST: {:.0} requests/s, latency p50 {:.2} ms, p99 {:.2} ms ({} failed); {} runs driven",
-        r.ws_rate, r.ws_failures, r.rest_rate, r.rest_latency_ms.0, r.rest_latency_ms.1, r.rest_failed, r.runs
+        r.ws_rate,
+        r.ws_failures,
+        r.rest_rate,
+        r.rest_latency_ms.0,
+        r.rest_latency_ms.1,
+        r.rest_failed,
+        r.runs
     );
     Ok(())
 }

@@ -17,13 +17,25 @@ use super::sim::load_twin_config;
 #[derive(Debug, clap::Args)]
 pub struct CalibrateArgs {
     /// Calibrate the lockstep twin (simulated, as fast as the CPU allows).
-    #[arg(long)]
+    #[arg(long, conflicts_with_all = ["serial", "pty"])]
     sim: bool,
-    /// Twin configuration for `--sim`, JSON.
-    #[arg(long, requires = "sim")]
+    /// Calibrate the robot on this serial port (real hardware, or `mwr sim`'s pty), in real time.
+    #[arg(long, conflicts_with = "pty")]
+    serial: Option<PathBuf>,
+    /// Calibrate the twin behind an in-process pseudo-terminal, in real time (the whole serial path).
+    #[arg(long)]
+    pty: bool,
+    /// Baud rate for --serial.
+    #[arg(long, default_value_t = 115_200)]
+    baud: u32,
+    /// Do not ask before moving a real robot.
+    #[arg(long)]
+    yes: bool,
+    /// Twin configuration for `--sim` and `--pty`, JSON.
+    #[arg(long)]
     twin_config: Option<PathBuf>,
-    /// Twin seed for `--sim`.
-    #[arg(long, requires = "sim")]
+    /// Twin seed for `--sim` and `--pty`.
+    #[arg(long)]
     seed: Option<u64>,
     /// Where to write the calibration file.
     #[arg(long, default_value = "calibration.json")]
@@ -99,19 +111,147 @@ fn show(bar: &ProgressBar, p: &Progress) {
 
 /// Runs `mwr calibrate`.
 pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.sim, "choose a robot: --sim (the lockstep twin)");
     let cfg = args.procedure()?;
-    let (_, active) = load_linearizer(args.calibration.as_ref())?;
+    let (name, active) = load_linearizer(args.calibration.as_ref())?;
     let mut twin = load_twin_config(args.twin_config.as_ref())?;
     if let Some(s) = args.seed {
         twin.seed = s;
     }
+    if args.serial.is_some() || args.pty {
+        return live::run(&args, cfg, (name, active), twin);
+    }
+    anyhow::ensure!(
+        args.sim,
+        "choose a robot: --sim (lockstep twin), --pty (twin over a pty) or --serial PATH"
+    );
     let bar = progress_bar();
     let t0 = Instant::now();
     let file = calibrate::lockstep(twin, cfg, active, |p| show(&bar, p))?;
     bar.finish_and_clear();
     let wall = t0.elapsed();
     finish(&file, &args, Some(wall.as_secs_f64()))
+}
+
+/// Calibration in real time through the daemon's own control loop and
+/// serial code, without its HTTP side.
+mod live {
+    use std::io::{BufRead, IsTerminal, Write};
+    use std::sync::Arc;
+    use std::time::Duration;
+
+    use anyhow::Context;
+    use mwr::calibrate::file::CalibrationFile;
+    use mwr::calibrate::procedure::CalibrationConfig;
+    use mwr::control::linearizer::Linearizer;
+    use mwr::control::localization::LocalizerConfig;
+    use mwr::daemon::control::{self, CalJob, Command, LoopConfig};
+    use mwr::daemon::storage::{self, Db};
+    use mwr::sim::{PtyTwin, TwinConfig};
+
+    use super::{CalibrateArgs, finish, progress_bar, show};
+
+    pub fn run(
+        args: &CalibrateArgs,
+        cfg: CalibrationConfig,
+        active: (String, Linearizer),
+        twin: TwinConfig,
+    ) -> anyhow::Result<()> {
+        let est = cfg.estimated_duration_s();
+        let side = 2.0 * cfg.area_half_side_mm(active.1.v_max_mm_s());
+        println!(
+            "calibration: {} steps, about {:.0} min; the robot needs a clear {side:.0} × {side:.0} mm area around its start",
+            cfg.pwms().len() * 4,
+            est / 60.0
+        );
+        if args.serial.is_some() && !args.yes && std::io::stdin().is_terminal() {
+            print!("press Enter to start (Ctrl-C to cancel) ");
+            std::io::stdout().flush()?;
+            let mut line = String::new();
+            std::io::stdin().lock().read_line(&mut line)?;
+        }
+        let data = std::env::temp_dir().join(format!("mwr-calibrate-{}", std::process::id()));
+        let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+        let result = rt.block_on(drive(args, cfg, active, twin, &data));
+        let _ = std::fs::remove_dir_all(&data);
+        let (file, wall) = result?;
+        finish(&file, args, Some(wall))
+    }
+
+    async fn drive(
+        args: &CalibrateArgs,
+        cfg: CalibrationConfig,
+        active: (String, Linearizer),
+        twin_cfg: TwinConfig,
+        data: &std::path::Path,
+    ) -> anyhow::Result<(CalibrationFile, f64)> {
+        let (db, _) = Db::open(data)?;
+        let (path, twin, driver) = match &args.serial {
+            Some(p) => (p.clone(), None, None),
+            None => {
+                let (t, d) = PtyTwin::open(twin_cfg.clone()).context("opening a pty for the twin")?;
+                let stop = t.stop_flag();
+                (t.path().to_path_buf(), Some(Arc::new(t)), Some((d, stop)))
+            }
+        };
+        let loop_cfg = LoopConfig {
+            period: Duration::from_millis(15),
+            stale_after: Duration::from_millis(50),
+            serial_path: path.clone(),
+            baud: args.baud,
+            geometry: twin_cfg.geometry,
+            localizer: LocalizerConfig { mouse_spacing_mm: twin_cfg.mouse_spacing_mm, ..Default::default() },
+            linearizer: active,
+        };
+        let (handle, thread) = control::spawn(loop_cfg, db.clone(), driver)?;
+        let t0 = std::time::Instant::now();
+        // Wait for the robot.
+        let mut ready = false;
+        for _ in 0..100 {
+            let s = handle.ask(Command::Status).await.context("control loop stopped")?;
+            if s.link_state.name() == "ready" {
+                ready = true;
+                break;
+            }
+            tokio::time::sleep(Duration::from_millis(100)).await;
+        }
+        anyhow::ensure!(ready, "no handshake from the robot on {}", path.display());
+        handle
+            .ask(|r| Command::StartCalibration(cfg, r))
+            .await
+            .context("control loop stopped")?
+            .map_err(|e| anyhow::anyhow!("{e}"))?;
+        let bar = progress_bar();
+        let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
+        let mut stopping = false;
+        let id = loop {
+            tokio::select! {
+                _ = &mut ctrl_c, if !stopping => {
+                    bar.println("Ctrl-C: stopping the motors; keeping the steps measured so far");
+                    handle.tell(Command::StopCalibration).await;
+                    stopping = true;
+                }
+                _ = tokio::time::sleep(Duration::from_millis(200)) => {}
+            }
+            let s = handle.ask(Command::Status).await.context("control loop stopped")?;
+            match s.calibration_job {
+                Some(CalJob::Running { progress }) => show(&bar, &progress),
+                Some(CalJob::Done { calibration_id, .. }) => break calibration_id,
+                Some(CalJob::Failed { reason }) => anyhow::bail!("calibration failed: {reason}"),
+                _ => {}
+            }
+        };
+        bar.finish_and_clear();
+        let _ = handle.ask(Command::Shutdown).await;
+        let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+        let (_, json) = db
+            .read(move |c| storage::calibration_json(c, Some(id)))
+            .await?
+            .context("calibration result not stored")?;
+        drop(twin);
+        let mut file = CalibrationFile::from_json(&json).map_err(|e| anyhow::anyhow!("{e}"))?;
+        file.name = format!("{} on {}", file.name, path.display());
+        Ok((file, t0.elapsed().as_secs_f64()))
+    }
 }
 
 /// Writes the file and the plots, prints the summary table.

@@ -648,7 +648,7 @@ impl ControlLoop {
         let t = self.now_s(now);
 
         self.maintain_link(now, t);
-        self.drive(t);
+        self.drive();
         self.publish(t);
 
         let took = now.elapsed();
@@ -714,7 +714,7 @@ impl ControlLoop {
         }
     }
 
-    fn drive(&mut self, t: f64) {
+    fn drive(&mut self) {
         self.last_tick_out = None;
         if self.estop {
             self.send(&HostMsg::Stop);
@@ -724,6 +724,8 @@ impl ControlLoop {
             return;
         }
         let pose = self.session.pose();
+        // Jobs run on the robot's clock (its sample timestamps), not ours.
+        let t = self.session.robot_time_s();
         let pwm = match &mut self.job {
             None => return,
             Some(Job::Run { run, .. }) => {
