@@ -187,10 +187,10 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     let report = rt.block_on(async {
         // Wait for the robot, then let the loop run idle for a moment.
         for _ in 0..100 {
-            if let Ok(s) = perf::http::get_json(&addr, "/api/status").await {
-                if s["link"]["state"] == "ready" {
-                    break;
-                }
+            if let Ok(s) = perf::http::get_json(&addr, "/api/status").await
+                && s["link"]["state"] == "ready"
+            {
+                break;
             }
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
