@@ -106,29 +106,32 @@ pub fn lockstep_speed(sim_s: f64) -> (f64, f64) {
     (alone, sim_s / t.elapsed().as_secs_f64())
 }
 
-/// Jitter of a bare `timerfd` thread at `period` for `duration`: the floor
-/// the machine itself sets for any loop.
-pub fn timer_baseline(period: Duration, duration: Duration) -> PeriodSummary {
+/// Jitter of a bare `timerfd` thread at `period` for `duration`, and how
+/// many of its ticks missed expiries: the floor the machine itself sets for
+/// any loop.
+pub fn timer_baseline(period: Duration, duration: Duration) -> (PeriodSummary, u64) {
     let handle = std::thread::spawn(move || {
         try_realtime(20);
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("runtime");
         rt.block_on(async move {
             let mut ticker = Ticker::new(period).expect("timerfd");
-            let mut periods = Vec::new();
+            let (mut periods, mut overruns) = (Vec::new(), 0u64);
             let start = Instant::now();
             let mut last = Instant::now();
             while start.elapsed() < duration {
-                let _ = ticker.tick().await;
+                if ticker.tick().await.unwrap_or(1) > 1 {
+                    overruns += 1;
+                }
                 let now = Instant::now();
                 periods.push(((now - last).as_secs_f64() * 1e3) as f32);
                 last = now;
             }
             periods.remove(0);
-            periods
+            (periods, overruns)
         })
     });
-    let periods = handle.join().unwrap_or_default();
-    summarize(&periods, period.as_secs_f64() * 1e3)
+    let (periods, overruns) = handle.join().unwrap_or_default();
+    (summarize(&periods, period.as_secs_f64() * 1e3), overruns)
 }
 
 /// Counters shared by the load generators.

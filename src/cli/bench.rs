@@ -162,8 +162,13 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
 
     let period = Duration::from_millis(15);
     println!("{:<34} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
-    let base = perf::timer_baseline(period, Duration::from_secs_f64(a.baseline_s));
-    row(&format!("bare timerfd thread, {:.0} s", a.baseline_s), &base, "(the machine's floor)");
+    let (base, base_over) = perf::timer_baseline(period, Duration::from_secs_f64(a.baseline_s));
+    let expected = (a.baseline_s / period.as_secs_f64()) as u64;
+    row(
+        &format!("bare timerfd thread, {:.0} s", a.baseline_s),
+        &base,
+        &format!("{base_over} overruns in ~{expected} ticks (the machine's floor)"),
+    );
 
     let mut child = None;
     let addr = match &a.url {
