@@ -236,3 +236,35 @@ pub fn encode_into(msg: &HostMsg, out: &mut Vec<u8>) {
         out.extend_from_slice(&buf[..n]);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn reply(version: u16) -> Vec<u8> {
+        let msg = McuMsg::HelloReply(HelloReply {
+            protocol_version: version,
+            firmware_version: [9, 9, 9],
+            um_per_count: 10,
+            sample_period_us: 5000,
+            watchdog_ms: 100,
+        });
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(&msg, &mut buf).unwrap();
+        buf[..n].to_vec()
+    }
+
+    #[test]
+    fn a_protocol_mismatch_is_refused() {
+        let mut s = Session::new(LocalizerConfig::default());
+        s.hello();
+        let mut events = Vec::new();
+        s.on_bytes(&reply(PROTOCOL_VERSION + 1), 0.0, &mut events);
+        assert_eq!(events, vec![Event::VersionMismatch { robot: PROTOCOL_VERSION + 1 }]);
+        assert_eq!(s.phase(), Phase::Mismatch { robot: PROTOCOL_VERSION + 1 });
+        s.hello();
+        events.clear();
+        s.on_bytes(&reply(PROTOCOL_VERSION), 1.0, &mut events);
+        assert_eq!(s.phase(), Phase::Ready);
+    }
+}

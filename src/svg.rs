@@ -295,6 +295,8 @@ mod tests {
         let p = Plot::new("a < b", "t [s]", "x [mm]")
             .with(Series::new("data", vec![(0.0, 0.0), (1.0, 2.0)], Style::Line, COLORS[0]))
             .with(Series::new("pts", vec![(0.5, 1.0), (f64::NAN, 1.0)], Style::Markers, COLORS[1]));
+        let mut p = p;
+        p.legend = false;
         let svg = p.to_svg();
         assert!(svg.starts_with("<svg") && svg.ends_with("</svg>\n"));
         assert!(svg.contains("a &lt; b"));

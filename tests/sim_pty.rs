@@ -66,12 +66,16 @@ async fn handshake_and_samples_over_the_pty() {
     let reply = reply.expect("no HelloReply");
     assert_eq!(reply.protocol_version, PROTOCOL_VERSION);
     let elapsed = counting_since.unwrap().elapsed().as_secs_f64();
-    let rate = samples.len() as f64 / elapsed;
-    let want = 1e6 / reply.sample_period_us as f64;
-    assert!((rate - want).abs() < 0.1 * want, "{rate:.1} samples/s, expected {want}");
+    // The sample rate is the MCU's: every sample, in sequence, one period
+    // apart on its clock.
     assert!(samples.windows(2).all(|w| w[1].seq == w[0].seq + 1), "samples lost on the pty");
-    // The MCU clock agrees with the sample period.
     let span_us = samples.last().unwrap().t_us.wrapping_sub(samples[0].t_us) as f64;
     let per = span_us / (samples.len() - 1) as f64;
     assert!((per - reply.sample_period_us as f64).abs() < 50.0, "{per} µs per sample");
+    // In wall time the twin's world stands still while this machine is
+    // stalled (a VM host pausing CPUs), so allow for lost wall seconds.
+    let rate = samples.len() as f64 / elapsed;
+    let want = 1e6 / reply.sample_period_us as f64;
+    eprintln!("{rate:.1} samples per wall second (nominal {want})");
+    assert!(rate > 0.6 * want && rate < 1.05 * want, "{rate:.1} samples/s, expected {want}");
 }

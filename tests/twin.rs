@@ -165,3 +165,35 @@ fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
         assert!(travel[m].norm() > 20.0, "the test must actually move the robot");
     }
 }
+
+#[test]
+fn an_mcu_reset_is_seen_by_the_host_and_a_new_hello_recovers() {
+    use mwr::session::Phase;
+    use mwr::sim::{FaultEvent, FaultKind};
+    let mut cfg = TwinConfig::default();
+    cfg.faults.events.push(FaultEvent { at_s: 0.5, duration_s: 0.0, kind: FaultKind::McuReset });
+    let mut ls = lockstep(cfg);
+    ls.hold_pwm([100; 4], 400_000, |_, _| {});
+    ls.run_for_us(300_000);
+    let events = ls.take_events();
+    assert!(events.contains(&Event::McuReset), "no McuReset among {} events", events.len());
+    assert_eq!(ls.twin.resets(), 1);
+    assert_eq!(ls.twin.truth().duty, [0; 4], "a rebooted MCU has its motors off");
+    let hello = ls.session.hello();
+    ls.send(&hello);
+    ls.run_for_us(20_000);
+    assert_eq!(ls.session.phase(), Phase::Ready);
+}
+
+#[test]
+fn line_noise_is_rejected_and_samples_keep_flowing() {
+    let mut cfg = TwinConfig::default();
+    cfg.faults.corrupt_byte_rate = 0.002;
+    cfg.faults.drop_byte_rate = 0.001;
+    let mut ls = lockstep(cfg);
+    ls.run_for_us(10_000_000);
+    let stats = ls.session.stats();
+    assert!(stats.decoder.frames_bad() > 10, "{stats:?}");
+    assert!(stats.samples > 1800, "{stats:?}");
+    assert!(stats.samples_lost > 10 && stats.samples_lost < 200, "{stats:?}");
+}

@@ -141,7 +141,10 @@ pub fn tables_md(runs: &[BenchRun]) -> String {
             writeln!(md, "| {path} | {lag:.2} | {:.2} | {:.2} |", mean("ik") / lag, mean("lag_plus") / lag);
     }
     let _ = writeln!(md, "\n## Completion and localization\n");
-    let _ = writeln!(md, "| controller | runs completed | mean difference of IAE, estimated vs true pose [mm·s] |");
+    let _ = writeln!(
+        md,
+        "| controller | runs completed | mean difference of IAE, estimated vs true pose [mm·s] |"
+    );
     let _ = writeln!(md, "|---|---:|---:|");
     for k in &ctrls {
         let rs: Vec<&BenchRun> = runs.iter().filter(|r| r.controller == k.name()).collect();

@@ -115,11 +115,6 @@ impl Linearizer {
         Self::new(curves, PAPER_V_MAX_MM_S)
     }
 
-    /// The four curves, [`Actuation::ALL`] order.
-    pub fn curves(&self) -> &[ActuationCurve; 4] {
-        &self.curves
-    }
-
     /// Commands are clamped to `±v_max_mm_s`.
     pub fn v_max_mm_s(&self) -> f64 {
         self.v_max_mm_s

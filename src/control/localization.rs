@@ -73,7 +73,6 @@ pub struct Localizer {
     window_pos: usize,
     residual_sum_mm: f64,
     fault: bool,
-    distance_mm: f64,
     samples: u64,
 }
 
@@ -88,7 +87,6 @@ impl Localizer {
             window_pos: 0,
             residual_sum_mm: 0.0,
             fault: false,
-            distance_mm: 0.0,
             samples: 0,
         };
         l.reset(Pose::ORIGIN);
@@ -114,17 +112,11 @@ impl Localizer {
         self.window.iter_mut().for_each(|r| *r = 0.0);
         self.residual_sum_mm = 0.0;
         self.fault = false;
-        self.distance_mm = 0.0;
     }
 
     /// Current pose estimate.
     pub fn pose(&self) -> Pose {
         self.pose
-    }
-
-    /// Distance travelled by the centre since the last reset, mm.
-    pub fn distance_mm(&self) -> f64 {
-        self.distance_mm
     }
 
     /// Along-axis disagreement of the mice summed over the window, mm.
@@ -153,7 +145,6 @@ impl Localizer {
         let spacing = self.cfg.mouse_spacing_mm;
         let dphi = (d1.x - d2.x) / spacing;
         let t = Vec2::new(d1.x, 0.5 * (d1.y + d2.y));
-        self.distance_mm += t.norm();
         match self.cfg.integration {
             Integration::Exact => {
                 let (a, b) = if dphi.abs() < 1e-6 {

@@ -197,16 +197,6 @@ impl Path {
         self.nearest_in(p, first, last.max(first + 1), &mut best);
         self.finish(best)
     }
-
-    /// The path moved by `offset`.
-    pub fn translated(&self, offset: Vec2) -> Path {
-        let shift = |(lo, hi): &(Vec2, Vec2)| (*lo + offset, *hi + offset);
-        Path {
-            points: self.points.iter().map(|p| *p + offset).collect(),
-            cum_mm: self.cum_mm.clone(),
-            chunks: self.chunks.iter().map(shift).collect(),
-        }
-    }
 }
 
 /// A generated path (the API's `preset`), every shape starting at the origin.

@@ -95,11 +95,6 @@ impl Line {
             self.read_pos = 0;
         }
     }
-
-    /// Time the line needs per byte, µs.
-    pub fn byte_us(&self) -> f64 {
-        self.byte_us
-    }
 }
 
 #[cfg(test)]

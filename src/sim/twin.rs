@@ -211,11 +211,6 @@ impl Twin {
         &self.plant
     }
 
-    /// The firmware core, for tests.
-    pub fn firmware(&self) -> &SimFirmware {
-        &self.fw
-    }
-
     /// How many times the MCU has been reset by a fault.
     pub fn resets(&self) -> u32 {
         self.resets

@@ -16,7 +16,7 @@ use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::RunConfig;
 use crate::daemon::control::Command;
-use crate::daemon::storage::{self, RunRecord, StorageMsg};
+use crate::daemon::storage::{self, RunRecord, StorageMsg, TelemetryRow};
 use crate::geometry::Vec2;
 
 #[derive(Debug, Deserialize)]
@@ -197,28 +197,9 @@ pub async fn telemetry(
     }
     let mut out = String::with_capacity(rows.len() * 120);
     if format == "csv" {
-        out.push_str("t_s,x_mm,y_mm,heading_deg,ref_x_mm,ref_y_mm,error_mm,v1_mm_s,v2_mm_s,v3_mm_s,v4_mm_s,pwm1,pwm2,pwm3,pwm4\n");
+        out.push_str(TelemetryRow::CSV_HEADER);
         for r in &rows {
-            let v = r.v_mm_s;
-            let p = r.pwm;
-            out += &format!(
-                "{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{}\n",
-                r.t_s,
-                r.x_mm,
-                r.y_mm,
-                r.heading_deg,
-                r.ref_x_mm,
-                r.ref_y_mm,
-                r.error_mm,
-                v[0],
-                v[1],
-                v[2],
-                v[3],
-                p[0],
-                p[1],
-                p[2],
-                p[3]
-            );
+            r.write_csv(&mut out);
         }
         let name = format!("attachment; filename=\"run-{id}.csv\"");
         Ok(([(header::CONTENT_TYPE, "text/csv".to_string()), (header::CONTENT_DISPOSITION, name)], out)
