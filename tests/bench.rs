@@ -1,7 +1,7 @@
 //! `mwr bench paper`'s artefacts: results.json's shape and what the
 //! benchmark issue requires of a default run (one repeat here, for time).
 
-use mwr::bench::paper::{PaperOptions, run_suite};
+use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::report::{figures, results_json, tables_md};
 use mwr::control::linearizer::Linearizer;
 use serde_json::Value;
@@ -31,16 +31,7 @@ fn the_suite_writes_what_the_paper_reports() {
     for p in ["eight", "infinity"] {
         assert!(find("lag", p)["true"]["max_error_mm"].as_f64().unwrap() <= 10.0);
     }
-    for p in [
-        "eight",
-        "infinity",
-        "line_73.125",
-        "line_78.75",
-        "line_84.375",
-        "line_253.125",
-        "line_258.75",
-        "line_264.375",
-    ] {
+    for p in ["eight", "infinity"].into_iter().chain(NEAR_90_270) {
         let ratio = find("lag_plus", p)["true"]["iae"].as_f64().unwrap()
             / find("lag", p)["true"]["iae"].as_f64().unwrap();
         assert!(ratio <= 0.5, "{p}: lag_plus/lag IAE {ratio:.2}");

@@ -17,6 +17,11 @@ use crate::control::path::{Preset, paper_line_angles};
 use crate::control::run::Outcome;
 use crate::experiment::{TracePoint, paper_run_config, paper_trial, run_trial};
 
+/// The six straight paths nearest 90° and 270°, where the paper found LA-G
+/// struggling (a small velocity difference between the pairs is needed).
+pub const NEAR_90_270: [&str; 6] =
+    ["line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"];
+
 /// One path of the suite.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SuitePath {

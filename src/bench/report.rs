@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::paper::{BenchRun, PaperOptions, suite};
+use super::paper::{BenchRun, NEAR_90_270, PaperOptions, suite};
 use crate::control::controller::ControllerKind;
 use crate::control::path::Preset;
 use crate::svg::{COLORS, Plot, Series, Style, grid};
@@ -125,16 +125,7 @@ pub fn tables_md(runs: &[BenchRun]) -> String {
     let _ = writeln!(md, "\n## Where the paper struggles: IAE of `lag_plus` and `ik` relative to `lag`\n");
     let _ = writeln!(md, "| path | lag IAE | ik / lag | lag_plus / lag |");
     let _ = writeln!(md, "|---|---:|---:|---:|");
-    for path in [
-        "eight",
-        "infinity",
-        "line_73.125",
-        "line_78.75",
-        "line_84.375",
-        "line_253.125",
-        "line_258.75",
-        "line_264.375",
-    ] {
+    for path in ["eight", "infinity"].into_iter().chain(NEAR_90_270) {
         let mean = |k: &str| stat(&of(runs, k, path).map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
         let lag = mean("lag");
         let _ =

@@ -7,7 +7,7 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use mwr::bench::paper::{PaperOptions, run_suite};
+use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::perf;
 use mwr::bench::report::{self, stat};
 use mwr::control::controller::ControllerKind;
@@ -116,14 +116,8 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         let lines = stat(
             &mine.iter().filter(|r| r.path.starts_with("line_")).map(|r| r.truth.iae).collect::<Vec<_>>(),
         );
-        let near: Vec<f64> = mine
-            .iter()
-            .filter(|r| {
-                ["line_73.125", "line_78.75", "line_84.375", "line_253.125", "line_258.75", "line_264.375"]
-                    .contains(&r.path.as_str())
-            })
-            .map(|r| r.truth.iae)
-            .collect();
+        let near: Vec<f64> =
+            mine.iter().filter(|r| NEAR_90_270.contains(&r.path.as_str())).map(|r| r.truth.iae).collect();
         let shape = |p: &str| {
             let v: Vec<_> = mine.iter().filter(|r| r.path == p).collect();
             let iae = stat(&v.iter().map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
