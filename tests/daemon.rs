@@ -281,3 +281,54 @@ fn every_documented_operation_exists_and_metrics_are_exported() {
         assert!(m.contains(name), "/metrics lacks {name}");
     }
 }
+
+#[test]
+fn gains_speed_and_controller_tune_the_active_run_live() {
+    let d = Daemon::start(&temp_dir("tune"), &STALE);
+    let path = d.line(0.0, 300.0);
+    let (code, _) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    assert_eq!(code, 201);
+    let body = r#"{"controller":"lag_plus","reference":"ramp","speed_mm_s":12,"pos_kp":3.5,"head_kp":0.5}"#;
+    let (code, v) = d.send("PUT", "/api/config", body);
+    assert_eq!(code, 200, "{v}");
+    let s =
+        d.wait_for("/api/status", Duration::from_secs(3), |s| s["run"]["tuning"]["gains"]["pos_kp"] == 3.5);
+    let t = &s["run"]["tuning"];
+    assert_eq!(t["controller"], "lag_plus");
+    assert_eq!(t["speed_mm_s"], 12.0);
+    assert_eq!(t["gains"]["head_kp"], 0.5);
+    assert_eq!(d.get("/api/config").1["pos_kp"], 3.5, "and they are the new defaults");
+}
+
+#[test]
+fn calibration_through_the_api_from_start_to_active() {
+    let d = Daemon::start(&temp_dir("calapi"), &STALE);
+    // A short sweep (7 PWM values, half-second steps) to keep the test brief.
+    let cfg =
+        r#"{"pwm_from":50,"pwm_to":250,"pwm_step":40,"step_s":0.6,"settle_s":0.3,"refine_dead_zones":false}"#;
+    let (code, v) = d.send("POST", "/api/calibration/run", cfg);
+    assert_eq!(code, 202, "{v}");
+    assert!(v["estimated_s"].as_f64().unwrap() > 0.0 && v["area_mm"][0].as_f64().unwrap() > 0.0);
+    let (code, _) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{}}}"#, d.line(0.0, 50.0)));
+    assert_eq!(code, 409, "no run while calibrating");
+    let s =
+        d.wait_for("/api/status", Duration::from_secs(5), |s| s["calibration"]["job"]["state"] == "running");
+    assert!(s["calibration"]["job"]["progress"]["steps_total"].as_u64().unwrap() >= 28);
+    let job = d.wait_for("/api/calibration/run", Duration::from_secs(120), |v| {
+        matches!(v["job"]["state"].as_str(), Some("done") | Some("failed"))
+    });
+    assert_eq!(job["job"]["state"], "done", "{job}");
+    let id = job["job"]["calibration_id"].as_i64().unwrap();
+    let (_, file) = d.get(&format!("/api/calibrations/{id}"));
+    for a in ["W1W4_F", "W1W4_B", "W2W3_F", "W2W3_B"] {
+        assert!(file["actuations"][a]["r2"].as_f64().unwrap() > 0.95, "{a}: {}", file["actuations"][a]);
+    }
+    let (code, svg) = d.get_raw(&format!("/api/calibrations/{id}/plots/fits.svg"));
+    assert_eq!(code, 200);
+    assert!(String::from_utf8_lossy(&svg).starts_with("<svg"));
+    let (code, v) = d.send("POST", &format!("/api/calibrations/{id}/activate"), "");
+    assert_eq!(code, 200, "{v}");
+    let s =
+        d.wait_for("/api/status", Duration::from_secs(3), |s| s["calibration"]["name"] != "paper eqs. 9-12");
+    assert!(s["calibration"]["name"].as_str().unwrap().starts_with("calibration"), "{s}");
+}

@@ -17,6 +17,9 @@ use super::step::StepRecord;
 use crate::control::linearizer::{ActuationCurve, Cubic, Linearizer};
 use crate::robot::Actuation;
 
+/// Largest dip of a fitted PWM(v), in PWM, a calibration may have.
+pub const MAX_DROP_PWM: f64 = 2.0;
+
 /// The only version this build reads and writes.
 pub const CALIBRATION_VERSION: u32 = 1;
 
@@ -155,9 +158,14 @@ impl CalibrationFile {
                 return Err(CalibrationError::Invalid(format!("{}: coefficients must be finite", a.name())));
             }
             let cubic = Cubic::new(e.coeffs);
-            if !cubic.is_monotonic(self.v_max_mm_s) {
+            // A fit may sag a little where the characteristic is nearly flat
+            // (W2W3_F around 13 mm/s); more than 2 PWM would make the
+            // linearizer command less PWM for more speed.
+            let drop = cubic.max_drop(0.0, self.v_max_mm_s);
+            if drop > MAX_DROP_PWM {
                 return Err(CalibrationError::Invalid(format!(
-                    "{}: PWM(v) must increase over 0..{} mm/s, or the linearizer is ambiguous",
+                    "{}: PWM(v) falls by {drop:.1} PWM somewhere over 0..{} mm/s (at most {MAX_DROP_PWM} allowed): \
+                     the fit is not usable as a linearizer; sweep more PWM values",
                     a.name(),
                     self.v_max_mm_s
                 )));
@@ -203,7 +211,7 @@ mod tests {
         assert!(f.linearizer().unwrap_err().to_string().contains("W1W4_B"));
         let mut f = CalibrationFile::paper();
         f.actuations.get_mut("W2W3_F").unwrap().coeffs = [0.0, 0.0, -1.0, 60.0];
-        assert!(f.linearizer().unwrap_err().to_string().contains("must increase"));
+        assert!(f.linearizer().unwrap_err().to_string().contains("falls by"));
         assert!(CalibrationFile::from_json("{}").is_err());
     }
 }

@@ -34,18 +34,41 @@ impl Cubic {
         (3.0 * c3 * v + 2.0 * c2) * v + c1
     }
 
-    /// The velocity in `[0, v_hi]` whose PWM is `pwm`, by bisection (the
-    /// cubics are monotonic there); `None` if `pwm` is outside the range.
+    /// The smallest velocity in `[0, v_hi]` whose PWM reaches `pwm` (a scan,
+    /// then bisection in the first crossing, so a fit with a small dip still
+    /// gives the first crossing); `None` if `pwm` is outside the range.
     pub fn solve_v(&self, pwm: f64, v_hi: f64) -> Option<f64> {
-        let (mut lo, mut hi) = (0.0, v_hi);
-        if pwm < self.eval(lo) || pwm > self.eval(hi) {
+        const STEPS: usize = 400;
+        if pwm < self.eval(0.0) {
             return None;
         }
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if self.eval(mid) < pwm { lo = mid } else { hi = mid }
+        let mut lo = 0.0;
+        for i in 1..=STEPS {
+            let hi = v_hi * i as f64 / STEPS as f64;
+            if self.eval(hi) >= pwm {
+                let (mut a, mut b) = (lo, hi);
+                for _ in 0..50 {
+                    let mid = 0.5 * (a + b);
+                    if self.eval(mid) < pwm { a = mid } else { b = mid }
+                }
+                return Some(0.5 * (a + b));
+            }
+            lo = hi;
         }
-        Some(0.5 * (lo + hi))
+        None
+    }
+
+    /// The largest fall of PWM(v) below its running maximum over `[v_lo, v_hi]`:
+    /// 0 for a monotonic curve. Above about one PWM step the linearizer would
+    /// command less PWM for more speed.
+    pub fn max_drop(&self, v_lo: f64, v_hi: f64) -> f64 {
+        let (mut peak, mut drop) = (f64::MIN, 0.0f64);
+        for i in 0..=400 {
+            let p = self.eval(v_lo + (v_hi - v_lo) * i as f64 / 400.0);
+            peak = peak.max(p);
+            drop = drop.max(peak - p);
+        }
+        drop
     }
 
     /// Whether PWM(v) is strictly increasing on `[0, v_hi]` (checked on a fine grid).

@@ -17,6 +17,11 @@ use crate::daemon::telemetry::{PeriodStats, PointJson, PoseJson, TickMessage, Wh
 use crate::daemon::ticker::Ticker;
 use crate::session::{Event, Phase, Session, encode_into};
 
+/// The MCU watchdog the daemon asks for: six lost 15 ms commands in a row.
+const WATCHDOG_MS: u16 = 100;
+/// The sample period the daemon asks for (the paper's 5 ms mice).
+const SAMPLE_PERIOD_US: u32 = 5_000;
+
 mod jobs;
 
 enum Job {
@@ -152,6 +157,17 @@ impl ControlLoop {
                     self.handshakes += 1;
                     self.state = LinkState::Ready;
                     tracing::info!(firmware = ?r.firmware_version, um_per_count = r.um_per_count, "robot ready");
+                    // Whatever the firmware booted with, run with the settings
+                    // the stale check and the tests assume.
+                    if (r.watchdog_ms, r.sample_period_us) != (WATCHDOG_MS, SAMPLE_PERIOD_US) {
+                        self.send(&HostMsg::Configure {
+                            watchdog_ms: WATCHDOG_MS,
+                            sample_period_us: SAMPLE_PERIOD_US,
+                        });
+                    }
+                }
+                Event::Configured { watchdog_ms, sample_period_us } => {
+                    tracing::info!(watchdog_ms, sample_period_us, "robot configured");
                 }
                 Event::VersionMismatch { robot } => {
                     self.state = LinkState::Mismatch;
@@ -184,7 +200,7 @@ impl ControlLoop {
                         self.fault("a mouse stopped reporting (timeout)");
                     }
                 }
-                Event::Pong(_) | Event::Configured { .. } => {}
+                Event::Pong(_) => {}
             }
         }
         self.events = events;
