@@ -231,6 +231,8 @@ fn validation_names_the_problem() {
             "head_kp",
         ),
         ("/api/sim/faults", r#"{"kind":"mouse_lifted","mouse":5,"duration_s":1}"#, 422, "mouse"),
+        ("/api/calibration/run", r#"{"settle_s":-1}"#, 422, "settle_s"),
+        ("/api/calibration/run", r#"{"pwm_from":200,"pwm_to":100}"#, 422, "pwm_from"),
     ];
     d.line(0.0, 100.0);
     for (path, body, code, word) in cases {

@@ -60,6 +60,25 @@ impl Default for CalibrationConfig {
 }
 
 impl CalibrationConfig {
+    /// Refuses settings the procedure cannot run with, naming the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let within = |name: &str, v: f64, lo: f64, hi: f64| {
+            if v.is_finite() && (lo..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("`{name}` must be in [{lo}, {hi}], got {v}"))
+            }
+        };
+        if self.pwm_step == 0 || self.pwm_from >= self.pwm_to {
+            return Err("the sweep needs pwm_from < pwm_to and pwm_step ≥ 1".into());
+        }
+        within("step_s", self.step_s, 0.5, 20.0)?;
+        within("settle_s", self.settle_s, 0.0, 10.0)?;
+        within("return_tolerance_mm", self.return_tolerance_mm, 1.0, 1000.0)?;
+        within("heading_tolerance_deg", self.heading_tolerance_deg, 0.05, 45.0)?;
+        within("align_timeout_s", self.align_timeout_s, 0.5, 600.0)
+    }
+
     /// The sweep's PWM values.
     pub fn pwms(&self) -> Vec<u8> {
         let mut v: Vec<u8> = (self.pwm_from..=self.pwm_to).step_by(self.pwm_step.max(1) as usize).collect();

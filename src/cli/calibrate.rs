@@ -62,19 +62,15 @@ pub struct CalibrateArgs {
 
 impl CalibrateArgs {
     fn procedure(&self) -> anyhow::Result<CalibrationConfig> {
-        anyhow::ensure!(self.pwm_step > 0, "--pwm-step must be at least 1");
-        anyhow::ensure!(self.pwm_from < self.pwm_to, "--pwm-from must be below --pwm-to");
-        anyhow::ensure!(
-            self.step_s.is_finite() && (0.5..=20.0).contains(&self.step_s),
-            "--step-s must be between 0.5 and 20 s"
-        );
-        Ok(CalibrationConfig {
+        let cfg = CalibrationConfig {
             pwm_from: self.pwm_from,
             pwm_to: self.pwm_to,
             pwm_step: self.pwm_step,
             step_s: self.step_s,
             ..CalibrationConfig::default()
-        })
+        };
+        cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
+        Ok(cfg)
     }
 }
 

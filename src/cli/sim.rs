@@ -26,7 +26,10 @@ pub fn load_twin_config(path: Option<&PathBuf>) -> anyhow::Result<TwinConfig> {
         None => Ok(TwinConfig::default()),
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            serde_json::from_str(&text).with_context(|| format!("parsing twin config {}", p.display()))
+            let cfg: TwinConfig = serde_json::from_str(&text)
+                .with_context(|| format!("parsing twin config {}", p.display()))?;
+            cfg.validate().map_err(|e| anyhow::anyhow!("twin config {}: {e}", p.display()))?;
+            Ok(cfg)
         }
     }
 }

@@ -50,6 +50,35 @@ impl Default for TwinConfig {
     }
 }
 
+impl TwinConfig {
+    /// Refuses a twin that cannot be simulated, naming the field.
+    pub fn validate(&self) -> Result<(), String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(())
+            } else {
+                Err(format!("`{name}` must be a positive number, got {v}"))
+            }
+        };
+        positive("mouse_spacing_mm", self.mouse_spacing_mm)?;
+        positive("geometry.half_wheelbase_mm", self.geometry.half_wheelbase_mm)?;
+        positive("geometry.half_track_mm", self.geometry.half_track_mm)?;
+        positive("actuators.speed_scale", self.actuators.speed_scale)?;
+        if self.actuators.cubics.iter().flat_map(|c| c.coeffs).any(|c| !c.is_finite()) {
+            return Err("`actuators.cubics` must hold finite coefficients".into());
+        }
+        let rate = |name: &str, v: f64| {
+            if (0.0..=1.0).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("`{name}` must be a probability in [0, 1], got {v}"))
+            }
+        };
+        rate("faults.corrupt_byte_rate", self.faults.corrupt_byte_rate)?;
+        rate("faults.drop_byte_rate", self.faults.drop_byte_rate)
+    }
+}
+
 /// The drivetrain: PWM → wheel surface speed.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]

@@ -91,12 +91,7 @@ pub async fn plot(
 pub async fn start(State(state): State<Shared>, body: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
     let cfg: CalibrationConfig =
         if body.is_empty() { CalibrationConfig::default() } else { parse_json(&body)? };
-    if cfg.pwm_step == 0 || cfg.pwm_from >= cfg.pwm_to {
-        return Err(ApiError::invalid("the sweep needs pwm_from < pwm_to and pwm_step ≥ 1"));
-    }
-    if !(cfg.step_s.is_finite() && (0.5..=20.0).contains(&cfg.step_s)) {
-        return Err(ApiError::invalid("field `step_s` must be between 0.5 and 20"));
-    }
+    cfg.validate().map_err(ApiError::invalid)?;
     let est = cfg.estimated_duration_s();
     let area = 2.0 * cfg.area_half_side_mm(40.0);
     match state
