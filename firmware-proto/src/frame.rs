@@ -77,7 +77,8 @@ pub enum FrameError {
 /// returns the number of bytes written.
 pub fn encode_frame<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, EncodeError> {
     let mut body = [0u8; MAX_BODY_LEN];
-    let n = postcard::to_slice(msg, &mut body[..MAX_MSG_LEN]).map_err(|_| EncodeError::MessageTooLong)?.len();
+    let n = postcard::serialize_with_flavor(msg, Body { buf: &mut body, len: 0 })
+        .map_err(|_| EncodeError::MessageTooLong)?;
     let crc = CRC.checksum(&body[..n]);
     body[n..n + CRC_LEN].copy_from_slice(&crc.to_le_bytes());
     let body = &body[..n + CRC_LEN];
@@ -89,6 +90,41 @@ pub fn encode_frame<T: Serialize>(msg: &T, out: &mut [u8]) -> Result<usize, Enco
     let m = cobs::try_encode(body, &mut out[1..]).map_err(|_| EncodeError::BufferTooSmall)?;
     out[m + 1] = 0;
     Ok(m + 2)
+}
+
+/// A postcard storage flavor over a fixed body buffer that writes byte by
+/// byte: postcard's own `Slice` copies each varint with `memcpy`, a call that
+/// costs more than the two or three bytes it moves (measurable on the twin,
+/// and on a Cortex-M0).
+struct Body<'a> {
+    buf: &'a mut [u8; MAX_BODY_LEN],
+    len: usize,
+}
+
+impl postcard::ser_flavors::Flavor for Body<'_> {
+    type Output = usize;
+
+    #[inline]
+    fn try_extend(&mut self, data: &[u8]) -> postcard::Result<()> {
+        for &b in data {
+            self.try_push(b)?;
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn try_push(&mut self, data: u8) -> postcard::Result<()> {
+        if self.len >= MAX_MSG_LEN {
+            return Err(postcard::Error::SerializeBufferFull);
+        }
+        self.buf[self.len] = data;
+        self.len += 1;
+        Ok(())
+    }
+
+    fn finalize(self) -> postcard::Result<usize> {
+        Ok(self.len)
+    }
 }
 
 /// Decodes one frame **in place**: `encoded` is what arrived between two

@@ -69,6 +69,11 @@ impl MouseSim {
         self.position_counts[1] += d_mm.y * k;
     }
 
+    /// When the next report is due, µs.
+    pub fn next_report_us(&self) -> u64 {
+        self.next_report_us
+    }
+
     /// If a report is due at `now_us`, its PS/2 packet.
     #[inline]
     pub fn poll(&mut self, now_us: u64) -> Option<Ps2Packet> {

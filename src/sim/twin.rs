@@ -90,6 +90,8 @@ pub struct Twin {
     faults: Vec<Scheduled>,
     resets: u32,
     travel_mm: [Vec2; 2],
+    /// Earliest next report of either mouse (saves polling both every step).
+    next_mouse_us: u64,
 }
 
 impl Twin {
@@ -108,6 +110,7 @@ impl Twin {
             faults: Vec::new(),
             resets: 0,
             travel_mm: [Vec2::ZERO; 2],
+            next_mouse_us: 0,
             t_us: 0,
             cfg,
         };
@@ -152,12 +155,15 @@ impl Twin {
         self.mice[1].roll(motion.mouse2_mm);
         self.travel_mm[0] += motion.mouse1_mm;
         self.travel_mm[1] += motion.mouse2_mm;
-        for m in 0..2 {
-            if let Some(p) = self.mice[m].poll(now) {
-                for b in p.to_bytes() {
-                    self.fw.on_mouse_byte(m, b);
+        if now >= self.next_mouse_us {
+            for m in 0..2 {
+                if let Some(p) = self.mice[m].poll(now) {
+                    for b in p.to_bytes() {
+                        self.fw.on_mouse_byte(m, b);
+                    }
                 }
             }
+            self.next_mouse_us = self.mice[0].next_report_us().min(self.mice[1].next_report_us());
         }
         let mv = self.plant.battery_mv().clamp(0.0, 65_535.0) as u16;
         if self.fw.battery_mut().0 != mv {
