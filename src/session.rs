@@ -125,11 +125,6 @@ impl Session {
         HostMsg::SetPwm { seq: self.cmd_seq, duty }
     }
 
-    /// Sequence number of the last `SetPwm` produced.
-    pub fn cmd_seq(&self) -> u32 {
-        self.cmd_seq
-    }
-
     /// Feeds received bytes at time `now_s`; appends what happened to `events`.
     pub fn on_bytes(&mut self, bytes: &[u8], now_s: f64, events: &mut Vec<Event>) {
         self.decoder.extend(bytes);

@@ -305,9 +305,10 @@ fn gains_speed_and_controller_tune_the_active_run_live() {
 #[test]
 fn calibration_through_the_api_from_start_to_active() {
     let d = Daemon::start(&temp_dir("calapi"), &STALE);
-    // A short sweep (7 PWM values, half-second steps) to keep the test brief.
-    let cfg =
-        r#"{"pwm_from":50,"pwm_to":250,"pwm_step":40,"step_s":0.6,"settle_s":0.3,"refine_dead_zones":false}"#;
+    // A short sweep (7 PWM values, short steps) to keep the test brief. The
+    // dead-zone refinement stays on: without it nothing pins the cubic below
+    // the first moving PWM (~25 mm/s) and the fit may swing there.
+    let cfg = r#"{"pwm_from":50,"pwm_to":250,"pwm_step":40,"step_s":0.6,"settle_s":0.3}"#;
     let (code, v) = d.send("POST", "/api/calibration/run", cfg);
     assert_eq!(code, 202, "{v}");
     assert!(v["estimated_s"].as_f64().unwrap() > 0.0 && v["area_mm"][0].as_f64().unwrap() > 0.0);
@@ -316,7 +317,7 @@ fn calibration_through_the_api_from_start_to_active() {
     let s =
         d.wait_for("/api/status", Duration::from_secs(5), |s| s["calibration"]["job"]["state"] == "running");
     assert!(s["calibration"]["job"]["progress"]["steps_total"].as_u64().unwrap() >= 28);
-    let job = d.wait_for("/api/calibration/run", Duration::from_secs(120), |v| {
+    let job = d.wait_for("/api/calibration/run", Duration::from_secs(300), |v| {
         matches!(v["job"]["state"].as_str(), Some("done") | Some("failed"))
     });
     assert_eq!(job["job"]["state"], "done", "{job}");

@@ -55,11 +55,6 @@ impl HeadingPriority {
         }
         self.active
     }
-
-    /// Whether rotation has priority.
-    pub const fn active(&self) -> bool {
-        self.active
-    }
 }
 
 /// Wheel velocities that turn the robot counter-clockwise at `h` (45° mm/s

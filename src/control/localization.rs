@@ -73,7 +73,6 @@ pub struct Localizer {
     window_pos: usize,
     residual_sum_mm: f64,
     fault: bool,
-    samples: u64,
 }
 
 impl Localizer {
@@ -87,7 +86,6 @@ impl Localizer {
             window_pos: 0,
             residual_sum_mm: 0.0,
             fault: false,
-            samples: 0,
         };
         l.reset(Pose::ORIGIN);
         l
@@ -129,17 +127,11 @@ impl Localizer {
         self.fault
     }
 
-    /// Samples integrated since creation.
-    pub fn samples(&self) -> u64 {
-        self.samples
-    }
-
     /// Integrates one sample of counts `[[dx1, dy1], [dx2, dy2]]`.
     pub fn update(&mut self, counts: [[i16; 2]; 2]) {
         let k = self.cfg.um_per_count * 1e-3;
         let d1 = Vec2::new(counts[0][0] as f64 * k, counts[0][1] as f64 * k);
         let d2 = Vec2::new(counts[1][0] as f64 * k, counts[1][1] as f64 * k);
-        self.samples += 1;
         self.track_residual(d2.y - d1.y);
 
         let spacing = self.cfg.mouse_spacing_mm;

@@ -209,8 +209,11 @@ fn write_or_drop(master: &mut File, mut bytes: &[u8]) {
     }
 }
 
+/// Never waits: the daemon runs this driver on its control thread, and an
+/// API handler may be holding the lock; the exchange simply happens a few
+/// milliseconds later.
 fn exchange(twin: &mut Twin, shared: &Mutex<Shared>) {
-    let Ok(mut s) = shared.lock() else { return };
+    let Ok(mut s) = shared.try_lock() else { return };
     if std::mem::take(&mut s.clear_faults) {
         twin.clear_faults();
     }

@@ -2,7 +2,7 @@
 //! the requests that steer them.
 
 use firmware_proto::HostMsg;
-use tokio::sync::{mpsc, oneshot};
+use tokio::sync::oneshot;
 
 use super::super::{CalJob, Command, Refused};
 use super::{ControlLoop, Job};
@@ -56,7 +56,7 @@ impl ControlLoop {
         }
         self.cal_job = Some(CalJob::Fitting);
         let db = self.db.clone();
-        let tx = self.rx_sender();
+        let tx = self.cmd_tx.clone();
         tokio::task::spawn_blocking(move || {
             let name = format!("calibration {}", crate::daemon::storage::unix_now() as u64);
             let result = match crate::calibrate::build_file(&name, records, complete) {
@@ -83,9 +83,6 @@ impl ControlLoop {
         });
     }
 
-    pub(super) fn rx_sender(&self) -> mpsc::Sender<Command> {
-        self.cmd_tx.clone()
-    }
     pub(super) fn command(&mut self, c: Command) {
         match c {
             Command::Status(reply) => {
