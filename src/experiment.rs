@@ -1,7 +1,8 @@
 //! One tracking trial on the lockstep twin, measured against the truth.
 //!
-//! The shared harness of the closed-loop tests, calibration checks and
-//! `mwr bench paper`: build a twin, drive a run to its outcome, and score the
+//! Shared by the closed-loop tests, the calibration checks and
+//! `mwr bench paper`: build a twin, drive a run to its end through the
+//! [`Harness`] (and so through the daemon's supervisor), and score the
 //! cross-track error of both the estimated and the true pose.
 
 use std::sync::Arc;
@@ -12,10 +13,11 @@ use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::{Path, Preset};
 use crate::control::reference::ReferenceKind;
-use crate::control::run::{Outcome, Run, RunConfig};
+use crate::control::run::{RunConfig, RunState};
 use crate::geometry::Vec2;
-use crate::sim::lockstep::LockstepError;
-use crate::sim::{FaultEvent, Lockstep, TwinConfig};
+use crate::harness::{Harness, HarnessError, RunEnd};
+use crate::sim::{FaultEvent, TwinConfig};
+use crate::supervisor::RunStart;
 
 /// A trial to run.
 #[derive(Debug, Clone)]
@@ -54,8 +56,8 @@ pub struct TracePoint {
 /// How a trial went.
 #[derive(Debug, Clone)]
 pub struct TrialResult {
-    /// The run's outcome.
-    pub outcome: Outcome,
+    /// How the run ended.
+    pub end: RunEnd,
     /// Metrics of the estimated pose (what the robot believes).
     pub est: TrackingMetrics,
     /// Metrics of the true pose (what happened).
@@ -71,12 +73,17 @@ pub struct TrialResult {
 impl TrialResult {
     /// Whether the run completed.
     pub fn completed(&self) -> bool {
-        self.outcome == Outcome::Completed
+        self.end.state == RunState::Completed
+    }
+
+    /// The reason stored with the run, if it did not complete.
+    pub fn reason(&self) -> Option<&str> {
+        self.end.reason.as_deref()
     }
 }
 
-/// The paper's protocol (DIGEST §5) for a path: straight lines tracked with a
-/// step reference, complex shapes with a ramp at 20 mm/s.
+/// The paper's protocol for a path (`docs/method.md` §5): straight lines
+/// tracked with a step reference, complex shapes with a ramp at 20 mm/s.
 pub fn paper_run_config(preset: &Preset) -> RunConfig {
     let reference = match preset {
         Preset::Line { .. } => ReferenceKind::Step,
@@ -85,40 +92,44 @@ pub fn paper_run_config(preset: &Preset) -> RunConfig {
     RunConfig { reference, speed_mm_s: 20.0, ..RunConfig::default() }
 }
 
-/// Runs a trial to its outcome.
-pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, LockstepError> {
-    let mut ls = Lockstep::new(trial.twin.clone())?;
-    let mut run = Run::new(trial.path.clone(), trial.run, trial.twin.geometry);
+/// Twin time a trial may take before the harness gives up: far beyond the
+/// run's own timeout, which ends it first.
+const TRIAL_LIMIT_S: f64 = 3600.0;
+
+/// Runs a trial to its end.
+pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, HarnessError> {
+    let mut h = Harness::with_defaults(trial.twin.clone(), linearizer.clone())?;
     let mut truth_m = TrackingMetrics::default();
     let mut trace = Vec::new();
     let mut last_t: Option<f64> = None;
     let mut last_pos = Vec2::ZERO;
     let mut distance = 0.0;
     let path = trial.path.clone();
-    let outcome = ls.drive(&mut run, linearizer, |rec| {
+    let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run };
+    let end = h.run(start, TRIAL_LIMIT_S, |rec| {
+        let r = &rec.row;
         let true_err = path.nearest(rec.truth.pose.pos).distance_mm;
-        let dt = last_t.map_or(0.0, |t| rec.tick.t_s - t);
-        last_t = Some(rec.tick.t_s);
+        let dt = last_t.map_or(0.0, |t| r.t_s - t);
+        last_t = Some(r.t_s);
         truth_m.add(true_err, dt);
         distance += (rec.truth.pose.pos - last_pos).norm();
         last_pos = rec.truth.pose.pos;
         if trial.keep_trace {
             trace.push(TracePoint {
-                t_s: rec.tick.t_s,
+                t_s: r.t_s,
                 twin_t_s: rec.truth.t_s,
-                est: rec.est.pos,
+                est: Vec2::new(r.x_mm, r.y_mm),
                 truth: rec.truth.pose.pos,
-                target: rec.tick.target.pos,
-                est_error_mm: rec.tick.error_mm,
+                target: Vec2::new(r.ref_x_mm, r.ref_y_mm),
+                est_error_mm: r.error_mm,
                 true_error_mm: true_err,
-                pwm: rec.tick.pwm,
+                pwm: [r.pwm1, r.pwm2, r.pwm3, r.pwm4],
             });
         }
-    });
-    // The tick that found the outcome is not part of the run.
-    let est = *run.metrics();
-    let final_drift_mm = (ls.session.pose().pos - ls.twin.truth().pose.pos).norm();
-    Ok(TrialResult { outcome, est, truth: truth_m, final_drift_mm, distance_mm: distance, trace })
+    })?;
+    let final_drift_mm = (h.supervisor().pose().pos - h.twin.truth().pose.pos).norm();
+    let est = end.metrics;
+    Ok(TrialResult { end, est, truth: truth_m, final_drift_mm, distance_mm: distance, trace })
 }
 
 /// Convenience: a trial of a preset with the paper's protocol.

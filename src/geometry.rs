@@ -7,7 +7,7 @@
 //! - **Heading** `heading_rad`: the angle of the robot frame in the world frame,
 //!   **counter-clockwise positive**, 0 when the robot faces world +y. The API
 //!   reports it in degrees (`heading_deg`), also counter-clockwise.
-//! - The paper (and DIGEST §2, §4) measures heading **clockwise**: its ψ is
+//! - The paper (`docs/method.md` §2, §4) measures heading **clockwise**: its ψ is
 //!   [`Pose::psi_deg`] = −heading, in [−180°, 180°). Only the LA-G angle θ uses it.
 
 use serde::{Deserialize, Serialize};

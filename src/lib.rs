@@ -1,16 +1,19 @@
 //! mwr: host daemon for a Mecanum-wheeled robot — ball-mouse localization,
-//! linearized actuation and LA-G path tracking (see `../shared/paper`).
+//! linearized actuation and LA-G path tracking. The method is written down
+//! in `docs/method.md`.
 //!
 //! - [`geometry`], [`robot`]: conventions and kinematics, written once.
 //! - [`control`]: the method, sans-IO.
 //! - [`session`]: the host side of the wire protocol, sans-IO.
+//! - [`supervisor`]: every decision about faults, jobs and the link, sans-IO.
+//! - [`telemetry`]: the per-tick row of a run, defined once.
 //! - [`sim`]: the twin, a simulated robot running the real firmware core.
+//! - [`harness`]: the twin under the supervisor, in lockstep.
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
-//! - [`calibrate`]: the linearizer from open-loop step responses (paper §III).
+//! - [`calibrate`]: the linearizer from open-loop step responses.
 //! - [`svg`]: the figures.
-//! - [`daemon`]: `mwr serve` — control loop, serial link, storage, HTTP/WebSocket API.
+//! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
-#![warn(missing_docs)]
 
 pub mod bench;
 pub mod calibrate;
@@ -18,7 +21,10 @@ pub mod control;
 pub mod daemon;
 pub mod experiment;
 pub mod geometry;
+pub mod harness;
 pub mod robot;
 pub mod session;
 pub mod sim;
+pub mod supervisor;
 pub mod svg;
+pub mod telemetry;

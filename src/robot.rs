@@ -1,4 +1,4 @@
-//! The robot's wheels, their pairs, and Mecanum kinematics (DIGEST §1).
+//! The robot's wheels, their pairs, and Mecanum kinematics (`docs/method.md` §1).
 //!
 //! Wheel 1 front-right, 2 front-left, 3 rear-right, 4 rear-left, rollers in
 //! X configuration. Arrays of four are indexed `wheel − 1`. A wheel's surface
@@ -12,6 +12,9 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::Vec2;
+
+/// Wheel diameter of the paper's robot, mm.
+pub const WHEEL_DIAMETER_MM: f64 = 60.0;
 
 /// `√2`, the ratio between a wheel's surface speed and its pair's 45° velocity.
 pub const SQRT_2: f64 = std::f64::consts::SQRT_2;
@@ -45,7 +48,9 @@ impl Pair {
 }
 
 /// The four elementary actuations (paper Fig. 3): a pair, forward or backward.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, utoipa::ToSchema,
+)]
 pub enum Actuation {
     /// Wheels 1 and 4 forward.
     #[serde(rename = "W1W4_F")]

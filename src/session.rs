@@ -1,46 +1,27 @@
-//! The host's side of the protocol, sans-IO: handshake, sample intake and
-//! localization, command sequencing.
+//! The host's side of the wire protocol, sans-IO: frames in, typed events
+//! out; samples integrated by localization as they arrive; commands numbered.
 //!
-//! Bytes in, events and messages out; whoever owns the serial port (the
-//! daemon) or the simulated line (the lockstep twin) moves the bytes. Both
-//! therefore run exactly this code.
+//! The session knows nothing of policy: whether a reply is acceptable, what
+//! a reset means or when the link is stale is decided by the
+//! [`Supervisor`](crate::supervisor::Supervisor), which owns the session and
+//! the link phase. Whoever moves the bytes (the daemon's serial port, the
+//! lockstep twin's simulated line) therefore runs exactly this code.
 
 use firmware_proto::{
-    DecoderStats, FaultCode, Flags, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample,
+    DecoderStats, FaultCode, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample,
     StreamDecoder, encode_frame,
 };
 
 use crate::control::localization::{Localizer, LocalizerConfig};
 use crate::geometry::Pose;
 
-/// Where the handshake stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum Phase {
-    /// `Hello` sent (or not yet), no reply.
-    Handshaking,
-    /// The MCU answered with our protocol version.
-    Ready,
-    /// The MCU speaks another protocol version; nothing will be driven.
-    Mismatch {
-        /// The MCU's version.
-        robot: u16,
-    },
-}
-
-/// Something the caller may want to act on.
+/// Something the MCU said.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Event {
-    /// Handshake completed.
-    Ready(HelloReply),
-    /// Handshake failed: the MCU speaks `robot`, we speak [`PROTOCOL_VERSION`].
-    VersionMismatch {
-        /// The MCU's version.
-        robot: u16,
-    },
-    /// A sample arrived and was integrated.
+    /// The answer to `Hello` (any protocol version: the supervisor judges it).
+    HelloReply(HelloReply),
+    /// A sample arrived; its counts are already integrated.
     Sample(Sample),
-    /// A sample shows the MCU rebooted since our `Hello`.
-    McuReset,
     /// The MCU reported a fault.
     McuFault {
         /// What.
@@ -73,7 +54,6 @@ pub struct LinkStats {
 /// One session with one robot.
 #[derive(Debug)]
 pub struct Session {
-    phase: Phase,
     hello: Option<HelloReply>,
     localizer: Localizer,
     decoder: StreamDecoder<McuMsg>,
@@ -89,7 +69,6 @@ impl Session {
     /// A session that has not yet said hello.
     pub fn new(localizer: LocalizerConfig) -> Self {
         Self {
-            phase: Phase::Handshaking,
             hello: None,
             localizer: Localizer::new(localizer),
             decoder: StreamDecoder::new(),
@@ -102,19 +81,14 @@ impl Session {
         }
     }
 
-    /// Starts (or restarts) the handshake: the message to send.
+    /// Starts (or restarts) the handshake: forgets half-received frames and
+    /// returns the message to send.
     pub fn hello(&mut self) -> HostMsg {
-        self.phase = Phase::Handshaking;
         self.decoder.reset();
         HostMsg::Hello { protocol_version: PROTOCOL_VERSION }
     }
 
-    /// Handshake state.
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
-    /// What the MCU said about itself.
+    /// What the MCU said about itself in its last `HelloReply`.
     pub fn hello_reply(&self) -> Option<&HelloReply> {
         self.hello.as_ref()
     }
@@ -125,7 +99,12 @@ impl Session {
         HostMsg::SetPwm { seq: self.cmd_seq, duty }
     }
 
-    /// Feeds received bytes at time `now_s`; appends what happened to `events`.
+    /// The sequence number the next `SetPwm` will carry.
+    pub fn next_seq(&self) -> u32 {
+        self.cmd_seq.wrapping_add(1)
+    }
+
+    /// Feeds received bytes at host time `now_s`; appends what happened to `events`.
     pub fn on_bytes(&mut self, bytes: &[u8], now_s: f64, events: &mut Vec<Event>) {
         self.decoder.extend(bytes);
         while let Some(msg) = self.decoder.next_message() {
@@ -137,14 +116,7 @@ impl Session {
         match msg {
             McuMsg::HelloReply(r) => {
                 self.hello = Some(r);
-                if r.protocol_version == PROTOCOL_VERSION {
-                    self.phase = Phase::Ready;
-                    self.localizer.set_um_per_count(r.um_per_count as f64);
-                    events.push(Event::Ready(r));
-                } else {
-                    self.phase = Phase::Mismatch { robot: r.protocol_version };
-                    events.push(Event::VersionMismatch { robot: r.protocol_version });
-                }
+                events.push(Event::HelloReply(r));
             }
             McuMsg::Sample(s) => {
                 if let Some(prev) = self.last_sample {
@@ -152,21 +124,15 @@ impl Session {
                     if gap > 1 && gap < u32::MAX / 2 {
                         self.samples_lost += (gap - 1) as u64;
                     }
-                }
-                self.samples += 1;
-                if let Some(prev) = self.last_sample {
                     // Unwrap the MCU's 32-bit clock; a reboot (time going
                     // backwards) adds nothing rather than a near-2³² jump.
                     let dt = s.t_us.wrapping_sub(prev.t_us) as i32;
                     self.robot_time_us += dt.max(0) as u64;
                 }
+                self.samples += 1;
                 self.last_sample = Some(s);
                 self.last_sample_at_s = Some(now_s);
                 self.localizer.update(s.mice);
-                if self.phase == Phase::Ready && s.flags.contains(Flags::RESET) {
-                    self.phase = Phase::Handshaking;
-                    events.push(Event::McuReset);
-                }
                 events.push(Event::Sample(s));
             }
             McuMsg::Fault { code, detail } => events.push(Event::McuFault { code, detail }),
@@ -194,12 +160,12 @@ impl Session {
         self.last_sample_at_s.map(|t| now_s - t)
     }
 
-    /// Forgets sample timing (after a reconnect), keeping the pose.
+    /// Forgets sample timing and half-received frames (after the port
+    /// closed), keeping the pose.
     pub fn forget_link(&mut self) {
         self.last_sample = None;
         self.last_sample_at_s = None;
         self.decoder.reset();
-        self.phase = Phase::Handshaking;
     }
 
     /// Pose estimate.
@@ -212,7 +178,7 @@ impl Session {
         &self.localizer
     }
 
-    /// The localizer, mutable (to reset the pose).
+    /// The localizer, mutable (to reset the pose, set the resolution).
     pub fn localizer_mut(&mut self) -> &mut Localizer {
         &mut self.localizer
     }
@@ -235,31 +201,54 @@ pub fn encode_into(msg: &HostMsg, out: &mut Vec<u8>) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use firmware_proto::Flags;
 
-    fn reply(version: u16) -> Vec<u8> {
-        let msg = McuMsg::HelloReply(HelloReply {
-            protocol_version: version,
+    fn frame(msg: &McuMsg) -> Vec<u8> {
+        let mut buf = [0u8; MAX_FRAME_LEN];
+        let n = encode_frame(msg, &mut buf).unwrap();
+        buf[..n].to_vec()
+    }
+
+    fn sample(seq: u32, t_us: u32) -> McuMsg {
+        McuMsg::Sample(Sample {
+            seq,
+            t_us,
+            mice: [[0, 10], [0, 10]],
+            applied_cmd_seq: 0,
+            flags: Flags::empty(),
+            battery_mv: 12_000,
+        })
+    }
+
+    #[test]
+    fn samples_are_integrated_counted_and_timed_by_the_robot() {
+        let mut s = Session::new(LocalizerConfig::default());
+        let mut events = Vec::new();
+        let mut bytes = frame(&sample(1, 1_000));
+        bytes.extend(frame(&sample(2, 6_000)));
+        bytes.extend(frame(&sample(5, 21_000)));
+        s.on_bytes(&bytes, 0.5, &mut events);
+        assert_eq!(events.len(), 3);
+        assert_eq!(s.stats().samples, 3);
+        assert_eq!(s.stats().samples_lost, 2, "seq 3 and 4 are missing");
+        assert!((s.robot_time_s() - 0.020).abs() < 1e-12);
+        assert!((s.pose().pos.y - 0.3).abs() < 1e-9, "3 samples × 10 counts × 10 µm");
+        assert_eq!(s.sample_age_s(0.75), Some(0.25));
+    }
+
+    #[test]
+    fn any_hello_reply_is_reported_for_the_supervisor_to_judge() {
+        let r = HelloReply {
+            protocol_version: PROTOCOL_VERSION + 1,
             firmware_version: [9, 9, 9],
             um_per_count: 10,
             sample_period_us: 5000,
             watchdog_ms: 100,
-        });
-        let mut buf = [0u8; MAX_FRAME_LEN];
-        let n = encode_frame(&msg, &mut buf).unwrap();
-        buf[..n].to_vec()
-    }
-
-    #[test]
-    fn a_protocol_mismatch_is_refused() {
+        };
         let mut s = Session::new(LocalizerConfig::default());
-        s.hello();
         let mut events = Vec::new();
-        s.on_bytes(&reply(PROTOCOL_VERSION + 1), 0.0, &mut events);
-        assert_eq!(events, vec![Event::VersionMismatch { robot: PROTOCOL_VERSION + 1 }]);
-        assert_eq!(s.phase(), Phase::Mismatch { robot: PROTOCOL_VERSION + 1 });
-        s.hello();
-        events.clear();
-        s.on_bytes(&reply(PROTOCOL_VERSION), 1.0, &mut events);
-        assert_eq!(s.phase(), Phase::Ready);
+        s.on_bytes(&frame(&McuMsg::HelloReply(r)), 0.0, &mut events);
+        assert_eq!(events, vec![Event::HelloReply(r)]);
+        assert_eq!(s.hello_reply(), Some(&r));
     }
 }

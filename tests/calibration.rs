@@ -25,7 +25,7 @@ fn recovers_the_default_twins_characteristics() {
     let file = calibrate::lockstep(twin, cfg.clone(), Linearizer::paper(), |_| {}).unwrap();
     assert!(file.complete);
     for a in Actuation::ALL {
-        let e = &file.actuations[a.name()];
+        let e = file.actuations.get(a);
         let fit = Cubic::new(e.coeffs);
         for k in 0..=60 {
             let v = 5.0 + k as f64 * 0.5;
@@ -70,7 +70,7 @@ fn calibration_pays_off_on_a_perturbed_twin() {
     let trial = Trial { twin, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
     let paper = run_trial(&trial, &Linearizer::paper()).unwrap();
     let ours = run_trial(&trial, &calibrated).unwrap();
-    assert!(ours.completed(), "{:?}", ours.outcome);
+    assert!(ours.completed(), "{:?}", ours.end);
     let ratio = ours.truth.iae / paper.truth.iae;
     assert!(
         ratio <= 0.6,

@@ -4,7 +4,7 @@
 use mwr::control::controller::ControllerKind;
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::{Preset, paper_line_angles};
-use mwr::control::run::{Outcome, RunConfig};
+use mwr::control::run::{RunConfig, RunState};
 use mwr::experiment::{TrialResult, paper_run_config, paper_trial, run_trial};
 use mwr::sim::{FaultEvent, FaultKind};
 
@@ -31,11 +31,11 @@ fn line(a: f64) -> Preset {
 fn lag_completes_every_paper_path_and_stays_within_10mm_on_the_complex_ones() {
     for a in paper_line_angles() {
         let r = trial(&line(a), ControllerKind::Lag, vec![], false);
-        assert!(r.completed(), "line α0 = {a}°: {:?}", r.outcome);
+        assert!(r.completed(), "line α0 = {a}°: {:?}", r.end);
     }
     for p in [eight(), infinity()] {
         let r = trial(&p, ControllerKind::Lag, vec![], false);
-        assert!(r.completed(), "{p:?}: {:?}", r.outcome);
+        assert!(r.completed(), "{p:?}: {:?}", r.end);
         assert!(r.truth.max_error_mm <= 10.0, "{p:?}: true max error {:.2} mm", r.truth.max_error_mm);
     }
 }
@@ -54,9 +54,8 @@ fn a_lifted_mouse_is_detected_within_half_a_second() {
         let at_s = 6.0;
         let lift = FaultEvent { at_s, duration_s: 20.0, kind: FaultKind::MouseLifted { mouse } };
         let r = trial(&eight(), ControllerKind::Lag, vec![lift], true);
-        let Outcome::Aborted(reason) = &r.outcome else {
-            panic!("mouse {mouse}: not aborted: {:?}", r.outcome)
-        };
+        assert_eq!(r.end.state, RunState::Aborted, "mouse {mouse}: {:?}", r.end);
+        let reason = r.reason().unwrap_or_default();
         assert!(reason.contains("mouse"), "{reason}");
         let latency = r.trace.last().unwrap().twin_t_s - at_s;
         eprintln!("mouse {mouse} lifted: detected after {:.0} ms", latency * 1e3);
@@ -71,7 +70,7 @@ fn lag_plus_halves_lag_iae_where_the_paper_struggles() {
     for p in cases {
         let lag = trial(&p, ControllerKind::Lag, vec![], false);
         let plus = trial(&p, ControllerKind::LagPlus, vec![], false);
-        assert!(plus.completed(), "{p:?}: lag_plus {:?}", plus.outcome);
+        assert!(plus.completed(), "{p:?}: lag_plus {:?}", plus.end);
         let ratio = plus.truth.iae / lag.truth.iae;
         assert!(
             ratio <= 0.5,
@@ -86,6 +85,6 @@ fn lag_plus_halves_lag_iae_where_the_paper_struggles() {
 fn ik_baseline_completes_the_complex_paths() {
     for p in [eight(), infinity()] {
         let r = trial(&p, ControllerKind::Ik, vec![], false);
-        assert!(r.completed(), "{p:?}: {:?}", r.outcome);
+        assert!(r.completed(), "{p:?}: {:?}", r.end);
     }
 }

@@ -216,13 +216,14 @@ fn validation_names_the_problem() {
         ("/api/paths", r#"{"name":"x","points":[[0,0],[NaN,1]]}"#, 400, "JSON"),
         ("/api/paths", r#"{"name":"x","points":[[0,0],[1e999,1]]}"#, 400, "JSON"),
         ("/api/paths", r#"{"name":"x","points":[]}"#, 422, "points"),
-        ("/api/paths", r#"{"name":"x","points":[[1,1]]}"#, 422, "points"),
+        ("/api/paths", r#"{"name":"x","points":[[1,1],[1,1e6]]}"#, 422, "points[1]"),
         ("/api/paths", r#"{"name":"","points":[[0,0],[1,1]]}"#, 422, "name"),
         ("/api/paths", r#"{"name":"x","preset":{"kind":"circle","radius_mm":-5}}"#, 422, "radius_mm"),
         ("/api/paths", r#"{"name":"x","points":[[0,0],["a",1]]}"#, 422, "points"),
-        ("/api/runs", r#"{"path_id":999}"#, 422, "path_id"),
+        ("/api/runs", r#"{"path_id":999}"#, 404, "path_id"),
         ("/api/runs", r#"{"path_id":1,"pos_kp":-1}"#, 422, "pos_kp"),
-        ("/api/runs", r#"{"path_id":1,"speed_mm_s":500}"#, 422, "speed_mm_s"),
+        ("/api/runs", r#"{"path_id":1,"speed_mm_s":500}"#, 409, "speed_mm_s"),
+        ("/api/runs", r#"{"path_id":1,"speed_mm_s":5000}"#, 422, "speed_mm_s"),
         ("/api/runs", r#"{"path_id":1,"controller":"pid"}"#, 422, "controller"),
         (
             "/api/config",
@@ -334,4 +335,43 @@ fn calibration_through_the_api_from_start_to_active() {
     let s =
         d.wait_for("/api/status", Duration::from_secs(3), |s| s["calibration"]["name"] != "paper eqs. 9-12");
     assert!(s["calibration"]["name"].as_str().unwrap().starts_with("calibration"), "{s}");
+}
+
+#[test]
+fn every_rejection_is_json_with_the_documented_status() {
+    let d = Daemon::start(&temp_dir("errors"), &STALE);
+    let big = vec![b' '; (1 << 20) + 10];
+    let cases: Vec<(&str, &str, Option<&[u8]>, u16)> = vec![
+        ("GET", "/api/runs/abc", None, 400),
+        ("GET", "/api/runs?limit=many", None, 400),
+        ("GET", "/api/runs?limit=0", None, 422),
+        ("GET", "/api/runs/1/telemetry?format=xml", None, 400),
+        ("GET", "/api/calibrations/1/plots/nope.svg", None, 400),
+        ("GET", "/api/ws", None, 426),
+        ("GET", "/api/nope", None, 404),
+        ("GET", "/nope.html", None, 404),
+        ("DELETE", "/api/status", None, 405),
+        ("POST", "/api/paths", Some(&big), 413),
+        ("POST", "/api/paths", Some(b"{\"name\":\"x\",\"points\":[[0,0]]} xyz"), 400),
+        ("PUT", "/api/config", Some(b"[\"ik\",\"step\",5,2,1]"), 422),
+        ("POST", "/api/calibration/run", Some(b"[1,2]"), 422),
+    ];
+    for (method, path, body, want) in cases {
+        let (code, bytes) = support::request(&d.addr, method, path, body, &[]).unwrap();
+        let v: Value = serde_json::from_slice(&bytes)
+            .unwrap_or_else(|_| panic!("{method} {path}: not JSON: {}", String::from_utf8_lossy(&bytes)));
+        assert_eq!(code, want, "{method} {path}: {v}");
+        assert!(v["error"].as_str().is_some_and(|e| !e.is_empty()), "{method} {path}: {v}");
+    }
+    // The document covers every status seen above for its operations.
+    let (_, doc) = d.get("/api/openapi.json");
+    let responses = |path: &str, method: &str| doc["paths"][path][method]["responses"].clone();
+    for (path, method, code) in [
+        ("/api/runs/{id}", "get", "400"),
+        ("/api/runs", "get", "422"),
+        ("/api/paths", "post", "413"),
+        ("/api/ws", "get", "426"),
+    ] {
+        assert!(responses(path, method)[code].is_object(), "{method} {path} does not document {code}");
+    }
 }

@@ -21,3 +21,6 @@ else
 fi
 
 cargo test --workspace --release
+
+# The API contract against a daemon on the twin (schemathesis, in a venv).
+sh tests/api_contract.sh

@@ -2,13 +2,66 @@
 
 use firmware_proto::{Flags, HostMsg};
 use mwr::control::linearizer::PAPER_CUBICS;
-use mwr::geometry::Vec2;
+use mwr::control::localization::LocalizerConfig;
+use mwr::geometry::{Pose, Vec2};
 use mwr::robot::Actuation;
-use mwr::session::Event;
-use mwr::sim::{Lockstep, TwinConfig};
+use mwr::session::{Event, Session, encode_into};
+use mwr::sim::{Truth, Twin, TwinConfig};
+
+/// The twin with a bare host session: open-loop commands, no supervisor
+/// (these tests are about the simulated robot itself).
+struct Lockstep {
+    twin: Twin,
+    session: Session,
+    events: Vec<Event>,
+}
+
+const PERIOD_US: u64 = 15_000;
+
+impl Lockstep {
+    fn send(&mut self, msg: &HostMsg) {
+        let mut tx = Vec::new();
+        encode_into(msg, &mut tx);
+        self.twin.host_send(&tx);
+    }
+
+    fn run_for_us(&mut self, us: u64) {
+        let end = self.twin.time_us() + us;
+        let mut rx = Vec::new();
+        while self.twin.time_us() < end {
+            self.twin.step();
+            rx.clear();
+            self.twin.host_recv(&mut rx);
+            let now = self.twin.time_us() as f64 * 1e-6;
+            self.session.on_bytes(&rx, now, &mut self.events);
+        }
+    }
+
+    /// Holds `duty` open loop, re-sent every 15 ms as the daemon would.
+    fn hold_pwm(&mut self, duty: [i16; 4], us: u64, mut each: impl FnMut(&Truth, Pose)) {
+        let end = self.twin.time_us() + us;
+        while self.twin.time_us() < end {
+            let m = self.session.set_pwm(duty);
+            self.send(&m);
+            self.run_for_us(PERIOD_US.min(end - self.twin.time_us()));
+            each(&self.twin.truth(), self.session.pose());
+        }
+    }
+
+    fn take_events(&mut self) -> Vec<Event> {
+        std::mem::take(&mut self.events)
+    }
+}
 
 fn lockstep(cfg: TwinConfig) -> Lockstep {
-    Lockstep::new(cfg).expect("handshake")
+    let localizer = LocalizerConfig { mouse_spacing_mm: cfg.mouse_spacing_mm, ..Default::default() };
+    let mut ls = Lockstep { twin: Twin::new(cfg), session: Session::new(localizer), events: Vec::new() };
+    let hello = ls.session.hello();
+    ls.send(&hello);
+    ls.run_for_us(50_000);
+    assert!(ls.take_events().iter().any(|e| matches!(e, Event::HelloReply(_))), "no handshake");
+    ls.session.localizer_mut().reset(Pose::ORIGIN);
+    ls
 }
 
 /// Mean 45° velocity (robot frame, along the actuation's direction) over the
@@ -168,21 +221,29 @@ fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
 
 #[test]
 fn an_mcu_reset_is_seen_by_the_host_and_a_new_hello_recovers() {
-    use mwr::session::Phase;
     use mwr::sim::{FaultEvent, FaultKind};
     let mut cfg = TwinConfig::default();
     cfg.faults.events.push(FaultEvent { at_s: 0.5, duration_s: 0.0, kind: FaultKind::McuReset });
     let mut ls = lockstep(cfg);
     ls.hold_pwm([100; 4], 400_000, |_, _| {});
+    ls.take_events();
     ls.run_for_us(300_000);
     let events = ls.take_events();
-    assert!(events.contains(&Event::McuReset), "no McuReset among {} events", events.len());
+    let reset = events.iter().any(|e| matches!(e, Event::Sample(s) if s.flags.contains(Flags::RESET)));
+    assert!(reset, "no sample with the RESET flag among {} events", events.len());
     assert_eq!(ls.twin.resets(), 1);
     assert_eq!(ls.twin.truth().duty, [0; 4], "a rebooted MCU has its motors off");
     let hello = ls.session.hello();
     ls.send(&hello);
     ls.run_for_us(20_000);
-    assert_eq!(ls.session.phase(), Phase::Ready);
+    ls.run_for_us(20_000);
+    let events = ls.take_events();
+    assert!(events.iter().any(|e| matches!(e, Event::HelloReply(_))));
+    let last = events.iter().rev().find_map(|e| match e {
+        Event::Sample(s) => Some(s.flags),
+        _ => None,
+    });
+    assert!(last.is_some_and(|f| !f.contains(Flags::RESET)), "Hello clears the RESET flag: {last:?}");
 }
 
 #[test]

@@ -179,8 +179,15 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
     assert_eq!(saved["n_points"], 5);
     browser.screenshot("1-path-editor.png");
 
-    // Start a run from the Run panel and see the robot move.
+    // Start a run from the Run panel and see the robot move. The choices
+    // come from the API, not from the page.
     browser.click("[data-tab=run]");
+    let (_, opts) = daemon.get("/api/options");
+    let offered =
+        browser.script("return [...document.querySelectorAll('#cfg-controller option')].map(o => o.value);");
+    let api_names: Vec<&serde_json::Value> =
+        opts["controllers"].as_array().unwrap().iter().map(|c| &c["name"]).collect();
+    assert_eq!(offered.as_array().unwrap().iter().collect::<Vec<_>>(), api_names);
     let before = browser.text("#pose");
     browser.click("#run-start");
     browser.wait_text("#run-state", Duration::from_secs(5), |s| s.contains("running"));

@@ -1,36 +1,35 @@
 // REST client and user-visible errors. Every failure ends up in words on
 // screen: the API's own message when it sent one, else what went wrong.
 
+import { el } from './dom.js';
+
 const params = new URLSearchParams(location.search);
 if (params.get('token')) localStorage.setItem('mwr-token', params.get('token'));
 export const token = () => localStorage.getItem('mwr-token') || '';
 
 export function alertUser(message, kind = 'error', ms = 8000) {
   const box = document.getElementById('alerts');
-  const el = document.createElement('div');
-  el.className = kind === 'error' ? 'alert' : 'alert info';
-  el.textContent = message;
-  const x = document.createElement('button');
-  x.textContent = '×';
-  x.setAttribute('aria-label', 'dismiss');
-  x.onclick = () => el.remove();
-  el.prepend(x);
-  box.append(el);
+  const x = el('button', { 'aria-label': 'dismiss' }, '×');
+  const a = el('div', { class: kind === 'error' ? 'alert' : 'alert info' }, x, message);
+  x.onclick = () => a.remove();
+  box.append(a);
   while (box.children.length > 4) box.firstChild.remove();
-  if (ms) setTimeout(() => el.remove(), ms);
+  if (ms) setTimeout(() => a.remove(), ms);
 }
 
 export class ApiError extends Error {
   constructor(status, message) { super(message); this.status = status; }
 }
 
+/// A request to the daemon. Mutating requests always carry a JSON body
+/// (`{}` when there is nothing to say).
 export async function api(method, path, body) {
   const headers = {};
   if (token()) headers.Authorization = `Bearer ${token()}`;
   let payload;
-  if (body !== undefined) {
+  if (method !== 'GET' && method !== 'DELETE') {
     headers['Content-Type'] = 'application/json';
-    payload = typeof body === 'string' ? body : JSON.stringify(body);
+    payload = typeof body === 'string' ? body : JSON.stringify(body ?? {});
   }
   let res;
   try {
@@ -46,6 +45,14 @@ export async function api(method, path, body) {
     throw new ApiError(res.status, res.status === 401 ? `${why} — open the page with ?token=… to authenticate` : why);
   }
   return data;
+}
+
+/// A GET of text (CSV, NDJSON), with the token.
+export async function apiText(path) {
+  const headers = token() ? { Authorization: `Bearer ${token()}` } : {};
+  const r = await fetch(path, { headers });
+  if (!r.ok) throw new ApiError(r.status, `${r.status} ${r.statusText}`);
+  return r.text();
 }
 
 /// Runs an action, showing any error to the user; returns its result or undefined.

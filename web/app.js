@@ -2,13 +2,13 @@
 // poll, E-STOP (button and space bar), live charts, the frame-rate meter.
 
 import { api, attempt, alertUser, wsUrl } from './api.js';
+import { $ } from './dom.js';
 import { Field } from './field.js';
 import { Chart } from './charts.js';
 import { PathEditor } from './paths.js';
 import { RunPanel } from './runs.js';
 import { CalibrationView } from './calibration.js';
 
-const $ = id => document.getElementById(id);
 const field = new Field($('field'));
 const editor = new PathEditor(field, id => { $('run-path').value = id; });
 const runs = new RunPanel(field, editor);
@@ -30,20 +30,20 @@ for (const b of document.querySelectorAll('.tabs button')) {
 }
 
 // ---- field tools ----
-$('fit').onclick = () => { field.follow = false; field.fit([...editor.points, ...(field.layers.reference || []), ...field.layers.trail.slice(-1)]); };
+$('fit').onclick = () => { field.follow = false; field.fit([...editor.points, ...field.reference(), ...field.lastTrail()]); };
 $('follow').onclick = () => { field.follow = !field.follow; };
-$('clear-trail').onclick = () => { field.layers.trail = []; };
+$('clear-trail').onclick = () => field.clearTrail();
 field.on('cursor', w => { $('cursor').textContent = `x ${w.x.toFixed(1)} mm, y ${w.y.toFixed(1)} mm`; });
 
 // ---- E-STOP ----
 async function estop() {
   // Fire first, report after: nothing may delay the request.
-  const req = api('POST', '/api/estop');
+  const req = api('POST', '/api/estop', {});
   $('estop').classList.add('latched');
   await attempt('E-STOP', () => req);
 }
 $('estop').onclick = estop;
-$('estop-clear').onclick = () => attempt('clearing the e-stop', () => api('POST', '/api/estop/clear'));
+$('estop-clear').onclick = () => attempt('clearing the e-stop', () => api('POST', '/api/estop/clear', {}));
 document.addEventListener('keydown', e => {
   const typing = ['INPUT', 'SELECT', 'TEXTAREA'].includes(document.activeElement?.tagName);
   if (e.code === 'Space' && !typing) { e.preventDefault(); estop(); }
@@ -66,14 +66,9 @@ function connect() {
     let m;
     try { m = JSON.parse(e.data); } catch { return; }
     lastMsg = m;
-    field.layers.robot = m.pose;
-    if (!runs.replay) field.layers.target = m.ref ? { x: m.ref.x_mm, y: m.ref.y_mm } : null;
-    const trail = field.layers.trail;
-    const last = trail[trail.length - 1];
-    if (!last || Math.hypot(last.x - m.pose.x_mm, last.y - m.pose.y_mm) > 0.3) {
-      trail.push({ x: m.pose.x_mm, y: m.pose.y_mm });
-      if (trail.length > 6000) trail.splice(0, trail.length - 6000);
-    }
+    field.setPose(m.pose);
+    if (!runs.replay) field.setTarget(m.ref ? { x: m.ref.x_mm, y: m.ref.y_mm } : null);
+    field.pushTrail({ x: m.pose.x_mm, y: m.pose.y_mm });
     if (m.error_mm != null) errChart.push(m.t_s, [m.error_mm]); else errChart.push(m.t_s, [NaN]);
     pwmChart.push(m.t_s, m.wheels.pwm);
   };
@@ -124,9 +119,8 @@ async function poll() {
     $('loop-pill').className = `pill ${Math.abs(p99 - s.loop.period_ms.nominal) <= 0.2 ? 'ok' : 'warn'}`;
     $('estop').classList.toggle('latched', s.estop);
     $('estop-clear').classList.toggle('hidden', !s.estop);
-    if (s.run) $('run-state').textContent = `#${s.run.id} running`;
-    else if (!runs.activeRun && $('run-state').textContent.endsWith('running')) $('run-state').textContent = 'none';
     runs.status(s.run);
+    $('run-state').textContent = runs.label();
     cal.status(s.calibration);
   } catch (e) {
     if (++statusFailures === 3) alertUser(`status unavailable: ${e.message}`);
@@ -137,7 +131,8 @@ async function poll() {
 setInterval(poll, 500);
 poll();
 
+attempt('reading the robot', () => api('GET', '/api/robot')).then(r => { if (r) field.setRobot(r); });
 editor.refresh();
-runs.loadConfig();
+runs.load();
 runs.history();
 field.fit([{ x: -250, y: -250 }, { x: 250, y: 250 }]);

@@ -2,18 +2,16 @@
 // figures and R² of a result, and make it the active calibration.
 
 import { api, attempt, alertUser } from './api.js';
-import { button } from './paths.js';
-
-const $ = id => document.getElementById(id);
+import { $, el, button, row } from './dom.js';
 
 export class CalibrationView {
   constructor() {
-    this.lastJob = null;
+    this.lastState = null;
     $('cal-start').onclick = async () => {
       const r = await attempt('starting calibration', () => api('POST', '/api/calibration/run', {}));
       if (r) alertUser(`calibrating: about ${Math.round(r.estimated_s / 60)} min; keep ${r.area_mm[0].toFixed(0)} × ${r.area_mm[1].toFixed(0)} mm clear`, 'info');
     };
-    $('cal-stop').onclick = () => attempt('stopping calibration', () => api('POST', '/api/calibration/stop'));
+    $('cal-stop').onclick = () => attempt('stopping calibration', () => api('POST', '/api/calibration/stop', {}));
   }
 
   /// From the status poll.
@@ -21,39 +19,39 @@ export class CalibrationView {
     $('cal-active').textContent = cal.name;
     const job = cal.job;
     const p = $('cal-progress');
-    if (!job) { $('cal-state').textContent = 'idle'; return; }
-    if (job.state === 'running') {
+    const state = job ? job.state : 'idle';
+    if (!job) {
+      $('cal-state').textContent = 'idle';
+    } else if (job.state === 'running') {
       p.max = job.progress.steps_total; p.value = job.progress.steps_done;
       const cur = job.progress.current;
-      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur[0]} at PWM ${cur[1]}` : ''}`;
+      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur.actuation} at PWM ${cur.pwm}` : ''}`;
     } else if (job.state === 'fitting') {
       $('cal-state').textContent = 'fitting…';
     } else if (job.state === 'done') {
       p.value = p.max;
       $('cal-state').textContent = `done: calibration #${job.calibration_id}`;
-      if (this.lastJob?.state !== 'done') { this.refresh(); this.show(job.calibration_id); }
+      if (this.lastState !== 'done') { this.refresh(); this.show(job.calibration_id); }
     } else if (job.state === 'failed') {
       $('cal-state').textContent = `failed: ${job.reason}`;
-      if (this.lastJob?.state !== 'failed') alertUser(`calibration failed: ${job.reason}`);
+      if (this.lastState !== 'failed') alertUser(`calibration failed: ${job.reason}`);
     }
-    this.lastJob = job;
+    this.lastState = state;
   }
 
   async refresh() {
     const r = await attempt('listing calibrations', () => api('GET', '/api/calibrations'));
     if (!r) return;
     $('cals-body').replaceChildren(...r.calibrations.slice().reverse().map(c => {
-      const tr = document.createElement('tr');
-      tr.className = c.active ? 'active' : '';
-      tr.innerHTML = `<td>${c.id}</td><td></td><td>${c.active ? 'yes' : ''}</td><td></td>`;
-      tr.children[1].textContent = c.name;
-      tr.lastChild.append(button('show', () => this.show(c.id)), ' ',
+      const actions = [button('show', () => this.show(c.id)), ' ',
         button('make active', async () => {
-          if (await attempt('activating', () => api('POST', `/api/calibrations/${c.id}/activate`))) {
+          if (await attempt('activating', () => api('POST', `/api/calibrations/${c.id}/activate`, {}))) {
             alertUser(`calibration #${c.id} is now active`, 'info', 3000);
             this.refresh();
           }
-        }));
+        })];
+      const tr = row([c.id, c.name, c.active ? 'yes' : '', { children: actions }]);
+      if (c.active) tr.className = 'active';
       return tr;
     }));
   }
@@ -61,22 +59,22 @@ export class CalibrationView {
   async show(id) {
     const f = await attempt('loading the calibration', () => api('GET', `/api/calibrations/${id}`));
     if (!f) return;
-    const rows = Object.entries(f.actuations).map(([name, a]) =>
-      `<tr><td>${name}</td><td class="num">${a.dead_zone_pwm}</td><td class="num">${a.r2 != null ? a.r2.toFixed(5) : '–'}</td>` +
-      `<td class="num">${a.rmse_pwm != null ? a.rmse_pwm.toFixed(2) : '–'}</td><td class="num">${a.points}</td></tr>`).join('');
-    const d = $('cal-detail');
-    d.innerHTML = `<h3>calibration #${id}: ${escapeHtml(f.name)}${f.complete ? '' : ' (incomplete)'} · v_max ${f.v_max_mm_s} mm/s</h3>` +
-      `<table class="list"><thead><tr><th>actuation</th><th>dead zone</th><th>R²</th><th>RMSE [PWM]</th><th>steps</th></tr></thead><tbody>${rows}</tbody></table>`;
-    for (const name of ['step_responses.svg', 'fits.svg', 'velocity_vs_pwm.svg']) {
-      const img = document.createElement('img');
-      img.alt = name;
-      img.src = `/api/calibrations/${id}/plots/${name}`;
+    const num = (text) => ({ text, class: 'num' });
+    const rows = Object.entries(f.actuations).map(([name, a]) => row([
+      name, num(a.dead_zone_pwm), num(a.r2 != null ? a.r2.toFixed(5) : '–'),
+      num(a.rmse_pwm != null ? a.rmse_pwm.toFixed(2) : '–'), num(a.points),
+    ]));
+    const head = el('tr', {}, ['actuation', 'dead zone', 'R²', 'RMSE [PWM]', 'steps'].map(h => el('th', {}, h)));
+    const title = `calibration #${id}: ${f.name}${f.complete ? '' : ' (incomplete)'} · v_max ${f.v_max_mm_s} mm/s`;
+    const figures = ['step_responses.svg', 'fits.svg', 'velocity_vs_pwm.svg'].map(name => {
+      const img = el('img', { alt: name, src: `/api/calibrations/${id}/plots/${name}` });
       img.onerror = () => alertUser(`figure ${name} could not be loaded`);
-      d.append(img);
-    }
+      return img;
+    });
+    $('cal-detail').replaceChildren(
+      el('h3', {}, title),
+      el('table', { class: 'list' }, el('thead', {}, head), el('tbody', {}, rows)),
+      ...figures,
+    );
   }
-}
-
-function escapeHtml(s) {
-  return String(s).replace(/[&<>"]/g, c => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;' }[c]));
 }

@@ -1,19 +1,18 @@
 // The field view: world millimetres (x right, y up) on a canvas, with zoom,
-// pan, a grid, the robot to scale, its trail, the reference and the editor.
+// pan, a grid, the robot to scale (its geometry from GET /api/robot), its
+// trail, the reference and the path editor. Other modules use its methods.
 
-// The robot's outline (mm, robot frame: x right, y forward). Wheel centres at
-// ±105 mm across and ±90 mm along, as the twin's default geometry.
-const BODY = { w: 250, l: 230 };
-const WHEELS = [[105, 90], [-105, 90], [105, -90], [-105, -90]]; // wheels 1..4
-const MOUSE2_MM = 100;
+const TRAIL_MAX = 6000;
 
 export class Field {
+  #layers = { editor: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
+  #shape = null; // robot outline, wheels and mice, robot frame (mm)
+
   constructor(canvas) {
     this.c = canvas;
     this.scale = 1.2; // px per mm
     this.center = { x: 0, y: 0 }; // world point at the canvas centre
     this.follow = true;
-    this.layers = { editor: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
     this.editing = true;
     this.handlers = {};
     this._drag = null;
@@ -21,6 +20,39 @@ export class Field {
   }
 
   on(name, fn) { this.handlers[name] = fn; }
+
+  /// The robot to draw, from GET /api/robot.
+  setRobot(robot) {
+    const hw = robot.half_track_mm, hl = robot.half_wheelbase_mm;
+    const wheelR = robot.wheel_diameter_mm / 2, wheelW = Math.max(10, wheelR * 0.8);
+    this.#shape = {
+      body: { w: 2 * hw + 2 * wheelW + 10, l: 2 * hl + 2 * wheelR + 10 },
+      wheels: robot.wheels_mm,
+      wheel: { r: wheelR, w: wheelW },
+      mice: robot.mice_mm,
+    };
+  }
+
+  setPose(pose) { this.#layers.robot = pose; }
+  setTarget(p) { this.#layers.target = p; }
+  setReference(points) { this.#layers.reference = points; }
+  setEditor(points) { this.#layers.editor = points; }
+  clearTrail() { this.#layers.trail = []; }
+  lastTrail() { return this.#layers.trail.slice(-1); }
+  reference() { return this.#layers.reference || []; }
+
+  /// Adds the robot's position to its trail (skipping sub-0.3 mm moves).
+  pushTrail(p) {
+    const t = this.#layers.trail;
+    const last = t[t.length - 1];
+    if (!last || Math.hypot(last.x - p.x, last.y - p.y) > 0.3) {
+      t.push(p);
+      if (t.length > TRAIL_MAX) t.splice(0, t.length - TRAIL_MAX);
+    }
+  }
+
+  /// A stored run shown instead of the live robot: `{ path, reference, robot }`, or null.
+  setReplay(replay) { this.#layers.replay = replay; }
 
   worldToScreen(p) {
     const w = this.c.clientWidth, h = this.c.clientHeight;
@@ -51,7 +83,7 @@ export class Field {
 
   _nearestVertex(s) {
     let best = -1, bd = 10;
-    this.layers.editor.forEach((p, i) => {
+    this.#layers.editor.forEach((p, i) => {
       const q = this.worldToScreen(p);
       const d = Math.hypot(q.x - s.x, q.y - s.y);
       if (d < bd) { bd = d; best = i; }
@@ -71,7 +103,6 @@ export class Field {
       this.center.x += w.x - after.x;
       this.center.y += w.y - after.y;
       this.follow = false;
-      this.handlers.view?.();
     }, { passive: false });
     c.addEventListener('pointerdown', e => {
       const { s, w } = this._event(e);
@@ -88,7 +119,7 @@ export class Field {
       const { s, w } = this._event(e);
       this.handlers.cursor?.(w);
       const d = this._drag;
-      if (!d) { this.layers.hover = this.editing ? this._nearestVertex(s) : -1; return; }
+      if (!d) { this.#layers.hover = this.editing ? this._nearestVertex(s) : -1; return; }
       if (d.kind === 'vertex') {
         d.moved = true;
         this.handlers.move?.(d.index, w);
@@ -98,11 +129,10 @@ export class Field {
         if (d.moved) {
           this.center = { x: d.center.x - dx / this.scale, y: d.center.y + dy / this.scale };
           this.follow = false;
-          this.handlers.view?.();
         }
       }
     });
-    c.addEventListener('pointerup', e => {
+    c.addEventListener('pointerup', () => {
       const d = this._drag;
       this._drag = null;
       if (!d) return;
@@ -121,9 +151,9 @@ export class Field {
     const g = c.getContext('2d');
     g.setTransform(dpr, 0, 0, dpr, 0, 0);
     g.clearRect(0, 0, w, h);
-    if (this.follow && this.layers.robot) this.center = { x: this.layers.robot.x_mm, y: this.layers.robot.y_mm };
+    const L = this.#layers;
+    if (this.follow && L.robot) this.center = { x: L.robot.x_mm, y: L.robot.y_mm };
     this._grid(g, w, h);
-    const L = this.layers;
     if (L.reference) this._poly(g, L.reference, '#9aa3b5', 2, [6, 4]);
     if (L.editor.length) {
       this._poly(g, L.editor, '#1f6feb', 2);
@@ -136,7 +166,7 @@ export class Field {
     }
     // The robot under its trail, so the trail stays readable at any zoom.
     const robot = L.replay?.robot || L.robot;
-    if (robot) this._robot(g, robot);
+    if (robot && this.#shape) this._robot(g, robot);
     if (L.trail.length > 1 && !L.replay) this._poly(g, L.trail, '#d62728', 1.5);
     if (L.replay) {
       if (L.replay.reference) this._poly(g, L.replay.reference, '#9aa3b5', 2, [6, 4]);
@@ -184,15 +214,17 @@ export class Field {
       if (fill) { g.fillStyle = fill; g.fill(); }
       if (stroke) { g.strokeStyle = stroke; g.lineWidth = 1.5; g.stroke(); }
     };
-    const { w, l } = BODY;
+    const { body, wheels, wheel, mice } = this.#shape;
+    const { w, l } = body;
     shape([[-w / 2, -l / 2], [w / 2, -l / 2], [w / 2, l / 2], [-w / 2, l / 2]], '#1f6feb14', '#1f6feb99');
-    WHEELS.forEach(([x, y], i) => {
-      shape([[x - 14, y - 30], [x + 14, y - 30], [x + 14, y + 30], [x - 14, y + 30]], '#3338', null);
+    wheels.forEach(([x, y], i) => {
+      const hw = wheel.w / 2, r = wheel.r;
+      shape([[x - hw, y - r], [x + hw, y - r], [x + hw, y + r], [x - hw, y + r]], '#3338', null);
       const s = this.worldToScreen(toWorld(x, y));
       if (this.scale > 0.5) { g.fillStyle = '#fff'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x - 3, s.y + 3); }
     });
     shape([[0, l / 2 + 40], [-18, l / 2 + 5], [18, l / 2 + 5]], '#1f6feb', null); // heading arrow
-    for (const [x, y] of [[0, 0], [0, MOUSE2_MM]]) {
+    for (const [x, y] of mice) {
       const s = this.worldToScreen(toWorld(x, y));
       g.fillStyle = '#ff7f0e'; g.beginPath(); g.arc(s.x, s.y, 3, 0, 7); g.fill();
     }

@@ -3,6 +3,7 @@
 // generators, in Rust); import and export JSON and CSV.
 
 import { api, attempt, alertUser } from './api.js';
+import { $, button, row } from './dom.js';
 
 export class PathEditor {
   constructor(field, onSaved) {
@@ -35,15 +36,15 @@ export class PathEditor {
   }
 
   sync() {
-    this.field.layers.editor = this.points;
+    this.field.setEditor(this.points);
     const len = this.points.reduce((s, p, i) => i ? s + Math.hypot(p.x - this.points[i - 1].x, p.y - this.points[i - 1].y) : 0, 0);
     const saved = this.savedId ? ` · saved as #${this.savedId}` : (this.points.length ? ' · not saved' : '');
-    document.getElementById('path-info').textContent = `${this.points.length} points · ${len.toFixed(0)} mm${saved}`;
+    $('path-info').textContent = `${this.points.length} points · ${len.toFixed(0)} mm${saved}`;
   }
 
   async save() {
     if (this.points.length < 2) { alertUser('a path needs at least two points: click the field to add some'); return null; }
-    const name = document.getElementById('path-name').value.trim() || 'path';
+    const name = $('path-name').value.trim() || 'path';
     const r = await attempt('saving the path', () => api('POST', '/api/paths', { name, points: this.points.map(p => [p.x, p.y]) }));
     if (!r) return null;
     this.savedId = r.id;
@@ -55,8 +56,8 @@ export class PathEditor {
   }
 
   async preset() {
-    const kind = document.getElementById('preset-kind').value;
-    const num = id => Number(document.getElementById(id).value);
+    const kind = $('preset-kind').value;
+    const num = id => Number($(id).value);
     const preset = { kind };
     if (kind === 'line') { preset.alpha0_deg = num('preset-alpha'); preset.length_mm = num('preset-length'); }
     if (kind === 'eight' || kind === 'infinity') preset.size_mm = num('preset-size');
@@ -72,7 +73,7 @@ export class PathEditor {
   async load(id) {
     const p = await attempt('loading the path', () => api('GET', `/api/paths/${id}`));
     if (!p) return;
-    document.getElementById('path-name').value = p.name;
+    $('path-name').value = p.name;
     this.setPoints(p.points.map(([x, y]) => ({ x, y })), p.id);
     this.field.fit(this.points);
     this.field.follow = false;
@@ -82,19 +83,15 @@ export class PathEditor {
     const r = await attempt('listing paths', () => api('GET', '/api/paths'));
     if (!r) return;
     this.paths = r.paths;
-    const body = document.getElementById('paths-body');
-    body.replaceChildren(...r.paths.slice().reverse().map(p => {
-      const tr = document.createElement('tr');
-      tr.innerHTML = `<td>${p.id}</td><td></td><td class="num">${p.length_mm.toFixed(0)} mm</td><td class="num">${p.n_points}</td><td></td>`;
-      tr.children[1].textContent = p.name;
+    $('paths-body').replaceChildren(...r.paths.slice().reverse().map(p => {
       const load = button('load', () => this.load(p.id));
       const del = button('delete', async () => {
         if (await attempt('deleting the path', () => api('DELETE', `/api/paths/${p.id}`)) !== undefined) this.refresh();
       });
-      tr.lastChild.append(load, ' ', del);
-      return tr;
+      return row([p.id, p.name, { text: `${p.length_mm.toFixed(0)} mm`, class: 'num' }, { text: p.n_points, class: 'num' },
+        { children: [load, ' ', del] }]);
     }));
-    const sel = document.getElementById('run-path');
+    const sel = $('run-path');
     const keep = sel.value;
     sel.replaceChildren(...r.paths.slice().reverse().map(p => new Option(`#${p.id} ${p.name}`, p.id)));
     if (keep && r.paths.some(p => String(p.id) === keep)) sel.value = keep;
@@ -108,7 +105,7 @@ export class PathEditor {
         if (pts.length < 2) throw new Error('fewer than two points');
         this.setPoints(pts);
         this.field.fit(this.points);
-        document.getElementById('path-name').value = file.name.replace(/\.(json|csv)$/i, '');
+        $('path-name').value = file.name.replace(/\.(json|csv)$/i, '');
         alertUser(`imported ${pts.length} points from ${file.name}`, 'info', 3000);
       } catch (e) {
         alertUser(`importing ${file.name}: ${e.message}`);
@@ -120,7 +117,7 @@ export class PathEditor {
 
   exportAs(kind) {
     if (!this.points.length) { alertUser('nothing to export: the editor is empty'); return; }
-    const name = document.getElementById('path-name').value.trim() || 'path';
+    const name = $('path-name').value.trim() || 'path';
     const text = kind === 'json'
       ? JSON.stringify({ name, points: this.points.map(p => [p.x, p.y]) }, null, 1)
       : 'x_mm,y_mm\n' + this.points.map(p => `${p.x},${p.y}`).join('\n') + '\n';
@@ -132,7 +129,6 @@ export class PathEditor {
   }
 
   _bind() {
-    const $ = id => document.getElementById(id);
     $('path-save').onclick = () => this.save();
     $('path-clear').onclick = () => this.edit(() => { this.points = []; });
     $('path-undo').onclick = () => { if (this.undoStack.length) { this.points = this.undoStack.pop(); this.savedId = null; this.sync(); } };
@@ -150,13 +146,6 @@ export class PathEditor {
 }
 
 function round(p) { return { x: Math.round(p.x * 10) / 10, y: Math.round(p.y * 10) / 10 }; }
-
-export function button(label, onclick) {
-  const b = document.createElement('button');
-  b.textContent = label;
-  b.onclick = onclick;
-  return b;
-}
 
 /// JSON: `{points: [[x, y], …]}` or `[[x, y], …]`; CSV: `x,y` rows, optional header.
 export function parsePoints(text, name) {

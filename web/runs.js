@@ -1,24 +1,26 @@
 // The run panel (controller, reference, speed, gains — live), start and
 // stop, the run history with metrics, and replay of a stored run.
 
-import { api, attempt, alertUser } from './api.js';
-import { button } from './paths.js';
-
-const $ = id => document.getElementById(id);
-const fmt = (v, d = 1) => (Number.isFinite(v) ? v.toFixed(d) : '–');
-// Three significant digits, without exponents for the usual range.
-const sig = v => (!Number.isFinite(v) ? '–' : Math.abs(v) >= 1000 ? v.toFixed(0) : Number(v.toPrecision(3)).toString());
+import { api, apiText, attempt, alertUser } from './api.js';
+import { $, button, el, fmt, options, row, sig } from './dom.js';
 
 export class RunPanel {
   constructor(field, editor) {
     this.field = field;
     this.editor = editor;
-    this.activeRun = null;
+    this.activeRun = null; // the daemon's active run id, from the status poll
+    this.lastState = null; // the last finished run's state, for the header
     this.replay = null;
     this._bind();
   }
 
-  async loadConfig() {
+  /// The choices (from GET /api/options) and the defaults (GET /api/config).
+  async load() {
+    const o = await attempt('reading the run options', () => api('GET', '/api/options'));
+    if (o) {
+      options($('cfg-controller'), o.controllers);
+      options($('cfg-reference'), o.references);
+    }
     const c = await attempt('reading the run defaults', () => api('GET', '/api/config'));
     if (!c) return;
     $('cfg-controller').value = c.controller;
@@ -45,7 +47,7 @@ export class RunPanel {
 
   async start() {
     let pathId = Number($('run-path').value);
-    if (this.editor.points.length >= 2 && !this.editor.savedId) {
+    if (this.editor.points.length >= 1 && !this.editor.savedId) {
       pathId = await this.editor.save();
       if (!pathId) return;
     } else if (this.editor.savedId) {
@@ -57,14 +59,20 @@ export class RunPanel {
     if (!r) return;
     this.activeRun = r.id;
     await this.showReference(r.id);
-    this.field.layers.trail = [];
+    this.field.clearTrail();
     this.field.follow = true;
     alertUser(`run #${r.id} started`, 'info', 2500);
   }
 
   async stop() {
     if (!this.activeRun) { alertUser('no run is active'); return; }
-    await attempt('stopping the run', () => api('POST', `/api/runs/${this.activeRun}/stop`));
+    await attempt('stopping the run', () => api('POST', `/api/runs/${this.activeRun}/stop`, {}));
+  }
+
+  /// The header's run label.
+  label() {
+    if (this.activeRun) return `#${this.activeRun} running`;
+    return this.lastState ? `#${this.lastState.id} ${this.lastState.state}` : 'none';
   }
 
   /// From the status poll: the daemon's view of the active run.
@@ -85,13 +93,13 @@ export class RunPanel {
     this.referenceOf = id;
     const r = await attempt('reading the run', () => api('GET', `/api/runs/${id}`));
     const p = r && await attempt('loading the run path', () => api('GET', `/api/paths/${r.path_id}`));
-    if (p) this.field.layers.reference = p.points.map(([x, y]) => ({ x, y }));
+    if (p) this.field.setReference(p.points.map(([x, y]) => ({ x, y })));
   }
 
   async finished(id) {
     const r = await attempt('reading the finished run', () => api('GET', `/api/runs/${id}`));
     if (!r) return;
-    $('run-state').textContent = `#${id} ${r.state}`;
+    this.lastState = { id, state: r.state };
     $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason})` : ''} · IAE ${fmt(r.metrics.iae, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm · ${fmt(r.metrics.duration_s)} s`;
     if (r.state !== 'completed') alertUser(`run #${id} ${r.state}: ${r.reason || ''}`, r.state === 'aborted' ? 'info' : 'error');
     this.history();
@@ -102,60 +110,54 @@ export class RunPanel {
     if (!r) return;
     const names = new Map(this.editor.paths.map(p => [p.id, p.name]));
     $('runs-body').replaceChildren(...r.runs.map(run => {
-      const tr = document.createElement('tr');
       const m = run.metrics;
-      tr.innerHTML = `<td>${run.id}</td><td></td><td>${run.controller}</td><td class="state-${run.state}">${run.state}</td>` +
-        `<td class="num">${fmt(m.iae, 2)}</td><td class="num">${sig(m.ise)}</td><td class="num">${sig(m.max_error_mm)}</td><td class="num">${fmt(m.duration_s)}</td><td class="actions"></td>`;
-      tr.children[1].textContent = names.get(run.path_id) ?? `#${run.path_id}`;
-      if (run.reason) tr.children[3].title = run.reason;
-      const csv = document.createElement('a');
-      csv.href = `/api/runs/${run.id}/telemetry?format=csv`;
-      csv.textContent = 'csv';
-      csv.download = `run-${run.id}.csv`;
-      tr.lastChild.append(button('replay', () => this.openReplay(run)), ' ', csv);
-      return tr;
+      const csv = el('a', { href: `/api/runs/${run.id}/telemetry?format=csv`, download: `run-${run.id}.csv` }, 'csv');
+      const num = text => ({ text, class: 'num' });
+      return row([
+        run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
+        { text: run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
+        num(fmt(m.iae, 2)), num(sig(m.ise)), num(sig(m.max_error_mm)), num(fmt(m.duration_s)),
+        { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv] },
+      ]);
     }));
   }
 
   async openReplay(run) {
-    const res = await attempt('loading telemetry', async () => {
-      const r = await fetch(`/api/runs/${run.id}/telemetry?format=ndjson`);
-      if (!r.ok) throw new Error(`${r.status} ${r.statusText}`);
-      return (await r.text()).split('\n').filter(Boolean).map(l => JSON.parse(l));
-    });
-    if (!res) return;
-    if (!res.length) { alertUser(`run #${run.id} has no telemetry`); return; }
+    const rows = await attempt('loading telemetry', async () =>
+      (await apiText(`/api/runs/${run.id}/telemetry?format=ndjson`)).split('\n').filter(Boolean).map(l => JSON.parse(l)));
+    if (!rows) return;
+    if (!rows.length) { alertUser(`run #${run.id} has no telemetry`); return; }
     const path = await attempt('loading the run path', () => api('GET', `/api/paths/${run.path_id}`));
-    this.replay = { run, rows: res };
-    this.field.layers.replay = {
-      path: [],
+    this.replay = {
+      run, rows,
       reference: path ? path.points.map(([x, y]) => ({ x, y })) : null,
-      robot: null,
     };
     $('replay-bar').classList.remove('hidden');
     $('replay-label').textContent = `replay run #${run.id} (${run.controller}, ${run.state})`;
     $('replay-slider').value = 1000;
     this.seek(1000);
     this.field.follow = false;
-    this.field.fit(res.map(r => ({ x: r.x_mm, y: r.y_mm })));
+    this.field.fit(rows.map(r => ({ x: r.x_mm, y: r.y_mm })));
   }
 
   seek(v) {
     if (!this.replay) return;
-    const rows = this.replay.rows;
+    const { rows, reference } = this.replay;
     const n = Math.max(1, Math.round(v / 1000 * rows.length));
     const last = rows[n - 1];
-    const L = this.field.layers.replay;
-    L.path = rows.slice(0, n).map(r => ({ x: r.x_mm, y: r.y_mm }));
-    L.robot = { x_mm: last.x_mm, y_mm: last.y_mm, heading_deg: last.heading_deg };
-    this.field.layers.target = { x: last.ref_x_mm, y: last.ref_y_mm };
+    this.field.setReplay({
+      path: rows.slice(0, n).map(r => ({ x: r.x_mm, y: r.y_mm })),
+      reference,
+      robot: { x_mm: last.x_mm, y_mm: last.y_mm, heading_deg: last.heading_deg },
+    });
+    this.field.setTarget({ x: last.ref_x_mm, y: last.ref_y_mm });
     $('replay-time').textContent = `${last.t_s.toFixed(2)} s · e ${last.error_mm.toFixed(2)} mm`;
   }
 
   closeReplay() {
     this.replay = null;
-    this.field.layers.replay = null;
-    this.field.layers.target = null;
+    this.field.setReplay(null);
+    this.field.setTarget(null);
     $('replay-bar').classList.add('hidden');
     this.field.follow = true;
   }
@@ -169,7 +171,7 @@ export class RunPanel {
     $('replay-close').onclick = () => this.closeReplay();
     $('pose-reset').onclick = async () => {
       if (await attempt('resetting the pose', () => api('POST', '/api/pose/reset', {}))) {
-        this.field.layers.trail = [];
+        this.field.clearTrail();
         alertUser('pose reset to the origin', 'info', 2500);
       }
     };

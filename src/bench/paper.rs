@@ -1,4 +1,4 @@
-//! The paper's experiments (DIGEST §5) on the lockstep twin, for every controller.
+//! The paper's experiments (`docs/method.md` §5) on the lockstep twin, for every controller.
 //!
 //! 32 straight paths of 300 mm (α0 = 0°, 5.625°, …, 84.375° and 180°, …,
 //! 264.375°, step reference) and the 8 and the ∞ (200 mm, ramp at 20 mm/s),
@@ -14,7 +14,6 @@ use crate::control::controller::ControllerKind;
 use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::{Preset, paper_line_angles};
-use crate::control::run::Outcome;
 use crate::experiment::{TracePoint, paper_run_config, paper_trial, run_trial};
 
 /// The six straight paths nearest 90° and 270°, where the paper found LA-G
@@ -185,10 +184,7 @@ fn one(p: SuitePath, repeat: u32, controller: ControllerKind, seed: u64, lin: &L
             repeat,
             seed,
             completed: r.completed(),
-            reason: match &r.outcome {
-                Outcome::Completed => None,
-                Outcome::Aborted(s) | Outcome::Failed(s) => Some(s.clone()),
-            },
+            reason: r.reason().map(str::to_string),
             truth: r.truth.into(),
             est: r.est.into(),
             duration_s: r.truth.duration_s,

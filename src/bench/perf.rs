@@ -14,11 +14,13 @@ use crate::control::linearizer::Linearizer;
 use crate::control::localization::{Localizer, LocalizerConfig};
 use crate::control::path::{Path, Preset};
 use crate::control::reference::RefPoint;
-use crate::daemon::telemetry::{PeriodSummary, summarize};
+use crate::daemon::loop_stats::{PeriodSummary, summarize};
 use crate::daemon::ticker::{Ticker, try_realtime};
 use crate::geometry::Vec2;
-use crate::robot::{Actuation, WheelGeometry};
-use crate::sim::{Lockstep, Twin, TwinConfig};
+use crate::harness::Harness;
+use crate::robot::WheelGeometry;
+use crate::sim::{Twin, TwinConfig};
+use crate::supervisor::RunStart;
 
 /// One control tick's work, as the daemon does it: a localization update,
 /// the controller, the linearizer.
@@ -85,7 +87,8 @@ pub fn tick_cost_ns(kind: ControllerKind, iterations: u32) -> f64 {
 }
 
 /// Lockstep speed as multiples of real time: the twin alone (physics, mice,
-/// firmware core, UART framing) and the twin with the host session driving it.
+/// firmware core, UART framing) and the twin driven through the harness —
+/// session, supervisor and a `lag_plus` run on a large circle, as in a test.
 pub fn lockstep_speed(sim_s: f64) -> (f64, f64) {
     let mut twin = Twin::new(TwinConfig::default());
     let mut sink = Vec::with_capacity(8192);
@@ -97,12 +100,18 @@ pub fn lockstep_speed(sim_s: f64) -> (f64, f64) {
         twin.host_recv(&mut sink);
     }
     let alone = sim_s / t.elapsed().as_secs_f64();
-    let mut ls = match Lockstep::new(TwinConfig::default()) {
-        Ok(l) => l,
-        Err(_) => return (alone, f64::NAN),
+    let Ok(mut h) = Harness::with_defaults(TwinConfig::default(), Linearizer::paper()) else {
+        return (alone, f64::NAN);
     };
+    let path = Arc::new(Preset::Circle { radius_mm: 2000.0 }.build().expect("valid preset"));
+    let cfg = crate::control::run::RunConfig { controller: ControllerKind::LagPlus, ..Default::default() };
+    if h.command(crate::supervisor::Command::StartRun(Box::new(RunStart { id: 1, path_id: 1, path, cfg })))
+        .is_err()
+    {
+        return (alone, f64::NAN);
+    }
     let t = Instant::now();
-    ls.hold_pwm(Actuation::W1W4F.duties(150), (sim_s * 1e6) as u64, |_, _| {});
+    h.run_for_us((sim_s * 1e6) as u64);
     (alone, sim_s / t.elapsed().as_secs_f64())
 }
 
@@ -170,6 +179,38 @@ pub struct LoadReport {
     pub runs: u64,
 }
 
+/// An HTTP agent for loopback: errors are statuses, not `Err`.
+pub fn agent() -> ureq::Agent {
+    ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(30)))
+        .build()
+        .into()
+}
+
+/// `GET http://{addr}{path}` as JSON.
+pub fn get_json(agent: &ureq::Agent, addr: &str, path: &str) -> Result<serde_json::Value, String> {
+    let mut r = agent.get(format!("http://{addr}{path}")).call().map_err(|e| e.to_string())?;
+    r.body_mut().read_json().map_err(|e| e.to_string())
+}
+
+/// `POST http://{addr}{path}` with a JSON body; the answer, or the error for 4xx/5xx.
+pub fn post_json(
+    agent: &ureq::Agent,
+    addr: &str,
+    path: &str,
+    body: &str,
+) -> Result<serde_json::Value, String> {
+    let mut r = agent
+        .post(format!("http://{addr}{path}"))
+        .header("Content-Type", "application/json")
+        .send(body)
+        .map_err(|e| e.to_string())?;
+    let code = r.status().as_u16();
+    let v: serde_json::Value = r.body_mut().read_json().unwrap_or_default();
+    if code >= 400 { Err(format!("{code}: {v}")) } else { Ok(v) }
+}
+
 /// Drives `clients` WebSocket clients and `rest_workers` REST clients
 /// against the daemon at `addr` for `duration`, keeping a run active.
 pub async fn load(
@@ -178,7 +219,8 @@ pub async fn load(
     rest_workers: usize,
     duration: Duration,
 ) -> Result<LoadReport, String> {
-    let status = http::get_json(addr, "/api/status").await?;
+    let http = agent();
+    let status = get_json(&http, addr, "/api/status")?;
     let ticks0 = status["loop"]["ticks"].as_u64().unwrap_or(0);
     let over0 = status["loop"]["overruns"].as_u64().unwrap_or(0);
     let counters = Arc::new(LoadCounters::default());
@@ -190,15 +232,20 @@ pub async fn load(
         tasks.push(tokio::spawn(async move { ws_client(&url, deadline, &c).await }));
     }
     let latencies = Arc::new(std::sync::Mutex::new(Vec::<f64>::new()));
+    let mut workers = Vec::new();
     for w in 0..rest_workers {
         let (c, a, lat) = (counters.clone(), addr.to_string(), latencies.clone());
-        tasks.push(tokio::spawn(async move { rest_client(&a, w, deadline, &c, &lat).await }));
+        workers.push(std::thread::spawn(move || rest_client(&a, w, deadline, &c, &lat)));
     }
-    let runs = keep_running(addr, deadline).await;
+    let a = addr.to_string();
+    let runs = tokio::task::spawn_blocking(move || keep_running(&a, deadline)).await.unwrap_or(0);
     for t in tasks {
         let _ = t.await;
     }
-    let status = http::get_json(addr, "/api/status").await?;
+    for w in workers {
+        let _ = w.join();
+    }
+    let status = get_json(&http, addr, "/api/status")?;
     let periods = &status["loop"]["period_ms"];
     let lat = latencies.lock().map(|l| l.clone()).unwrap_or_default();
     let q = |v: &[f64], p: f64| {
@@ -246,7 +293,7 @@ async fn ws_client(url: &str, deadline: Instant, c: &LoadCounters) {
     }
 }
 
-async fn rest_client(
+fn rest_client(
     addr: &str,
     worker: usize,
     deadline: Instant,
@@ -254,109 +301,51 @@ async fn rest_client(
     lat: &std::sync::Mutex<Vec<f64>>,
 ) {
     const PATHS: [&str; 4] = ["/api/status", "/api/runs", "/api/paths", "/metrics"];
+    let http = agent();
     let mut i = worker;
     while Instant::now() < deadline {
         let t = Instant::now();
-        match http::get(addr, PATHS[i % PATHS.len()]).await {
-            Ok((200, _)) => {
-                c.rest_ok.fetch_add(1, Ordering::Relaxed);
-                if let Ok(mut l) = lat.lock() {
-                    l.push(t.elapsed().as_secs_f64() * 1e3);
-                }
+        let ok = http
+            .get(format!("http://{addr}{}", PATHS[i % PATHS.len()]))
+            .call()
+            .is_ok_and(|mut r| r.status() == 200 && r.body_mut().read_to_vec().is_ok());
+        if ok {
+            c.rest_ok.fetch_add(1, Ordering::Relaxed);
+            if let Ok(mut l) = lat.lock() {
+                l.push(t.elapsed().as_secs_f64() * 1e3);
             }
-            _ => {
-                c.rest_failed.fetch_add(1, Ordering::Relaxed);
-            }
+        } else {
+            c.rest_failed.fetch_add(1, Ordering::Relaxed);
         }
         i += 1;
-        tokio::time::sleep(Duration::from_millis(20)).await;
+        std::thread::sleep(Duration::from_millis(20));
     }
 }
 
 /// Keeps a run going on a big circle until the deadline; returns how many were started.
-async fn keep_running(addr: &str, deadline: Instant) -> u64 {
-    let Ok(p) = http::post_json(
+fn keep_running(addr: &str, deadline: Instant) -> u64 {
+    let http = agent();
+    let Ok(p) = post_json(
+        &http,
         addr,
         "/api/paths",
         r#"{"name":"bench circle","preset":{"kind":"circle","radius_mm":150}}"#,
-    )
-    .await
-    else {
+    ) else {
         return 0;
     };
     let Some(id) = p["id"].as_i64() else { return 0 };
     let mut started = 0;
     while Instant::now() < deadline {
-        let s = http::get_json(addr, "/api/status").await.unwrap_or_default();
+        let s = get_json(&http, addr, "/api/status").unwrap_or_default();
         if s["run"].is_null() && s["link"]["state"] == "ready" {
             let body = format!(r#"{{"path_id":{id},"controller":"lag_plus"}}"#);
-            if http::post_json(addr, "/api/runs", &body).await.is_ok() {
+            if post_json(&http, addr, "/api/runs", &body).is_ok() {
                 started += 1;
             }
         }
-        tokio::time::sleep(Duration::from_millis(500)).await;
+        std::thread::sleep(Duration::from_millis(500));
     }
-    let _ = http::post_json(addr, "/api/estop", "").await;
-    let _ = http::post_json(addr, "/api/estop/clear", "").await;
+    let _ = post_json(&http, addr, "/api/estop", "{}");
+    let _ = post_json(&http, addr, "/api/estop/clear", "{}");
     started
-}
-
-/// A minimal HTTP/1.1 client for the load generator (one request per connection).
-pub mod http {
-    use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
-    use tokio::net::TcpStream;
-
-    /// One request; status and body.
-    pub async fn request(addr: &str, method: &str, path: &str, body: &str) -> Result<(u16, Vec<u8>), String> {
-        let s = TcpStream::connect(addr).await.map_err(|e| format!("connect {addr}: {e}"))?;
-        let mut r = BufReader::new(s);
-        let ctype = if body.is_empty() { "" } else { "Content-Type: application/json\r\n" };
-        let req = format!(
-            "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\n{ctype}Content-Length: {}\r\n\r\n{body}",
-            body.len()
-        );
-        r.get_mut().write_all(req.as_bytes()).await.map_err(|e| e.to_string())?;
-        let mut head = String::new();
-        loop {
-            let mut line = String::new();
-            if r.read_line(&mut line).await.map_err(|e| e.to_string())? == 0 || line == "\r\n" {
-                break;
-            }
-            head.push_str(&line);
-        }
-        let code = head.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
-        let len = head
-            .to_ascii_lowercase()
-            .lines()
-            .find_map(|l| l.strip_prefix("content-length:").and_then(|v| v.trim().parse::<usize>().ok()));
-        let mut out = Vec::new();
-        match len {
-            Some(n) => {
-                out.resize(n, 0);
-                r.read_exact(&mut out).await.map_err(|e| e.to_string())?;
-            }
-            None => {
-                r.read_to_end(&mut out).await.map_err(|e| e.to_string())?;
-            }
-        }
-        Ok((code, out))
-    }
-
-    /// GET.
-    pub async fn get(addr: &str, path: &str) -> Result<(u16, Vec<u8>), String> {
-        request(addr, "GET", path, "").await
-    }
-
-    /// GET, parsed as JSON.
-    pub async fn get_json(addr: &str, path: &str) -> Result<serde_json::Value, String> {
-        let (_, b) = get(addr, path).await?;
-        serde_json::from_slice(&b).map_err(|e| e.to_string())
-    }
-
-    /// POST a JSON body; the answer parsed (errors for 4xx/5xx).
-    pub async fn post_json(addr: &str, path: &str, body: &str) -> Result<serde_json::Value, String> {
-        let (code, b) = request(addr, "POST", path, body).await?;
-        let v: serde_json::Value = serde_json::from_slice(&b).unwrap_or_default();
-        if code >= 400 { Err(format!("{code}: {v}")) } else { Ok(v) }
-    }
 }

@@ -50,7 +50,7 @@ fn present(runs: &[BenchRun]) -> Vec<ControllerKind> {
 pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64) -> String {
     let doc = json!({
         "suite": {
-            "description": "DIGEST §5 on the lockstep twin: 32 straight 300 mm paths (step reference), the 8 and the ∞ (200 mm, ramp 20 mm/s)",
+            "description": "docs/method.md §5 on the lockstep twin: 32 straight 300 mm paths (step reference), the 8 and the ∞ (200 mm, ramp 20 mm/s)",
             "repeats": opts.repeats,
             "seed": opts.seed,
             "controllers": present(runs).iter().map(|k| k.name()).collect::<Vec<_>>(),

@@ -9,9 +9,8 @@
 //! ```
 //! with PWM = c3·v³ + c2·v² + c1·v + c0, v in mm/s.
 
-use std::collections::BTreeMap;
-
 use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
 use super::step::StepRecord;
 use crate::control::linearizer::{ActuationCurve, Cubic, Linearizer};
@@ -24,11 +23,14 @@ pub const MAX_DROP_PWM: f64 = 2.0;
 pub const CALIBRATION_VERSION: u32 = 1;
 
 /// One actuation's entry.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct ActuationFit {
     /// `[c3, c2, c1, c0]`.
+    #[schema(min_items = 4, max_items = 4)]
     pub coeffs: [f64; 4],
     /// First PWM that moves.
+    #[schema(maximum = 255)]
     pub dead_zone_pwm: u8,
     /// Coefficient of determination of the fit (absent in hand-written files).
     #[serde(default)]
@@ -38,16 +40,70 @@ pub struct ActuationFit {
     pub rmse_pwm: Option<f64>,
     /// Moving steps used.
     #[serde(default)]
+    #[schema(maximum = 1000000)]
     pub points: usize,
     /// Steps left out as outliers, by PWM.
     #[serde(default)]
+    #[schema(schema_with = pwm_list)]
     pub outlier_pwms: Vec<u8>,
 }
 
+/// The four actuations' entries, keyed by the paper's names.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Actuations {
+    /// Wheels 1 and 4 forward.
+    #[serde(rename = "W1W4_F")]
+    pub w1w4_f: ActuationFit,
+    /// Wheels 1 and 4 backward.
+    #[serde(rename = "W1W4_B")]
+    pub w1w4_b: ActuationFit,
+    /// Wheels 2 and 3 forward.
+    #[serde(rename = "W2W3_F")]
+    pub w2w3_f: ActuationFit,
+    /// Wheels 2 and 3 backward.
+    #[serde(rename = "W2W3_B")]
+    pub w2w3_b: ActuationFit,
+}
+
+impl Actuations {
+    /// Built from one entry per actuation, in [`Actuation::ALL`] order.
+    pub fn from_fn(mut f: impl FnMut(Actuation) -> ActuationFit) -> Self {
+        Self {
+            w1w4_f: f(Actuation::W1W4F),
+            w1w4_b: f(Actuation::W1W4B),
+            w2w3_f: f(Actuation::W2W3F),
+            w2w3_b: f(Actuation::W2W3B),
+        }
+    }
+
+    /// One actuation's entry.
+    pub fn get(&self, a: Actuation) -> &ActuationFit {
+        match a {
+            Actuation::W1W4F => &self.w1w4_f,
+            Actuation::W1W4B => &self.w1w4_b,
+            Actuation::W2W3F => &self.w2w3_f,
+            Actuation::W2W3B => &self.w2w3_b,
+        }
+    }
+
+    /// One actuation's entry, mutable.
+    pub fn get_mut(&mut self, a: Actuation) -> &mut ActuationFit {
+        match a {
+            Actuation::W1W4F => &mut self.w1w4_f,
+            Actuation::W1W4B => &mut self.w1w4_b,
+            Actuation::W2W3F => &mut self.w2w3_f,
+            Actuation::W2W3B => &mut self.w2w3_b,
+        }
+    }
+}
+
 /// A calibration.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct CalibrationFile {
     /// Format version, [`CALIBRATION_VERSION`].
+    #[schema(minimum = 1, maximum = 1)]
     pub version: u32,
     /// A label for people ("twin seed 1", "lab floor 2026-12-13").
     #[serde(default)]
@@ -55,13 +111,22 @@ pub struct CalibrationFile {
     /// Velocity limit, mm/s.
     pub v_max_mm_s: f64,
     /// Per actuation, keyed `W1W4_F`, `W1W4_B`, `W2W3_F`, `W2W3_B`.
-    pub actuations: BTreeMap<String, ActuationFit>,
+    pub actuations: Actuations,
     /// The raw steps (may be empty in hand-written files).
     #[serde(default)]
     pub steps: Vec<StepRecord>,
     /// False when the procedure was stopped before the end.
     #[serde(default = "yes")]
     pub complete: bool,
+}
+
+/// The schema of a list of PWM values (0..=255).
+fn pwm_list() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+    ArrayBuilder::new()
+        .items(ObjectBuilder::new().schema_type(Type::Integer).minimum(Some(0)).maximum(Some(255)))
+        .description(Some("Steps left out as outliers, by PWM."))
+        .build()
 }
 
 fn yes() -> bool {
@@ -77,9 +142,6 @@ pub enum CalibrationError {
     /// Another version.
     #[error("calibration version {0} is not supported (this build reads version {CALIBRATION_VERSION})")]
     Version(u32),
-    /// An actuation is missing.
-    #[error("the calibration has no entry for {0}")]
-    Missing(&'static str),
     /// A value is unusable.
     #[error("{0}")]
     Invalid(String),
@@ -93,21 +155,17 @@ impl CalibrationFile {
 
     /// A file holding `lin`'s curves, without step data.
     pub fn from_linearizer(name: &str, lin: &Linearizer) -> Self {
-        let actuations = Actuation::ALL
-            .iter()
-            .map(|a| {
-                let c = lin.curve(*a);
-                let fit = ActuationFit {
-                    coeffs: c.cubic.coeffs,
-                    dead_zone_pwm: c.dead_zone_pwm,
-                    r2: None,
-                    rmse_pwm: None,
-                    points: 0,
-                    outlier_pwms: Vec::new(),
-                };
-                (a.name().to_string(), fit)
-            })
-            .collect();
+        let actuations = Actuations::from_fn(|a| {
+            let c = lin.curve(a);
+            ActuationFit {
+                coeffs: c.cubic.coeffs,
+                dead_zone_pwm: c.dead_zone_pwm,
+                r2: None,
+                rmse_pwm: None,
+                points: 0,
+                outlier_pwms: Vec::new(),
+            }
+        });
         Self {
             version: CALIBRATION_VERSION,
             name: name.to_string(),
@@ -153,7 +211,7 @@ impl CalibrationFile {
         }
         let mut curves = Vec::with_capacity(4);
         for a in Actuation::ALL {
-            let e = self.actuations.get(a.name()).ok_or(CalibrationError::Missing(a.name()))?;
+            let e = self.actuations.get(a);
             if e.coeffs.iter().any(|c| !c.is_finite()) {
                 return Err(CalibrationError::Invalid(format!("{}: coefficients must be finite", a.name())));
             }
@@ -172,7 +230,9 @@ impl CalibrationFile {
             }
             curves.push(ActuationCurve { cubic, dead_zone_pwm: e.dead_zone_pwm });
         }
-        let curves: [ActuationCurve; 4] = curves.try_into().expect("four actuations");
+        let curves: [ActuationCurve; 4] = curves
+            .try_into()
+            .map_err(|_| CalibrationError::Invalid("a calibration has exactly four actuations".into()))?;
         Ok(Linearizer::new(curves, self.v_max_mm_s))
     }
 }
@@ -206,11 +266,10 @@ mod tests {
         let mut f = CalibrationFile::paper();
         f.version = 2;
         assert!(f.linearizer().unwrap_err().to_string().contains("version 2"));
+        let text = serde_json::to_string(&CalibrationFile::paper()).unwrap().replace("W1W4_B", "W1W4_X");
+        assert!(CalibrationFile::from_json(&text).unwrap_err().to_string().contains("W1W4_B"));
         let mut f = CalibrationFile::paper();
-        f.actuations.remove("W1W4_B");
-        assert!(f.linearizer().unwrap_err().to_string().contains("W1W4_B"));
-        let mut f = CalibrationFile::paper();
-        f.actuations.get_mut("W2W3_F").unwrap().coeffs = [0.0, 0.0, -1.0, 60.0];
+        f.actuations.get_mut(Actuation::W2W3F).coeffs = [0.0, 0.0, -1.0, 60.0];
         assert!(f.linearizer().unwrap_err().to_string().contains("falls by"));
         assert!(CalibrationFile::from_json("{}").is_err());
     }

@@ -1,4 +1,4 @@
-//! Least-squares cubic PWM(v) (paper §III, Fig. 7), with the goodness-of-fit
+//! Least-squares cubic PWM(v) (`docs/method.md` §3), with the goodness-of-fit
 //! figures WPILib SysId reports and outliers flagged.
 //!
 //! The measured quantity is the velocity (PWM is commanded exactly), so the

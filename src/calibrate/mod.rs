@@ -1,4 +1,4 @@
-//! Calibration: build the linearizer from open-loop step responses (paper §III).
+//! Calibration: build the linearizer from open-loop step responses (`docs/method.md` §3).
 //!
 //! - [`procedure`]: the sweep as a sans-IO state machine, ticked like a run.
 //! - [`step`]: one step response and its eq. 8 velocity.
@@ -6,7 +6,7 @@
 //! - [`file`]: the versioned JSON calibration file.
 //! - [`plots`]: SVG figures after the paper's Figs. 4, 5 and 7.
 //!
-//! [`lockstep`] runs the whole procedure on the twin.
+//! [`lockstep`] runs the whole procedure on the twin, through the supervisor.
 
 pub mod file;
 pub mod fit;
@@ -14,17 +14,15 @@ pub mod plots;
 pub mod procedure;
 pub mod step;
 
-use std::collections::BTreeMap;
-
-use file::{ActuationFit, CALIBRATION_VERSION, CalibrationFile};
+use file::{ActuationFit, Actuations, CALIBRATION_VERSION, CalibrationFile};
 use fit::{FitError, fit_cubic};
-use procedure::{CalCommand, CalibrationConfig, Calibrator, Progress};
+use procedure::{CalibrationConfig, Progress};
 use step::StepRecord;
 
 use crate::control::linearizer::Linearizer;
+use crate::harness::{Harness, HarnessError};
 use crate::robot::Actuation;
-use crate::sim::lockstep::{CONTROL_PERIOD_US, LockstepError};
-use crate::sim::{Lockstep, TwinConfig};
+use crate::sim::TwinConfig;
 
 /// Why no calibration came out.
 #[derive(Debug, thiserror::Error)]
@@ -37,9 +35,9 @@ pub enum CalibrateError {
         /// Why.
         source: FitError,
     },
-    /// The twin did not come up.
+    /// The twin did not come up, or the procedure did not end.
     #[error(transparent)]
-    Twin(#[from] LockstepError),
+    Twin(#[from] HarnessError),
 }
 
 /// Fits every actuation from the step records; marks outliers in them.
@@ -48,7 +46,7 @@ pub fn build_file(
     mut steps: Vec<StepRecord>,
     complete: bool,
 ) -> Result<CalibrationFile, CalibrateError> {
-    let mut actuations = BTreeMap::new();
+    let mut fits = Vec::with_capacity(4);
     let mut v_top = f64::INFINITY;
     for a in Actuation::ALL {
         let idx: Vec<usize> =
@@ -62,18 +60,16 @@ pub fn build_file(
         let top = idx.iter().filter(|&&i| !steps[i].outlier).map(|&i| steps[i].v_mm_s).fold(0.0, f64::max);
         v_top = v_top.min(top);
         let outlier_pwms = fit.outliers.iter().map(|&o| steps[idx[o]].pwm).collect();
-        actuations.insert(
-            a.name().to_string(),
-            ActuationFit {
-                coeffs: fit.cubic.coeffs,
-                dead_zone_pwm,
-                r2: Some(fit.r2),
-                rmse_pwm: Some(fit.rmse_pwm),
-                points: points.len(),
-                outlier_pwms,
-            },
-        );
+        fits.push(ActuationFit {
+            coeffs: fit.cubic.coeffs,
+            dead_zone_pwm,
+            r2: Some(fit.r2),
+            rmse_pwm: Some(fit.rmse_pwm),
+            points: points.len(),
+            outlier_pwms,
+        });
     }
+    let actuations = Actuations::from_fn(|a| fits[a.index()].clone());
     // Like the paper's 37 mm/s under W2W3_B's 37.5: the slowest actuation's top, rounded down.
     let v_max_mm_s = (v_top * 2.0).floor() / 2.0;
     Ok(CalibrationFile {
@@ -86,31 +82,16 @@ pub fn build_file(
     })
 }
 
-/// Runs the procedure on a lockstep twin; `progress` is called after each step.
+/// Runs the procedure on the lockstep twin, through the daemon's
+/// supervisor; `progress` is called after each step.
 pub fn lockstep(
     twin: TwinConfig,
     cfg: CalibrationConfig,
     active: Linearizer,
-    mut progress: impl FnMut(&Progress),
+    progress: impl FnMut(&Progress),
 ) -> Result<CalibrationFile, CalibrateError> {
     let name = format!("twin seed {}", twin.seed);
-    let mut ls = Lockstep::new(twin)?;
-    let mut cal = Calibrator::new(cfg, active);
-    let mut done = 0;
-    loop {
-        match cal.tick(ls.time_s(), ls.session.pose()) {
-            CalCommand::Done => break,
-            CalCommand::Pwm(duty) => {
-                let msg = ls.session.set_pwm(duty);
-                ls.send(&msg);
-            }
-        }
-        ls.run_for_us(CONTROL_PERIOD_US);
-        if cal.records().len() != done {
-            done = cal.records().len();
-            progress(&cal.progress());
-        }
-    }
-    ls.send(&firmware_proto::HostMsg::Stop);
-    build_file(&name, cal.records().to_vec(), true)
+    let mut h = Harness::with_defaults(twin, active)?;
+    let (records, stopped) = h.calibrate(cfg, progress)?;
+    build_file(&name, records, stopped.is_none())
 }

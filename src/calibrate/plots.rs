@@ -100,7 +100,8 @@ fn fits(cal: &CalibrationFile) -> String {
             if !outliers.is_empty() {
                 p.series.push(Series::new("outliers", outliers, Style::Markers, COLORS[1]));
             }
-            if let Some(e) = cal.actuations.get(a.name()) {
+            {
+                let e = cal.actuations.get(a);
                 let label = match e.r2 {
                     Some(r2) => format!("fit, R² = {r2:.4}"),
                     None => "fit".to_string(),

@@ -17,14 +17,17 @@ use crate::geometry::{Pose, Vec2, wrap_deg_180};
 use crate::robot::{Actuation, Pair};
 
 /// What to sweep and how.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct CalibrationConfig {
     /// First PWM of the sweep. Default 30.
+    #[schema(maximum = 255)]
     pub pwm_from: u8,
     /// Last PWM of the regular sweep. Default 250.
+    #[schema(maximum = 255)]
     pub pwm_to: u8,
     /// Sweep increment. Default 10.
+    #[schema(maximum = 255)]
     pub pwm_step: u8,
     /// Also step at 255 (full duty). Default true.
     pub include_255: bool,
@@ -118,15 +121,24 @@ enum Phase {
     Done,
 }
 
+/// One step of the sweep: an actuation at a PWM.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+pub struct StepId {
+    /// The actuation stepped.
+    pub actuation: Actuation,
+    /// Its PWM.
+    pub pwm: u8,
+}
+
 /// Progress for a progress bar or the API.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
 pub struct Progress {
     /// Steps finished.
     pub steps_done: usize,
     /// Steps planned (grows a little while dead zones are refined).
     pub steps_total: usize,
     /// What is being stepped now.
-    pub current: Option<(Actuation, u8)>,
+    pub current: Option<StepId>,
 }
 
 /// The procedure in progress.
@@ -195,7 +207,7 @@ impl Calibrator {
         let refine = if self.cfg.refine_dead_zones && !self.refine_planned { 12 } else { 0 };
         let current = match self.phase {
             Phase::Done => None,
-            _ => self.queue.front().copied(),
+            _ => self.queue.front().map(|&(actuation, pwm)| StepId { actuation, pwm }),
         };
         Progress {
             steps_done: self.records.len(),

@@ -1,4 +1,4 @@
-//! One open-loop step response and what it says (paper §III, eq. 8, Fig. 4).
+//! One open-loop step response and what it says (`docs/method.md` §3, eq. 8).
 //!
 //! Eq. 8 divides the final displacement by `t_f − t_s`. If `t_s` were the
 //! first sign of motion, the motor's acceleration (a first-order lag of
@@ -17,16 +17,19 @@ use crate::robot::Actuation;
 pub const MOVE_THRESHOLD_MM: f64 = 0.2;
 
 /// One step: what was commanded, what the localization saw, what it means.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct StepRecord {
     /// Which actuation.
     pub actuation: Actuation,
     /// Commanded PWM magnitude.
+    #[schema(maximum = 255)]
     pub pwm: u8,
     /// Commanded duration, s.
     pub step_s: f64,
     /// `[t_s, x_mm, y_mm]` every control tick: time since the command,
     /// displacement in the robot frame at the start of the step.
+    #[schema(schema_with = trace_schema)]
     pub trace: Vec<[f64; 3]>,
     /// Motion start: steady-state line extrapolated to zero, s (eq. 8's t_s).
     pub t_s: Option<f64>,
@@ -45,6 +48,19 @@ pub struct StepRecord {
     /// Left out of the fit as an outlier.
     #[serde(default)]
     pub outlier: bool,
+}
+
+/// The schema of a trace: `[t_s, x_mm, y_mm]` triples.
+fn trace_schema() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+    let triple = ArrayBuilder::new()
+        .items(ObjectBuilder::new().schema_type(Type::Number))
+        .min_items(Some(3))
+        .max_items(Some(3));
+    ArrayBuilder::new()
+        .items(triple)
+        .description(Some("`[t_s, x_mm, y_mm]` every control tick, robot frame at the start of the step."))
+        .build()
 }
 
 impl StepRecord {

@@ -11,14 +11,14 @@ use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::perf;
 use mwr::bench::report::{self, stat};
 use mwr::control::controller::ControllerKind;
-use mwr::daemon::telemetry::PeriodSummary;
+use mwr::daemon::loop_stats::PeriodSummary;
 
 use super::calibrate::load_linearizer;
 
 /// `mwr bench …`.
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchCommand {
-    /// The paper's experiments (DIGEST §5) on the lockstep twin, for each controller.
+    /// The paper's experiments (`docs/method.md` §5) on the lockstep twin, for each controller.
     Paper(PaperArgs),
     /// Control tick cost, lockstep speed, and the daemon's loop timing under load.
     Perf(PerfArgs),
@@ -92,9 +92,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     }
     let bar = ProgressBar::new(1);
     bar.set_style(
-        ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs {elapsed}")
-            .expect("template")
-            .progress_chars("=> "),
+        ProgressStyle::with_template("[{bar:40}] {pos}/{len} runs {elapsed}")?.progress_chars("=> "),
     );
     let t0 = Instant::now();
     let runs = run_suite(&opts, &lin, |done, total| {
@@ -152,7 +150,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         println!("  {:<9} {:>8.0} ns", k.name(), perf::tick_cost_ns(k, 200_000));
     }
     let (alone, session) = perf::lockstep_speed(200.0);
-    println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with the host session\n");
+    println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with session + supervisor + run\n");
 
     let period = Duration::from_millis(15);
     println!("{:<34} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
@@ -184,9 +182,10 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     };
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let report = rt.block_on(async {
-        // Wait for the robot, then let the loop run idle for a moment.
+        // Wait for the robot.
+        let http = perf::agent();
         for _ in 0..100 {
-            if let Ok(s) = perf::http::get_json(&addr, "/api/status").await
+            if let Ok(s) = perf::get_json(&http, &addr, "/api/status")
                 && s["link"]["state"] == "ready"
             {
                 break;

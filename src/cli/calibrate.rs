@@ -100,8 +100,8 @@ fn progress_bar() -> ProgressBar {
 fn show(bar: &ProgressBar, p: &Progress) {
     bar.set_length(p.steps_total as u64);
     bar.set_position(p.steps_done as u64);
-    if let Some((a, pwm)) = p.current {
-        bar.set_message(format!("{} at PWM {pwm}", a.name()));
+    if let Some(s) = p.current {
+        bar.set_message(format!("{} at PWM {}", s.actuation.name(), s.pwm));
     }
 }
 
@@ -140,9 +140,10 @@ mod live {
     use mwr::calibrate::procedure::CalibrationConfig;
     use mwr::control::linearizer::Linearizer;
     use mwr::control::localization::LocalizerConfig;
-    use mwr::daemon::control::{self, CalJob, Command, LoopConfig};
+    use mwr::daemon::robot_loop::{self, LoopConfig};
     use mwr::daemon::storage::{self, Db};
     use mwr::sim::{PtyTwin, TwinConfig};
+    use mwr::supervisor::{CalJob, Command, LinkPhase, SupervisorConfig};
 
     use super::{CalibrateArgs, finish, progress_bar, show};
 
@@ -191,28 +192,31 @@ mod live {
         };
         let loop_cfg = LoopConfig {
             period: Duration::from_millis(15),
-            stale_after: Duration::from_millis(50),
             serial_path: path.clone(),
             baud: args.baud,
-            geometry: twin_cfg.geometry,
-            localizer: LocalizerConfig { mouse_spacing_mm: twin_cfg.mouse_spacing_mm, ..Default::default() },
+            supervisor: SupervisorConfig {
+                geometry: twin_cfg.geometry,
+                localizer: LocalizerConfig {
+                    mouse_spacing_mm: twin_cfg.mouse_spacing_mm,
+                    ..Default::default()
+                },
+                ..SupervisorConfig::default()
+            },
             linearizer: active,
         };
-        let (handle, thread) = control::spawn(loop_cfg, db.clone(), driver)?;
+        let (handle, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver)?;
         let t0 = std::time::Instant::now();
         // Wait for the robot.
-        let mut ready = false;
-        for _ in 0..100 {
-            let s = handle.ask(Command::Status).await.context("control loop stopped")?;
-            if s.link_state.name() == "ready" {
-                ready = true;
-                break;
-            }
-            tokio::time::sleep(Duration::from_millis(100)).await;
-        }
+        let mut status = handle.watch();
+        let ready = tokio::time::timeout(
+            Duration::from_secs(10),
+            status.wait_for(|s| s.sup.link == LinkPhase::Ready || !s.alive),
+        )
+        .await
+        .is_ok_and(|s| s.is_ok_and(|s| s.alive));
         anyhow::ensure!(ready, "no handshake from the robot on {}", path.display());
         handle
-            .ask(|r| Command::StartCalibration(cfg, r))
+            .command(Command::StartCalibration(cfg))
             .await
             .context("control loop stopped")?
             .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -223,13 +227,14 @@ mod live {
             tokio::select! {
                 _ = &mut ctrl_c, if !stopping => {
                     bar.println("Ctrl-C: stopping the motors; keeping the steps measured so far");
-                    handle.tell(Command::StopCalibration).await;
+                    handle.tell(Command::StopCalibration).await.context("control loop stopped")?;
                     stopping = true;
                 }
                 _ = tokio::time::sleep(Duration::from_millis(200)) => {}
             }
-            let s = handle.ask(Command::Status).await.context("control loop stopped")?;
-            match s.calibration_job {
+            let s = handle.status();
+            anyhow::ensure!(s.alive, "control loop stopped");
+            match s.sup.calibration_job.clone() {
                 Some(CalJob::Running { progress }) => show(&bar, &progress),
                 Some(CalJob::Done { calibration_id, .. }) => break calibration_id,
                 Some(CalJob::Failed { reason }) => anyhow::bail!("calibration failed: {reason}"),
@@ -237,7 +242,7 @@ mod live {
             }
         };
         bar.finish_and_clear();
-        let _ = handle.ask(Command::Shutdown).await;
+        let _ = handle.command(Command::Shutdown).await;
         let _ = tokio::task::spawn_blocking(move || thread.join()).await;
         let (_, json) = db
             .read(move |c| storage::calibration_json(c, Some(id)))
@@ -274,7 +279,8 @@ pub fn summary(file: &CalibrationFile) -> String {
         "actuation", "dead zone", "R²", "RMSE [PWM]", "steps", "outliers"
     );
     for a in Actuation::ALL {
-        if let Some(e) = file.actuations.get(a.name()) {
+        {
+            let e = file.actuations.get(a);
             let [c3, c2, c1, c0] = e.coeffs;
             s += &format!(
                 "{:<9} {:>9} {:>8.5} {:>10.2} {:>6} {:>9}  {c3:.5} v³ {c2:+.4} v² {c1:+.4} v {c0:+.3}\n",

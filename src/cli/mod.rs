@@ -25,7 +25,7 @@ enum Command {
     Serve(serve::ServeArgs),
     /// Run the simulated robot behind a pseudo-terminal; prints its device path.
     Sim(sim::SimArgs),
-    /// Build the linearizer from open-loop step responses (paper §III).
+    /// Build the linearizer from open-loop step responses (`docs/method.md` §3).
     Calibrate(calibrate::CalibrateArgs),
     /// Reproduce the paper's experiments, and measure performance.
     #[command(subcommand)]

@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use mwr::daemon::{ServeConfig, serve};
+use mwr::supervisor::SupervisorConfig;
 use serde::Deserialize;
 
 use super::sim::load_twin_config;
@@ -88,12 +89,15 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
         serial: a.serial.or(f.serial),
         baud,
         period: Duration::from_secs_f64(period_ms / 1e3),
-        stale_after: Duration::from_secs_f64(stale_ms / 1e3),
         calibration: a.calibration.or(f.calibration),
-        geometry: twin.geometry,
-        localizer: mwr::control::localization::LocalizerConfig {
-            mouse_spacing_mm: twin.mouse_spacing_mm,
-            ..Default::default()
+        supervisor: SupervisorConfig {
+            period_s: period_ms / 1e3,
+            stale_after_s: stale_ms / 1e3,
+            geometry: twin.geometry,
+            localizer: mwr::control::localization::LocalizerConfig {
+                mouse_spacing_mm: twin.mouse_spacing_mm,
+                ..Default::default()
+            },
         },
         twin,
     })

@@ -1,4 +1,4 @@
-//! The linear angle-to-gain map (DIGEST §4.1–4.3, paper eqs. 13–19).
+//! The linear angle-to-gain map (`docs/method.md` §4.1–4.3).
 //!
 //! θ = α + ψ, where α is the direction of the robot *as seen from the target*
 //! (counter-clockwise from +x, in [0°, 360°)) and ψ the paper's clockwise
@@ -27,7 +27,7 @@ struct Segment {
     g23: (f64, f64),
 }
 
-/// DIGEST §4.2 (the paper's eqs. 14–15).
+/// `docs/method.md` §4.2.
 const TABLE: [Segment; 5] = [
     Segment { from: 0.0, to: 45.0, theta_lb: 0.0, theta_ub: 44.9, g14: (0.50, 0.01), g23: (-0.50, -0.99) },
     Segment {
@@ -80,7 +80,7 @@ mod tests {
     use super::*;
     use proptest::prelude::*;
 
-    /// DIGEST §4.3, the worked example. Gains are printed to 4 places; e,
+    /// `docs/method.md` §4.3, the worked example. Gains are printed to 4 places; e,
     /// PosCO and M to 2, so those are checked to half a unit of the last place.
     #[test]
     fn worked_example() {

@@ -1,4 +1,4 @@
-//! Heading control with priority (DIGEST §4.4, paper Fig. 14).
+//! Heading control with priority (`docs/method.md` §4.4).
 //!
 //! A P loop on the heading error drives the rotation actuation — wheels 1
 //! and 3 against 2 and 4. With *priority*, the robot only rotates while the

@@ -1,4 +1,4 @@
-//! Velocity → PWM, one cubic per elementary actuation (DIGEST §3, eqs. 9–12).
+//! Velocity → PWM, one cubic per elementary actuation (`docs/method.md` §3).
 //!
 //! The path controllers speak 45° pair velocities in mm/s; the motors take
 //! PWM. Each actuation's measured characteristic, swapped to PWM(v) and fitted

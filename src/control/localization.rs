@@ -1,4 +1,4 @@
-//! Localization from two ball mice (DIGEST §2, paper eqs. 1–7).
+//! Localization from two ball mice (`docs/method.md` §2).
 //!
 //! Mouse 1 sits at the robot's centre, mouse 2 a distance D ahead of it;
 //! both report displacement in the robot frame. For a rigid body moving with

@@ -3,7 +3,7 @@
 use serde::{Deserialize, Serialize};
 
 /// IAE, ISE, max, RMS and duration of a run's cross-track error.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct TrackingMetrics {
     /// Integral of absolute error, mm·s: Σ|e|·Δt.
     pub iae: f64,

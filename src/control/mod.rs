@@ -1,7 +1,7 @@
 //! The paper's method, sans-IO: no clock, no serial, no async. The daemon,
 //! the twin's lockstep runner, calibration and the benchmarks all drive it.
 //!
-//! - [`localization`]: pose from two ball mice (DIGEST §2).
+//! - [`localization`]: pose from two ball mice (`docs/method.md` §2).
 //! - [`linearizer`]: velocity → PWM per elementary actuation (§3).
 //! - [`angle_gain`]: the LA-G map θ → pair gains (§4.1–4.3).
 //! - [`heading`]: heading P control with priority (§4.4).

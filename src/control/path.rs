@@ -1,5 +1,5 @@
 //! Reference paths: polylines in world millimetres, and the generators for
-//! the paper's experiments (DIGEST §5).
+//! the paper's experiments (`docs/method.md` §5).
 
 use serde::{Deserialize, Serialize};
 
@@ -11,9 +11,9 @@ pub const MAX_POINTS: usize = 100_000;
 /// Why a path was refused.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum PathError {
-    /// Fewer than two distinct points.
-    #[error("a path needs at least two distinct points")]
-    TooShort,
+    /// No points at all.
+    #[error("a path needs at least one point")]
+    Empty,
     /// More than [`MAX_POINTS`].
     #[error("a path may have at most {MAX_POINTS} points, this one has {0}")]
     TooLong(usize),
@@ -25,7 +25,9 @@ pub enum PathError {
     BadPreset(String),
 }
 
-/// A polyline with its cumulative arc length.
+/// A polyline with its cumulative arc length. A path of one point (all
+/// the given points coincide) is a target to drive to: its length is zero
+/// and its end is its start.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Path {
     points: Vec<Vec2>,
@@ -65,8 +67,8 @@ impl Path {
                 pts.push(p);
             }
         }
-        if pts.len() < 2 {
-            return Err(PathError::TooShort);
+        if pts.is_empty() {
+            return Err(PathError::Empty);
         }
         let mut cum = Vec::with_capacity(pts.len());
         let mut s = 0.0;
@@ -112,13 +114,21 @@ impl Path {
         *self.points.last().unwrap_or(&self.points[0])
     }
 
+    /// Whether the path is a single point.
+    pub fn is_point(&self) -> bool {
+        self.points.len() == 1
+    }
+
     fn segment_at(&self, s_mm: f64) -> usize {
         let i = self.cum_mm.partition_point(|&c| c <= s_mm);
-        i.saturating_sub(1).min(self.points.len() - 2)
+        i.saturating_sub(1).min(self.points.len().saturating_sub(2))
     }
 
     /// The point at arc length `s_mm` (clamped to the path).
     pub fn point_at(&self, s_mm: f64) -> Vec2 {
+        if self.is_point() {
+            return self.points[0];
+        }
         let s = s_mm.clamp(0.0, self.length_mm());
         let i = self.segment_at(s);
         let (a, b) = (self.points[i], self.points[i + 1]);
@@ -126,8 +136,11 @@ impl Path {
         a + (b - a).scale((s - self.cum_mm[i]) / len)
     }
 
-    /// Unit tangent at arc length `s_mm`.
+    /// Unit tangent at arc length `s_mm` (world +y for a point).
     pub fn tangent_at(&self, s_mm: f64) -> Vec2 {
+        if self.is_point() {
+            return Vec2::new(0.0, 1.0);
+        }
         let i = self.segment_at(s_mm.clamp(0.0, self.length_mm()));
         let d = self.points[i + 1] - self.points[i];
         d.scale(1.0 / d.norm())
@@ -150,6 +163,9 @@ impl Path {
     }
 
     fn finish(&self, best: (f64, usize, f64)) -> Nearest {
+        if self.is_point() {
+            return Nearest { distance_mm: best.0.sqrt(), s_mm: 0.0, point: self.points[0] };
+        }
         let (d2, i, t) = best;
         let (a, b) = (self.points[i], self.points[i + 1]);
         Nearest {
@@ -161,6 +177,10 @@ impl Path {
 
     /// Nearest point of the whole path: the cross-track error of a tracker at `p`.
     pub fn nearest(&self, p: Vec2) -> Nearest {
+        if self.is_point() {
+            let d = p - self.points[0];
+            return self.finish((d.dot(d), 0, 0.0));
+        }
         let n_seg = self.points.len() - 1;
         let box_d2 = |&(lo, hi): &(Vec2, Vec2)| {
             let dx = (lo.x - p.x).max(0.0).max(p.x - hi.x);
@@ -191,6 +211,9 @@ impl Path {
     /// for following progress along a path that crosses itself (the 8, the ∞)
     /// without jumping to the other branch at the crossing.
     pub fn nearest_around(&self, p: Vec2, s_hint_mm: f64, window_mm: f64) -> Nearest {
+        if self.is_point() {
+            return self.nearest(p);
+        }
         let first = self.segment_at((s_hint_mm - window_mm).max(0.0));
         let last = (self.segment_at(s_hint_mm + window_mm) + 1).min(self.points.len() - 1);
         let mut best = (f64::INFINITY, first, 0.0);
@@ -200,7 +223,7 @@ impl Path {
 }
 
 /// A generated path (the API's `preset`), every shape starting at the origin.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Preset {
     /// A straight line from the origin. `alpha0_deg` is measured as the paper's
@@ -211,6 +234,7 @@ pub enum Preset {
         alpha0_deg: f64,
         /// Length, mm (default 300).
         #[serde(default = "default_line_length")]
+        #[schema(exclusive_minimum = 0.0, maximum = 100000.0, default = 300.0)]
         length_mm: f64,
     },
     /// An "8": a vertical lemniscate of Gerono, `size_mm` tall and half as
@@ -218,18 +242,21 @@ pub enum Preset {
     Eight {
         /// Height, mm (default 200).
         #[serde(default = "default_size")]
+        #[schema(exclusive_minimum = 0.0, maximum = 100000.0, default = 200.0)]
         size_mm: f64,
     },
     /// An "∞": a horizontal lemniscate of Gerono, `size_mm` wide and half as tall.
     Infinity {
         /// Width, mm (default 200).
         #[serde(default = "default_size")]
+        #[schema(exclusive_minimum = 0.0, maximum = 100000.0, default = 200.0)]
         size_mm: f64,
     },
     /// A circle through the origin, clockwise, centred at (radius, 0).
     Circle {
         /// Radius, mm (default 100).
         #[serde(default = "default_radius")]
+        #[schema(exclusive_minimum = 0.0, maximum = 100000.0, default = 100.0)]
         radius_mm: f64,
     },
 }
@@ -354,8 +381,20 @@ mod tests {
     }
 
     #[test]
+    fn a_path_of_one_point_is_a_target() {
+        let p = Path::new(vec![Vec2::new(5.0, 5.0), Vec2::new(5.0, 5.0)]).unwrap();
+        assert!(p.is_point());
+        assert_eq!((p.length_mm(), p.start(), p.end()), (0.0, Vec2::new(5.0, 5.0), Vec2::new(5.0, 5.0)));
+        let n = p.nearest(Vec2::new(8.0, 9.0));
+        assert_eq!((n.distance_mm, n.s_mm, n.point), (5.0, 0.0, Vec2::new(5.0, 5.0)));
+        assert_eq!(p.nearest_around(Vec2::new(8.0, 9.0), 3.0, 40.0), n);
+        assert_eq!(p.point_at(10.0), Vec2::new(5.0, 5.0));
+        assert!(p.tangent_at(0.0).is_finite());
+    }
+
+    #[test]
     fn bad_input_is_refused_with_a_reason() {
-        assert_eq!(Path::new(vec![Vec2::ZERO, Vec2::ZERO]), Err(PathError::TooShort));
+        assert_eq!(Path::new(vec![]), Err(PathError::Empty));
         assert_eq!(Path::new(vec![Vec2::ZERO, Vec2::new(f64::NAN, 0.0)]), Err(PathError::NotFinite(1)));
         assert!(matches!(Preset::Circle { radius_mm: -1.0 }.build(), Err(PathError::BadPreset(_))));
         let preset: Preset = serde_json::from_str(r#"{"kind":"line","alpha0_deg":45}"#).unwrap();

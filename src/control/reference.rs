@@ -1,5 +1,5 @@
 //! Where the robot should be now: a fixed target (step) or one moving along
-//! the path (ramp) — DIGEST §4.5.
+//! the path (ramp) — `docs/method.md` §4.5.
 //!
 //! The ramp's target advances at the commanded speed but is held on a leash:
 //! it does not run more than `max_lead_mm` ahead of the robot. While a
@@ -13,7 +13,7 @@ use crate::control::path::Path;
 use crate::geometry::Vec2;
 
 /// Step or ramp.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ReferenceKind {
     /// One fixed target: the path's end point.
@@ -21,6 +21,24 @@ pub enum ReferenceKind {
     /// A target moving along the path at the commanded speed.
     #[default]
     Ramp,
+}
+
+impl ReferenceKind {
+    /// Both kinds.
+    pub const ALL: [ReferenceKind; 2] = [ReferenceKind::Step, ReferenceKind::Ramp];
+
+    /// The API name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            ReferenceKind::Step => "step",
+            ReferenceKind::Ramp => "ramp",
+        }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
 }
 
 /// The reference at one instant.

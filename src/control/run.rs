@@ -19,7 +19,7 @@ use crate::geometry::{Pose, Vec2};
 use crate::robot::WheelGeometry;
 
 /// How a run is driven.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
     /// Controller. Default `lag`.
@@ -65,6 +65,55 @@ pub enum Outcome {
     Aborted(String),
     /// Did not finish: timeout.
     Failed(String),
+}
+
+/// Where a run stands, as storage and the API name it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum RunState {
+    /// Being driven.
+    Running,
+    /// Reached the end and stopped.
+    Completed,
+    /// Stopped by request (API, e-stop) or by a fault.
+    Aborted,
+    /// Did not finish (timeout).
+    Failed,
+    /// The daemon stopped while it was running (crash, kill or power loss).
+    Interrupted,
+}
+
+impl RunState {
+    /// Every state.
+    pub const ALL: [RunState; 5] =
+        [RunState::Running, RunState::Completed, RunState::Aborted, RunState::Failed, RunState::Interrupted];
+
+    /// The API (and database) name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            RunState::Running => "running",
+            RunState::Completed => "completed",
+            RunState::Aborted => "aborted",
+            RunState::Failed => "failed",
+            RunState::Interrupted => "interrupted",
+        }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+impl Outcome {
+    /// The state a run with this outcome ends in, and its reason.
+    pub fn state(&self) -> (RunState, Option<&str>) {
+        match self {
+            Outcome::Completed => (RunState::Completed, None),
+            Outcome::Aborted(r) => (RunState::Aborted, Some(r)),
+            Outcome::Failed(r) => (RunState::Failed, Some(r)),
+        }
+    }
 }
 
 /// What one tick decided.
@@ -125,11 +174,6 @@ impl Run {
             speed_ema_mm_s: 0.0,
             outcome: None,
         }
-    }
-
-    /// The path.
-    pub fn path(&self) -> &Arc<Path> {
-        &self.path
     }
 
     /// The configuration (with live changes applied).

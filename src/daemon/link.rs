@@ -9,38 +9,9 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 use serde::Serialize;
-use std::os::fd::AsRawFd;
 use tokio::io::AsyncReadExt;
 use tokio_serial::{SerialPort, SerialPortBuilderExt, SerialStream};
-
-/// Where the link stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum LinkState {
-    /// No port open; retrying with backoff.
-    Disconnected,
-    /// Port open, waiting for the handshake reply.
-    Handshaking,
-    /// Handshake done, samples flowing.
-    Ready,
-    /// Port open but samples stopped: the run was aborted.
-    Stale,
-    /// The robot speaks another protocol version; nothing is driven.
-    Mismatch,
-}
-
-impl LinkState {
-    /// The API name.
-    pub const fn name(self) -> &'static str {
-        match self {
-            LinkState::Disconnected => "disconnected",
-            LinkState::Handshaking => "handshaking",
-            LinkState::Ready => "ready",
-            LinkState::Stale => "stale",
-            LinkState::Mismatch => "mismatch",
-        }
-    }
-}
+use utoipa::ToSchema;
 
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
@@ -146,32 +117,59 @@ impl Link {
     /// Writes `bytes` if the port takes them right now; otherwise drops them.
     /// Returns an error only when the port itself failed.
     ///
-    /// This is a plain non-blocking `write(2)` on the port's descriptor, not
-    /// tokio's writer: the loop never waits for writability, and tokio's
-    /// writer would report a fresh port as not yet writable and drop the
-    /// first frame (the handshake) for nothing.
+    /// A non-blocking write straight to the port (`try_write`), not tokio's
+    /// writer: the loop never waits for writability, and tokio's writer
+    /// would report a fresh port as not yet writable and drop the first
+    /// frame (the handshake) for nothing.
     pub fn write_now(&mut self, bytes: &[u8]) -> std::io::Result<()> {
-        let Some(p) = self.port.as_ref() else { return Ok(()) };
-        let fd = p.as_raw_fd();
+        let Some(p) = self.port.as_mut() else { return Ok(()) };
         let mut rest = bytes;
         while !rest.is_empty() {
-            // SAFETY: writing from a valid slice to the port's open descriptor.
-            let n = unsafe { libc::write(fd, rest.as_ptr().cast(), rest.len()) };
-            if n >= 0 {
-                self.bytes_out += n as u64;
-                rest = &rest[n as usize..];
-                continue;
-            }
-            let e = std::io::Error::last_os_error();
-            match e.kind() {
-                std::io::ErrorKind::Interrupted => continue,
-                std::io::ErrorKind::WouldBlock => {
+            match p.try_write(rest) {
+                Ok(0) => {
+                    return Err(std::io::Error::new(std::io::ErrorKind::WriteZero, "the port took nothing"));
+                }
+                Ok(n) => {
+                    self.bytes_out += n as u64;
+                    rest = &rest[n..];
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::Interrupted => {}
+                Err(e) if e.kind() == std::io::ErrorKind::WouldBlock => {
                     self.writes_dropped += 1;
                     return Ok(());
                 }
-                _ => return Err(e),
+                Err(e) => return Err(e),
             }
         }
         Ok(())
     }
+
+    /// The counters, for the status.
+    pub fn counters(&self) -> LinkCounters {
+        LinkCounters {
+            port: self.path.display().to_string(),
+            bytes_in: self.bytes_in,
+            bytes_out: self.bytes_out,
+            reopens: self.reopens,
+            writes_dropped: self.writes_dropped,
+            last_error: self.last_error.clone(),
+        }
+    }
+}
+
+/// The port's side of the link status.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, ToSchema)]
+pub struct LinkCounters {
+    /// Device path.
+    pub port: String,
+    /// Bytes read.
+    pub bytes_in: u64,
+    /// Bytes written.
+    pub bytes_out: u64,
+    /// Reopens after the first open.
+    pub reopens: u64,
+    /// Commands dropped at a busy port.
+    pub writes_dropped: u64,
+    /// The last port error.
+    pub last_error: Option<String>,
 }

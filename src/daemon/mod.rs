@@ -1,20 +1,21 @@
-//! `mwr serve`: the daemon.
+//! `mwr serve`: the daemon — the supervisor's I/O around it.
 //!
-//! - [`control`]: the 15 ms control loop on its own thread (serial, session, jobs).
+//! - [`robot_loop`]: the 15 ms loop on its own thread: serial port, timerfd,
+//!   supervisor, publishing.
 //! - [`link`]: the serial port, reconnecting with backoff.
 //! - [`ticker`]: the precise `timerfd` tick.
-//! - [`storage`]: SQLite on its own thread.
-//! - [`telemetry`]: the per-tick message and loop statistics.
-//! - [`api`]: HTTP + WebSocket (axum).
+//! - [`loop_stats`]: loop period statistics.
+//! - [`storage`]: SQLite on its own thread, versioned schema.
+//! - [`api`]: HTTP + WebSocket (axum), OpenAPI generated from the handlers.
 //!
 //! Without a serial port, the twin is started behind a pseudo-terminal in
 //! this process and reached through the same serial code.
 
 pub mod api;
-pub mod control;
 pub mod link;
+pub mod loop_stats;
+pub mod robot_loop;
 pub mod storage;
-pub mod telemetry;
 pub mod ticker;
 
 use std::net::SocketAddr;
@@ -25,30 +26,33 @@ use std::time::Duration;
 use serde::{Deserialize, Serialize};
 use tokio::net::TcpListener;
 use tokio::sync::RwLock;
+use utoipa::ToSchema;
 
 use crate::calibrate::file::CalibrationFile;
 use crate::control::controller::{ControllerKind, Gains};
 use crate::control::linearizer::Linearizer;
-use crate::control::localization::LocalizerConfig;
 use crate::control::reference::ReferenceKind;
-use crate::robot::WheelGeometry;
 use crate::sim::{PtyTwin, TwinConfig};
-use control::{Command, LoopConfig};
+use crate::supervisor::{Command, SupervisorConfig};
+use robot_loop::LoopConfig;
 use storage::{Db, StorageMsg};
 
 /// Defaults for new runs, tunable live through `/api/config`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct RunDefaults {
     /// Controller.
     pub controller: ControllerKind,
     /// Reference.
     pub reference: ReferenceKind,
-    /// Ramp speed, mm/s.
+    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub speed_mm_s: f64,
-    /// Position gain.
+    /// Position gain, 1/s.
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
     pub pos_kp: f64,
-    /// Heading gain.
+    /// Heading gain, mm/s of wheel command per degree.
+    #[schema(minimum = 0.0, maximum = 20.0)]
     pub head_kp: f64,
 }
 
@@ -80,16 +84,12 @@ pub struct ServeConfig {
     pub baud: u32,
     /// Control period.
     pub period: Duration,
-    /// Stale-link limit.
-    pub stale_after: Duration,
     /// Calibration file to load and activate at start.
     pub calibration: Option<PathBuf>,
     /// The embedded twin's configuration.
     pub twin: TwinConfig,
-    /// Wheel geometry.
-    pub geometry: WheelGeometry,
-    /// Localization.
-    pub localizer: LocalizerConfig,
+    /// The supervisor: staleness limit, geometry, localization.
+    pub supervisor: SupervisorConfig,
 }
 
 /// Why the daemon could not start.
@@ -134,7 +134,7 @@ pub async fn serve(
     if interrupted > 0 {
         tracing::warn!(runs = interrupted, "found runs cut short by a crash; marked interrupted");
     }
-    let (cal_name, linearizer) = initial_linearizer(&cfg, &db).await?;
+    let linearizer = initial_linearizer(&cfg, &db).await?;
     let defaults = match db.read(|c| storage::setting(c, "defaults")).await? {
         Some(json) => serde_json::from_str(&json).unwrap_or_default(),
         None => RunDefaults::default(),
@@ -152,29 +152,30 @@ pub async fn serve(
     };
     let loop_cfg = LoopConfig {
         period: cfg.period,
-        stale_after: cfg.stale_after,
         serial_path: serial,
         baud: cfg.baud,
-        geometry: cfg.geometry,
-        localizer: cfg.localizer,
-        linearizer: (cal_name, linearizer.clone()),
+        supervisor: SupervisorConfig { period_s: cfg.period.as_secs_f64(), ..cfg.supervisor.clone() },
+        linearizer,
     };
     let (control, thread) =
-        control::spawn(loop_cfg, db.clone(), driver).map_err(|e| ServeError::Io("control thread", e))?;
+        robot_loop::spawn(loop_cfg, db.clone(), driver).map_err(|e| ServeError::Io("control thread", e))?;
     let state = Arc::new(api::AppState {
         control: control.clone(),
         db: db.clone(),
         twin,
         token: cfg.token.clone(),
         defaults: RwLock::new(defaults),
-        v_max_mm_s: RwLock::new(linearizer.v_max_mm_s()),
+        robot: api::robot::RobotJson::new(
+            &cfg.supervisor.geometry,
+            cfg.supervisor.localizer.mouse_spacing_mm,
+        ),
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);
     let server = axum::serve(listener, app).with_graceful_shutdown(async move {
         shutdown.await;
         tracing::info!("shutting down: stopping the robot");
-        let _ = control.ask(Command::Shutdown).await;
+        let _ = control.command(Command::Shutdown).await;
     });
     let result = server.await.map_err(|e| ServeError::Io("http server", e));
     // The loop has confirmed the stop (or timed out); make sure it is gone, then flush.

@@ -7,38 +7,39 @@
 //! readiness, and the schedule never drifts because the kernel keeps it.
 
 use std::io;
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
+use std::os::fd::{AsFd, AsRawFd, RawFd};
 use std::time::Duration;
 
+use nix::errno::Errno;
+use nix::sys::time::TimeSpec;
+use nix::sys::timerfd::{ClockId, Expiration, TimerFd, TimerFlags, TimerSetTimeFlags};
 use tokio::io::Interest;
 use tokio::io::unix::AsyncFd;
 
+/// The timer as tokio's reactor needs it (a raw descriptor to watch).
+struct Timer(TimerFd);
+
+impl AsRawFd for Timer {
+    fn as_raw_fd(&self) -> RawFd {
+        self.0.as_fd().as_raw_fd()
+    }
+}
+
 /// A periodic timer.
 pub struct Ticker {
-    fd: AsyncFd<OwnedFd>,
+    fd: AsyncFd<Timer>,
 }
 
 impl Ticker {
     /// A timer firing every `period`, first one `period` from now. Must be
     /// called inside a tokio runtime.
     pub fn new(period: Duration) -> io::Result<Ticker> {
-        // SAFETY: timerfd_create/settime with checked results; the descriptor
-        // is owned by an OwnedFd from the moment it exists.
-        let fd = unsafe {
-            let raw = libc::timerfd_create(libc::CLOCK_MONOTONIC, libc::TFD_NONBLOCK | libc::TFD_CLOEXEC);
-            if raw < 0 {
-                return Err(io::Error::last_os_error());
-            }
-            let fd = OwnedFd::from_raw_fd(raw);
-            let ts = timespec(period);
-            let spec = libc::itimerspec { it_interval: ts, it_value: ts };
-            if libc::timerfd_settime(fd.as_raw_fd(), 0, &spec, std::ptr::null_mut()) != 0 {
-                return Err(io::Error::last_os_error());
-            }
-            fd
-        };
-        // SAFETY: the OwnedFd is moved into the AsyncFd, which owns it until drop.
-        let fd = unsafe { AsyncFd::register_with_interest(fd, Interest::READABLE)? };
+        let timer =
+            TimerFd::new(ClockId::CLOCK_MONOTONIC, TimerFlags::TFD_NONBLOCK | TimerFlags::TFD_CLOEXEC)?;
+        timer.set(Expiration::Interval(TimeSpec::from_duration(period)), TimerSetTimeFlags::empty())?;
+        // SAFETY: `Timer` owns the timerfd; its descriptor stays open and the
+        // same for as long as the AsyncFd holds it.
+        let fd = unsafe { AsyncFd::register_with_interest(Timer(timer), Interest::READABLE) }?;
         Ok(Ticker { fd })
     }
 
@@ -48,28 +49,21 @@ impl Ticker {
         loop {
             let mut guard = self.fd.readable().await?;
             let mut buf = [0u8; 8];
-            // SAFETY: reading 8 bytes from our own timerfd into an 8-byte buffer.
-            let n = unsafe { libc::read(guard.get_inner().as_raw_fd(), buf.as_mut_ptr().cast(), 8) };
-            if n == 8 {
-                return Ok(u64::from_ne_bytes(buf));
+            match nix::unistd::read(guard.get_inner().0.as_fd(), &mut buf) {
+                Ok(8) => return Ok(u64::from_ne_bytes(buf)),
+                Ok(n) => return Err(io::Error::other(format!("timerfd read {n} bytes, not 8"))),
+                Err(Errno::EAGAIN) => guard.clear_ready(),
+                Err(Errno::EINTR) => {}
+                Err(e) => return Err(e.into()),
             }
-            let err = io::Error::last_os_error();
-            if err.kind() == io::ErrorKind::WouldBlock {
-                guard.clear_ready();
-                continue;
-            }
-            return Err(err);
         }
     }
 }
 
-fn timespec(d: Duration) -> libc::timespec {
-    libc::timespec { tv_sec: d.as_secs() as libc::time_t, tv_nsec: d.subsec_nanos() as libc::c_long }
-}
-
 /// Asks for real-time scheduling for the calling thread (SCHED_FIFO); returns
 /// whether the kernel agreed. Without the privilege the loop still runs, on
-/// the normal scheduler, with more jitter under load.
+/// the normal scheduler, with more jitter under load. (`nix` does not wrap
+/// `sched_setscheduler`, hence the one libc call.)
 pub fn try_realtime(priority: i32) -> bool {
     // SAFETY: sched_setscheduler on the calling thread with a valid param.
     unsafe {

@@ -1,6 +1,6 @@
 //! One serde struct describes a twin; every field has a documented default.
 //!
-//! The defaults are the paper's robot (DIGEST §1, §3): its four measured
+//! The defaults are the paper's robot (`docs/method.md` §1, §3): its four measured
 //! actuator characteristics with their dead zones, a brushed-motor lag and
 //! dead time, the within-pair imbalance that makes a diagonal drive turn,
 //! and 10 µm ball mice sampled every 5 ± 1 ms.
@@ -197,7 +197,7 @@ pub struct FaultEvent {
 }
 
 /// The kinds of injectable fault.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
 pub enum FaultKind {
     /// Nothing crosses the line either way.

@@ -1,16 +1,15 @@
 //! The twin: a simulated Mecanum robot running the real firmware core.
+//! This module models the robot only; [`crate::harness`] drives it.
 //!
 //! - [`config`]: one serde struct with documented defaults (the paper's robot).
 //! - [`plant`]: motors, rigid body, ground truth.
 //! - [`mice`]: the two ball mice, down to PS/2 packets.
 //! - [`line`]: UART timing and line faults.
 //! - [`twin`]: all of it around the firmware core.
-//! - [`lockstep`]: twin + host session on twin time, for tests and benchmarks.
 //! - [`pty`]: the twin in real time behind a pseudo-terminal.
 
 pub mod config;
 pub mod line;
-pub mod lockstep;
 pub mod mice;
 pub mod plant;
 pub mod pty;
@@ -18,6 +17,5 @@ pub mod rng;
 pub mod twin;
 
 pub use config::{FaultEvent, FaultKind, TwinConfig};
-pub use lockstep::{Lockstep, TickRecord};
 pub use pty::{PtyTwin, TwinDriver};
 pub use twin::{Truth, Twin};

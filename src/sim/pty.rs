@@ -11,11 +11,11 @@
 //! any client has configured the port, and reads on the master would fail
 //! with `EIO` whenever no client is connected.
 
-use std::ffi::CStr;
 use std::fs::File;
 use std::io::{self, Read, Write};
-use std::os::fd::{AsRawFd, FromRawFd, OwnedFd};
 use std::path::{Path, PathBuf};
+
+use nix::pty::{PtyMaster, grantpt, posix_openpt, ptsname_r, unlockpt};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
@@ -67,7 +67,7 @@ impl PtyTwin {
         let now = Instant::now();
         let driver = TwinDriver {
             twin: Twin::new(cfg),
-            master: File::from(master),
+            master,
             _slave: slave,
             shared: shared.clone(),
             start: now,
@@ -132,8 +132,8 @@ const FREEZE_AFTER: Duration = Duration::from_millis(20);
 /// Moves bytes between the pty and the twin, and keeps the twin on the clock.
 pub struct TwinDriver {
     twin: Twin,
-    master: File,
-    _slave: OwnedFd,
+    master: PtyMaster,
+    _slave: File,
     shared: Arc<Mutex<Shared>>,
     start: Instant,
     frozen: Duration,
@@ -198,7 +198,7 @@ impl TwinDriver {
 
 /// Writes what the pty will take; the rest is lost, as on a UART whose
 /// receiver is not listening.
-fn write_or_drop(master: &mut File, mut bytes: &[u8]) {
+fn write_or_drop(master: &mut PtyMaster, mut bytes: &[u8]) {
     while !bytes.is_empty() {
         match master.write(bytes) {
             Ok(0) => return,
@@ -226,36 +226,22 @@ fn exchange(twin: &mut Twin, shared: &Mutex<Shared>) {
 
 /// `posix_openpt` + `grantpt` + `unlockpt`, the master non-blocking, and the
 /// slave opened once and put in raw mode.
-fn open_pty() -> io::Result<(OwnedFd, OwnedFd, PathBuf)> {
-    // SAFETY: plain libc calls on descriptors we own; each result is checked,
-    // and every descriptor is wrapped in an OwnedFd right after it is created.
-    unsafe {
-        let m = libc::posix_openpt(libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK);
-        if m < 0 {
-            return Err(io::Error::last_os_error());
-        }
-        let master = OwnedFd::from_raw_fd(m);
-        if libc::grantpt(m) != 0 || libc::unlockpt(m) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        let mut name = [0 as libc::c_char; 128];
-        if libc::ptsname_r(m, name.as_mut_ptr(), name.len()) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        let path = PathBuf::from(CStr::from_ptr(name.as_ptr()).to_string_lossy().into_owned());
-        let s = libc::open(name.as_ptr(), libc::O_RDWR | libc::O_NOCTTY | libc::O_NONBLOCK);
-        if s < 0 {
-            return Err(io::Error::last_os_error());
-        }
-        let slave = OwnedFd::from_raw_fd(s);
-        let mut tio: libc::termios = std::mem::zeroed();
-        if libc::tcgetattr(slave.as_raw_fd(), &mut tio) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        libc::cfmakeraw(&mut tio);
-        if libc::tcsetattr(slave.as_raw_fd(), libc::TCSANOW, &tio) != 0 {
-            return Err(io::Error::last_os_error());
-        }
-        Ok((master, slave, path))
-    }
+fn open_pty() -> io::Result<(PtyMaster, File, PathBuf)> {
+    use nix::fcntl::OFlag;
+    use nix::sys::termios::{SetArg, cfmakeraw, tcgetattr, tcsetattr};
+    use std::os::unix::fs::OpenOptionsExt;
+
+    let master = posix_openpt(OFlag::O_RDWR | OFlag::O_NOCTTY | OFlag::O_NONBLOCK)?;
+    grantpt(&master)?;
+    unlockpt(&master)?;
+    let path = PathBuf::from(ptsname_r(&master)?);
+    let slave = std::fs::OpenOptions::new()
+        .read(true)
+        .write(true)
+        .custom_flags(libc::O_NOCTTY | libc::O_NONBLOCK)
+        .open(&path)?;
+    let mut tio = tcgetattr(&slave)?;
+    cfmakeraw(&mut tio);
+    tcsetattr(&slave, SetArg::TCSANOW, &tio)?;
+    Ok((master, slave, path))
 }

@@ -2,8 +2,7 @@
 //! with the embedded twin, and speak plain HTTP/1.1 to it.
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader, Read, Write};
-use std::net::TcpStream;
+use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -47,7 +46,7 @@ impl Daemon {
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
-            .expect("spawn mwr");
+            .map_err(|e| format!("spawn mwr: {e}"))?;
         let mut out = BufReader::new(child.stdout.take().unwrap());
         let mut line = String::new();
         if out.read_line(&mut line).unwrap_or(0) == 0 {
@@ -145,7 +144,8 @@ pub fn unsafe_kill(pid: u32, sig: i32) {
     let _ = Command::new("kill").arg(format!("-{sig}")).arg(pid.to_string()).status();
 }
 
-/// One HTTP/1.1 request with `Connection: close`; returns status and body.
+/// One HTTP request through ureq; returns status and body. A JSON body
+/// gets `Content-Type: application/json` unless `headers` set one.
 pub fn request(
     addr: &str,
     method: &str,
@@ -153,65 +153,23 @@ pub fn request(
     body: Option<&[u8]>,
     headers: &[(&str, &str)],
 ) -> std::io::Result<(u16, Vec<u8>)> {
-    let mut s = TcpStream::connect(addr)?;
-    s.set_read_timeout(Some(Duration::from_secs(30)))?;
-    let body = body.unwrap_or(b"");
-    let mut req = format!(
-        "{method} {path} HTTP/1.1\r\nHost: {addr}\r\nConnection: close\r\nContent-Length: {}\r\n",
-        body.len()
-    );
-    if !body.is_empty() {
-        req += "Content-Type: application/json\r\n";
+    let agent: ureq::Agent = ureq::Agent::config_builder()
+        .http_status_as_error(false)
+        .timeout_global(Some(Duration::from_secs(60)))
+        .build()
+        .into();
+    let mut req = ureq::http::Request::builder().method(method).uri(format!("http://{addr}{path}"));
+    let has_type = headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("content-type"));
+    if body.is_some_and(|b| !b.is_empty()) && !has_type {
+        req = req.header("Content-Type", "application/json");
     }
     for (k, v) in headers {
-        req += &format!("{k}: {v}\r\n");
+        req = req.header(*k, *v);
     }
-    req += "\r\n";
-    s.write_all(req.as_bytes())?;
-    // A large body may be refused before it is all sent; that is the server's right.
-    let _ = s.write_all(body);
-    // Read the head, then exactly the body (some servers, chromedriver among
-    // them, keep the connection open despite `Connection: close`).
-    let mut reader = BufReader::new(s);
-    let mut head = String::new();
-    loop {
-        let mut line = String::new();
-        if reader.read_line(&mut line)? == 0 || line == "\r\n" {
-            break;
-        }
-        head.push_str(&line);
-    }
-    let code: u16 = head.split_whitespace().nth(1).and_then(|c| c.parse().ok()).unwrap_or(0);
-    let lower = head.to_ascii_lowercase();
-    let length = lower
-        .lines()
-        .find_map(|l| l.strip_prefix("content-length:"))
-        .and_then(|v| v.trim().parse::<usize>().ok());
-    let mut payload = Vec::new();
-    match length {
-        Some(n) => {
-            payload.resize(n, 0);
-            reader.read_exact(&mut payload)?;
-        }
-        None => {
-            reader.read_to_end(&mut payload)?;
-            if lower.contains("transfer-encoding: chunked") {
-                payload = dechunk(&payload);
-            }
-        }
-    }
+    let req = req.body(body.unwrap_or_default().to_vec()).map_err(std::io::Error::other)?;
+    let mut res = agent.run(req).map_err(std::io::Error::other)?;
+    let code = res.status().as_u16();
+    let payload =
+        res.body_mut().with_config().limit(256 << 20).read_to_vec().map_err(std::io::Error::other)?;
     Ok((code, payload))
-}
-
-fn dechunk(mut b: &[u8]) -> Vec<u8> {
-    let mut out = Vec::new();
-    while let Some(eol) = b.windows(2).position(|w| w == b"\r\n") {
-        let n = usize::from_str_radix(std::str::from_utf8(&b[..eol]).unwrap_or("0").trim(), 16).unwrap_or(0);
-        if n == 0 {
-            break;
-        }
-        out.extend_from_slice(&b[eol + 2..eol + 2 + n]);
-        b = &b[eol + 2 + n + 2..];
-    }
-    out
 }

@@ -5,7 +5,7 @@
 //! controlled together (no priority). Gains mean the same as for `lag`:
 //! `pos_kp` in mm/s per mm, `head_kp` in mm/s of wheel command per degree.
 
-use super::{ControlInput, ControlOutput, Controller, ControllerKind, scale_to_limit};
+use super::{ControlInput, ControlOutput, Controller, scale_to_limit};
 use crate::robot::{SQRT_2, Twist, WheelGeometry};
 
 /// Velocity P control through inverse kinematics.
@@ -22,10 +22,6 @@ impl Ik {
 }
 
 impl Controller for Ik {
-    fn kind(&self) -> ControllerKind {
-        ControllerKind::Ik
-    }
-
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let v_max = input.v_max();
         let e = input.target.pos - input.pose.pos;

@@ -1,4 +1,4 @@
-//! `lag`: the paper's controller, as published (DIGEST §4, §5).
+//! `lag`: the paper's controller, as published (`docs/method.md` §4, §5).
 //!
 //! P heading control has priority; otherwise θ = α + ψ goes through the LA-G
 //! table and the P position output PosCO = PosKp·e is shared out by the
@@ -8,9 +8,9 @@
 //! what sets the direction of motion, and clamping each pair separately
 //! would turn every long step into a 45° or axis-aligned dash.
 
-use super::{ControlInput, ControlOutput, Controller, ControllerKind};
+use super::{ControlInput, ControlOutput, Controller};
 use crate::control::angle_gain::{gains, theta_deg};
-use crate::control::heading::{HeadingDeadband, HeadingPriority, rotation_wheels};
+use crate::control::heading::{HeadingPriority, rotation_wheels};
 
 /// LA-G with P position control and P heading control with priority.
 #[derive(Debug, Clone, Default)]
@@ -18,18 +18,7 @@ pub struct Lag {
     heading: HeadingPriority,
 }
 
-impl Lag {
-    /// With a heading deadband other than the default.
-    pub fn with_deadband(deadband: HeadingDeadband) -> Self {
-        Self { heading: HeadingPriority::new(deadband) }
-    }
-}
-
 impl Controller for Lag {
-    fn kind(&self) -> ControllerKind {
-        ControllerKind::Lag
-    }
-
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let v_max = input.v_max();
         let err_deg = input.heading_error_deg();
@@ -73,7 +62,7 @@ mod tests {
     fn worked_example_k2_wheels() {
         let path = Path::new(vec![Vec2::ZERO, Vec2::new(-14.0, -14.0)]).unwrap();
         let lin = Linearizer::paper();
-        // k = 2 of DIGEST §4.3, with its heading as the setpoint so priority stays off.
+        // k = 2 of `docs/method.md` §4.3, with its heading as the setpoint so priority stays off.
         let pose = Pose { pos: Vec2::new(-8.0, -11.0), heading_rad: 15.3f64.to_radians() };
         let out = Lag::default().update(&input(&path, &lin, pose, Vec2::new(-14.0, -14.0)));
         // θ from the positions is 26.57 − 15.3 = 11.27° (the paper prints α = 26.7°).

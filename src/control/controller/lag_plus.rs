@@ -30,7 +30,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ControlInput, ControlOutput, Controller, ControllerKind};
+use super::{ControlInput, ControlOutput, Controller};
 use crate::control::heading::rotation_wheels;
 use crate::geometry::Vec2;
 use crate::robot::{Actuation, Pair};
@@ -85,10 +85,6 @@ impl LagPlus {
 }
 
 impl Controller for LagPlus {
-    fn kind(&self) -> ControllerKind {
-        ControllerKind::LagPlus
-    }
-
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let c = self.cfg;
         let v_max = input.v_max();

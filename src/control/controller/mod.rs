@@ -24,7 +24,7 @@ use crate::geometry::{Pose, wrap_deg_180};
 use crate::robot::{Actuation, WheelGeometry};
 
 /// Which controller a run uses.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// Paper-faithful LA-G.
@@ -65,7 +65,7 @@ impl ControllerKind {
 }
 
 /// The two gains of the paper, tunable live.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct Gains {
     /// Position P gain, 1/s (mm/s of command per mm of error). Paper: 2.0.
@@ -130,8 +130,6 @@ pub struct ControlOutput {
 
 /// A path-tracking controller.
 pub trait Controller: Send {
-    /// Which kind this is.
-    fn kind(&self) -> ControllerKind;
     /// One control tick.
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput;
 }

@@ -1,6 +1,6 @@
 //! The web UI, embedded in the binary from `web/` (no CDN, no build step).
 
-use axum::http::{StatusCode, Uri, header};
+use axum::http::{Method, StatusCode, Uri, header};
 use axum::response::{IntoResponse, Response};
 
 /// `(path under web/, content type, bytes)`; every file in `web/` must be
@@ -19,6 +19,7 @@ assets! {
     "style.css" => "text/css; charset=utf-8",
     "app.js" => "text/javascript; charset=utf-8",
     "api.js" => "text/javascript; charset=utf-8",
+    "dom.js" => "text/javascript; charset=utf-8",
     "field.js" => "text/javascript; charset=utf-8",
     "charts.js" => "text/javascript; charset=utf-8",
     "paths.js" => "text/javascript; charset=utf-8",
@@ -33,17 +34,20 @@ pub(crate) fn find(path: &str) -> Option<(&'static str, &'static [u8])> {
     ASSETS.iter().find(|(f, _, _)| *f == name).map(|(_, m, b)| (*m, *b))
 }
 
-/// Serves the UI; unknown `/api/…` paths get a JSON 404.
-pub async fn serve(uri: Uri) -> Response {
+/// Serves the UI (GET and HEAD); anything else is a JSON 404 (unknown
+/// path) or 405 (a UI file with another method).
+pub async fn serve(method: Method, uri: Uri) -> Response {
     let path = uri.path();
     if path.starts_with("/api/") {
         return super::ApiError::not_found(format!("no endpoint {path}; see /api/docs")).into_response();
     }
     match find(path) {
-        Some((mime, body)) => {
+        Some((mime, body)) if method == Method::GET || method == Method::HEAD => {
             ([(header::CONTENT_TYPE, mime), (header::CACHE_CONTROL, "no-cache")], body).into_response()
         }
-        None => (StatusCode::NOT_FOUND, "not found").into_response(),
+        Some(_) => super::ApiError(StatusCode::METHOD_NOT_ALLOWED, format!("{method} {path}: only GET"))
+            .into_response(),
+        None => super::ApiError::not_found(format!("no page {path}")).into_response(),
     }
 }
 

@@ -2,52 +2,141 @@
 //! calibration procedure run from the web UI.
 
 use axum::Json;
-use axum::body::Bytes;
-use axum::extract::{Path as UrlPath, State};
+use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::IntoResponse;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
-use super::{ApiError, ApiResult, Shared, parse_json, status::snapshot};
+use super::extract::{ApiPath, JsonBody, MaybeJson, check_name};
+use super::robot::Empty;
+use super::status::loop_status;
+use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::calibrate::file::CalibrationFile;
 use crate::calibrate::plots;
 use crate::calibrate::procedure::CalibrationConfig;
-use crate::daemon::control::Command;
-use crate::daemon::storage::{self, StorageMsg};
+use crate::daemon::storage::{self, CalibrationRecord, StorageMsg};
+use crate::supervisor::{CalJob, Command};
 
-/// `GET /api/calibration`: the active calibration.
-pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    let name = snapshot(&state).await?.calibration_name.clone();
+/// The active calibration.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ActiveCalibration {
+    /// Its name.
+    pub name: String,
+    /// Its id among the stored calibrations (`null` for the paper's coefficients).
+    pub stored_id: Option<i64>,
+    /// The file.
+    pub file: CalibrationFile,
+}
+
+/// A calibration made active.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Activated {
+    /// Its id.
+    pub id: i64,
+    /// Always true.
+    pub active: bool,
+}
+
+/// `GET /api/calibrations`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CalibrationList {
+    /// Every stored calibration.
+    pub calibrations: Vec<CalibrationRecord>,
+}
+
+/// `202` of `POST /api/calibration/run`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CalibrationStarted {
+    /// Rough duration on a real robot, s.
+    pub estimated_s: f64,
+    /// The clear area the robot needs around its start, `[x_mm, y_mm]`.
+    pub area_mm: [f64; 2],
+}
+
+/// The procedure's state.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CalibrationJobState {
+    /// `null` when none has run since the daemon started.
+    pub job: Option<CalJob>,
+}
+
+/// `POST /api/calibration/stop`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Stopping {
+    /// Always true: the procedure stops and what was measured is fitted.
+    pub stopping: bool,
+}
+
+/// A plot of a calibration.
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
+pub enum PlotName {
+    /// Step responses (paper Fig. 4).
+    #[serde(rename = "step_responses.svg")]
+    StepResponses,
+    /// Velocity against PWM (Fig. 5).
+    #[serde(rename = "velocity_vs_pwm.svg")]
+    VelocityVsPwm,
+    /// The fitted curves (Fig. 7).
+    #[serde(rename = "fits.svg")]
+    Fits,
+}
+
+impl PlotName {
+    fn file(self) -> &'static str {
+        match self {
+            PlotName::StepResponses => "step_responses.svg",
+            PlotName::VelocityVsPwm => "velocity_vs_pwm.svg",
+            PlotName::Fits => "fits.svg",
+        }
+    }
+}
+
+/// The active calibration.
+#[utoipa::path(get, path = "/api/calibration", tag = "calibration", operation_id = "get_calibration",
+    responses((status = 200, description = "the active calibration", body = ActiveCalibration)))]
+pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<ActiveCalibration>> {
+    let name = loop_status(&state)?.sup.calibration_name.clone();
     let stored = state.db.read(|c| storage::calibration_json(c, None)).await?;
-    let (id, file) = match stored {
-        Some((id, json)) => (Some(id), serde_json::from_str::<Value>(&json).unwrap_or(Value::Null)),
-        None => (None, serde_json::to_value(CalibrationFile::paper()).unwrap_or_default()),
-    };
-    Ok(Json(json!({ "name": name, "id": id, "file": file })))
+    let (id, file) =
+        match stored.and_then(|(id, json)| CalibrationFile::from_json(&json).ok().map(|f| (id, f))) {
+            Some((id, f)) => (Some(id), f),
+            None => (None, CalibrationFile::paper()),
+        };
+    Ok(Json(ActiveCalibration { name, stored_id: id, file }))
 }
 
 async fn activate_file(state: &Shared, file: CalibrationFile, id: i64) -> ApiResult<()> {
     let lin = file.linearizer().map_err(|e| ApiError::invalid(e.to_string()))?;
-    *state.v_max_mm_s.write().await = lin.v_max_mm_s();
     let name = if file.name.is_empty() { format!("calibration {id}") } else { file.name };
-    state.control.tell(Command::SetLinearizer(name, lin)).await;
+    state.control.command(Command::SetLinearizer(name, lin)).await??;
     Ok(())
 }
 
-/// `PUT /api/calibration`: a calibration file (JSON) becomes active.
-pub async fn put_active(State(state): State<Shared>, body: Bytes) -> ApiResult<Json<Value>> {
-    let file: CalibrationFile = parse_json(&body)?;
+/// Upload a calibration file and make it active.
+#[utoipa::path(put, path = "/api/calibration", tag = "calibration", operation_id = "put_calibration",
+    request_body = CalibrationFile,
+    responses((status = 200, description = "stored and active", body = Activated)))]
+pub async fn put_active(
+    State(state): State<Shared>,
+    JsonBody(file): JsonBody<CalibrationFile>,
+) -> ApiResult<Json<Activated>> {
+    if !file.name.is_empty() {
+        check_name("name", &file.name)?;
+    }
     file.linearizer().map_err(|e| ApiError::invalid(e.to_string()))?;
     let json = serde_json::to_string(&file).unwrap_or_default();
     let name = file.name.clone();
     let id = state.db.ask(|reply| StorageMsg::SaveCalibration { name, json, activate: true, reply }).await?;
     activate_file(&state, file, id).await?;
-    Ok(Json(json!({ "id": id, "active": true })))
+    Ok(Json(Activated { id, active: true }))
 }
 
-/// `GET /api/calibrations`.
-pub async fn list(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!({ "calibrations": state.db.read(storage::list_calibrations).await? })))
+/// Every stored calibration.
+#[utoipa::path(get, path = "/api/calibrations", tag = "calibration", operation_id = "list_calibrations",
+    responses((status = 200, description = "stored calibrations", body = CalibrationList)))]
+pub async fn list(State(state): State<Shared>) -> ApiResult<Json<CalibrationList>> {
+    Ok(Json(CalibrationList { calibrations: state.db.read(storage::list_calibrations).await? }))
 }
 
 async fn load(state: &Shared, id: i64) -> ApiResult<CalibrationFile> {
@@ -59,59 +148,87 @@ async fn load(state: &Shared, id: i64) -> ApiResult<CalibrationFile> {
     serde_json::from_str(&json).map_err(|e| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()))
 }
 
-/// `GET /api/calibrations/{id}`: the file, with a summary per actuation.
-pub async fn get_one(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Value>> {
-    let f = load(&state, id).await?;
-    Ok(Json(serde_json::to_value(f).unwrap_or_default()))
+/// One stored calibration file.
+#[utoipa::path(get, path = "/api/calibrations/{id}", tag = "calibration", operation_id = "get_stored_calibration",
+    params(("id" = i64, Path, description = "calibration id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 200, description = "the file", body = CalibrationFile),
+              (status = 404, description = "no such calibration", body = ErrorBody)))]
+pub async fn get_one(
+    State(state): State<Shared>,
+    ApiPath(id): ApiPath<i64>,
+) -> ApiResult<Json<CalibrationFile>> {
+    Ok(Json(load(&state, id).await?))
 }
 
-/// `POST /api/calibrations/{id}/activate`.
-pub async fn activate(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Value>> {
+/// Make a stored calibration the active one.
+#[utoipa::path(post, path = "/api/calibrations/{id}/activate", tag = "calibration", operation_id = "activate_calibration",
+    params(("id" = i64, Path, description = "calibration id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    responses((status = 200, description = "active", body = Activated),
+              (status = 404, description = "no such calibration", body = ErrorBody)))]
+pub async fn activate(
+    State(state): State<Shared>,
+    ApiPath(id): ApiPath<i64>,
+    MaybeJson(_empty): MaybeJson<Empty>,
+) -> ApiResult<Json<Activated>> {
     let f = load(&state, id).await?;
+    f.linearizer().map_err(|e| ApiError::invalid(format!("calibration {id}: {e}")))?;
     if !state.db.ask(|reply| StorageMsg::ActivateCalibration(id, reply)).await? {
         return Err(ApiError::not_found(format!("no calibration {id}")));
     }
     activate_file(&state, f, id).await?;
-    Ok(Json(json!({ "id": id, "active": true })))
+    Ok(Json(Activated { id, active: true }))
 }
 
-/// `GET /api/calibrations/{id}/plots/{name}`: `step_responses.svg`, `velocity_vs_pwm.svg`, `fits.svg`.
+/// A figure of a stored calibration.
+#[utoipa::path(get, path = "/api/calibrations/{id}/plots/{name}", tag = "calibration", operation_id = "calibration_plot",
+    params(("id" = i64, Path, description = "calibration id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64), ("name" = inline(PlotName), Path, description = "which figure")),
+    responses((status = 200, description = "an SVG figure", content_type = "image/svg+xml", body = String),
+              (status = 404, description = "no such calibration", body = ErrorBody)))]
 pub async fn plot(
     State(state): State<Shared>,
-    UrlPath((id, name)): UrlPath<(i64, String)>,
+    ApiPath((id, name)): ApiPath<(i64, PlotName)>,
 ) -> ApiResult<impl IntoResponse> {
     let f = load(&state, id).await?;
-    let svg = plots::render(&f).into_iter().find(|(n, _)| *n == name).map(|(_, s)| s).ok_or_else(|| {
-        ApiError::not_found(format!("no plot {name}: try step_responses.svg, velocity_vs_pwm.svg, fits.svg"))
-    })?;
+    let svg = plots::render(&f)
+        .into_iter()
+        .find(|(n, _)| *n == name.file())
+        .map(|(_, s)| s)
+        .ok_or_else(|| ApiError::not_found(format!("no plot {}", name.file())))?;
     Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg))
 }
 
-/// `POST /api/calibration/run`: start the procedure (body: optional `CalibrationConfig`).
-pub async fn start(State(state): State<Shared>, body: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
-    let cfg: CalibrationConfig =
-        if body.is_empty() { CalibrationConfig::default() } else { parse_json(&body)? };
+/// Start the calibration procedure.
+#[utoipa::path(post, path = "/api/calibration/run", tag = "calibration", operation_id = "start_calibration",
+    request_body(content = Option<CalibrationConfig>, description = "the sweep; nothing means the defaults"),
+    responses((status = 202, description = "started", body = CalibrationStarted),
+              (status = 409, description = "a run or calibration is active, the e-stop is latched, or the link is not ready", body = ErrorBody)))]
+pub async fn start(
+    State(state): State<Shared>,
+    MaybeJson(cfg): MaybeJson<CalibrationConfig>,
+) -> ApiResult<(StatusCode, Json<CalibrationStarted>)> {
     cfg.validate().map_err(ApiError::invalid)?;
-    let est = cfg.estimated_duration_s();
+    let estimated_s = cfg.estimated_duration_s();
     let area = 2.0 * cfg.area_half_side_mm(40.0);
-    match state
-        .control
-        .ask(|reply| Command::StartCalibration(cfg, reply))
-        .await
-        .ok_or_else(ApiError::unavailable)?
-    {
-        Ok(()) => Ok((StatusCode::ACCEPTED, Json(json!({ "estimated_s": est, "area_mm": [area, area] })))),
-        Err(r) => Err(ApiError::conflict(r.to_string())),
-    }
+    state.control.command(Command::StartCalibration(cfg)).await??;
+    Ok((StatusCode::ACCEPTED, Json(CalibrationStarted { estimated_s, area_mm: [area, area] })))
 }
 
-/// `GET /api/calibration/run`: the procedure's state.
-pub async fn job(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!({ "job": snapshot(&state).await?.calibration_job })))
+/// The procedure's state.
+#[utoipa::path(get, path = "/api/calibration/run", tag = "calibration", operation_id = "calibration_job",
+    responses((status = 200, description = "the procedure's state", body = CalibrationJobState)))]
+pub async fn job(State(state): State<Shared>) -> ApiResult<Json<CalibrationJobState>> {
+    Ok(Json(CalibrationJobState { job: loop_status(&state)?.sup.calibration_job.clone() }))
 }
 
-/// `POST /api/calibration/stop`: stop, keep and fit what was measured.
-pub async fn stop(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    state.control.tell(Command::StopCalibration).await;
-    Ok(Json(json!({ "stopping": true })))
+/// Stop the procedure; what was measured is fitted and stored.
+#[utoipa::path(post, path = "/api/calibration/stop", tag = "calibration", operation_id = "stop_calibration",
+    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    responses((status = 200, description = "stopping", body = Stopping)))]
+pub async fn stop(
+    State(state): State<Shared>,
+    MaybeJson(_empty): MaybeJson<Empty>,
+) -> ApiResult<Json<Stopping>> {
+    state.control.command(Command::StopCalibration).await??;
+    Ok(Json(Stopping { stopping: true }))
 }

@@ -1,89 +1,174 @@
 //! `/api/paths`: upload, list, fetch, delete.
 
 use axum::Json;
-use axum::body::Bytes;
-use axum::extract::{Path as UrlPath, State};
+use axum::extract::State;
 use axum::http::StatusCode;
-use serde::Deserialize;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
-use super::{ApiError, ApiResult, Shared, parse_json};
+use super::extract::{ApiPath, RawBody, check_name, parse_json};
+use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::path::{MAX_POINTS, Path, Preset};
-use crate::daemon::storage::{self, StorageMsg};
+use crate::daemon::storage::{self, PathRecord, StorageMsg};
 use crate::geometry::Vec2;
 
 /// Largest coordinate accepted, mm (100 m).
-const MAX_COORD_MM: f64 = 100_000.0;
+pub const MAX_COORD_MM: f64 = 100_000.0;
 
-#[derive(Debug, Deserialize)]
+/// A path given by its vertices.
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-struct NewPath {
-    name: String,
-    #[serde(default)]
-    points: Option<Vec<[f64; 2]>>,
-    #[serde(default)]
-    preset: Option<Preset>,
+pub struct PointsPath {
+    /// A label, 1 to 200 characters.
+    #[schema(min_length = 1, max_length = 200, pattern = "^[^\\u0000-\\u001F\\u007F-\\u009F]*$")]
+    pub name: String,
+    /// Vertices `[[x_mm, y_mm], …]`, world frame, each coordinate within
+    /// ±100 000 mm. Consecutive duplicates are dropped; a path whose points
+    /// all coincide is a target to drive to.
+    #[schema(min_items = 1, max_items = 100000)]
+    pub points: Vec<Coord>,
 }
 
-/// Validates an upload into a path and its preset JSON.
-pub(super) fn build(body: &[u8]) -> ApiResult<(String, Path, Option<Preset>)> {
-    let p: NewPath = parse_json(body)?;
-    let name = p.name.trim().to_string();
-    if name.is_empty() || name.len() > 200 {
-        return Err(ApiError::invalid("field `name` must be 1 to 200 characters"));
+/// One vertex, `[x_mm, y_mm]`.
+#[derive(Debug, Clone, Copy, Deserialize)]
+pub struct Coord(pub [f64; 2]);
+
+impl utoipa::PartialSchema for Coord {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+        let coord = ObjectBuilder::new()
+            .schema_type(Type::Number)
+            .minimum(Some(-MAX_COORD_MM))
+            .maximum(Some(MAX_COORD_MM));
+        ArrayBuilder::new()
+            .items(coord)
+            .min_items(Some(2))
+            .max_items(Some(2))
+            .description(Some("[x_mm, y_mm], world frame"))
+            .build()
+            .into()
     }
-    let (path, preset) = match (p.points, p.preset) {
-        (Some(_), Some(_)) => return Err(ApiError::invalid("give either `points` or `preset`, not both")),
-        (None, None) => return Err(ApiError::invalid("give `points` ([[x_mm, y_mm], …]) or a `preset`")),
-        (Some(points), None) => {
-            if points.len() > MAX_POINTS {
+}
+
+impl ToSchema for Coord {}
+
+/// A path generated on the daemon.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct PresetPath {
+    /// A label, 1 to 200 characters.
+    #[schema(min_length = 1, max_length = 200, pattern = "^[^\\u0000-\\u001F\\u007F-\\u009F]*$")]
+    pub name: String,
+    /// The shape.
+    pub preset: Preset,
+}
+
+/// `POST /api/paths`: either `points` or a `preset`. (Documentation only:
+/// the body is dispatched on its keys, see `build`.)
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(untagged)]
+#[allow(dead_code)]
+pub enum NewPath {
+    /// Vertices.
+    Points(PointsPath),
+    /// A preset.
+    Preset(PresetPath),
+}
+
+/// `201` of `POST /api/paths`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PathCreated {
+    /// The new path's id.
+    pub id: i64,
+    /// Its length, mm.
+    pub length_mm: f64,
+}
+
+/// `GET /api/paths`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PathList {
+    /// Every stored path, without its points.
+    pub paths: Vec<PathRecord>,
+}
+
+/// Which of the two shapes a body holds, decided by its keys so that the
+/// error names the field at fault rather than "no variant matched".
+fn build(body: &[u8]) -> ApiResult<(String, Path, Option<Preset>)> {
+    let keys: serde_json::Map<String, serde_json::Value> = parse_json(body)?;
+    let (path, name, preset) = match (keys.contains_key("points"), keys.contains_key("preset")) {
+        (true, true) => return Err(ApiError::invalid("give either `points` or `preset`, not both")),
+        (false, false) => return Err(ApiError::invalid("give `points` ([[x_mm, y_mm], …]) or a `preset`")),
+        (true, false) => {
+            let p: PointsPath = parse_json(body)?;
+            check_name("name", &p.name)?;
+            let n = p.points.len();
+            if n > MAX_POINTS {
                 return Err(ApiError::invalid(format!(
-                    "field `points` has {} points; at most {MAX_POINTS} are accepted",
-                    points.len()
+                    "field `points` has {n} points; at most {MAX_POINTS} are accepted"
                 )));
             }
             if let Some(i) =
-                points.iter().position(|q| q.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORD_MM))
+                p.points.iter().position(|q| q.0.iter().any(|c| !c.is_finite() || c.abs() > MAX_COORD_MM))
             {
                 return Err(ApiError::invalid(format!(
                     "field `points[{i}]` must hold finite coordinates within ±{MAX_COORD_MM} mm"
                 )));
             }
-            let pts = points.iter().map(|q| Vec2::new(q[0], q[1])).collect();
-            (Path::new(pts).map_err(|e| ApiError::invalid(format!("field `points`: {e}")))?, None)
+            let pts = p.points.iter().map(|q| Vec2::new(q.0[0], q.0[1])).collect();
+            let path = Path::new(pts).map_err(|e| ApiError::invalid(format!("field `points`: {e}")))?;
+            (path, p.name, None)
         }
-        (None, Some(preset)) => {
-            (preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?, Some(preset))
+        (false, true) => {
+            let p: PresetPath = parse_json(body)?;
+            check_name("name", &p.name)?;
+            let path = p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
+            (path, p.name, Some(p.preset))
         }
     };
     Ok((name, path, preset))
 }
 
-/// `POST /api/paths` → 201 `{ "id" }`.
-pub async fn create(State(state): State<Shared>, body: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
+/// Store a path.
+#[utoipa::path(post, path = "/api/paths", tag = "paths", operation_id = "create_path",
+    request_body(content = inline(NewPath), description = "`{name, points}` or `{name, preset}`"),
+    responses((status = 201, description = "stored", body = PathCreated)))]
+pub async fn create(
+    State(state): State<Shared>,
+    RawBody(body): RawBody,
+) -> ApiResult<(StatusCode, Json<PathCreated>)> {
     let (name, path, preset) = build(&body)?;
     let points: Vec<[f64; 2]> = path.points().iter().map(|p| [p.x, p.y]).collect();
     let preset = preset.map(|p| serde_json::to_string(&p).unwrap_or_default());
     let length_mm = path.length_mm();
     let id = state.db.ask(|reply| StorageMsg::SavePath { name, points, preset, length_mm, reply }).await?;
-    Ok((StatusCode::CREATED, Json(json!({ "id": id, "length_mm": length_mm }))))
+    Ok((StatusCode::CREATED, Json(PathCreated { id, length_mm })))
 }
 
-/// `GET /api/paths`.
-pub async fn list(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    Ok(Json(json!({ "paths": state.db.read(storage::list_paths).await? })))
+/// List paths (without their points).
+#[utoipa::path(get, path = "/api/paths", tag = "paths", operation_id = "list_paths",
+    responses((status = 200, description = "every stored path", body = PathList)))]
+pub async fn list(State(state): State<Shared>) -> ApiResult<Json<PathList>> {
+    Ok(Json(PathList { paths: state.db.read(storage::list_paths).await? }))
 }
 
-/// `GET /api/paths/{id}` (with points).
-pub async fn get_one(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Value>> {
+/// One path, with its points.
+#[utoipa::path(get, path = "/api/paths/{id}", tag = "paths", operation_id = "get_path",
+    params(("id" = i64, Path, description = "path id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 200, description = "the path", body = PathRecord),
+              (status = 404, description = "no such path", body = ErrorBody)))]
+pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<PathRecord>> {
     match state.db.read(move |c| storage::get_path(c, id)).await? {
-        Some(p) => Ok(Json(serde_json::to_value(p).unwrap_or_default())),
+        Some(p) => Ok(Json(p)),
         None => Err(ApiError::not_found(format!("no path {id}"))),
     }
 }
 
-/// `DELETE /api/paths/{id}` → 204.
-pub async fn delete(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<StatusCode> {
+/// Delete a path.
+#[utoipa::path(delete, path = "/api/paths/{id}", tag = "paths", operation_id = "delete_path",
+    params(("id" = i64, Path, description = "path id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 204, description = "deleted"),
+              (status = 404, description = "no such path", body = ErrorBody)))]
+pub async fn delete(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<StatusCode> {
     if state.db.ask(|reply| StorageMsg::DeletePath(id, reply)).await? {
         Ok(StatusCode::NO_CONTENT)
     } else {

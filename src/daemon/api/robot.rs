@@ -1,133 +1,210 @@
-//! Robot-wide controls: e-stop, run defaults and live tuning, pose reset,
-//! and the embedded twin's fault injection and ground truth.
+//! Robot-wide controls: e-stop, run defaults and live tuning, the choices
+//! the UI offers, and pose reset.
 
 use axum::Json;
-use axum::body::Bytes;
 use axum::extract::State;
-use serde::Deserialize;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
 
+use super::extract::{JsonBody, MaybeJson, check_range};
 use super::runs::check_tuning;
-use super::{ApiError, ApiResult, Shared, check_range, parse_json};
-use crate::control::controller::Gains;
+use super::status::loop_status;
+use super::{ApiResult, ErrorBody, Shared};
+use crate::control::controller::{ControllerKind, Gains};
+use crate::control::reference::ReferenceKind;
 use crate::daemon::RunDefaults;
-use crate::daemon::control::{Command, Tuning};
 use crate::daemon::storage::StorageMsg;
-use crate::daemon::telemetry::PoseJson;
 use crate::geometry::{Pose, Vec2};
-use crate::sim::FaultKind;
+use crate::supervisor::status::PoseJson;
+use crate::supervisor::{Command, Tuning};
 
-/// `POST /api/estop`: motors off now, the run aborted, new runs refused.
-pub async fn estop(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    state.control.tell(Command::EStop).await;
+/// An empty request body (`{}`), for actions that take no parameters.
+#[derive(Debug, Default, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Empty {}
+
+/// The e-stop's state.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct EStopState {
+    /// Whether it is latched.
+    pub estop: bool,
+}
+
+/// Motors off now, the run aborted, new runs refused until cleared.
+#[utoipa::path(post, path = "/api/estop", tag = "robot", operation_id = "estop",
+    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    responses((status = 200, description = "latched; the loop has sent Stop", body = EStopState)))]
+pub async fn estop(
+    State(state): State<Shared>,
+    MaybeJson(_empty): MaybeJson<Empty>,
+) -> ApiResult<Json<EStopState>> {
+    state.control.estop().await?;
     state.db.flush().await;
-    Ok(Json(json!({ "estop": true })))
+    Ok(Json(EStopState { estop: true }))
 }
 
-/// `POST /api/estop/clear`.
-pub async fn estop_clear(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    state.control.tell(Command::EStopClear).await;
-    Ok(Json(json!({ "estop": false })))
+/// Allow runs again.
+#[utoipa::path(post, path = "/api/estop/clear", tag = "robot", operation_id = "estop_clear",
+    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    responses((status = 200, description = "cleared", body = EStopState)))]
+pub async fn estop_clear(
+    State(state): State<Shared>,
+    MaybeJson(_empty): MaybeJson<Empty>,
+) -> ApiResult<Json<EStopState>> {
+    state.control.command(Command::EStopClear).await??;
+    Ok(Json(EStopState { estop: false }))
 }
 
-/// `GET /api/config`: defaults for new runs.
+/// Defaults for new runs.
+#[utoipa::path(get, path = "/api/config", tag = "robot", operation_id = "get_config",
+    responses((status = 200, description = "the defaults", body = RunDefaults)))]
 pub async fn get_config(State(state): State<Shared>) -> Json<RunDefaults> {
     Json(*state.defaults.read().await)
 }
 
-/// `PUT /api/config`: new defaults; also tunes the active run live.
-pub async fn put_config(State(state): State<Shared>, body: Bytes) -> ApiResult<Json<RunDefaults>> {
-    let d: RunDefaults = parse_json(&body)?;
-    let v_max = *state.v_max_mm_s.read().await;
+/// New defaults; they also retune the active run live.
+#[utoipa::path(put, path = "/api/config", tag = "robot", operation_id = "put_config", request_body = RunDefaults,
+    responses((status = 200, description = "stored and applied", body = RunDefaults),
+              (status = 409, description = "the speed exceeds the active calibration's limit", body = ErrorBody)))]
+pub async fn put_config(
+    State(state): State<Shared>,
+    JsonBody(d): JsonBody<RunDefaults>,
+) -> ApiResult<Json<RunDefaults>> {
+    let v_max = loop_status(&state)?.sup.v_max_mm_s;
     check_tuning(d.speed_mm_s, d.pos_kp, d.head_kp, v_max)?;
-    *state.defaults.write().await = d;
-    state.db.send(StorageMsg::SetSetting("defaults".into(), serde_json::to_string(&d).unwrap_or_default()));
     let gains = Gains { pos_kp: d.pos_kp, head_kp: d.head_kp };
     state
         .control
-        .tell(Command::Tune(Tuning { controller: d.controller, gains, speed_mm_s: d.speed_mm_s }))
-        .await;
+        .command(Command::Tune(Tuning { controller: d.controller, gains, speed_mm_s: d.speed_mm_s }))
+        .await??;
+    *state.defaults.write().await = d;
+    state.db.send(StorageMsg::SetSetting("defaults".into(), serde_json::to_string(&d).unwrap_or_default()));
     Ok(Json(d))
 }
 
-#[derive(Debug, Deserialize)]
+/// One choice the UI offers.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Choice<T> {
+    /// The API value.
+    pub name: T,
+    /// What to show.
+    pub label: &'static str,
+}
+
+/// What runs can be configured with.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Options {
+    /// Controllers.
+    pub controllers: Vec<Choice<ControllerKind>>,
+    /// References.
+    pub references: Vec<Choice<ReferenceKind>>,
+}
+
+/// The controllers and references runs can use.
+#[utoipa::path(get, path = "/api/options", tag = "robot", operation_id = "options",
+    responses((status = 200, description = "the choices", body = Options)))]
+pub async fn options() -> Json<Options> {
+    let controllers = ControllerKind::ALL
+        .into_iter()
+        .map(|k| Choice {
+            name: k,
+            label: match k {
+                ControllerKind::Lag => "lag (paper)",
+                ControllerKind::Ik => "ik (inverse kinematics)",
+                ControllerKind::LagPlus => "lag_plus (improved)",
+            },
+        })
+        .collect();
+    let references = [ReferenceKind::Ramp, ReferenceKind::Step]
+        .into_iter()
+        .map(|k| Choice {
+            name: k,
+            label: match k {
+                ReferenceKind::Ramp => "ramp (moving target)",
+                ReferenceKind::Step => "step (end point)",
+            },
+        })
+        .collect();
+    Json(Options { controllers, references })
+}
+
+/// The robot, for drawing it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct RobotJson {
+    /// Half the distance between front and rear axles, mm.
+    pub half_wheelbase_mm: f64,
+    /// Half the distance between left and right wheels, mm.
+    pub half_track_mm: f64,
+    /// Wheel diameter, mm.
+    pub wheel_diameter_mm: f64,
+    /// Mouse 1 → mouse 2 distance along the forward axis, mm.
+    pub mouse_spacing_mm: f64,
+    /// Wheel centres `[x_mm, y_mm]`, robot frame (x right, y forward), wheels 1..4.
+    pub wheels_mm: [[f64; 2]; 4],
+    /// Mouse positions `[x_mm, y_mm]`, robot frame, mice 1 and 2.
+    pub mice_mm: [[f64; 2]; 2],
+}
+
+impl RobotJson {
+    /// From the geometry the supervisor uses.
+    pub fn new(g: &crate::robot::WheelGeometry, mouse_spacing_mm: f64) -> Self {
+        let (x, y) = (g.half_track_mm, g.half_wheelbase_mm);
+        Self {
+            half_wheelbase_mm: y,
+            half_track_mm: x,
+            wheel_diameter_mm: crate::robot::WHEEL_DIAMETER_MM,
+            mouse_spacing_mm,
+            wheels_mm: [[x, y], [-x, y], [x, -y], [-x, -y]],
+            mice_mm: [[0.0, 0.0], [0.0, mouse_spacing_mm]],
+        }
+    }
+}
+
+/// The robot's geometry.
+#[utoipa::path(get, path = "/api/robot", tag = "robot", operation_id = "robot",
+    responses((status = 200, description = "the robot", body = RobotJson)))]
+pub async fn robot(State(state): State<Shared>) -> Json<RobotJson> {
+    Json(state.robot.clone())
+}
+
+/// Where dead reckoning restarts.
+#[derive(Debug, Default, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-struct PoseBody {
+pub struct PoseBody {
+    /// World x, mm.
     #[serde(default)]
+    #[schema(minimum = -100000.0, maximum = 100000.0, default = 0.0)]
     x_mm: f64,
+    /// World y, mm.
     #[serde(default)]
+    #[schema(minimum = -100000.0, maximum = 100000.0, default = 0.0)]
     y_mm: f64,
+    /// Heading, degrees counter-clockwise.
     #[serde(default)]
+    #[schema(minimum = -360.0, maximum = 360.0, default = 0.0)]
     heading_deg: f64,
 }
 
-/// `POST /api/pose/reset`: restart dead reckoning (default: the origin, facing +y).
-pub async fn reset_pose(State(state): State<Shared>, body: Bytes) -> ApiResult<Json<Value>> {
-    let b: PoseBody = if body.is_empty() {
-        PoseBody { x_mm: 0.0, y_mm: 0.0, heading_deg: 0.0 }
-    } else {
-        parse_json(&body)?
-    };
+/// The pose after a reset.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PoseReset {
+    /// The new pose.
+    pub pose: PoseJson,
+}
+
+/// Restart dead reckoning (default: the origin, facing +y).
+#[utoipa::path(post, path = "/api/pose/reset", tag = "robot", operation_id = "reset_pose",
+    request_body(content = Option<PoseBody>, description = "the new pose; nothing means the origin"),
+    responses((status = 200, description = "reset", body = PoseReset),
+              (status = 409, description = "a run or calibration is active", body = ErrorBody)))]
+pub async fn reset_pose(
+    State(state): State<Shared>,
+    MaybeJson(b): MaybeJson<PoseBody>,
+) -> ApiResult<Json<PoseReset>> {
     check_range("x_mm", b.x_mm, -1e5, 1e5, true)?;
     check_range("y_mm", b.y_mm, -1e5, 1e5, true)?;
     check_range("heading_deg", b.heading_deg, -360.0, 360.0, true)?;
     let pose = Pose { pos: Vec2::new(b.x_mm, b.y_mm), heading_rad: b.heading_deg.to_radians() };
-    match state
-        .control
-        .ask(|reply| Command::ResetPose(pose, reply))
-        .await
-        .ok_or_else(ApiError::unavailable)?
-    {
-        Ok(()) => Ok(Json(json!({ "pose": PoseJson::from(pose) }))),
-        Err(r) => Err(ApiError::conflict(r.to_string())),
-    }
-}
-
-fn twin(state: &Shared) -> ApiResult<&crate::sim::PtyTwin> {
-    state
-        .twin
-        .as_deref()
-        .ok_or_else(|| ApiError::not_found("no simulated robot: the daemon drives a real serial port"))
-}
-
-/// `GET /api/sim/truth`: the twin's ground truth (never seen by the controller).
-pub async fn sim_truth(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    let t = twin(&state)?.truth().ok_or_else(|| ApiError::conflict("the twin has not started yet"))?;
-    Ok(Json(json!({
-        "t_s": t.t_s,
-        "pose": PoseJson::from(t.pose),
-        "wheels": { "surface_mm_s": t.wheel_mm_s, "duty": t.duty },
-        "mcu_resets": twin(&state)?.resets(),
-    })))
-}
-
-#[derive(Debug, Deserialize)]
-struct FaultBody {
-    #[serde(flatten)]
-    kind: FaultKind,
-    duration_s: f64,
-}
-
-/// `POST /api/sim/faults`: `{ "kind": "link_cut" | "mcu_reset" | "mouse_lifted" | "mouse_slip" | "mouse_unplugged", "mouse"?, "factor"?, "duration_s" }`.
-pub async fn sim_fault(State(state): State<Shared>, body: Bytes) -> ApiResult<Json<Value>> {
-    let f: FaultBody = parse_json(&body)?;
-    check_range("duration_s", f.duration_s, 0.0, 3600.0, true)?;
-    match f.kind {
-        FaultKind::MouseLifted { mouse }
-        | FaultKind::MouseSlip { mouse, .. }
-        | FaultKind::MouseUnplugged { mouse }
-            if mouse > 1 =>
-        {
-            return Err(ApiError::invalid(format!("field `mouse` must be 0 or 1, got {mouse}")));
-        }
-        _ => {}
-    }
-    twin(&state)?.inject(f.kind, f.duration_s);
-    Ok(Json(json!({ "injected": f.kind, "duration_s": f.duration_s })))
-}
-
-/// `POST /api/sim/faults/clear`.
-pub async fn sim_clear(State(state): State<Shared>) -> ApiResult<Json<Value>> {
-    twin(&state)?.clear_faults();
-    Ok(Json(json!({ "cleared": true })))
+    state.control.command(Command::ResetPose(pose)).await??;
+    Ok(Json(PoseReset { pose: PoseJson::from(pose) }))
 }

@@ -3,48 +3,105 @@
 use std::sync::Arc;
 
 use axum::Json;
-use axum::body::Bytes;
-use axum::extract::{Path as UrlPath, Query, State};
+use axum::extract::State;
 use axum::http::{StatusCode, header};
 use axum::response::{IntoResponse, Response};
-use serde::Deserialize;
-use serde_json::{Value, json};
+use serde::{Deserialize, Serialize};
+use utoipa::{IntoParams, ToSchema};
 
-use super::{ApiError, ApiResult, Shared, check_range, parse_json, status::snapshot};
+use super::extract::{ApiPath, ApiQuery, JsonBody, check_range};
+use super::status::loop_status;
+use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::{ControllerKind, Gains};
 use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
-use crate::control::run::RunConfig;
-use crate::daemon::control::Command;
-use crate::daemon::storage::{self, RunRecord, StorageMsg, TelemetryRow};
+use crate::control::run::{RunConfig, RunState};
+use crate::daemon::storage::{self, RunRecord, StorageMsg};
 use crate::geometry::Vec2;
+use crate::supervisor::{Command, RunStart};
+use crate::telemetry::TelemetryRow;
 
-#[derive(Debug, Deserialize)]
+/// Largest speed any calibration may allow, mm/s (the active one's limit is lower).
+pub const SPEED_LIMIT_MM_S: f64 = 1000.0;
+
+/// `POST /api/runs`: what to run and how; unset fields take the defaults of `/api/config`.
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-struct NewRun {
-    path_id: i64,
-    controller: Option<ControllerKind>,
-    reference: Option<ReferenceKind>,
-    speed_mm_s: Option<f64>,
-    pos_kp: Option<f64>,
-    head_kp: Option<f64>,
-    tolerance_mm: Option<f64>,
-    timeout_s: Option<f64>,
+pub struct NewRun {
+    /// The path to track.
+    #[schema(minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)]
+    pub path_id: i64,
+    /// Controller.
+    pub controller: Option<ControllerKind>,
+    /// Reference.
+    pub reference: Option<ReferenceKind>,
+    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub speed_mm_s: Option<f64>,
+    /// Position gain, 1/s.
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
+    pub pos_kp: Option<f64>,
+    /// Heading gain, mm/s per degree.
+    #[schema(minimum = 0.0, maximum = 20.0)]
+    pub head_kp: Option<f64>,
+    /// Arrival tolerance at the end point, mm.
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
+    pub tolerance_mm: Option<f64>,
+    /// Give up after this long, s (default: from the path's length).
+    #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
+    pub timeout_s: Option<f64>,
 }
 
-/// Checks gains and speed (shared with `/api/config`).
+/// `201` of `POST /api/runs`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RunCreated {
+    /// The new run's id.
+    pub id: i64,
+}
+
+/// `GET /api/runs`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RunList {
+    /// Runs, newest first.
+    pub runs: Vec<RunRecord>,
+}
+
+/// `POST /api/runs/{id}/stop`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RunStopped {
+    /// The run.
+    pub id: i64,
+    /// Always true: it was running and is now stopped.
+    pub stopped: bool,
+}
+
+/// Checks gains and speed (shared with `/api/config`); a speed above the
+/// active calibration's limit conflicts with the robot's state: 409.
 pub(super) fn check_tuning(speed: f64, pos_kp: f64, head_kp: f64, v_max: f64) -> ApiResult<()> {
-    check_range("speed_mm_s", speed, 0.0, v_max, false)?;
+    check_range("speed_mm_s", speed, 0.0, SPEED_LIMIT_MM_S, false)?;
     check_range("pos_kp", pos_kp, 0.0, 20.0, false)?;
     check_range("head_kp", head_kp, 0.0, 20.0, true)?;
+    if speed > v_max {
+        return Err(ApiError::conflict(format!(
+            "field `speed_mm_s` ({speed}) exceeds the active calibration's limit of {v_max} mm/s"
+        )));
+    }
     Ok(())
 }
 
-/// `POST /api/runs` → 201 `{ "id" }`; 409 while another run (or a calibration) is active.
-pub async fn create(State(state): State<Shared>, body: Bytes) -> ApiResult<(StatusCode, Json<Value>)> {
-    let req: NewRun = parse_json(&body)?;
+/// Start a run.
+#[utoipa::path(post, path = "/api/runs", tag = "runs", operation_id = "create_run", request_body = NewRun,
+    responses((status = 201, description = "started", body = RunCreated),
+              (status = 404, description = "no such path", body = ErrorBody),
+              (status = 409, description = "another run or a calibration is active, the e-stop is latched, \
+                the link is not ready, or the speed exceeds the calibration's limit", body = ErrorBody)))]
+pub async fn create(
+    State(state): State<Shared>,
+    JsonBody(req): JsonBody<NewRun>,
+) -> ApiResult<(StatusCode, Json<RunCreated>)> {
     let d = *state.defaults.read().await;
-    let v_max = *state.v_max_mm_s.read().await;
+    let status = loop_status(&state)?;
+    let v_max = status.sup.v_max_mm_s;
     let mut cfg = RunConfig {
         controller: req.controller.unwrap_or(d.controller),
         reference: req.reference.unwrap_or(d.reference),
@@ -59,90 +116,74 @@ pub async fn create(State(state): State<Shared>, body: Bytes) -> ApiResult<(Stat
     if let Some(t) = req.timeout_s {
         cfg.timeout_s = Some(check_range("timeout_s", t, 0.0, 86_400.0, false)?);
     }
+    let path_id = req.path_id;
     let record = state
         .db
-        .read(move |c| storage::get_path(c, req.path_id))
+        .read(move |c| storage::get_path(c, path_id))
         .await?
-        .ok_or_else(|| ApiError::invalid(format!("field `path_id`: no path {}", req.path_id)))?;
+        .ok_or_else(|| ApiError::not_found(format!("field `path_id`: no path {path_id}")))?;
     let pts = record.points.unwrap_or_default().into_iter().map(|p| Vec2::new(p[0], p[1])).collect();
     let path =
-        Arc::new(Path::new(pts).map_err(|e| ApiError::invalid(format!("stored path {}: {e}", req.path_id)))?);
-
-    let snap = snapshot(&state).await?;
-    let calibration = snap.calibration_name.clone();
-    let config = serde_json::to_string(&cfg).unwrap_or_default();
-    let (controller, reference) = (cfg.controller.name().to_string(), json_name(&cfg.reference));
-    let id = state
-        .db
-        .ask(|reply| StorageMsg::CreateRun {
-            path_id: req.path_id,
-            controller,
-            reference,
-            calibration,
-            config,
-            reply,
-        })
-        .await?;
-    let started = state
-        .control
-        .ask(|reply| Command::StartRun { id, path_id: req.path_id, path, cfg, reply })
-        .await
-        .ok_or_else(ApiError::unavailable)?;
+        Arc::new(Path::new(pts).map_err(|e| {
+            ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
+        })?);
+    let calibration = status.sup.calibration_name.clone();
+    let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
+    let started =
+        state.control.command(Command::StartRun(Box::new(RunStart { id, path_id, path, cfg }))).await;
     match started {
-        Ok(()) => {
+        Ok(Ok(())) => {
             // The run row is committed before anyone can ask for it.
             state.db.flush().await;
-            Ok((StatusCode::CREATED, Json(json!({ "id": id }))))
+            Ok((StatusCode::CREATED, Json(RunCreated { id })))
         }
-        Err(refused) => {
+        Ok(Err(refused)) => {
             state.db.send(StorageMsg::DeleteRun(id));
-            Err(ApiError::conflict(refused.to_string()))
+            Err(refused.into())
+        }
+        Err(gone) => {
+            state.db.send(StorageMsg::DeleteRun(id));
+            Err(gone.into())
         }
     }
 }
 
-fn json_name<T: serde::Serialize>(v: &T) -> String {
-    serde_json::to_value(v).ok().and_then(|v| v.as_str().map(String::from)).unwrap_or_default()
+/// Query of `GET /api/runs`.
+#[derive(Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
+pub struct ListQuery {
+    /// How many runs, newest first (default 100).
+    #[param(minimum = 1, maximum = 10000)]
+    limit: Option<i64>,
 }
 
-fn run_json(r: &RunRecord) -> Value {
-    json!({
-        "id": r.id,
-        "path_id": r.path_id,
-        "controller": r.controller,
-        "reference": r.reference,
-        "state": r.state,
-        "reason": r.reason,
-        "started_at_unix_s": r.started_at_unix_s,
-        "ended_at_unix_s": r.ended_at_unix_s,
-        "calibration": r.calibration,
-        "config": r.config,
-        "metrics": r.metrics,
-    })
-}
-
-/// `GET /api/runs` (newest first; `?limit=`, default 100).
-pub async fn list(State(state): State<Shared>, Query(q): Query<ListQuery>) -> ApiResult<Json<Value>> {
-    let limit = q.limit.unwrap_or(100).clamp(1, 10_000);
-    let live = snapshot(&state).await?.run.clone();
+/// List runs (live metrics for the active one).
+#[utoipa::path(get, path = "/api/runs", tag = "runs", operation_id = "list_runs", params(ListQuery),
+    responses((status = 200, description = "runs, newest first", body = RunList),
+              (status = 422, description = "`limit` out of range", body = ErrorBody)))]
+pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>) -> ApiResult<Json<RunList>> {
+    let limit = q.limit.unwrap_or(100);
+    if !(1..=10_000).contains(&limit) {
+        return Err(ApiError::invalid(format!("query `limit` must be in 1..=10000, got {limit}")));
+    }
+    let live = loop_status(&state)?.sup.run.clone();
     let mut runs = state.db.read(move |c| storage::list_runs(c, limit)).await?;
     if let Some(l) = live
         && let Some(r) = runs.iter_mut().find(|r| r.id == l.id)
     {
         r.metrics = l.metrics;
     }
-    Ok(Json(json!({ "runs": runs.iter().map(run_json).collect::<Vec<_>>() })))
+    Ok(Json(RunList { runs }))
 }
 
-/// Query of `GET /api/runs`.
-#[derive(Debug, Deserialize)]
-pub struct ListQuery {
-    limit: Option<i64>,
-}
-
-/// `GET /api/runs/{id}` (live metrics while it runs).
-pub async fn get_one(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Value>> {
-    let live = snapshot(&state).await?.run.clone().filter(|r| r.id == id);
+/// One run (live metrics while it runs).
+#[utoipa::path(get, path = "/api/runs/{id}", tag = "runs", operation_id = "get_run",
+    params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 200, description = "the run", body = RunRecord),
+              (status = 404, description = "no such run", body = ErrorBody)))]
+pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<RunRecord>> {
+    let live = loop_status(&state)?.sup.run.clone().filter(|r| r.id == id);
     if live.is_none() {
         // A run that just ended may still be on its way to disk.
         state.db.flush().await;
@@ -154,61 +195,90 @@ pub async fn get_one(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> 
         .ok_or_else(|| ApiError::not_found(format!("no run {id}")))?;
     if let Some(l) = live {
         r.metrics = l.metrics;
-        r.state = "running".into();
+        r.state = RunState::Running;
     }
-    Ok(Json(run_json(&r)))
+    Ok(Json(r))
 }
 
-/// `POST /api/runs/{id}/stop`.
-pub async fn stop(State(state): State<Shared>, UrlPath(id): UrlPath<i64>) -> ApiResult<Json<Value>> {
-    let active =
-        state.control.ask(|reply| Command::StopRun(id, reply)).await.ok_or_else(ApiError::unavailable)?;
-    if active {
-        state.db.flush().await;
-        return Ok(Json(json!({ "id": id, "stopped": true })));
+/// Stop a run (the motors stop at once).
+#[utoipa::path(post, path = "/api/runs/{id}/stop", tag = "runs", operation_id = "stop_run",
+    params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 200, description = "stopped", body = RunStopped),
+              (status = 404, description = "no such run", body = ErrorBody),
+              (status = 409, description = "the run is not running", body = ErrorBody)))]
+pub async fn stop(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<RunStopped>> {
+    match state.control.command(Command::StopRun(id)).await? {
+        Ok(()) => {
+            state.db.flush().await;
+            Ok(Json(RunStopped { id, stopped: true }))
+        }
+        Err(_) => match state.db.read(move |c| storage::get_run(c, id)).await? {
+            Some(r) => Err(ApiError::conflict(format!("run {id} is not running (it is {})", r.state.name()))),
+            None => Err(ApiError::not_found(format!("no run {id}"))),
+        },
     }
-    match state.db.read(move |c| storage::get_run(c, id)).await? {
-        Some(r) => Err(ApiError::conflict(format!("run {id} is not running (it is {})", r.state))),
-        None => Err(ApiError::not_found(format!("no run {id}"))),
-    }
+}
+
+/// Telemetry download formats.
+#[derive(Debug, Clone, Copy, Default, Deserialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TelemetryFormat {
+    /// One JSON object per line.
+    #[default]
+    Ndjson,
+    /// Comma-separated, with a header.
+    Csv,
 }
 
 /// Query of the telemetry download.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, IntoParams)]
+#[serde(deny_unknown_fields)]
+#[into_params(parameter_in = Query)]
 pub struct TelemetryQuery {
-    format: Option<String>,
+    /// `ndjson` (default) or `csv`.
+    #[param(inline)]
+    format: Option<TelemetryFormat>,
 }
 
-/// `GET /api/runs/{id}/telemetry?format=csv|ndjson`.
+/// A run's telemetry, one row per control tick (columns: `TelemetryRow`).
+#[utoipa::path(get, path = "/api/runs/{id}/telemetry", tag = "runs", operation_id = "run_telemetry",
+    params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64), TelemetryQuery),
+    responses((status = 200, description = "rows of `TelemetryRow`, as NDJSON or CSV",
+               content((TelemetryRow = "application/x-ndjson"), (String = "text/csv"))),
+              (status = 404, description = "no such run", body = ErrorBody)))]
 pub async fn telemetry(
     State(state): State<Shared>,
-    UrlPath(id): UrlPath<i64>,
-    Query(q): Query<TelemetryQuery>,
+    ApiPath(id): ApiPath<i64>,
+    ApiQuery(q): ApiQuery<TelemetryQuery>,
 ) -> ApiResult<Response> {
-    let format = q.format.unwrap_or_else(|| "ndjson".into());
-    if format != "csv" && format != "ndjson" {
-        return Err(ApiError::invalid(format!("query `format` must be csv or ndjson, got {format}")));
-    }
     state.db.flush().await;
     let (run, rows) =
         state.db.read(move |c| Ok((storage::get_run(c, id)?, storage::telemetry(c, id)?))).await?;
     if run.is_none() {
         return Err(ApiError::not_found(format!("no run {id}")));
     }
-    let mut out = String::with_capacity(rows.len() * 120);
-    if format == "csv" {
-        out.push_str(TelemetryRow::CSV_HEADER);
-        for r in &rows {
-            r.write_csv(&mut out);
+    let internal = |e: String| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e);
+    match q.format.unwrap_or_default() {
+        TelemetryFormat::Csv => {
+            let mut w = csv::Writer::from_writer(Vec::with_capacity(rows.len() * 120));
+            if rows.is_empty() {
+                w.write_record(TelemetryRow::COLUMNS).map_err(|e| internal(e.to_string()))?;
+            }
+            for r in &rows {
+                w.serialize(r).map_err(|e| internal(e.to_string()))?;
+            }
+            let out = w.into_inner().map_err(|e| internal(e.to_string()))?;
+            let name = format!("attachment; filename=\"run-{id}.csv\"");
+            Ok(([(header::CONTENT_TYPE, "text/csv".to_string()), (header::CONTENT_DISPOSITION, name)], out)
+                .into_response())
         }
-        let name = format!("attachment; filename=\"run-{id}.csv\"");
-        Ok(([(header::CONTENT_TYPE, "text/csv".to_string()), (header::CONTENT_DISPOSITION, name)], out)
-            .into_response())
-    } else {
-        for r in &rows {
-            out += &serde_json::to_string(r).unwrap_or_default();
-            out.push('\n');
+        TelemetryFormat::Ndjson => {
+            let mut out = Vec::with_capacity(rows.len() * 200);
+            for r in &rows {
+                serde_json::to_writer(&mut out, r).map_err(|e| internal(e.to_string()))?;
+                out.push(b'\n');
+            }
+            Ok(([(header::CONTENT_TYPE, "application/x-ndjson")], out).into_response())
         }
-        Ok(([(header::CONTENT_TYPE, "application/x-ndjson")], out).into_response())
     }
 }

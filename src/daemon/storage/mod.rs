@@ -6,7 +6,8 @@
 //! which bounds what a `kill -9` can lose. Readers open their own
 //! connections (WAL mode lets them read while the writer writes).
 //!
-//! At start, runs left `running` by a crash are marked `interrupted`.
+//! The schema is versioned ([`schema`]); at start, runs left `running` by
+//! a crash are marked `interrupted`.
 
 use std::path::{Path, PathBuf};
 use std::sync::mpsc;
@@ -15,10 +16,16 @@ use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 use rusqlite::{Connection, OptionalExtension, params};
 use serde::Serialize;
 use tokio::sync::oneshot;
+use utoipa::ToSchema;
 
+use crate::control::controller::ControllerKind;
 use crate::control::metrics::TrackingMetrics;
+use crate::control::reference::ReferenceKind;
+use crate::control::run::{RunConfig, RunState};
+use crate::telemetry::{ColumnValue, TelemetryRow};
 
 mod read;
+pub mod schema;
 
 pub use read::*;
 
@@ -31,6 +38,9 @@ pub enum StorageError {
     /// SQLite said no.
     #[error("database: {0}")]
     Sql(#[from] rusqlite::Error),
+    /// The schema could not be brought up to date.
+    #[error("database schema: {0}")]
+    Schema(String),
     /// The writer thread is gone (the daemon is shutting down).
     #[error("the storage thread has stopped")]
     Closed,
@@ -39,91 +49,35 @@ pub enum StorageError {
     Io(#[from] std::io::Error),
 }
 
-/// One telemetry row.
-#[derive(Debug, Clone, Copy, Serialize)]
-pub struct TelemetryRow {
-    /// Run it belongs to.
-    #[serde(skip)]
-    pub run_id: i64,
-    /// Seconds since the run started.
-    pub t_s: f64,
-    /// Estimated pose.
-    pub x_mm: f64,
-    /// Estimated pose.
-    pub y_mm: f64,
-    /// Estimated heading, degrees, counter-clockwise.
-    pub heading_deg: f64,
-    /// Reference point.
-    pub ref_x_mm: f64,
-    /// Reference point.
-    pub ref_y_mm: f64,
-    /// Cross-track error, mm.
-    pub error_mm: f64,
-    /// Wheel velocity commands, mm/s.
-    pub v_mm_s: [f64; 4],
-    /// PWM sent.
-    pub pwm: [i16; 4],
-}
-
-impl TelemetryRow {
-    /// Header of the CSV download, one column per field.
-    pub const CSV_HEADER: &'static str = "t_s,x_mm,y_mm,heading_deg,ref_x_mm,ref_y_mm,error_mm,v1_mm_s,v2_mm_s,v3_mm_s,v4_mm_s,pwm1,pwm2,pwm3,pwm4\n";
-
-    /// Appends the row as a CSV line (µm and 0.1 ms precision, well below the sensors').
-    pub fn write_csv(&self, out: &mut String) {
-        use std::fmt::Write;
-        let (v, p) = (self.v_mm_s, self.pwm);
-        let _ = writeln!(
-            out,
-            "{:.4},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{:.3},{},{},{},{}",
-            self.t_s,
-            self.x_mm,
-            self.y_mm,
-            self.heading_deg,
-            self.ref_x_mm,
-            self.ref_y_mm,
-            self.error_mm,
-            v[0],
-            v[1],
-            v[2],
-            v[3],
-            p[0],
-            p[1],
-            p[2],
-            p[3]
-        );
-    }
-}
-
 /// A stored run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RunRecord {
     /// Id.
     pub id: i64,
     /// Path run.
     pub path_id: i64,
-    /// Controller name.
-    pub controller: String,
-    /// Reference kind.
-    pub reference: String,
-    /// `running`, `completed`, `aborted`, `failed`, `interrupted`.
-    pub state: String,
+    /// Controller.
+    pub controller: ControllerKind,
+    /// Reference.
+    pub reference: ReferenceKind,
+    /// Where it stands.
+    pub state: RunState,
     /// Why it ended, if not completed.
     pub reason: Option<String>,
     /// Start, Unix seconds.
     pub started_at_unix_s: f64,
     /// End, Unix seconds.
     pub ended_at_unix_s: Option<f64>,
-    /// Metrics (zero until it ends, unless merged with live ones).
+    /// Metrics (live while it runs, final after).
     pub metrics: TrackingMetrics,
     /// Calibration active during the run.
     pub calibration: String,
-    /// The full run configuration, as JSON.
-    pub config: serde_json::Value,
+    /// The full run configuration.
+    pub config: RunConfig,
 }
 
 /// A stored path.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct PathRecord {
     /// Id.
     pub id: i64,
@@ -136,14 +90,14 @@ pub struct PathRecord {
     /// Vertex count.
     pub n_points: usize,
     /// The preset it was generated from, if any.
-    pub preset: Option<serde_json::Value>,
-    /// Vertices `[x_mm, y_mm]` (only when asked for).
+    pub preset: Option<crate::control::path::Preset>,
+    /// Vertices `[x_mm, y_mm]` (only when asked for one path).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub points: Option<Vec<[f64; 2]>>,
 }
 
 /// A stored calibration.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct CalibrationRecord {
     /// Id.
     pub id: i64,
@@ -158,19 +112,20 @@ pub struct CalibrationRecord {
 /// What the writer thread is asked to do.
 pub enum StorageMsg {
     /// A telemetry row (batched).
-    Telemetry(TelemetryRow),
+    Telemetry {
+        /// Run it belongs to.
+        run_id: i64,
+        /// The row.
+        row: TelemetryRow,
+    },
     /// Create a run row; replies with its id.
     CreateRun {
         /// Path.
         path_id: i64,
-        /// Controller.
-        controller: String,
-        /// Reference.
-        reference: String,
+        /// How it is driven.
+        config: RunConfig,
         /// Calibration name.
         calibration: String,
-        /// Config JSON.
-        config: String,
         /// Answer.
         reply: oneshot::Sender<Result<i64, StorageError>>,
     },
@@ -180,8 +135,8 @@ pub enum StorageMsg {
     FinishRun {
         /// Which.
         id: i64,
-        /// Final state name.
-        state: String,
+        /// Final state.
+        state: RunState,
         /// Reason.
         reason: Option<String>,
         /// Final metrics.
@@ -233,42 +188,34 @@ pub fn unix_now() -> f64 {
     SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
-const SCHEMA: &str = "
-PRAGMA journal_mode = WAL;
-PRAGMA synchronous = NORMAL;
-CREATE TABLE IF NOT EXISTS paths (
-    id INTEGER PRIMARY KEY, name TEXT NOT NULL, created_at REAL NOT NULL,
-    points TEXT NOT NULL, preset TEXT, length_mm REAL NOT NULL, n_points INTEGER NOT NULL);
-CREATE TABLE IF NOT EXISTS runs (
-    id INTEGER PRIMARY KEY, path_id INTEGER NOT NULL, controller TEXT NOT NULL, reference TEXT NOT NULL,
-    config TEXT NOT NULL, state TEXT NOT NULL, reason TEXT, started_at REAL NOT NULL, ended_at REAL,
-    iae REAL NOT NULL DEFAULT 0, ise REAL NOT NULL DEFAULT 0, max_error_mm REAL NOT NULL DEFAULT 0,
-    rms_error_mm REAL NOT NULL DEFAULT 0, duration_s REAL NOT NULL DEFAULT 0, calibration TEXT NOT NULL);
-CREATE TABLE IF NOT EXISTS telemetry (
-    run_id INTEGER NOT NULL, t_s REAL NOT NULL, x_mm REAL, y_mm REAL, heading_deg REAL,
-    ref_x_mm REAL, ref_y_mm REAL, error_mm REAL,
-    v1 REAL, v2 REAL, v3 REAL, v4 REAL, pwm1 INTEGER, pwm2 INTEGER, pwm3 INTEGER, pwm4 INTEGER);
-CREATE INDEX IF NOT EXISTS telemetry_run ON telemetry (run_id, t_s);
-CREATE TABLE IF NOT EXISTS calibrations (
-    id INTEGER PRIMARY KEY, name TEXT NOT NULL, created_at REAL NOT NULL, json TEXT NOT NULL,
-    active INTEGER NOT NULL DEFAULT 0);
-CREATE TABLE IF NOT EXISTS settings (key TEXT PRIMARY KEY, value TEXT NOT NULL);
-";
+/// Opens `file`, brings its schema up to date and returns the connection.
+pub fn open_migrated(file: &Path) -> Result<Connection, StorageError> {
+    let mut conn = Connection::open(file)?;
+    conn.busy_timeout(Duration::from_secs(5))?;
+    conn.execute_batch("PRAGMA journal_mode = WAL; PRAGMA synchronous = NORMAL;")?;
+    schema::migrations().to_latest(&mut conn).map_err(|e| {
+        StorageError::Schema(format!(
+            "{}: {e} (a database written by a newer mwr? this build knows schema versions up to {})",
+            file.display(),
+            schema::VERSION
+        ))
+    })?;
+    Ok(conn)
+}
 
 impl Db {
-    /// Opens (creating) `dir/mwr.db`, marks crashed runs interrupted, starts the writer.
-    /// Returns the handle and how many runs were found interrupted.
+    /// Opens (creating or migrating) `dir/mwr.db`, marks crashed runs
+    /// interrupted, starts the writer. Returns the handle and how many runs
+    /// were found interrupted.
     pub fn open(dir: &Path) -> Result<(Db, usize), StorageError> {
         std::fs::create_dir_all(dir)?;
         let file = dir.join("mwr.db");
-        let conn = Connection::open(&file)?;
-        conn.busy_timeout(Duration::from_secs(5))?;
-        conn.execute_batch(SCHEMA)?;
+        let conn = open_migrated(&file)?;
         let interrupted = conn.execute(
-            "UPDATE runs SET state = 'interrupted', ended_at = ?1,
+            "UPDATE runs SET state = ?2, ended_at = ?1,
                reason = 'the daemon stopped while the run was active (crash, kill or power loss)'
-             WHERE state = 'running'",
-            params![unix_now()],
+             WHERE state = ?3",
+            params![unix_now(), RunState::Interrupted, RunState::Running],
         )?;
         rescore_interrupted(&conn)?;
         let (tx, rx) = mpsc::channel();
@@ -318,8 +265,8 @@ impl Db {
 /// Metrics of interrupted runs, from the telemetry that made it to disk.
 fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
     let ids: Vec<i64> = conn
-        .prepare("SELECT id FROM runs WHERE state = 'interrupted' AND duration_s = 0")?
-        .query_map([], |r| r.get(0))?
+        .prepare("SELECT id FROM runs WHERE state = ?1 AND duration_s = 0")?
+        .query_map(params![RunState::Interrupted], |r| r.get(0))?
         .collect::<rusqlite::Result<_>>()?;
     for id in ids {
         let mut m = TrackingMetrics::default();
@@ -335,64 +282,62 @@ fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
     Ok(())
 }
 
+/// `INSERT INTO telemetry (run_id, <every column>) VALUES (?1, ?2, …)`.
+fn telemetry_insert() -> String {
+    let cols = TelemetryRow::COLUMNS.join(", ");
+    let marks: Vec<String> = (1..=TelemetryRow::COLUMNS.len() + 1).map(|i| format!("?{i}")).collect();
+    format!("INSERT INTO telemetry (run_id, {cols}) VALUES ({})", marks.join(", "))
+}
+
+fn sql_value(v: ColumnValue) -> rusqlite::types::Value {
+    match v {
+        ColumnValue::Real(x) => rusqlite::types::Value::Real(x),
+        ColumnValue::Int(i) => rusqlite::types::Value::Integer(i),
+    }
+}
+
 fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
-    let mut batch: Vec<TelemetryRow> = Vec::with_capacity(256);
+    let mut batch: Vec<(i64, TelemetryRow)> = Vec::with_capacity(256);
     let mut last_flush = Instant::now();
+    let insert = telemetry_insert();
     loop {
         let msg = match rx.recv_timeout(FLUSH_EVERY) {
             Ok(m) => Some(m),
             Err(mpsc::RecvTimeoutError::Timeout) => None,
             Err(mpsc::RecvTimeoutError::Disconnected) => {
-                flush_telemetry(&mut conn, &mut batch);
+                flush_telemetry(&mut conn, &insert, &mut batch);
                 return;
             }
         };
         match msg {
-            Some(StorageMsg::Telemetry(row)) => batch.push(row),
+            Some(StorageMsg::Telemetry { run_id, row }) => batch.push((run_id, row)),
             Some(other) => {
                 // Everything else is ordered after the telemetry before it.
-                flush_telemetry(&mut conn, &mut batch);
+                flush_telemetry(&mut conn, &insert, &mut batch);
                 last_flush = Instant::now();
                 handle(&conn, other);
             }
             None => {}
         }
         if last_flush.elapsed() >= FLUSH_EVERY {
-            flush_telemetry(&mut conn, &mut batch);
+            flush_telemetry(&mut conn, &insert, &mut batch);
             last_flush = Instant::now();
         }
     }
 }
 
-fn flush_telemetry(conn: &mut Connection, batch: &mut Vec<TelemetryRow>) {
+fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<(i64, TelemetryRow)>) {
     if batch.is_empty() {
         return;
     }
     let result = (|| -> rusqlite::Result<()> {
         let tx = conn.transaction()?;
         {
-            let mut st = tx.prepare_cached(
-                "INSERT INTO telemetry VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16)",
-            )?;
-            for r in batch.iter() {
-                st.execute(params![
-                    r.run_id,
-                    r.t_s,
-                    r.x_mm,
-                    r.y_mm,
-                    r.heading_deg,
-                    r.ref_x_mm,
-                    r.ref_y_mm,
-                    r.error_mm,
-                    r.v_mm_s[0],
-                    r.v_mm_s[1],
-                    r.v_mm_s[2],
-                    r.v_mm_s[3],
-                    r.pwm[0],
-                    r.pwm[1],
-                    r.pwm[2],
-                    r.pwm[3]
-                ])?;
+            let mut st = tx.prepare_cached(insert)?;
+            for (run_id, row) in batch.iter() {
+                let mut values = vec![rusqlite::types::Value::Integer(*run_id)];
+                values.extend(row.values().into_iter().map(sql_value));
+                st.execute(rusqlite::params_from_iter(values))?;
             }
         }
         tx.commit()
@@ -406,16 +351,19 @@ fn flush_telemetry(conn: &mut Connection, batch: &mut Vec<TelemetryRow>) {
 fn handle(conn: &Connection, msg: StorageMsg) {
     let now = unix_now();
     match msg {
-        StorageMsg::Telemetry(_) => {}
-        StorageMsg::CreateRun { path_id, controller, reference, calibration, config, reply } => {
-            let r = conn
-                .execute(
-                    "INSERT INTO runs (path_id, controller, reference, config, state, started_at, calibration)
-                     VALUES (?1, ?2, ?3, ?4, 'running', ?5, ?6)",
-                    params![path_id, controller, reference, config, now, calibration],
-                )
-                .map(|_| conn.last_insert_rowid())
-                .map_err(StorageError::from);
+        StorageMsg::Telemetry { .. } => {}
+        StorageMsg::CreateRun { path_id, config, calibration, reply } => {
+            let r = serde_json::to_string(&config)
+                .map_err(|e| StorageError::Schema(e.to_string()))
+                .and_then(|json| {
+                    conn.execute(
+                        "INSERT INTO runs (path_id, controller, reference, config, state, started_at, calibration)
+                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                        params![path_id, config.controller, config.reference, json, RunState::Running, now, calibration],
+                    )
+                    .map(|_| conn.last_insert_rowid())
+                    .map_err(StorageError::from)
+                });
             let _ = reply.send(r);
         }
         StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),

@@ -1,9 +1,12 @@
 //! Queries, run on reader connections through [`Db::read`](super::Db::read).
 
+use rusqlite::types::{FromSqlError, Value};
 use rusqlite::{Connection, OptionalExtension, params};
 
-use super::{CalibrationRecord, PathRecord, RunRecord, TelemetryRow};
+use super::{CalibrationRecord, PathRecord, RunRecord};
 use crate::control::metrics::TrackingMetrics;
+use crate::control::run::RunState;
+use crate::telemetry::{ColumnValue, TelemetryRow};
 
 /// All runs, newest first (metrics as stored).
 pub fn list_runs(conn: &Connection, limit: i64) -> rusqlite::Result<Vec<RunRecord>> {
@@ -16,11 +19,20 @@ pub fn get_run(conn: &Connection, id: i64) -> rusqlite::Result<Option<RunRecord>
     conn.query_row(&format!("{RUN_SELECT} WHERE id = ?1"), params![id], run_row).optional()
 }
 
+/// How many runs are stored in each state.
+pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>> {
+    let mut st = conn.prepare("SELECT state, COUNT(*) FROM runs GROUP BY state")?;
+    st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
+}
+
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
     iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config FROM runs";
 
 fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
     let config: String = r.get(14)?;
+    let config = serde_json::from_str(&config).map_err(|e| {
+        rusqlite::Error::FromSqlConversionFailure(14, rusqlite::types::Type::Text, Box::new(e))
+    })?;
     Ok(RunRecord {
         id: r.get(0)?,
         path_id: r.get(1)?,
@@ -38,31 +50,37 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
             duration_s: r.get(12)?,
         },
         calibration: r.get(13)?,
-        config: serde_json::from_str(&config).unwrap_or(serde_json::Value::Null),
+        config,
     })
 }
 
 /// A run's telemetry, in time order.
 pub fn telemetry(conn: &Connection, run_id: i64) -> rusqlite::Result<Vec<TelemetryRow>> {
-    let mut st = conn.prepare(
-        "SELECT t_s, x_mm, y_mm, heading_deg, ref_x_mm, ref_y_mm, error_mm, v1, v2, v3, v4, pwm1, pwm2, pwm3, pwm4
-         FROM telemetry WHERE run_id = ?1 ORDER BY t_s",
-    )?;
+    let sql =
+        format!("SELECT {} FROM telemetry WHERE run_id = ?1 ORDER BY t_s", TelemetryRow::COLUMNS.join(", "));
+    let mut st = conn.prepare(&sql)?;
     st.query_map(params![run_id], |r| {
-        Ok(TelemetryRow {
-            run_id,
-            t_s: r.get(0)?,
-            x_mm: r.get(1)?,
-            y_mm: r.get(2)?,
-            heading_deg: r.get(3)?,
-            ref_x_mm: r.get(4)?,
-            ref_y_mm: r.get(5)?,
-            error_mm: r.get(6)?,
-            v_mm_s: [r.get(7)?, r.get(8)?, r.get(9)?, r.get(10)?],
-            pwm: [r.get(11)?, r.get(12)?, r.get(13)?, r.get(14)?],
-        })
+        let mut values = Vec::with_capacity(TelemetryRow::COLUMNS.len());
+        for i in 0..TelemetryRow::COLUMNS.len() {
+            values.push(match r.get::<_, Value>(i)? {
+                Value::Integer(n) => ColumnValue::Int(n),
+                Value::Real(x) => ColumnValue::Real(x),
+                Value::Null => ColumnValue::Real(f64::NAN),
+                _ => return Err(bad_column(i)),
+            });
+        }
+        TelemetryRow::from_values(&values).ok_or_else(|| bad_column(0))
     })?
     .collect()
+}
+
+fn bad_column(i: usize) -> rusqlite::Error {
+    let what = TelemetryRow::COLUMNS.get(i).copied().unwrap_or("?");
+    rusqlite::Error::FromSqlConversionFailure(
+        i,
+        rusqlite::types::Type::Null,
+        Box::new(FromSqlError::Other(format!("telemetry column {what} has an unexpected type").into())),
+    )
 }
 
 /// All paths (without their points).
@@ -112,7 +130,7 @@ pub fn list_calibrations(conn: &Connection) -> rusqlite::Result<Vec<CalibrationR
     .collect()
 }
 
-/// A calibration's JSON.
+/// A calibration's JSON (`None` id: the active one).
 pub fn calibration_json(conn: &Connection, id: Option<i64>) -> rusqlite::Result<Option<(i64, String)>> {
     match id {
         Some(id) => conn
@@ -131,4 +149,44 @@ pub fn calibration_json(conn: &Connection, id: Option<i64>) -> rusqlite::Result<
 /// A setting.
 pub fn setting(conn: &Connection, key: &str) -> rusqlite::Result<Option<String>> {
     conn.query_row("SELECT value FROM settings WHERE key = ?1", params![key], |r| r.get(0)).optional()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A database written by mwr 0.1 (unversioned schema), committed as a
+    /// fixture: migrated, its runs, paths, telemetry and calibration read back.
+    #[test]
+    fn a_database_of_the_unversioned_schema_is_migrated_and_read() {
+        let src = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/schema-v0.db");
+        let dir = std::env::temp_dir().join(format!("mwr-migrate-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let file = dir.join("mwr.db");
+        std::fs::copy(src, &file).unwrap();
+        let before: i64 =
+            Connection::open(&file).unwrap().query_row("PRAGMA user_version", [], |r| r.get(0)).unwrap();
+        assert_eq!(before, 0, "the fixture predates versioning");
+
+        let conn = super::super::open_migrated(&file).unwrap();
+        let after: i64 = conn.query_row("PRAGMA user_version", [], |r| r.get(0)).unwrap();
+        assert_eq!(after as usize, super::super::schema::VERSION);
+        let runs = list_runs(&conn, 10).unwrap();
+        assert_eq!(runs.len(), 2);
+        let first = runs.iter().find(|r| r.id == 1).unwrap();
+        assert_eq!(first.state, RunState::Completed);
+        assert_eq!(first.controller, crate::control::controller::ControllerKind::LagPlus);
+        assert!(first.metrics.duration_s > 3.0, "{:?}", first.metrics);
+        let rows = telemetry(&conn, 1).unwrap();
+        assert!(rows.len() > 200, "{} rows", rows.len());
+        assert!(rows.iter().all(|r| r.v1_mm_s.is_finite()), "renamed velocity columns kept their data");
+        assert!(rows.iter().any(|r| r.pwm1 != 0));
+        assert_eq!(list_paths(&conn).unwrap().len(), 2);
+        let (_, json) = calibration_json(&conn, None).unwrap().expect("an active calibration");
+        assert!(json.contains("hand-written fixture"));
+        // Opening again is a no-op.
+        drop(conn);
+        super::super::open_migrated(&file).unwrap();
+        let _ = std::fs::remove_dir_all(&dir);
+    }
 }

@@ -1,74 +1,8 @@
-//! What the control loop publishes: the per-tick WebSocket message, and the
-//! loop-period statistics behind `/api/status` and `/metrics`.
+//! Loop-period statistics behind `/api/status` and `/metrics`: the last
+//! periods, overruns, and a jitter histogram.
 
 use serde::Serialize;
-
-use crate::geometry::{Pose, Vec2};
-
-/// A pose as the API speaks it: millimetres, degrees counter-clockwise.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PoseJson {
-    /// World x, mm.
-    pub x_mm: f64,
-    /// World y, mm.
-    pub y_mm: f64,
-    /// Heading, degrees, counter-clockwise positive, 0 = facing +y.
-    pub heading_deg: f64,
-}
-
-impl From<Pose> for PoseJson {
-    fn from(p: Pose) -> Self {
-        Self { x_mm: p.pos.x, y_mm: p.pos.y, heading_deg: p.heading_deg() }
-    }
-}
-
-/// A point as the API speaks it.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct PointJson {
-    /// x, mm.
-    pub x_mm: f64,
-    /// y, mm.
-    pub y_mm: f64,
-}
-
-impl From<Vec2> for PointJson {
-    fn from(v: Vec2) -> Self {
-        Self { x_mm: v.x, y_mm: v.y }
-    }
-}
-
-/// Wheel commands of one tick.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct WheelsJson {
-    /// Velocity commands, mm/s (45° pair velocities), wheels 1..4.
-    pub v_mm_s: [f64; 4],
-    /// PWM sent, wheels 1..4.
-    pub pwm: [i16; 4],
-}
-
-/// One WebSocket message, sent every control tick.
-#[derive(Debug, Clone, Serialize)]
-pub struct TickMessage {
-    /// Daemon time, s.
-    pub t_s: f64,
-    /// The run being driven, if any.
-    pub run_id: Option<i64>,
-    /// Estimated pose.
-    pub pose: PoseJson,
-    /// The run's reference point.
-    #[serde(rename = "ref")]
-    pub reference: Option<PointJson>,
-    /// Cross-track error, mm.
-    pub error_mm: Option<f64>,
-    /// Wheel commands.
-    pub wheels: WheelsJson,
-    /// Link state name.
-    pub link_state: &'static str,
-    /// Heading priority active.
-    pub rotating: bool,
-    /// E-stop latched.
-    pub estop: bool,
-}
+use utoipa::ToSchema;
 
 /// Ticks of history kept for the period statistics.
 pub const PERIOD_WINDOW: usize = 4000;
@@ -133,7 +67,7 @@ impl PeriodStats {
 }
 
 /// p50, p99 and max of a set of periods, ms.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, ToSchema)]
 pub struct PeriodSummary {
     /// Median.
     pub p50: f64,

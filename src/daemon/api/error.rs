@@ -1,0 +1,111 @@
+//! Errors as the API reports them — `{"error": "…"}` with the status the
+//! OpenAPI document gives — for the handlers' own errors, the extractors'
+//! rejections, and (as a safety net) anything else that would leave the
+//! server as plain text.
+
+use axum::body::Body;
+use axum::extract::Request;
+use axum::http::{StatusCode, header};
+use axum::middleware::Next;
+use axum::response::{IntoResponse, Response};
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use crate::daemon::robot_loop::Gone;
+use crate::daemon::storage::StorageError;
+use crate::supervisor::Refused;
+
+/// The body of every error response.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorBody {
+    /// What went wrong, naming the field or resource.
+    pub error: String,
+}
+
+/// An error: a status and a sentence naming the problem.
+#[derive(Debug)]
+pub struct ApiError(pub StatusCode, pub String);
+
+impl ApiError {
+    /// 400: the request is malformed.
+    pub fn bad(msg: impl Into<String>) -> Self {
+        Self(StatusCode::BAD_REQUEST, msg.into())
+    }
+    /// 422: well-formed but invalid.
+    pub fn invalid(msg: impl Into<String>) -> Self {
+        Self(StatusCode::UNPROCESSABLE_ENTITY, msg.into())
+    }
+    /// 404.
+    pub fn not_found(what: impl Into<String>) -> Self {
+        Self(StatusCode::NOT_FOUND, what.into())
+    }
+    /// 409: the request conflicts with the robot's current state.
+    pub fn conflict(msg: impl Into<String>) -> Self {
+        Self(StatusCode::CONFLICT, msg.into())
+    }
+    /// 503: the control loop or storage is gone.
+    pub fn unavailable() -> Self {
+        Self(StatusCode::SERVICE_UNAVAILABLE, "the daemon is shutting down".into())
+    }
+}
+
+impl From<StorageError> for ApiError {
+    fn from(e: StorageError) -> Self {
+        match e {
+            StorageError::Closed => Self::unavailable(),
+            e => Self(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
+        }
+    }
+}
+
+impl From<Gone> for ApiError {
+    fn from(_: Gone) -> Self {
+        Self::unavailable()
+    }
+}
+
+impl From<Refused> for ApiError {
+    fn from(r: Refused) -> Self {
+        match r {
+            Refused::ShuttingDown => Self::unavailable(),
+            r => Self::conflict(r.to_string()),
+        }
+    }
+}
+
+impl IntoResponse for ApiError {
+    fn into_response(self) -> Response {
+        (self.0, axum::Json(ErrorBody { error: self.1 })).into_response()
+    }
+}
+
+/// Result of a handler.
+pub type ApiResult<T> = Result<T, ApiError>;
+
+/// Error responses that are not JSON (axum's own: 405, a body over the
+/// limit, …) are rewritten as `{"error": …}`, keeping status and headers.
+pub async fn json_errors(req: Request, next: Next) -> Response {
+    let what = format!("{} {}", req.method(), req.uri().path());
+    let res = next.run(req).await;
+    let status = res.status();
+    let is_json = res
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with("application/json"));
+    if status.as_u16() < 400 || is_json {
+        return res;
+    }
+    let (mut parts, body) = res.into_parts();
+    let text = axum::body::to_bytes(body, 64 * 1024).await.unwrap_or_default();
+    let text = String::from_utf8_lossy(&text).trim().to_string();
+    let error = match (status, text.is_empty()) {
+        (StatusCode::METHOD_NOT_ALLOWED, _) => format!("{what}: method not allowed for this path"),
+        (_, true) => format!("{what}: {}", status.canonical_reason().unwrap_or("error")),
+        (_, false) => text,
+    };
+    let body = serde_json::to_vec(&ErrorBody { error }).unwrap_or_default();
+    parts.headers.insert(header::CONTENT_TYPE, header::HeaderValue::from_static("application/json"));
+    parts.headers.remove(header::CONTENT_LENGTH);
+    Response::from_parts(parts, Body::from(body))
+}

@@ -1,0 +1,171 @@
+//! `/api/sim/*`: the embedded twin's ground truth and fault injection
+//! (404 when the daemon drives a real serial port).
+
+use axum::Json;
+use axum::extract::State;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::extract::{JsonBody, MaybeJson};
+use super::robot::Empty;
+use super::{ApiError, ApiResult, ErrorBody, Shared};
+use crate::sim::{FaultKind, PtyTwin};
+use crate::supervisor::status::PoseJson;
+
+/// The twin's wheels.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TruthWheels {
+    /// True surface speeds, mm/s, wheels 1..4.
+    pub surface_mm_s: [f64; 4],
+    /// Duties the MCU applies.
+    pub duty: [i16; 4],
+}
+
+/// `GET /api/sim/truth`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Truth {
+    /// Twin time, s.
+    pub t_s: f64,
+    /// True pose.
+    pub pose: PoseJson,
+    /// The wheels.
+    pub wheels: TruthWheels,
+    /// MCU resets so far.
+    pub mcu_resets: u32,
+}
+
+/// A fault to inject, for `duration_s` (ignored by `mcu_reset`).
+#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+pub enum FaultRequest {
+    /// Nothing crosses the line either way.
+    LinkCut {
+        /// How long, s.
+        #[schema(minimum = 0.0, maximum = 3600.0)]
+        duration_s: f64,
+    },
+    /// The MCU reboots.
+    McuReset {},
+    /// A mouse lifted off the floor: it reports, but no motion.
+    MouseLifted {
+        /// 0 = mouse 1 (centre), 1 = mouse 2.
+        #[schema(minimum = 0, maximum = 1)]
+        mouse: u8,
+        /// How long, s.
+        #[schema(minimum = 0.0, maximum = 3600.0)]
+        duration_s: f64,
+    },
+    /// A mouse's ball slips: it reports only `factor` of its motion.
+    MouseSlip {
+        /// 0 = mouse 1 (centre), 1 = mouse 2.
+        #[schema(minimum = 0, maximum = 1)]
+        mouse: u8,
+        /// Fraction of the motion reported.
+        #[schema(minimum = 0.0, maximum = 1.0)]
+        factor: f64,
+        /// How long, s.
+        #[schema(minimum = 0.0, maximum = 3600.0)]
+        duration_s: f64,
+    },
+    /// A mouse's cable cut: no packets.
+    MouseUnplugged {
+        /// 0 = mouse 1 (centre), 1 = mouse 2.
+        #[schema(minimum = 0, maximum = 1)]
+        mouse: u8,
+        /// How long, s.
+        #[schema(minimum = 0.0, maximum = 3600.0)]
+        duration_s: f64,
+    },
+}
+
+impl FaultRequest {
+    fn check(self) -> ApiResult<(FaultKind, f64)> {
+        let mouse = |m: u8| {
+            if m <= 1 {
+                Ok(m as usize)
+            } else {
+                Err(ApiError::invalid(format!("field `mouse` must be 0 or 1, got {m}")))
+            }
+        };
+        let duration = |d: f64| super::extract::check_range("duration_s", d, 0.0, 3600.0, true);
+        Ok(match self {
+            FaultRequest::LinkCut { duration_s } => (FaultKind::LinkCut, duration(duration_s)?),
+            FaultRequest::McuReset {} => (FaultKind::McuReset, 0.0),
+            FaultRequest::MouseLifted { mouse: m, duration_s } => {
+                (FaultKind::MouseLifted { mouse: mouse(m)? }, duration(duration_s)?)
+            }
+            FaultRequest::MouseSlip { mouse: m, factor, duration_s } => {
+                let factor = super::extract::check_range("factor", factor, 0.0, 1.0, true)?;
+                (FaultKind::MouseSlip { mouse: mouse(m)?, factor }, duration(duration_s)?)
+            }
+            FaultRequest::MouseUnplugged { mouse: m, duration_s } => {
+                (FaultKind::MouseUnplugged { mouse: mouse(m)? }, duration(duration_s)?)
+            }
+        })
+    }
+}
+
+/// What was injected.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Injected {
+    /// The fault.
+    pub injected: FaultKind,
+    /// For how long, s.
+    pub duration_s: f64,
+}
+
+/// `POST /api/sim/faults/clear`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Cleared {
+    /// Always true.
+    pub cleared: bool,
+}
+
+fn twin(state: &Shared) -> ApiResult<&PtyTwin> {
+    state
+        .twin
+        .as_deref()
+        .ok_or_else(|| ApiError::not_found("no simulated robot: the daemon drives a real serial port"))
+}
+
+/// The twin's ground truth (never seen by the controller).
+#[utoipa::path(get, path = "/api/sim/truth", tag = "sim", operation_id = "sim_truth",
+    responses((status = 200, description = "ground truth", body = Truth),
+              (status = 404, description = "no twin: a real robot is connected", body = ErrorBody),
+              (status = 409, description = "the twin has not started yet", body = ErrorBody)))]
+pub async fn truth(State(state): State<Shared>) -> ApiResult<Json<Truth>> {
+    let twin = twin(&state)?;
+    let t = twin.truth().ok_or_else(|| ApiError::conflict("the twin has not started yet"))?;
+    Ok(Json(Truth {
+        t_s: t.t_s,
+        pose: PoseJson::from(t.pose),
+        wheels: TruthWheels { surface_mm_s: t.wheel_mm_s, duty: t.duty },
+        mcu_resets: twin.resets(),
+    }))
+}
+
+/// Inject a fault into the twin, now.
+#[utoipa::path(post, path = "/api/sim/faults", tag = "sim", operation_id = "sim_inject", request_body = FaultRequest,
+    responses((status = 200, description = "injected", body = Injected),
+              (status = 404, description = "no twin: a real robot is connected", body = ErrorBody)))]
+pub async fn inject(
+    State(state): State<Shared>,
+    JsonBody(f): JsonBody<FaultRequest>,
+) -> ApiResult<Json<Injected>> {
+    let (kind, duration_s) = f.check()?;
+    twin(&state)?.inject(kind, duration_s);
+    Ok(Json(Injected { injected: kind, duration_s }))
+}
+
+/// End every injected fault.
+#[utoipa::path(post, path = "/api/sim/faults/clear", tag = "sim", operation_id = "sim_clear",
+    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    responses((status = 200, description = "cleared", body = Cleared),
+              (status = 404, description = "no twin: a real robot is connected", body = ErrorBody)))]
+pub async fn clear(
+    State(state): State<Shared>,
+    MaybeJson(_empty): MaybeJson<Empty>,
+) -> ApiResult<Json<Cleared>> {
+    twin(&state)?.clear_faults();
+    Ok(Json(Cleared { cleared: true }))
+}

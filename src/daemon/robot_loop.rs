@@ -1,0 +1,397 @@
+//! The robot loop: the supervisor's I/O adapter, on its own thread with a
+//! current-thread runtime and one `select!`.
+//!
+//! It reads bytes from the port and hands them to the [`Supervisor`],
+//! ticks it every period from a `timerfd`, and carries out what it returns:
+//! writes to the port, rows to the storage thread, telemetry to a
+//! broadcast channel (which drops for slow readers), and its state to a
+//! `watch` channel that `/api/status` and `/metrics` read without queueing
+//! behind the loop. Requests that must be acknowledged (start, stop,
+//! e-stop) come by channel with a oneshot reply; e-stop has a channel of
+//! its own that the loop polls first, so it never waits behind anything.
+//! The loop takes no lock a request handler could hold. All policy is the
+//! supervisor's.
+
+use std::sync::Arc;
+use std::sync::atomic::AtomicBool;
+use std::time::{Duration, Instant};
+
+use bytes::Bytes;
+use serde::Serialize;
+use tokio::sync::{broadcast, mpsc, oneshot, watch};
+
+use super::link::{Link, LinkCounters};
+use super::loop_stats::PeriodStats;
+use super::storage::{Db, StorageMsg};
+use super::ticker::{Ticker, try_realtime};
+use crate::calibrate::step::StepRecord;
+use crate::session::encode_into;
+use crate::sim::TwinDriver;
+use crate::supervisor::{
+    Actions, Command, Event, Record, Refused, Supervisor, SupervisorConfig, SupervisorStatus,
+};
+
+/// Static configuration of the loop.
+#[derive(Debug, Clone)]
+pub struct LoopConfig {
+    /// Control period.
+    pub period: Duration,
+    /// Serial device.
+    pub serial_path: std::path::PathBuf,
+    /// Baud rate.
+    pub baud: u32,
+    /// The supervisor's configuration.
+    pub supervisor: SupervisorConfig,
+    /// Initial linearizer and its name.
+    pub linearizer: (String, crate::control::linearizer::Linearizer),
+}
+
+/// The loop's own figures, beside the supervisor's state.
+#[derive(Debug, Clone, Default, Serialize)]
+pub struct LoopFigures {
+    /// Ticks handled.
+    pub ticks: u64,
+    /// Ticks that ran late.
+    pub overruns: u64,
+    /// Nominal period, ms.
+    pub period_nominal_ms: f64,
+    /// Real-time scheduling granted.
+    pub realtime: bool,
+    /// The last periods, ms (refreshed about once a second).
+    #[serde(skip)]
+    pub periods_ms: Arc<Vec<f32>>,
+    /// Jitter histogram.
+    #[serde(skip)]
+    pub jitter_buckets: Vec<u64>,
+}
+
+/// Everything the loop publishes about itself.
+#[derive(Debug, Clone)]
+pub struct LoopStatus {
+    /// The supervisor's state.
+    pub sup: SupervisorStatus,
+    /// The port's counters.
+    pub link: LinkCounters,
+    /// Loop timing.
+    pub figures: LoopFigures,
+    /// Whether the loop is still running.
+    pub alive: bool,
+}
+
+/// The loop has stopped (the daemon is shutting down).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("the control loop has stopped")]
+pub struct Gone;
+
+struct Request {
+    cmd: Command,
+    reply: Option<oneshot::Sender<Result<(), Refused>>>,
+}
+
+/// Handle to the running loop.
+#[derive(Clone)]
+pub struct LoopHandle {
+    cmd: mpsc::Sender<Request>,
+    estop: mpsc::Sender<oneshot::Sender<()>>,
+    /// Telemetry stream (one JSON message per tick).
+    pub telemetry: broadcast::Sender<Bytes>,
+    status: watch::Receiver<Arc<LoopStatus>>,
+}
+
+impl LoopHandle {
+    /// Sends a command and waits until the loop has handled it.
+    pub async fn command(&self, cmd: Command) -> Result<Result<(), Refused>, Gone> {
+        let (reply, rx) = oneshot::channel();
+        self.cmd.send(Request { cmd, reply: Some(reply) }).await.map_err(|_| Gone)?;
+        rx.await.map_err(|_| Gone)
+    }
+
+    /// Sends a command without waiting for it to be handled.
+    pub async fn tell(&self, cmd: Command) -> Result<(), Gone> {
+        self.cmd.send(Request { cmd, reply: None }).await.map_err(|_| Gone)
+    }
+
+    /// E-stop, on the loop's priority channel; returns once the loop has
+    /// sent `Stop`.
+    pub async fn estop(&self) -> Result<(), Gone> {
+        let (reply, rx) = oneshot::channel();
+        self.estop.send(reply).await.map_err(|_| Gone)?;
+        rx.await.map_err(|_| Gone)
+    }
+
+    /// The loop's latest published state.
+    pub fn status(&self) -> Arc<LoopStatus> {
+        self.status.borrow().clone()
+    }
+
+    /// A receiver that wakes on every published state.
+    pub fn watch(&self) -> watch::Receiver<Arc<LoopStatus>> {
+        self.status.clone()
+    }
+}
+
+/// Starts the loop on its own thread; an embedded twin's driver, if given,
+/// runs as a task on the same thread (see [`crate::sim::PtyTwin::open`]).
+pub fn spawn(
+    cfg: LoopConfig,
+    db: Db,
+    twin: Option<(TwinDriver, Arc<AtomicBool>)>,
+) -> std::io::Result<(LoopHandle, std::thread::JoinHandle<()>)> {
+    let (cmd_tx, cmd_rx) = mpsc::channel(256);
+    let (estop_tx, estop_rx) = mpsc::channel(16);
+    let (telemetry, _) = broadcast::channel(64);
+    let sup = Supervisor::new(cfg.supervisor.clone(), cfg.linearizer.clone());
+    let first = LoopStatus {
+        sup: sup.status(),
+        link: LinkCounters { port: cfg.serial_path.display().to_string(), ..Default::default() },
+        figures: LoopFigures { period_nominal_ms: cfg.period.as_secs_f64() * 1e3, ..Default::default() },
+        alive: true,
+    };
+    let (status_tx, status_rx) = watch::channel(Arc::new(first));
+    let handle =
+        LoopHandle { cmd: cmd_tx.clone(), estop: estop_tx, telemetry: telemetry.clone(), status: status_rx };
+    let thread = std::thread::Builder::new().name("control".into()).spawn(move || {
+        let realtime = try_realtime(20);
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("control runtime");
+        rt.block_on(async move {
+            if let Some((driver, stop)) = twin {
+                tokio::spawn(driver.run(stop));
+            }
+            let mut l = Adapter {
+                link: Link::new(&cfg.serial_path, cfg.baud),
+                cfg,
+                sup,
+                db,
+                cmd_tx,
+                telemetry,
+                status_tx,
+                stats: PeriodStats::default(),
+                realtime,
+                epoch: Instant::now(),
+                last_tick: None,
+                tx_buf: Vec::with_capacity(64),
+                window: Arc::new(Vec::new()),
+            };
+            l.run(cmd_rx, estop_rx).await;
+        });
+    })?;
+    Ok((handle, thread))
+}
+
+struct Adapter {
+    cfg: LoopConfig,
+    sup: Supervisor,
+    link: Link,
+    db: Db,
+    cmd_tx: mpsc::Sender<Request>,
+    telemetry: broadcast::Sender<Bytes>,
+    status_tx: watch::Sender<Arc<LoopStatus>>,
+    stats: PeriodStats,
+    realtime: bool,
+    epoch: Instant,
+    last_tick: Option<Instant>,
+    tx_buf: Vec<u8>,
+    window: Arc<Vec<f32>>,
+}
+
+/// How long shutdown waits for a sample confirming the motors idle.
+const SHUTDOWN_CONFIRM: Duration = Duration::from_millis(500);
+
+impl Adapter {
+    async fn run(
+        &mut self,
+        mut cmd_rx: mpsc::Receiver<Request>,
+        mut estop_rx: mpsc::Receiver<oneshot::Sender<()>>,
+    ) {
+        let mut ticker = match Ticker::new(self.cfg.period) {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::error!(error = %e, "no timerfd: the control loop cannot run");
+                return;
+            }
+        };
+        tracing::info!(
+            port = %self.link.path().display(),
+            period_ms = self.cfg.period.as_secs_f64() * 1e3,
+            realtime = self.realtime,
+            "control loop started"
+        );
+        let mut buf = vec![0u8; 4096];
+        loop {
+            tokio::select! {
+                biased;
+                Some(reply) = estop_rx.recv() => {
+                    let a = self.event(Event::Command(Command::EStop));
+                    self.apply(a);
+                    let _ = reply.send(());
+                }
+                t = ticker.tick() => self.tick(t.unwrap_or(1)),
+                r = self.link.read(&mut buf) => match r {
+                    Ok(0) => self.close("the port closed (end of file)".into()),
+                    Ok(n) => {
+                        let a = self.event(Event::Bytes(&buf[..n]));
+                        self.apply(a);
+                    }
+                    Err(e) => self.close(format!("read failed: {e}")),
+                },
+                req = cmd_rx.recv() => match req {
+                    Some(Request { cmd: Command::Shutdown, reply }) => {
+                        self.shutdown(&mut buf).await;
+                        if let Some(r) = reply {
+                            let _ = r.send(Ok(()));
+                        }
+                        break;
+                    }
+                    Some(Request { cmd, reply }) => {
+                        let mut a = self.event(Event::Command(cmd));
+                        let answer = a.answer.take().unwrap_or(Ok(()));
+                        self.apply(a);
+                        if let Some(r) = reply {
+                            let _ = r.send(answer);
+                        }
+                    }
+                    None => break,
+                },
+            }
+            self.publish_status();
+        }
+        let mut last = (**self.status_tx.borrow()).clone();
+        last.alive = false;
+        self.status_tx.send_replace(Arc::new(last));
+    }
+
+    fn now_s(&self) -> f64 {
+        self.epoch.elapsed().as_secs_f64()
+    }
+
+    fn event(&mut self, e: Event<'_>) -> Actions {
+        let now = self.now_s();
+        self.sup.on_event(now, e)
+    }
+
+    fn close(&mut self, why: String) {
+        self.link.close(why.clone(), Instant::now());
+        let a = self.event(Event::PortClosed(why));
+        self.apply(a);
+    }
+
+    fn tick(&mut self, missed: u64) {
+        let now = Instant::now();
+        let nominal_ms = self.cfg.period.as_secs_f64() * 1e3;
+        if let Some(last) = self.last_tick {
+            self.stats.record((now - last).as_secs_f64() * 1e3, nominal_ms);
+        }
+        if missed > 1 {
+            self.stats.overruns += 1;
+        }
+        self.last_tick = Some(now);
+        if !self.link.is_open() && self.link.try_open(now) {
+            tracing::info!(port = %self.link.path().display(), "serial port open");
+            let a = self.event(Event::PortOpened);
+            self.apply(a);
+        }
+        let a = self.sup.tick(self.now_s());
+        self.apply(a);
+        if self.stats.ticks.is_multiple_of(64) {
+            self.window = Arc::new(self.stats.window());
+        }
+        if now.elapsed() > self.cfg.period {
+            self.stats.overruns += 1;
+        }
+    }
+
+    /// Carries out what the supervisor decided: write, store, publish. A
+    /// failed write closes the port after the batch, as a new event — the
+    /// supervisor is never re-entered while its actions are being applied.
+    fn apply(&mut self, a: Actions) {
+        let mut failed = None;
+        for m in &a.send {
+            self.tx_buf.clear();
+            encode_into(m, &mut self.tx_buf);
+            if let Err(e) = self.link.write_now(&self.tx_buf) {
+                failed = Some(format!("write failed: {e}"));
+                break;
+            }
+        }
+        for r in a.store {
+            match r {
+                Record::Telemetry { run_id, row } => self.db.send(StorageMsg::Telemetry { run_id, row }),
+                Record::RunEnded { id, state, reason, metrics } => {
+                    self.db.send(StorageMsg::FinishRun { id, state, reason, metrics })
+                }
+                Record::CalibrationEnded { records, stopped_because } => self.fit(records, stopped_because),
+            }
+        }
+        if let Some(t) = a.telemetry
+            && self.telemetry.receiver_count() > 0
+            && let Ok(json) = serde_json::to_vec(&t)
+        {
+            let _ = self.telemetry.send(Bytes::from(json));
+        }
+        if let Some(why) = failed {
+            self.close(why);
+        }
+    }
+
+    fn publish_status(&mut self) {
+        let status = LoopStatus {
+            sup: self.sup.status(),
+            link: self.link.counters(),
+            figures: LoopFigures {
+                ticks: self.stats.ticks,
+                overruns: self.stats.overruns,
+                period_nominal_ms: self.cfg.period.as_secs_f64() * 1e3,
+                realtime: self.realtime,
+                periods_ms: self.window.clone(),
+                jitter_buckets: self.stats.jitter_buckets.to_vec(),
+            },
+            alive: true,
+        };
+        self.status_tx.send_replace(Arc::new(status));
+    }
+
+    /// Fits and stores a calibration off the loop, then tells the supervisor.
+    fn fit(&self, records: Vec<StepRecord>, stopped_because: Option<String>) {
+        let db = self.db.clone();
+        let tx = self.cmd_tx.clone();
+        tokio::task::spawn_blocking(move || {
+            let name = format!("calibration {}", crate::daemon::storage::unix_now() as u64);
+            let result = crate::calibrate::build_file(&name, records, stopped_because.is_none())
+                .map_err(|e| format!("not enough data to fit: {e}"))
+                .and_then(|file| serde_json::to_string(&file).map_err(|e| e.to_string()))
+                .and_then(|json| {
+                    let (reply, rx) = oneshot::channel();
+                    db.send(StorageMsg::SaveCalibration { name: name.clone(), json, activate: false, reply });
+                    match rx.blocking_recv() {
+                        Ok(Ok(id)) => Ok((id, name)),
+                        Ok(Err(e)) => Err(e.to_string()),
+                        Err(_) => Err("storage stopped".into()),
+                    }
+                });
+            let _ = tx.blocking_send(Request { cmd: Command::CalibrationResult(result), reply: None });
+        });
+    }
+
+    /// Ends every job, stops the motors and waits (bounded) for a sample
+    /// confirming them idle.
+    async fn shutdown(&mut self, buf: &mut [u8]) {
+        let a = self.event(Event::Command(Command::Shutdown));
+        self.apply(a);
+        let deadline = tokio::time::Instant::now() + SHUTDOWN_CONFIRM;
+        while self.link.is_open() && !self.sup.idle_confirmed() {
+            match tokio::time::timeout_at(deadline, self.link.read(buf)).await {
+                Ok(Ok(n)) if n > 0 => {
+                    let a = self.event(Event::Bytes(&buf[..n]));
+                    self.apply(a);
+                }
+                _ => break,
+            }
+        }
+        if self.sup.idle_confirmed() {
+            tracing::info!("robot confirmed motors idle");
+        } else {
+            tracing::warn!("no confirmation of idle motors from the robot before shutdown");
+        }
+        self.publish_status();
+    }
+}

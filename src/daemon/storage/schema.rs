@@ -1,0 +1,87 @@
+//! The database schema as a list of migrations, and the SQL types of the
+//! enums stored by name.
+//!
+//! `PRAGMA user_version` says how many migrations a database has had; at
+//! open the missing ones run, in order, each in a transaction. A database
+//! created before versioning (user_version 0) passes through migration 1
+//! unchanged — it creates only what is missing — and on from there.
+//! Never edit a migration that has shipped: append one.
+
+use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, ValueRef};
+use rusqlite_migration::{M, Migrations};
+
+use crate::control::controller::ControllerKind;
+use crate::control::reference::ReferenceKind;
+use crate::control::run::RunState;
+
+/// The schema version this build writes: the number of migrations.
+pub const VERSION: usize = MIGRATIONS.len();
+
+/// Every migration, in order.
+pub const fn migrations() -> Migrations<'static> {
+    Migrations::from_slice(MIGRATIONS)
+}
+
+/// Every migration, oldest first.
+const MIGRATIONS: &[M<'static>] = &[
+    // 1: the schema of mwr 0.1 (unversioned).
+    M::up(
+        "CREATE TABLE IF NOT EXISTS paths (
+            id INTEGER PRIMARY KEY, name TEXT NOT NULL, created_at REAL NOT NULL,
+            points TEXT NOT NULL, preset TEXT, length_mm REAL NOT NULL, n_points INTEGER NOT NULL);
+         CREATE TABLE IF NOT EXISTS runs (
+            id INTEGER PRIMARY KEY, path_id INTEGER NOT NULL, controller TEXT NOT NULL,
+            reference TEXT NOT NULL, config TEXT NOT NULL, state TEXT NOT NULL, reason TEXT,
+            started_at REAL NOT NULL, ended_at REAL,
+            iae REAL NOT NULL DEFAULT 0, ise REAL NOT NULL DEFAULT 0, max_error_mm REAL NOT NULL DEFAULT 0,
+            rms_error_mm REAL NOT NULL DEFAULT 0, duration_s REAL NOT NULL DEFAULT 0,
+            calibration TEXT NOT NULL);
+         CREATE TABLE IF NOT EXISTS telemetry (
+            run_id INTEGER NOT NULL, t_s REAL NOT NULL, x_mm REAL, y_mm REAL, heading_deg REAL,
+            ref_x_mm REAL, ref_y_mm REAL, error_mm REAL,
+            v1 REAL, v2 REAL, v3 REAL, v4 REAL, pwm1 INTEGER, pwm2 INTEGER, pwm3 INTEGER, pwm4 INTEGER);
+         CREATE INDEX IF NOT EXISTS telemetry_run ON telemetry (run_id, t_s);
+         CREATE TABLE IF NOT EXISTS calibrations (
+            id INTEGER PRIMARY KEY, name TEXT NOT NULL, created_at REAL NOT NULL, json TEXT NOT NULL,
+            active INTEGER NOT NULL DEFAULT 0);
+         CREATE TABLE IF NOT EXISTS settings (key TEXT PRIMARY KEY, value TEXT NOT NULL);",
+    ),
+    // 2: telemetry columns named as `TelemetryRow`'s fields (units in the names).
+    M::up(
+        "ALTER TABLE telemetry RENAME COLUMN v1 TO v1_mm_s;
+         ALTER TABLE telemetry RENAME COLUMN v2 TO v2_mm_s;
+         ALTER TABLE telemetry RENAME COLUMN v3 TO v3_mm_s;
+         ALTER TABLE telemetry RENAME COLUMN v4 TO v4_mm_s;",
+    ),
+];
+
+/// `ToSql`/`FromSql` for an enum stored as its API name.
+macro_rules! stored_by_name {
+    ($ty:ty, $what:literal) => {
+        impl ToSql for $ty {
+            fn to_sql(&self) -> rusqlite::Result<ToSqlOutput<'_>> {
+                Ok(ToSqlOutput::from(self.name()))
+            }
+        }
+
+        impl FromSql for $ty {
+            fn column_result(v: ValueRef<'_>) -> FromSqlResult<Self> {
+                let s = v.as_str()?;
+                <$ty>::from_name(s)
+                    .ok_or_else(|| FromSqlError::Other(format!("unknown {} `{s}` in the database", $what).into()))
+            }
+        }
+    };
+}
+
+stored_by_name!(RunState, "run state");
+stored_by_name!(ControllerKind, "controller");
+stored_by_name!(ReferenceKind, "reference");
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn migrations_are_valid() {
+        super::migrations().validate().unwrap();
+    }
+}

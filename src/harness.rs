@@ -1,0 +1,242 @@
+//! The lockstep harness: the twin and the supervisor in one thread, on twin
+//! time, as fast as the CPU allows. Deterministic for a given seed.
+//!
+//! This is how tests, calibration and the benchmarks drive the robot. It is
+//! the daemon's control loop with the I/O taken out: the same
+//! [`Supervisor`] (so the same fault policy, handshake and job handling),
+//! ticked every 15 ms, fed the bytes the twin's firmware core sends over a
+//! simulated UART as they arrive.
+
+use firmware_proto::HostMsg;
+
+use crate::calibrate::procedure::{CalibrationConfig, Progress};
+use crate::calibrate::step::StepRecord;
+use crate::control::linearizer::Linearizer;
+use crate::control::metrics::TrackingMetrics;
+use crate::control::run::RunState;
+use crate::geometry::Pose;
+use crate::session::encode_into;
+use crate::sim::{FaultKind, Truth, Twin, TwinConfig};
+use crate::supervisor::{
+    Actions, Command, Event, LinkPhase, Record, Refused, RunStart, Supervisor, SupervisorConfig,
+};
+use crate::telemetry::TelemetryRow;
+
+/// Control period of the daemon, µs (15 ms, the paper's).
+pub const CONTROL_PERIOD_US: u64 = 15_000;
+
+/// One control tick of a run as the harness saw it.
+#[derive(Debug, Clone, Copy)]
+pub struct TickRecord {
+    /// What the supervisor stored for the tick (decided on the estimate).
+    pub row: TelemetryRow,
+    /// Ground truth at that instant.
+    pub truth: Truth,
+}
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RunEnd {
+    /// Final state.
+    pub state: RunState,
+    /// Why, unless completed.
+    pub reason: Option<String>,
+    /// Metrics of the estimated pose.
+    pub metrics: TrackingMetrics,
+}
+
+/// Why the harness could not do what was asked.
+#[derive(Debug, thiserror::Error)]
+pub enum HarnessError {
+    /// No handshake within the deadline.
+    #[error("the twin did not complete the handshake within {0} ms")]
+    NoHandshake(u64),
+    /// The supervisor refused.
+    #[error(transparent)]
+    Refused(#[from] Refused),
+    /// A job did not end within the time allowed.
+    #[error("the job did not end within {0} s of twin time")]
+    Timeout(f64),
+}
+
+/// A twin under a supervisor.
+pub struct Harness {
+    /// The simulated robot (ground truth, fault injection).
+    pub twin: Twin,
+    sup: Supervisor,
+    rx: Vec<u8>,
+    tx: Vec<u8>,
+    next_tick_us: u64,
+}
+
+impl Harness {
+    /// Boots a twin, opens the "port" and completes the handshake; the pose
+    /// is reset to the origin.
+    pub fn new(
+        twin: TwinConfig,
+        cfg: SupervisorConfig,
+        linearizer: Linearizer,
+    ) -> Result<Self, HarnessError> {
+        let mut h = Self {
+            twin: Twin::new(twin),
+            sup: Supervisor::new(cfg, ("harness".into(), linearizer)),
+            rx: Vec::with_capacity(512),
+            tx: Vec::with_capacity(64),
+            next_tick_us: CONTROL_PERIOD_US,
+        };
+        let a = h.sup.on_event(0.0, Event::PortOpened);
+        h.apply(&a);
+        let deadline_us = 300_000;
+        while h.sup.phase() != LinkPhase::Ready {
+            if h.twin.time_us() > deadline_us {
+                return Err(HarnessError::NoHandshake(deadline_us / 1000));
+            }
+            h.step();
+        }
+        h.command(Command::ResetPose(Pose::ORIGIN))?;
+        Ok(h)
+    }
+
+    /// A harness on the twin `twin` with the daemon's defaults.
+    pub fn with_defaults(twin: TwinConfig, linearizer: Linearizer) -> Result<Self, HarnessError> {
+        let cfg = SupervisorConfig {
+            geometry: twin.geometry,
+            localizer: crate::control::localization::LocalizerConfig {
+                mouse_spacing_mm: twin.mouse_spacing_mm,
+                ..Default::default()
+            },
+            ..SupervisorConfig::default()
+        };
+        Self::new(twin, cfg, linearizer)
+    }
+
+    /// Twin time, s.
+    pub fn time_s(&self) -> f64 {
+        self.twin.time_us() as f64 * 1e-6
+    }
+
+    /// The supervisor.
+    pub fn supervisor(&self) -> &Supervisor {
+        &self.sup
+    }
+
+    fn apply(&mut self, a: &Actions) {
+        for m in &a.send {
+            self.send(m);
+        }
+    }
+
+    fn send(&mut self, msg: &HostMsg) {
+        self.tx.clear();
+        encode_into(msg, &mut self.tx);
+        self.twin.host_send(&self.tx);
+    }
+
+    /// One physics step; bytes that reached the host go to the supervisor,
+    /// and a control tick runs when one is due. Returns the tick's actions
+    /// (empty between ticks) after carrying them out.
+    pub fn step(&mut self) -> Actions {
+        self.twin.step();
+        self.rx.clear();
+        self.twin.host_recv(&mut self.rx);
+        let now = self.time_s();
+        let mut out = Actions::default();
+        if !self.rx.is_empty() {
+            let rx = std::mem::take(&mut self.rx);
+            let a = self.sup.on_event(now, Event::Bytes(&rx));
+            self.rx = rx;
+            self.apply(&a);
+            out.store.extend(a.store);
+        }
+        if self.twin.time_us() >= self.next_tick_us {
+            self.next_tick_us += CONTROL_PERIOD_US;
+            let a = self.sup.tick(now);
+            self.apply(&a);
+            out.send = a.send;
+            out.store.extend(a.store);
+            out.telemetry = a.telemetry;
+        }
+        out
+    }
+
+    /// Steps for `duration_us` of twin time; returns everything stored.
+    pub fn run_for_us(&mut self, duration_us: u64) -> Vec<Record> {
+        let end = self.twin.time_us() + duration_us;
+        let mut stored = Vec::new();
+        while self.twin.time_us() < end {
+            stored.extend(self.step().store);
+        }
+        stored
+    }
+
+    /// Sends a command now and carries out what it asks.
+    pub fn command(&mut self, c: Command) -> Result<(), Refused> {
+        let now = self.time_s();
+        let a = self.sup.on_event(now, Event::Command(c));
+        self.apply(&a);
+        a.answer.unwrap_or(Ok(()))
+    }
+
+    /// Injects a twin fault now.
+    pub fn inject(&mut self, kind: FaultKind, duration_s: f64) {
+        self.twin.inject(kind, duration_s);
+    }
+
+    /// Starts `run` and steps until it ends (or `limit_s` of twin time
+    /// passes); `observe` sees every tick of the run.
+    pub fn run(
+        &mut self,
+        run: RunStart,
+        limit_s: f64,
+        mut observe: impl FnMut(&TickRecord),
+    ) -> Result<RunEnd, HarnessError> {
+        let id = run.id;
+        self.command(Command::StartRun(Box::new(run)))?;
+        let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
+        while self.twin.time_us() < end_us {
+            let a = self.step();
+            for r in a.store {
+                match r {
+                    Record::Telemetry { run_id, row } if run_id == id => {
+                        observe(&TickRecord { row, truth: self.twin.truth() });
+                    }
+                    Record::RunEnded { id: ended, state, reason, metrics } if ended == id => {
+                        // One more period for the Stop to reach the motors.
+                        self.run_for_us(CONTROL_PERIOD_US);
+                        return Ok(RunEnd { state, reason, metrics });
+                    }
+                    _ => {}
+                }
+            }
+        }
+        Err(HarnessError::Timeout(limit_s))
+    }
+
+    /// Runs the calibration procedure to its end; `progress` is called
+    /// after each step. Returns the steps and why it stopped early, if it did.
+    pub fn calibrate(
+        &mut self,
+        cfg: CalibrationConfig,
+        mut progress: impl FnMut(&Progress),
+    ) -> Result<(Vec<StepRecord>, Option<String>), HarnessError> {
+        let limit_s = cfg.estimated_duration_s() * 5.0 + 60.0;
+        self.command(Command::StartCalibration(cfg))?;
+        let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
+        let mut done = usize::MAX;
+        while self.twin.time_us() < end_us {
+            for r in self.step().store {
+                if let Record::CalibrationEnded { records, stopped_because } = r {
+                    self.run_for_us(CONTROL_PERIOD_US);
+                    return Ok((records, stopped_because));
+                }
+            }
+            if let Some(crate::supervisor::CalJob::Running { progress: p }) = self.sup.calibration_job()
+                && p.steps_done != done
+            {
+                done = p.steps_done;
+                progress(p);
+            }
+        }
+        Err(HarnessError::Timeout(limit_s))
+    }
+}

@@ -1,0 +1,259 @@
+//! Jobs — a run or a calibration — from start to end, and the commands
+//! that steer them.
+
+use super::status::{PointJson, PoseJson, WheelsJson};
+use super::{
+    Actions, CalJob, Command, Job, LinkPhase, LiveRun, Record, Refused, StopReason, Supervisor,
+    TickTelemetry, Tuning,
+};
+use crate::calibrate::procedure::{CalCommand, Calibrator};
+use crate::control::run::{Outcome, Run};
+use crate::telemetry::TelemetryRow;
+
+impl Supervisor {
+    pub(super) fn command(&mut self, _now_s: f64, c: Command, out: &mut Actions) -> Result<(), Refused> {
+        match c {
+            Command::StartRun(r) => {
+                self.can_start()?;
+                let run = Run::new(r.path.clone(), r.cfg, self.cfg.geometry);
+                tracing::info!(
+                    run = r.id,
+                    path = r.path_id,
+                    controller = r.cfg.controller.name(),
+                    "run started"
+                );
+                let first_seq = self.session.next_seq();
+                self.job = Some(Job::Run { id: r.id, path_id: r.path_id, run: Box::new(run), first_seq });
+                Ok(())
+            }
+            Command::StopRun(id) => match &self.job {
+                Some(Job::Run { id: active, .. }) if *active == id => {
+                    self.halt(StopReason::Requested, out);
+                    Ok(())
+                }
+                _ => Err(Refused::NotRunning(id)),
+            },
+            Command::EStop => {
+                self.estop = true;
+                self.halt(StopReason::EStop, out);
+                tracing::warn!("E-STOP latched");
+                Ok(())
+            }
+            Command::EStopClear => {
+                if self.estop {
+                    tracing::info!("e-stop cleared");
+                }
+                self.estop = false;
+                Ok(())
+            }
+            Command::Tune(t) => {
+                if let Some(Job::Run { run, .. }) = &mut self.job {
+                    run.set_gains(t.gains);
+                    run.set_speed(t.speed_mm_s);
+                    run.set_controller(t.controller, self.cfg.geometry);
+                }
+                Ok(())
+            }
+            Command::SetLinearizer(name, lin) => {
+                tracing::info!(calibration = %name, "linearizer changed");
+                self.linearizer = (name, lin);
+                Ok(())
+            }
+            Command::StartCalibration(cfg) => {
+                self.can_start()?;
+                let cal = Calibrator::new(cfg, self.linearizer.1.clone());
+                self.cal_job = Some(CalJob::Running { progress: cal.progress() });
+                let first_seq = self.session.next_seq();
+                self.job = Some(Job::Calibration { cal: Box::new(cal), first_seq });
+                Ok(())
+            }
+            Command::StopCalibration => {
+                if matches!(self.job, Some(Job::Calibration { .. })) {
+                    self.halt(StopReason::Requested, out);
+                }
+                Ok(())
+            }
+            Command::CalibrationResult(r) => {
+                self.cal_job = Some(match r {
+                    Ok((calibration_id, name)) => CalJob::Done { calibration_id, name },
+                    Err(reason) => CalJob::Failed { reason },
+                });
+                Ok(())
+            }
+            Command::ResetPose(pose) => {
+                self.idle()?;
+                self.session.localizer_mut().reset(pose);
+                Ok(())
+            }
+            Command::Shutdown => {
+                self.shutting_down = true;
+                self.halt(StopReason::Shutdown, out);
+                Ok(())
+            }
+        }
+    }
+
+    fn idle(&self) -> Result<(), Refused> {
+        match &self.job {
+            Some(Job::Run { .. }) => Err(Refused::Busy("run")),
+            Some(Job::Calibration { .. }) => Err(Refused::Busy("calibration")),
+            None => Ok(()),
+        }
+    }
+
+    fn can_start(&self) -> Result<(), Refused> {
+        if self.shutting_down {
+            return Err(Refused::ShuttingDown);
+        }
+        self.idle()?;
+        if self.estop {
+            return Err(Refused::EStop);
+        }
+        if self.link.phase != LinkPhase::Ready {
+            return Err(Refused::NotReady(self.link.phase.name()));
+        }
+        if let Some(m) = self.mouse_timeout.iter().position(|t| *t) {
+            return Err(Refused::Fault(format!(
+                "{}: wait until it reports again",
+                StopReason::MouseTimeout(m)
+            )));
+        }
+        if self.session.localizer().mouse_fault() {
+            return Err(Refused::Fault(format!("{}; check the mice", StopReason::MiceDisagree)));
+        }
+        Ok(())
+    }
+
+    /// One tick of the active job on the robot's clock (its sample
+    /// timestamps), not the host's.
+    pub(super) fn drive(&mut self, out: &mut Actions) {
+        let pose = self.session.pose();
+        let t = self.session.robot_time_s();
+        let duty = match &mut self.job {
+            None => return,
+            Some(Job::Run { id, run, .. }) => {
+                let tick = run.tick(t, pose, &self.linearizer.1);
+                if run.outcome().is_some() {
+                    self.stop_motors(out);
+                    self.end_job(None, out);
+                    return;
+                }
+                self.last_tick = Some(tick);
+                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose) });
+                tick.pwm
+            }
+            Some(Job::Calibration { cal, .. }) => match cal.tick(t, pose) {
+                CalCommand::Pwm(d) => {
+                    self.cal_job = Some(CalJob::Running { progress: cal.progress() });
+                    d
+                }
+                CalCommand::Done => {
+                    self.stop_motors(out);
+                    self.end_job(None, out);
+                    return;
+                }
+            },
+        };
+        out.send.push(self.session.set_pwm(duty));
+        self.pwm = duty;
+    }
+
+    /// Ends the job (if any): a run is recorded with its outcome — or
+    /// aborted with `reason` — and a calibration handed over for fitting.
+    pub(super) fn end_job(&mut self, reason: Option<StopReason>, out: &mut Actions) {
+        self.last_tick = None;
+        match self.job.take() {
+            Some(Job::Run { id, mut run, .. }) => {
+                if let Some(r) = &reason {
+                    run.abort(r.to_string());
+                }
+                let outcome =
+                    run.outcome().cloned().unwrap_or(Outcome::Aborted("ended without an outcome".into()));
+                let (state, why) = outcome.state();
+                tracing::info!(
+                    run = id,
+                    state = state.name(),
+                    reason = why.unwrap_or(""),
+                    iae = run.metrics().iae,
+                    "run ended"
+                );
+                out.store.push(Record::RunEnded {
+                    id,
+                    state,
+                    reason: why.map(str::to_string),
+                    metrics: *run.metrics(),
+                });
+            }
+            Some(Job::Calibration { cal, .. }) => {
+                let records = cal.records().to_vec();
+                if let Some(r) = &reason {
+                    tracing::warn!(reason = %r, steps = records.len(), "calibration stopped; fitting what was measured");
+                }
+                self.cal_job = Some(CalJob::Fitting);
+                out.store.push(Record::CalibrationEnded {
+                    records,
+                    stopped_because: reason.map(|r| r.to_string()),
+                });
+            }
+            None => {}
+        }
+    }
+
+    pub(super) fn live_run(&self) -> Option<LiveRun> {
+        match &self.job {
+            Some(Job::Run { id, path_id, run, .. }) => Some(LiveRun {
+                id: *id,
+                path_id: *path_id,
+                t_s: run.metrics().duration_s,
+                metrics: *run.metrics(),
+                tuning: Tuning {
+                    controller: run.config().controller,
+                    gains: run.config().gains,
+                    speed_mm_s: run.config().speed_mm_s,
+                },
+            }),
+            _ => None,
+        }
+    }
+
+    pub(super) fn telemetry(&self, now_s: f64) -> TickTelemetry {
+        let run_id = match &self.job {
+            Some(Job::Run { id, .. }) => Some(*id),
+            _ => None,
+        };
+        let tick = self.last_tick;
+        TickTelemetry {
+            t_s: now_s,
+            run_id,
+            pose: PoseJson::from(self.session.pose()),
+            reference: tick.map(|k| PointJson::from(k.target.pos)),
+            error_mm: tick.map(|k| k.error_mm),
+            wheels: WheelsJson { v_mm_s: tick.map_or([0.0; 4], |k| k.wheel_v_mm_s), pwm: self.pwm },
+            link_state: self.link.phase,
+            rotating: tick.is_some_and(|k| k.rotating),
+            estop: self.estop,
+        }
+    }
+}
+
+fn row(k: crate::control::run::RunTick, pose: crate::geometry::Pose) -> TelemetryRow {
+    let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = k.wheel_v_mm_s;
+    let [pwm1, pwm2, pwm3, pwm4] = k.pwm;
+    TelemetryRow {
+        t_s: k.t_s,
+        x_mm: pose.pos.x,
+        y_mm: pose.pos.y,
+        heading_deg: pose.heading_deg(),
+        ref_x_mm: k.target.pos.x,
+        ref_y_mm: k.target.pos.y,
+        error_mm: k.error_mm,
+        v1_mm_s,
+        v2_mm_s,
+        v3_mm_s,
+        v4_mm_s,
+        pwm1,
+        pwm2,
+        pwm3,
+        pwm4,
+    }
+}

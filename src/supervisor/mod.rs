@@ -1,0 +1,478 @@
+//! The supervisor: the one place that decides what happens when anything
+//! happens — sans-IO.
+//!
+//! Every loop that moves the robot (the daemon's control loop, the lockstep
+//! twin harness, `mwr calibrate`) feeds it the same inputs and carries out
+//! what it returns:
+//!
+//! - [`Supervisor::on_event`]: the port opened or closed, bytes arrived, a
+//!   command came (start, stop, e-stop, tune, shutdown …);
+//! - [`Supervisor::tick`]: one control period elapsed.
+//!
+//! Both return [`Actions`]: the messages to send, in order (there is one
+//! path that sends `Stop`: every fault, request and ending goes through it),
+//! the records to store, the telemetry to publish and, for a command, the
+//! answer. No clock (time is passed in), no port, no tokio: the fault
+//! reactions are unit-tested here with a fake clock, and the daemon and the
+//! twin harness cannot disagree about them.
+//!
+//! The supervisor owns the protocol [`Session`] (and with it localization)
+//! and the [`LinkPhase`]; nothing else keeps a copy of either.
+
+pub mod link;
+pub mod reason;
+pub mod status;
+
+mod jobs;
+#[cfg(test)]
+mod tests;
+
+use std::sync::Arc;
+
+use firmware_proto::{FaultCode, Flags, HostMsg, PROTOCOL_VERSION, Sample};
+
+use crate::calibrate::procedure::{CalibrationConfig, Calibrator};
+use crate::calibrate::step::StepRecord;
+use crate::control::linearizer::Linearizer;
+use crate::control::localization::LocalizerConfig;
+use crate::control::metrics::TrackingMetrics;
+use crate::control::path::Path;
+use crate::control::run::{Run, RunConfig, RunState, RunTick};
+use crate::geometry::Pose;
+use crate::robot::WheelGeometry;
+use crate::session::{self, Session};
+use crate::telemetry::TelemetryRow;
+pub use link::LinkPhase;
+use link::LinkWatch;
+pub use reason::StopReason;
+pub use status::{CalJob, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
+
+/// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a row.
+pub const WATCHDOG_MS: u16 = 100;
+/// The sample period it asks for (the paper's 5 ms mice).
+pub const SAMPLE_PERIOD_US: u32 = 5_000;
+
+/// Static configuration.
+#[derive(Debug, Clone)]
+pub struct SupervisorConfig {
+    /// Nominal control period, s (ticks far from it count as late).
+    pub period_s: f64,
+    /// No sample for this long while the link is ready is a fault, s.
+    pub stale_after_s: f64,
+    /// Wheel geometry (for `ik`).
+    pub geometry: WheelGeometry,
+    /// Localization.
+    pub localizer: LocalizerConfig,
+}
+
+impl Default for SupervisorConfig {
+    fn default() -> Self {
+        Self {
+            period_s: 0.015,
+            stale_after_s: 0.05,
+            geometry: WheelGeometry::default(),
+            localizer: LocalizerConfig::default(),
+        }
+    }
+}
+
+/// Something that happened.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// The serial port was opened.
+    PortOpened,
+    /// The serial port closed or failed; the text says how.
+    PortClosed(String),
+    /// Bytes arrived from the robot.
+    Bytes(&'a [u8]),
+    /// A request from a user.
+    Command(Command),
+}
+
+/// A run to start (already stored under `id`).
+#[derive(Debug, Clone)]
+pub struct RunStart {
+    /// Run id.
+    pub id: i64,
+    /// Path id.
+    pub path_id: i64,
+    /// The path.
+    pub path: Arc<Path>,
+    /// How to drive it.
+    pub cfg: RunConfig,
+}
+
+/// Requests from users.
+#[derive(Debug)]
+pub enum Command {
+    /// Start a run.
+    StartRun(Box<RunStart>),
+    /// Stop the run with this id.
+    StopRun(i64),
+    /// Motors off now, job ended, new jobs refused until cleared.
+    EStop,
+    /// Allow jobs again.
+    EStopClear,
+    /// Change the active run's controller, gains or speed.
+    Tune(Tuning),
+    /// Use another linearizer from now on.
+    SetLinearizer(String, Linearizer),
+    /// Start the calibration procedure.
+    StartCalibration(CalibrationConfig),
+    /// Stop the calibration (keeping what was measured).
+    StopCalibration,
+    /// The calibration's steps were fitted and stored (id, name), or not.
+    CalibrationResult(Result<(i64, String), String>),
+    /// Restart dead reckoning at a pose.
+    ResetPose(Pose),
+    /// End every job and stop the motors for good.
+    Shutdown,
+}
+
+/// Why a command was refused.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum Refused {
+    /// Another job is active.
+    #[error("another {0} is active")]
+    Busy(&'static str),
+    /// The e-stop is latched.
+    #[error("the e-stop is latched; clear it first (POST /api/estop/clear)")]
+    EStop,
+    /// The robot is not connected.
+    #[error("the robot link is {0}, not ready")]
+    NotReady(&'static str),
+    /// A fault persists (the text names it); jobs start again once it clears.
+    #[error("{0}")]
+    Fault(String),
+    /// The run asked about is not the active one.
+    #[error("run {0} is not running")]
+    NotRunning(i64),
+    /// The daemon is shutting down.
+    #[error("the daemon is shutting down")]
+    ShuttingDown,
+}
+
+/// Something to store.
+#[derive(Debug, Clone)]
+pub enum Record {
+    /// One tick of the active run.
+    Telemetry {
+        /// Run id.
+        run_id: i64,
+        /// The row.
+        row: TelemetryRow,
+    },
+    /// A run ended.
+    RunEnded {
+        /// Run id.
+        id: i64,
+        /// Final state.
+        state: RunState,
+        /// Why, unless completed.
+        reason: Option<String>,
+        /// Final metrics (estimated pose).
+        metrics: TrackingMetrics,
+    },
+    /// The calibration procedure ended: fit and store its steps.
+    CalibrationEnded {
+        /// The steps measured.
+        records: Vec<StepRecord>,
+        /// Why it stopped early, if it did.
+        stopped_because: Option<String>,
+    },
+}
+
+/// What the caller must do, in this order: send, store, publish, answer.
+#[derive(Debug, Default)]
+pub struct Actions {
+    /// Messages for the MCU, in order.
+    pub send: Vec<HostMsg>,
+    /// Records for storage.
+    pub store: Vec<Record>,
+    /// This tick's telemetry (ticks only).
+    pub telemetry: Option<TickTelemetry>,
+    /// The answer to a command (commands only).
+    pub answer: Option<Result<(), Refused>>,
+}
+
+impl Actions {
+    /// Whether `Stop` is among the messages.
+    pub fn stops(&self) -> bool {
+        self.send.contains(&HostMsg::Stop)
+    }
+}
+
+/// The active job.
+enum Job {
+    Run { id: i64, path_id: i64, run: Box<Run>, first_seq: u32 },
+    Calibration { cal: Box<Calibrator>, first_seq: u32 },
+}
+
+/// The supervisor.
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    session: Session,
+    link: LinkWatch,
+    job: Option<Job>,
+    cal_job: Option<CalJob>,
+    linearizer: (String, Linearizer),
+    estop: bool,
+    shutting_down: bool,
+    idle_confirmed: bool,
+    mouse_timeout: [bool; 2],
+    pwm: [i16; 4],
+    last_tick: Option<RunTick>,
+    scratch: Vec<session::Event>,
+}
+
+impl Supervisor {
+    /// A supervisor with no port yet, using `linearizer` (name, curves).
+    pub fn new(cfg: SupervisorConfig, linearizer: (String, Linearizer)) -> Self {
+        Self {
+            session: Session::new(cfg.localizer),
+            cfg,
+            link: LinkWatch::default(),
+            job: None,
+            cal_job: None,
+            linearizer,
+            estop: false,
+            shutting_down: false,
+            idle_confirmed: false,
+            mouse_timeout: [false; 2],
+            pwm: [0; 4],
+            last_tick: None,
+            scratch: Vec::with_capacity(16),
+        }
+    }
+
+    /// The link phase.
+    pub fn phase(&self) -> LinkPhase {
+        self.link.phase
+    }
+
+    /// The protocol session (localization, counters).
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// The estimated pose.
+    pub fn pose(&self) -> Pose {
+        self.session.pose()
+    }
+
+    /// The active linearizer.
+    pub fn linearizer(&self) -> &(String, Linearizer) {
+        &self.linearizer
+    }
+
+    /// Whether a run or calibration is active.
+    pub fn busy(&self) -> bool {
+        self.job.is_some()
+    }
+
+    /// The calibration procedure's state, if one ran.
+    pub fn calibration_job(&self) -> Option<&CalJob> {
+        self.cal_job.as_ref()
+    }
+
+    /// After [`Command::Shutdown`]: a sample has confirmed the motors idle.
+    pub fn idle_confirmed(&self) -> bool {
+        self.idle_confirmed
+    }
+
+    /// Handles one event at host time `now_s`.
+    pub fn on_event(&mut self, now_s: f64, event: Event<'_>) -> Actions {
+        let mut out = Actions::default();
+        match event {
+            Event::PortOpened => {
+                self.link.enter(LinkPhase::Handshaking);
+                self.hello(now_s, &mut out);
+            }
+            Event::PortClosed(why) => {
+                self.session.forget_link();
+                // Nothing can be sent any more: the stop below is for the record.
+                self.link.enter(LinkPhase::Disconnected);
+                self.halt(StopReason::LinkLost(why), &mut out);
+            }
+            Event::Bytes(bytes) => self.on_bytes(now_s, bytes, &mut out),
+            Event::Command(c) => {
+                let answer = self.command(now_s, c, &mut out);
+                out.answer = Some(answer);
+            }
+        }
+        out
+    }
+
+    /// One control tick at host time `now_s`: keep the link, drive the job,
+    /// publish the telemetry.
+    pub fn tick(&mut self, now_s: f64) -> Actions {
+        let mut out = Actions::default();
+        let on_time = self.link.tick(now_s, self.cfg.period_s);
+        if self.link.hello_due(now_s) {
+            self.hello(now_s, &mut out);
+        }
+        if self.link.phase == LinkPhase::Ready {
+            let age = self.session.sample_age_s(now_s).unwrap_or(f64::INFINITY);
+            if self.link.judge_stale(age, self.cfg.stale_after_s, on_time) {
+                self.link.enter(LinkPhase::Stale);
+                let ms = age.is_finite().then_some(age * 1e3);
+                self.halt(StopReason::LinkStale(ms), &mut out);
+            }
+        }
+        self.last_tick = None;
+        if self.estop || self.shutting_down {
+            // Repeated every tick: a lost `Stop` frame must not leave a motor on.
+            self.stop_motors(&mut out);
+        } else if self.link.phase == LinkPhase::Ready {
+            self.drive(&mut out);
+        }
+        out.telemetry = Some(self.telemetry(now_s));
+        out
+    }
+
+    fn hello(&mut self, now_s: f64, out: &mut Actions) {
+        out.send.push(self.session.hello());
+        self.link.last_hello_s = Some(now_s);
+    }
+
+    fn on_bytes(&mut self, now_s: f64, bytes: &[u8], out: &mut Actions) {
+        let mut events = std::mem::take(&mut self.scratch);
+        self.session.on_bytes(bytes, now_s, &mut events);
+        for e in events.drain(..) {
+            match e {
+                session::Event::HelloReply(r) => self.on_hello_reply(r, out),
+                session::Event::Sample(s) => self.on_sample(now_s, &s, out),
+                session::Event::McuFault { code: FaultCode::WatchdogTripped, .. } if self.job.is_some() => {
+                    self.halt(StopReason::WatchdogTripped, out);
+                }
+                session::Event::McuFault { code, detail } => tracing::warn!(?code, detail, "robot fault"),
+                session::Event::Configured { watchdog_ms, sample_period_us } => {
+                    tracing::info!(watchdog_ms, sample_period_us, "robot configured");
+                }
+                session::Event::Pong(_) => {}
+            }
+        }
+        self.scratch = events;
+        if self.session.localizer().mouse_fault() && self.job.is_some() {
+            self.halt(StopReason::MiceDisagree, out);
+        }
+    }
+
+    fn on_hello_reply(&mut self, r: firmware_proto::HelloReply, out: &mut Actions) {
+        if !matches!(self.link.phase, LinkPhase::Handshaking | LinkPhase::Mismatch) {
+            return; // a late reply to a repeated Hello
+        }
+        if r.protocol_version != PROTOCOL_VERSION {
+            if self.link.phase != LinkPhase::Mismatch {
+                tracing::error!(
+                    robot = r.protocol_version,
+                    ours = PROTOCOL_VERSION,
+                    "protocol version mismatch: the robot speaks version {}, this daemon version {}; \
+                     nothing will be driven until the firmware or the daemon is updated",
+                    r.protocol_version,
+                    PROTOCOL_VERSION
+                );
+            }
+            self.link.enter(LinkPhase::Mismatch);
+            self.link.robot_version = Some(r.protocol_version);
+            return;
+        }
+        self.link.enter(LinkPhase::Ready);
+        self.link.handshakes += 1;
+        self.session.localizer_mut().set_um_per_count(r.um_per_count as f64);
+        tracing::info!(firmware = ?r.firmware_version, um_per_count = r.um_per_count, "robot ready");
+        // Whatever the firmware booted with, run with the settings the stale
+        // check and the tests assume.
+        if (r.watchdog_ms, r.sample_period_us) != (WATCHDOG_MS, SAMPLE_PERIOD_US) {
+            out.send
+                .push(HostMsg::Configure { watchdog_ms: WATCHDOG_MS, sample_period_us: SAMPLE_PERIOD_US });
+        }
+    }
+
+    fn on_sample(&mut self, now_s: f64, s: &Sample, out: &mut Actions) {
+        if self.shutting_down && s.flags.contains(Flags::MOTORS_IDLE) {
+            self.idle_confirmed = true;
+        }
+        match self.link.phase {
+            LinkPhase::Stale => {
+                // Samples are back: start a fresh session.
+                self.link.enter(LinkPhase::Handshaking);
+                self.hello(now_s, out);
+            }
+            LinkPhase::Ready if s.flags.contains(Flags::RESET) => {
+                self.link.enter(LinkPhase::Handshaking);
+                self.halt(StopReason::McuReset, out);
+                self.hello(now_s, out);
+                return;
+            }
+            _ => {}
+        }
+        for m in 0..2 {
+            let timed_out = s.flags.contains(Flags::mouse_timeout(m));
+            if timed_out && !self.mouse_timeout[m] {
+                tracing::warn!(mouse = m + 1, "mouse stopped reporting");
+            }
+            self.mouse_timeout[m] = timed_out;
+            if timed_out && self.job.is_some() {
+                self.halt(StopReason::MouseTimeout(m), out);
+            }
+        }
+        // The flag persists until a SetPwm re-arms the watchdog: only a trip
+        // after this job's first command counts.
+        let first_seq = match &self.job {
+            Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => Some(*first_seq),
+            None => None,
+        };
+        if let Some(first) = first_seq
+            && s.flags.contains(Flags::WATCHDOG_TRIPPED)
+            && s.applied_cmd_seq.wrapping_sub(first) < u32::MAX / 2
+        {
+            self.halt(StopReason::WatchdogTripped, out);
+        }
+    }
+
+    /// The one path that sends `Stop`.
+    fn stop_motors(&mut self, out: &mut Actions) {
+        if self.link.phase != LinkPhase::Disconnected && !out.stops() {
+            out.send.push(HostMsg::Stop);
+        }
+        self.pwm = [0; 4];
+    }
+
+    /// Anything that makes driving unsafe or unwanted: motors stopped, the
+    /// job (if any) ended with `reason`.
+    fn halt(&mut self, reason: StopReason, out: &mut Actions) {
+        if self.job.is_some() {
+            tracing::warn!(reason = %reason, "motors stopped");
+        }
+        self.stop_motors(out);
+        self.end_job(Some(reason), out);
+    }
+
+    /// The state for `/api/status`.
+    pub fn status(&self) -> SupervisorStatus {
+        let stats = self.session.stats();
+        let sample = self.session.last_sample();
+        SupervisorStatus {
+            link: self.link.phase,
+            robot_protocol: self.link.robot_version,
+            firmware: self.session.hello_reply().map(|h| h.firmware_version),
+            handshakes: self.link.handshakes,
+            frames_ok: stats.decoder.frames_ok,
+            frames_bad: stats.decoder.frames_bad(),
+            samples: stats.samples,
+            samples_lost: stats.samples_lost,
+            battery_mv: sample.map(|s| s.battery_mv),
+            pose: self.session.pose(),
+            mouse_residual_mm: self.session.localizer().residual_mm(),
+            mice_disagree: self.session.localizer().mouse_fault(),
+            mouse_timeout: self.mouse_timeout,
+            run: self.live_run(),
+            calibration_name: self.linearizer.0.clone(),
+            v_max_mm_s: self.linearizer.1.v_max_mm_s(),
+            calibration_job: self.cal_job.clone(),
+            estop: self.estop,
+            pwm: self.pwm,
+        }
+    }
+}

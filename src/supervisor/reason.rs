@@ -1,0 +1,50 @@
+//! Why the supervisor stopped the motors and ended a job: one enum, and the
+//! sentences stored with the run (the API's `reason`).
+
+/// Why a job was ended early.
+#[derive(Debug, Clone, PartialEq)]
+pub enum StopReason {
+    /// The port closed or failed (the text says how).
+    LinkLost(String),
+    /// No sample for this long, ms (`None`: never one).
+    LinkStale(Option<f64>),
+    /// A sample carried the MCU's `RESET` flag after the handshake.
+    McuReset,
+    /// The MCU's watchdog stopped the motors: commands stopped arriving.
+    WatchdogTripped,
+    /// A mouse stopped sending packets (0 = mouse 1, 1 = mouse 2).
+    MouseTimeout(usize),
+    /// The two mice disagree along their common axis: one is lifted or slipping.
+    MiceDisagree,
+    /// The e-stop.
+    EStop,
+    /// A user (API, CLI) asked for it.
+    Requested,
+    /// The daemon is shutting down.
+    Shutdown,
+}
+
+impl std::fmt::Display for StopReason {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            StopReason::LinkLost(why) => write!(f, "serial link lost: {why}"),
+            StopReason::LinkStale(Some(ms)) => {
+                write!(f, "link stale: no sample from the robot for {ms:.0} ms")
+            }
+            StopReason::LinkStale(None) => {
+                write!(f, "link stale: no sample from the robot since the handshake")
+            }
+            StopReason::McuReset => write!(f, "the robot's MCU reset"),
+            StopReason::WatchdogTripped => {
+                write!(f, "the robot's watchdog stopped the motors (commands not arriving)")
+            }
+            StopReason::MouseTimeout(m) => write!(f, "mouse {} stopped reporting (timeout)", m + 1),
+            StopReason::MiceDisagree => {
+                write!(f, "mouse fault: the two mice disagree (one lifted or slipping)")
+            }
+            StopReason::EStop => write!(f, "e-stop"),
+            StopReason::Requested => write!(f, "stopped by request"),
+            StopReason::Shutdown => write!(f, "the daemon is shutting down"),
+        }
+    }
+}

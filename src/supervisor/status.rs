@@ -1,0 +1,170 @@
+//! What the supervisor publishes: its state for `/api/status`, and one
+//! telemetry message per tick for the WebSocket and the dashboards.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::link::LinkPhase;
+use crate::calibrate::procedure::Progress;
+use crate::control::controller::{ControllerKind, Gains};
+use crate::control::metrics::TrackingMetrics;
+use crate::geometry::{Pose, Vec2};
+
+/// A pose as the API speaks it: millimetres, degrees counter-clockwise.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct PoseJson {
+    /// World x, mm.
+    pub x_mm: f64,
+    /// World y, mm.
+    pub y_mm: f64,
+    /// Heading, degrees, counter-clockwise positive, 0 = facing +y, in [−180, 180).
+    pub heading_deg: f64,
+}
+
+impl From<Pose> for PoseJson {
+    fn from(p: Pose) -> Self {
+        Self { x_mm: p.pos.x, y_mm: p.pos.y, heading_deg: p.heading_deg() }
+    }
+}
+
+/// A point as the API speaks it.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct PointJson {
+    /// x, mm.
+    pub x_mm: f64,
+    /// y, mm.
+    pub y_mm: f64,
+}
+
+impl From<Vec2> for PointJson {
+    fn from(v: Vec2) -> Self {
+        Self { x_mm: v.x, y_mm: v.y }
+    }
+}
+
+/// Wheel commands of one tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct WheelsJson {
+    /// Velocity commands, mm/s (45° pair velocities), wheels 1..4.
+    pub v_mm_s: [f64; 4],
+    /// PWM commanded now, wheels 1..4 (0 after any stop).
+    pub pwm: [i16; 4],
+}
+
+/// One telemetry message, published every control tick (`GET /api/ws`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct TickTelemetry {
+    /// Daemon time, s.
+    pub t_s: f64,
+    /// The run being driven, if any.
+    pub run_id: Option<i64>,
+    /// Estimated pose.
+    pub pose: PoseJson,
+    /// The run's reference point.
+    #[serde(rename = "ref")]
+    pub reference: Option<PointJson>,
+    /// Cross-track error of the estimated pose, mm.
+    pub error_mm: Option<f64>,
+    /// Wheel commands.
+    pub wheels: WheelsJson,
+    /// Link phase.
+    pub link_state: LinkPhase,
+    /// Heading priority active (the robot only rotates).
+    pub rotating: bool,
+    /// E-stop latched.
+    pub estop: bool,
+}
+
+/// Live tuning of the active run.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+pub struct Tuning {
+    /// Controller.
+    pub controller: ControllerKind,
+    /// Gains.
+    pub gains: Gains,
+    /// Ramp speed, mm/s.
+    pub speed_mm_s: f64,
+}
+
+/// The active run as the API sees it.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct LiveRun {
+    /// Run id.
+    pub id: i64,
+    /// Path id.
+    pub path_id: i64,
+    /// Seconds since it started.
+    pub t_s: f64,
+    /// Metrics so far (estimated pose).
+    pub metrics: TrackingMetrics,
+    /// Live configuration.
+    pub tuning: Tuning,
+}
+
+/// The calibration procedure run from the API, as it stands.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum CalJob {
+    /// Stepping.
+    Running {
+        /// Progress.
+        progress: Progress,
+    },
+    /// The steps are being fitted and stored.
+    Fitting,
+    /// Stored.
+    Done {
+        /// Stored calibration id.
+        calibration_id: i64,
+        /// Its name.
+        name: String,
+    },
+    /// No usable result.
+    Failed {
+        /// Why.
+        reason: String,
+    },
+}
+
+/// The supervisor's state, published after every event and tick.
+#[derive(Debug, Clone, Serialize)]
+pub struct SupervisorStatus {
+    /// Link phase.
+    pub link: LinkPhase,
+    /// The MCU's protocol version when it differs from ours.
+    pub robot_protocol: Option<u16>,
+    /// The MCU's firmware version.
+    pub firmware: Option<[u8; 3]>,
+    /// Handshakes completed.
+    pub handshakes: u64,
+    /// Frames decoded.
+    pub frames_ok: u64,
+    /// Frames rejected.
+    pub frames_bad: u64,
+    /// Samples received.
+    pub samples: u64,
+    /// Samples missing from the sequence.
+    pub samples_lost: u64,
+    /// Battery voltage in the last sample, mV.
+    pub battery_mv: Option<u16>,
+    /// Estimated pose.
+    pub pose: Pose,
+    /// Mouse residual over the fault window, mm.
+    pub mouse_residual_mm: f64,
+    /// The mice disagree.
+    pub mice_disagree: bool,
+    /// Per mouse: not reporting.
+    pub mouse_timeout: [bool; 2],
+    /// The active run.
+    pub run: Option<LiveRun>,
+    /// Name of the active linearizer.
+    pub calibration_name: String,
+    /// Velocity limit of the active linearizer, mm/s.
+    pub v_max_mm_s: f64,
+    /// The calibration procedure, if one ran.
+    pub calibration_job: Option<CalJob>,
+    /// E-stop latched.
+    pub estop: bool,
+    /// PWM commanded now.
+    pub pwm: [i16; 4],
+}

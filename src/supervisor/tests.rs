@@ -1,0 +1,415 @@
+//! Every reaction of the supervisor, with a fake clock and a fake MCU that
+//! speaks real frames. Each test fails if its reaction is removed.
+
+use std::sync::Arc;
+
+use firmware_proto::{
+    FaultCode, Flags, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample, encode_frame,
+};
+
+use super::*;
+use crate::control::path::Path;
+use crate::control::reference::ReferenceKind;
+use crate::geometry::Vec2;
+
+const PERIOD: f64 = 0.015;
+
+fn frame(msg: &McuMsg) -> Vec<u8> {
+    let mut buf = [0u8; MAX_FRAME_LEN];
+    let n = encode_frame(msg, &mut buf).unwrap();
+    buf[..n].to_vec()
+}
+
+fn reply(version: u16, watchdog_ms: u16) -> Vec<u8> {
+    frame(&McuMsg::HelloReply(HelloReply {
+        protocol_version: version,
+        firmware_version: [0, 1, 0],
+        um_per_count: 10,
+        sample_period_us: SAMPLE_PERIOD_US,
+        watchdog_ms,
+    }))
+}
+
+/// A supervisor, a clock, and an MCU that reports samples.
+struct Rig {
+    sup: Supervisor,
+    now: f64,
+    seq: u32,
+    applied: u32,
+    flags: Flags,
+    counts: [[i16; 2]; 2],
+}
+
+impl Rig {
+    fn new() -> Self {
+        let sup = Supervisor::new(SupervisorConfig::default(), ("paper".into(), Linearizer::paper()));
+        Self { sup, now: 0.0, seq: 0, applied: 0, flags: Flags::empty(), counts: [[0; 2]; 2] }
+    }
+
+    /// Port opened and handshake answered: the link is ready.
+    fn ready() -> Self {
+        let mut r = Self::new();
+        let a = r.event(Event::PortOpened);
+        assert!(matches!(a.send[..], [HostMsg::Hello { .. }]), "{:?}", a.send);
+        let a = r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
+        assert!(a.send.is_empty(), "no Configure when the settings already match: {:?}", a.send);
+        assert_eq!(r.sup.phase(), LinkPhase::Ready);
+        r
+    }
+
+    fn event(&mut self, e: Event<'_>) -> Actions {
+        self.sup.on_event(self.now, e)
+    }
+
+    fn bytes(&mut self, b: &[u8]) -> Actions {
+        self.sup.on_event(self.now, Event::Bytes(b))
+    }
+
+    fn command(&mut self, c: Command) -> (Result<(), Refused>, Actions) {
+        let mut a = self.sup.on_event(self.now, Event::Command(c));
+        (a.answer.take().expect("commands are answered"), a)
+    }
+
+    fn sample(&mut self) -> Actions {
+        self.seq += 1;
+        let s = Sample {
+            seq: self.seq,
+            t_us: self.seq * 5_000,
+            mice: self.counts,
+            applied_cmd_seq: self.applied,
+            flags: self.flags,
+            battery_mv: 12_200,
+        };
+        self.bytes(&frame(&McuMsg::Sample(s)))
+    }
+
+    /// One control period: three samples (5 ms apart), then the tick.
+    /// Returns everything sent and stored during the period.
+    fn period(&mut self) -> Actions {
+        let mut all = Actions::default();
+        for _ in 0..3 {
+            self.now += PERIOD / 3.0;
+            let a = self.sample();
+            all.send.extend(a.send);
+            all.store.extend(a.store);
+        }
+        let a = self.sup.tick(self.now);
+        if let Some(HostMsg::SetPwm { seq, .. }) =
+            a.send.iter().rev().find(|m| matches!(m, HostMsg::SetPwm { .. }))
+        {
+            self.applied = *seq;
+        }
+        all.send.extend(a.send);
+        all.store.extend(a.store);
+        all.telemetry = a.telemetry;
+        all
+    }
+
+    /// A tick with no samples since the last one.
+    fn silent_tick(&mut self) -> Actions {
+        self.now += PERIOD;
+        self.sup.tick(self.now)
+    }
+
+    /// Starts a step run toward (0, 100) and drives it until the wheels turn.
+    fn running(&mut self) {
+        let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
+        let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
+        let (r, _) = self.command(Command::StartRun(Box::new(RunStart { id: 7, path_id: 1, path, cfg })));
+        assert_eq!(r, Ok(()));
+        let a = self.period();
+        assert!(
+            a.send.iter().any(|m| matches!(m, HostMsg::SetPwm { duty, .. } if duty.iter().any(|d| *d != 0))),
+            "the run drives: {:?}",
+            a.send
+        );
+        assert!(self.sup.status().pwm.iter().any(|p| *p != 0));
+    }
+}
+
+/// The run ended with this state and a reason containing `why`.
+fn ended(a: &Actions, state: RunState, why: &str) {
+    let r = a.store.iter().find_map(|r| match r {
+        Record::RunEnded { state, reason, .. } => Some((*state, reason.clone())),
+        _ => None,
+    });
+    let (s, reason) = r.unwrap_or_else(|| panic!("no run ended: {:?}", a.store));
+    assert_eq!(s, state, "{reason:?}");
+    let reason = reason.unwrap_or_default();
+    assert!(reason.contains(why), "reason `{reason}` should say `{why}`");
+}
+
+fn stops(a: &Actions) {
+    assert!(a.stops(), "Stop must be sent: {:?}", a.send);
+}
+
+#[test]
+fn handshake_configures_the_mcu_and_repeats_hello_until_answered() {
+    let mut r = Rig::new();
+    r.event(Event::PortOpened);
+    assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
+    let hellos: Vec<f64> = (0..40)
+        .filter_map(|_| {
+            let a = r.silent_tick();
+            a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })).then_some(r.now)
+        })
+        .collect();
+    assert_eq!(hellos.len(), 2, "repeated every 250 ms while unanswered: {hellos:?}");
+    assert!((hellos[0] - 0.25).abs() < PERIOD, "{hellos:?}");
+    let a = r.bytes(&reply(PROTOCOL_VERSION, 500));
+    assert_eq!(r.sup.phase(), LinkPhase::Ready);
+    assert_eq!(
+        a.send,
+        vec![HostMsg::Configure { watchdog_ms: WATCHDOG_MS, sample_period_us: SAMPLE_PERIOD_US }]
+    );
+}
+
+#[test]
+fn another_protocol_version_is_refused_and_nothing_is_driven() {
+    let mut r = Rig::new();
+    r.event(Event::PortOpened);
+    r.bytes(&reply(PROTOCOL_VERSION + 1, WATCHDOG_MS));
+    assert_eq!(r.sup.phase(), LinkPhase::Mismatch);
+    assert_eq!(r.sup.status().robot_protocol, Some(PROTOCOL_VERSION + 1));
+    let (res, _) = r.command(Command::StartCalibration(Default::default()));
+    assert_eq!(res, Err(Refused::NotReady("mismatch")));
+}
+
+#[test]
+fn a_lost_port_ends_the_run_and_the_published_pwm_is_zero() {
+    let mut r = Rig::ready();
+    r.running();
+    let a = r.event(Event::PortClosed("write failed: EIO".into()));
+    ended(&a, RunState::Aborted, "serial link lost: write failed: EIO");
+    assert!(a.send.is_empty(), "nothing can be sent on a closed port: {:?}", a.send);
+    assert_eq!(r.sup.phase(), LinkPhase::Disconnected);
+    assert_eq!(r.sup.status().pwm, [0; 4]);
+    let t = r.silent_tick().telemetry.unwrap();
+    assert_eq!(t.wheels.pwm, [0; 4], "the UI must not keep showing the undelivered PWM");
+    assert_eq!(t.run_id, None);
+}
+
+#[test]
+fn a_stale_link_stops_the_motors_and_a_returning_sample_starts_a_new_handshake() {
+    let mut r = Rig::ready();
+    r.running();
+    // 50 ms without samples, then two on-time ticks.
+    let mut stopped = None;
+    for k in 0..10 {
+        let a = r.silent_tick();
+        if a.stops() {
+            stopped = Some((k, a));
+            break;
+        }
+    }
+    let (k, a) = stopped.expect("the stale link was never detected");
+    assert!((3..=5).contains(&k), "detected after {} silent ticks", k + 1);
+    ended(&a, RunState::Aborted, "link stale: no sample from the robot for");
+    assert_eq!(r.sup.phase(), LinkPhase::Stale);
+    let a = r.sample();
+    assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })), "{:?}", a.send);
+    assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
+    r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
+    assert_eq!(r.sup.phase(), LinkPhase::Ready);
+}
+
+#[test]
+fn late_ticks_do_not_count_toward_staleness() {
+    let mut r = Rig::ready();
+    r.period();
+    // The host was paused for 200 ms: one very late tick sees old samples.
+    r.now += 0.2;
+    assert!(!r.sup.tick(r.now).stops(), "a late tick alone must not call the link stale");
+    r.period();
+    assert_eq!(r.sup.phase(), LinkPhase::Ready);
+}
+
+#[test]
+fn an_mcu_reset_stops_the_run_and_restarts_the_handshake() {
+    let mut r = Rig::ready();
+    r.running();
+    r.flags = Flags::RESET;
+    let a = r.sample();
+    stops(&a);
+    ended(&a, RunState::Aborted, "the robot's MCU reset");
+    assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })));
+    assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
+}
+
+#[test]
+fn a_watchdog_trip_stops_the_run() {
+    let mut r = Rig::ready();
+    r.running();
+    let a = r.bytes(&frame(&McuMsg::Fault { code: FaultCode::WatchdogTripped, detail: 3 }));
+    stops(&a);
+    ended(&a, RunState::Aborted, "watchdog stopped the motors");
+}
+
+#[test]
+fn the_watchdog_flag_counts_only_after_the_jobs_first_command() {
+    let mut r = Rig::ready();
+    // A trip left over from before the run: the first sample of the run still carries it.
+    r.flags = Flags::WATCHDOG_TRIPPED;
+    r.applied = 0;
+    let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
+    let (res, _) = r.command(Command::StartRun(Box::new(RunStart {
+        id: 1,
+        path_id: 1,
+        path,
+        cfg: RunConfig::default(),
+    })));
+    assert_eq!(res, Ok(()));
+    assert!(!r.sample().stops(), "a flag from before the run is not this run's trip");
+    let a = r.period();
+    assert!(!a.store.iter().any(|x| matches!(x, Record::RunEnded { .. })));
+    // Now a command of this run was applied and the flag is still up: a trip.
+    let a = r.period();
+    stops(&a);
+    ended(&a, RunState::Aborted, "watchdog");
+}
+
+#[test]
+fn a_mouse_timeout_stops_the_run_and_blocks_new_jobs_until_it_clears() {
+    let mut r = Rig::ready();
+    r.running();
+    r.flags = Flags::MOUSE2_TIMEOUT;
+    let a = r.sample();
+    stops(&a);
+    ended(&a, RunState::Aborted, "mouse 2 stopped reporting");
+    assert_eq!(r.sup.status().mouse_timeout, [false, true]);
+    let (res, _) = r.command(Command::StartCalibration(Default::default()));
+    assert!(matches!(res, Err(Refused::Fault(ref f)) if f.contains("mouse 2")), "{res:?}");
+    r.flags = Flags::empty();
+    r.sample();
+    let (res, _) = r.command(Command::StartCalibration(Default::default()));
+    assert_eq!(res, Ok(()), "recovery is automatic");
+}
+
+#[test]
+fn mice_that_disagree_stop_the_run() {
+    let mut r = Rig::ready();
+    r.running();
+    // Mouse 2 lifted: mouse 1 sees the robot move forward, mouse 2 nothing.
+    r.counts = [[0, 10], [0, 0]];
+    let mut hit = None;
+    for _ in 0..40 {
+        let a = r.period();
+        if a.stops() {
+            hit = Some(a);
+            break;
+        }
+    }
+    let a = hit.expect("the disagreement was never detected");
+    ended(&a, RunState::Aborted, "the two mice disagree");
+    let (res, _) = r.command(Command::StartCalibration(Default::default()));
+    assert!(matches!(res, Err(Refused::Fault(_))), "{res:?}");
+}
+
+#[test]
+fn the_estop_stops_latches_and_repeats_stop_until_cleared() {
+    let mut r = Rig::ready();
+    r.running();
+    let (res, a) = r.command(Command::EStop);
+    assert_eq!(res, Ok(()));
+    stops(&a);
+    ended(&a, RunState::Aborted, "e-stop");
+    assert!(r.period().stops(), "Stop again on every tick while latched");
+    assert!(r.sup.status().estop);
+    let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 1.0)]).unwrap());
+    let start = || {
+        Command::StartRun(Box::new(RunStart {
+            id: 2,
+            path_id: 1,
+            path: path.clone(),
+            cfg: RunConfig::default(),
+        }))
+    };
+    assert_eq!(r.command(start()).0, Err(Refused::EStop));
+    assert_eq!(r.command(Command::EStopClear).0, Ok(()));
+    assert!(!r.period().stops());
+    assert_eq!(r.command(start()).0, Ok(()));
+}
+
+#[test]
+fn a_stop_request_ends_only_the_named_run() {
+    let mut r = Rig::ready();
+    r.running();
+    assert_eq!(r.command(Command::StopRun(99)).0, Err(Refused::NotRunning(99)));
+    let (res, a) = r.command(Command::StopRun(7));
+    assert_eq!(res, Ok(()));
+    stops(&a);
+    ended(&a, RunState::Aborted, "stopped by request");
+    assert!(!r.sup.busy());
+}
+
+#[test]
+fn a_second_job_is_refused_while_one_runs() {
+    let mut r = Rig::ready();
+    r.running();
+    assert_eq!(r.command(Command::StartCalibration(Default::default())).0, Err(Refused::Busy("run")));
+    assert_eq!(r.command(Command::ResetPose(crate::geometry::Pose::ORIGIN)).0, Err(Refused::Busy("run")));
+}
+
+#[test]
+fn a_finished_run_stops_the_motors_and_is_recorded_completed() {
+    let mut r = Rig::ready();
+    // A target where the robot already is: it settles and completes.
+    let path = Arc::new(Path::new(vec![Vec2::ZERO]).unwrap());
+    let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
+    let (res, _) = r.command(Command::StartRun(Box::new(RunStart { id: 3, path_id: 1, path, cfg })));
+    assert_eq!(res, Ok(()));
+    let mut end = None;
+    for _ in 0..100 {
+        let a = r.period();
+        if a.store.iter().any(|x| matches!(x, Record::RunEnded { .. })) {
+            end = Some(a);
+            break;
+        }
+    }
+    let a = end.expect("the run never completed");
+    stops(&a);
+    ended(&a, RunState::Completed, "");
+}
+
+#[test]
+fn a_calibration_stopped_early_is_handed_over_with_its_reason() {
+    let mut r = Rig::ready();
+    assert_eq!(r.command(Command::StartCalibration(Default::default())).0, Ok(()));
+    assert!(matches!(r.sup.status().calibration_job, Some(CalJob::Running { .. })));
+    r.period();
+    let (_, a) = r.command(Command::StopCalibration);
+    stops(&a);
+    let why = a.store.iter().find_map(|x| match x {
+        Record::CalibrationEnded { stopped_because, .. } => Some(stopped_because.clone()),
+        _ => None,
+    });
+    assert_eq!(why, Some(Some("stopped by request".to_string())));
+    assert_eq!(r.sup.status().calibration_job, Some(CalJob::Fitting));
+    assert_eq!(r.command(Command::CalibrationResult(Ok((4, "cal".into())))).0, Ok(()));
+    assert_eq!(r.sup.status().calibration_job, Some(CalJob::Done { calibration_id: 4, name: "cal".into() }));
+}
+
+#[test]
+fn shutdown_stops_everything_refuses_new_jobs_and_waits_for_idle_motors() {
+    let mut r = Rig::ready();
+    r.running();
+    let (_, a) = r.command(Command::Shutdown);
+    stops(&a);
+    ended(&a, RunState::Aborted, "shutting down");
+    assert!(r.period().stops());
+    assert_eq!(r.command(Command::StartCalibration(Default::default())).0, Err(Refused::ShuttingDown));
+    assert!(!r.sup.idle_confirmed());
+    r.flags = Flags::MOTORS_IDLE;
+    r.sample();
+    assert!(r.sup.idle_confirmed());
+}
+
+#[test]
+fn stop_is_sent_once_per_batch() {
+    let mut r = Rig::ready();
+    r.running();
+    // A reset and a mouse timeout in the same sample: one Stop.
+    r.flags = Flags::RESET.with(Flags::MOUSE1_TIMEOUT);
+    let a = r.sample();
+    assert_eq!(a.send.iter().filter(|m| **m == HostMsg::Stop).count(), 1, "{:?}", a.send);
+}
