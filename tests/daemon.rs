@@ -91,6 +91,15 @@ fn upload_run_stream_complete_and_download() {
 }
 
 #[test]
+fn no_subcommand_starts_the_daemon_with_the_twin() {
+    let d = Daemon::start_without_subcommand(&temp_dir("plain"), &STALE);
+    let (code, s) = d.get("/api/status");
+    assert_eq!(code, 200);
+    assert_eq!(s["link"]["state"], "ready");
+    assert_eq!(s["sim"], true);
+}
+
+#[test]
 fn estop_stops_the_wheels_aborts_and_latches() {
     let d = Daemon::start(&temp_dir("estop"), &STALE);
     let path = d.line(270.0, 300.0);

@@ -9,14 +9,20 @@ use clap::{Parser, Subcommand};
 
 /// Host daemon for a Mecanum-wheeled robot: ball-mouse localization,
 /// linearized actuation and LA-G path tracking.
+///
+/// Without a subcommand, `mwr` is `mwr serve`: the daemon, with the embedded
+/// twin unless `--serial` names a robot.
 #[derive(Debug, Parser)]
-#[command(name = "mwr", version, about, long_about = None)]
+#[command(name = "mwr", version, about, long_about = None, args_conflicts_with_subcommands = true)]
 pub struct Cli {
     /// More logging (-v debug, -vv trace); RUST_LOG overrides.
     #[arg(short, long, action = clap::ArgAction::Count, global = true)]
     pub verbose: u8,
     #[command(subcommand)]
-    command: Command,
+    command: Option<Command>,
+    /// `mwr serve`'s options, when no subcommand is given.
+    #[command(flatten)]
+    serve: serve::ServeArgs,
 }
 
 #[derive(Debug, Subcommand)]
@@ -47,9 +53,10 @@ pub fn init_tracing(verbose: u8) {
 /// Runs the chosen subcommand.
 pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
-        Command::Serve(a) => serve::run(a),
-        Command::Sim(a) => sim::run(a),
-        Command::Calibrate(a) => calibrate::run(a),
-        Command::Bench(c) => bench::run(c),
+        None => serve::run(cli.serve),
+        Some(Command::Serve(a)) => serve::run(a),
+        Some(Command::Sim(a)) => sim::run(a),
+        Some(Command::Calibrate(a)) => calibrate::run(a),
+        Some(Command::Bench(c)) => bench::run(c),
     }
 }

@@ -35,7 +35,17 @@ impl Daemon {
 
     /// Like `start`, but returns the daemon's stderr when it exits instead.
     pub fn try_start(data: &std::path::Path, extra: &[&str]) -> Result<Daemon, String> {
-        let mut args = vec!["serve", "--data", data.to_str().unwrap()];
+        Self::spawn(&["serve"], data, extra)
+    }
+
+    /// `mwr --bind 127.0.0.1:0 --data <data> <extra…>`: no subcommand is `serve`.
+    pub fn start_without_subcommand(data: &std::path::Path, extra: &[&str]) -> Daemon {
+        Self::spawn(&[], data, extra).expect("daemon did not start")
+    }
+
+    fn spawn(first: &[&str], data: &std::path::Path, extra: &[&str]) -> Result<Daemon, String> {
+        let mut args = first.to_vec();
+        args.extend(["--data", data.to_str().unwrap()]);
         if !extra.contains(&"--bind") {
             args.extend(["--bind", "127.0.0.1:0"]);
         }

@@ -67,8 +67,9 @@ macro_rules! stored_by_name {
         impl FromSql for $ty {
             fn column_result(v: ValueRef<'_>) -> FromSqlResult<Self> {
                 let s = v.as_str()?;
-                <$ty>::from_name(s)
-                    .ok_or_else(|| FromSqlError::Other(format!("unknown {} `{s}` in the database", $what).into()))
+                <$ty>::from_name(s).ok_or_else(|| {
+                    FromSqlError::Other(format!("unknown {} `{s}` in the database", $what).into())
+                })
             }
         }
     };
