@@ -27,5 +27,5 @@ fn main() {
 }
 
 mod vectors {
-    include!("../tests/vectors_msgs.rs");
+    include!("../tests/common/vectors_msgs.rs");
 }

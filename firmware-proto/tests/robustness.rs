@@ -6,7 +6,7 @@ use firmware_proto::{
 };
 use proptest::prelude::*;
 
-#[path = "vectors_msgs.rs"]
+#[path = "common/vectors_msgs.rs"]
 mod msgs;
 
 fn wire<T: serde::Serialize>(m: &T) -> Vec<u8> {

@@ -1,6 +1,6 @@
 //! The hex test vectors of PROTOCOL.md, asserted byte for byte.
 
-#[path = "vectors_msgs.rs"]
+#[path = "common/vectors_msgs.rs"]
 mod msgs;
 
 use firmware_proto::{HostMsg, MAX_FRAME_LEN, McuMsg, decode_frame, encode_frame};
