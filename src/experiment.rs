@@ -43,6 +43,8 @@ pub struct TracePoint {
     pub est: Vec2,
     /// True position.
     pub truth: Vec2,
+    /// True position when the sample behind the estimate was taken.
+    pub truth_at_sample: Option<Vec2>,
     /// Reference point.
     pub target: Vec2,
     /// Cross-track error of the estimate, mm.
@@ -120,6 +122,7 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
                 twin_t_s: rec.truth.t_s,
                 est: Vec2::new(r.x_mm, r.y_mm),
                 truth: rec.truth.pose.pos,
+                truth_at_sample: rec.truth_at_sample.map(|p| p.pos),
                 target: Vec2::new(r.ref_x_mm, r.ref_y_mm),
                 est_error_mm: r.error_mm,
                 true_error_mm: true_err,

@@ -32,6 +32,9 @@ pub struct TickRecord {
     pub row: TelemetryRow,
     /// Ground truth at that instant.
     pub truth: Truth,
+    /// The true pose when the MCU stamped the latest sample the estimate
+    /// is made from (the estimate's own instant).
+    pub truth_at_sample: Option<Pose>,
 }
 
 /// How a run ended.
@@ -43,6 +46,10 @@ pub struct RunEnd {
     pub reason: Option<String>,
     /// Metrics of the estimated pose.
     pub metrics: TrackingMetrics,
+    /// Samples lost on the link during the run.
+    pub samples_lost: u64,
+    /// Localization was degraded at some point.
+    pub degraded: bool,
 }
 
 /// Why the harness could not do what was asked.
@@ -86,7 +93,8 @@ impl Harness {
         };
         let a = h.sup.on_event(0.0, Event::PortOpened);
         h.apply(&a);
-        let deadline_us = 300_000;
+        // Long enough for a few repeated Hellos on a noisy line.
+        let deadline_us = 2_000_000;
         while h.sup.phase() != LinkPhase::Ready {
             if h.twin.time_us() > deadline_us {
                 return Err(HarnessError::NoHandshake(deadline_us / 1000));
@@ -198,12 +206,16 @@ impl Harness {
             for r in a.store {
                 match r {
                     Record::Telemetry { run_id, row } if run_id == id => {
-                        observe(&TickRecord { row, truth: self.twin.truth() });
+                        let at = self.sup.session().last_sample().map(|s| s.t_us as u64);
+                        let truth_at_sample = at.and_then(|t| self.twin.pose_at(t));
+                        observe(&TickRecord { row, truth: self.twin.truth(), truth_at_sample });
                     }
-                    Record::RunEnded { id: ended, state, reason, metrics } if ended == id => {
+                    Record::RunEnded { id: ended, state, reason, metrics, samples_lost, degraded }
+                        if ended == id =>
+                    {
                         // One more period for the Stop to reach the motors.
                         self.run_for_us(CONTROL_PERIOD_US);
-                        return Ok(RunEnd { state, reason, metrics });
+                        return Ok(RunEnd { state, reason, metrics, samples_lost, degraded });
                     }
                     _ => {}
                 }

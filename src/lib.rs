@@ -27,4 +27,5 @@ pub mod session;
 pub mod sim;
 pub mod supervisor;
 pub mod svg;
+pub mod tagged;
 pub mod telemetry;

@@ -8,7 +8,7 @@
 //! lockstep twin's simulated line) therefore runs exactly this code.
 
 use firmware_proto::{
-    DecoderStats, FaultCode, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample,
+    DecoderStats, FaultCode, Flags, HelloReply, HostMsg, MAX_FRAME_LEN, McuMsg, PROTOCOL_VERSION, Sample,
     StreamDecoder, encode_frame,
 };
 
@@ -51,6 +51,34 @@ pub struct LinkStats {
     pub samples: u64,
 }
 
+/// Samples over which the loss fraction is judged: one second at 5 ms.
+pub const LOSS_WINDOW: usize = 200;
+
+/// Recent sample loss, over the last [`LOSS_WINDOW`] sample slots.
+#[derive(Debug, Clone)]
+struct LossWindow {
+    /// Per slot: 1 lost, 0 received.
+    slots: Vec<u8>,
+    next: usize,
+    lost: u32,
+}
+
+impl LossWindow {
+    fn new() -> Self {
+        Self { slots: vec![0; LOSS_WINDOW], next: 0, lost: 0 }
+    }
+
+    fn push(&mut self, lost: bool) {
+        let old = std::mem::replace(&mut self.slots[self.next], lost as u8);
+        self.lost = self.lost + lost as u32 - old as u32;
+        self.next = (self.next + 1) % LOSS_WINDOW;
+    }
+
+    fn fraction(&self) -> f64 {
+        self.lost as f64 / LOSS_WINDOW as f64
+    }
+}
+
 /// One session with one robot.
 #[derive(Debug)]
 pub struct Session {
@@ -63,6 +91,8 @@ pub struct Session {
     samples_lost: u64,
     samples: u64,
     robot_time_us: u64,
+    last_gap: u32,
+    loss: LossWindow,
 }
 
 impl Session {
@@ -78,6 +108,8 @@ impl Session {
             samples_lost: 0,
             samples: 0,
             robot_time_us: 0,
+            last_gap: 0,
+            loss: LossWindow::new(),
         }
     }
 
@@ -119,20 +151,34 @@ impl Session {
                 events.push(Event::HelloReply(r));
             }
             McuMsg::Sample(s) => {
+                // The counters are cumulative: differencing against the last
+                // sample received bridges any lost in between. Start afresh
+                // on the first sample, after a reboot (counters restart; the
+                // `RESET` flag rises, or the sequence goes backwards).
+                self.last_gap = 0;
                 if let Some(prev) = self.last_sample {
-                    let gap = s.seq.wrapping_sub(prev.seq);
-                    if gap > 1 && gap < u32::MAX / 2 {
-                        self.samples_lost += (gap - 1) as u64;
+                    let step = s.seq.wrapping_sub(prev.seq);
+                    let rebooted = step == 0
+                        || step >= u32::MAX / 2
+                        || (s.flags.contains(Flags::RESET) && !prev.flags.contains(Flags::RESET));
+                    if !rebooted {
+                        self.last_gap = step - 1;
+                        self.samples_lost += (step - 1) as u64;
+                        for _ in 0..(step - 1).min(LOSS_WINDOW as u32) {
+                            self.loss.push(true);
+                        }
+                        let d = |m: usize, a: usize| s.mice[m][a].wrapping_sub(prev.mice[m][a]) as i16;
+                        self.localizer.update([[d(0, 0), d(0, 1)], [d(1, 0), d(1, 1)]]);
                     }
                     // Unwrap the MCU's 32-bit clock; a reboot (time going
                     // backwards) adds nothing rather than a near-2³² jump.
                     let dt = s.t_us.wrapping_sub(prev.t_us) as i32;
                     self.robot_time_us += dt.max(0) as u64;
                 }
+                self.loss.push(false);
                 self.samples += 1;
                 self.last_sample = Some(s);
                 self.last_sample_at_s = Some(now_s);
-                self.localizer.update(s.mice);
                 events.push(Event::Sample(s));
             }
             McuMsg::Fault { code, detail } => events.push(Event::McuFault { code, detail }),
@@ -141,6 +187,16 @@ impl Session {
                 events.push(Event::Configured { watchdog_ms, sample_period_us })
             }
         }
+    }
+
+    /// Samples missing just before the latest one (bridged by its counters).
+    pub fn last_gap(&self) -> u32 {
+        self.last_gap
+    }
+
+    /// Fraction of the last [`LOSS_WINDOW`] sample slots that were lost.
+    pub fn loss_fraction(&self) -> f64 {
+        self.loss.fraction()
     }
 
     /// The latest sample.
@@ -201,7 +257,6 @@ pub fn encode_into(msg: &HostMsg, out: &mut Vec<u8>) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use firmware_proto::Flags;
 
     fn frame(msg: &McuMsg) -> Vec<u8> {
         let mut buf = [0u8; MAX_FRAME_LEN];
@@ -209,11 +264,13 @@ mod tests {
         buf[..n].to_vec()
     }
 
+    /// The MCU's counters at sample `seq`: both mice moved 10 counts forward per sample.
     fn sample(seq: u32, t_us: u32) -> McuMsg {
+        let y = (seq * 10) as u16;
         McuMsg::Sample(Sample {
             seq,
             t_us,
-            mice: [[0, 10], [0, 10]],
+            mice: [[0, y], [0, y]],
             applied_cmd_seq: 0,
             flags: Flags::empty(),
             battery_mv: 12_000,
@@ -231,9 +288,37 @@ mod tests {
         assert_eq!(events.len(), 3);
         assert_eq!(s.stats().samples, 3);
         assert_eq!(s.stats().samples_lost, 2, "seq 3 and 4 are missing");
+        assert_eq!(s.last_gap(), 2);
         assert!((s.robot_time_s() - 0.020).abs() < 1e-12);
-        assert!((s.pose().pos.y - 0.3).abs() < 1e-9, "3 samples × 10 counts × 10 µm");
+        // From the first sample (the baseline) to seq 5: 4 × 10 counts × 10 µm,
+        // the two lost samples' motion included.
+        assert!((s.pose().pos.y - 0.4).abs() < 1e-9, "{}", s.pose().pos.y);
         assert_eq!(s.sample_age_s(0.75), Some(0.25));
+        assert!((s.loss_fraction() - 2.0 / LOSS_WINDOW as f64).abs() < 1e-12);
+    }
+
+    #[test]
+    fn counters_are_differenced_across_their_wrap_and_restart_after_a_reboot() {
+        let mut s = Session::new(LocalizerConfig::default());
+        let mut events = Vec::new();
+        let at = |seq: u32, y: u16, flags: Flags| {
+            frame(&McuMsg::Sample(Sample {
+                seq,
+                t_us: seq * 5000,
+                mice: [[0, y], [0, y]],
+                applied_cmd_seq: 0,
+                flags,
+                battery_mv: 12_000,
+            }))
+        };
+        s.on_bytes(&at(1, 65_530, Flags::empty()), 0.0, &mut events);
+        s.on_bytes(&at(2, 4, Flags::empty()), 0.0, &mut events);
+        assert!((s.pose().pos.y - 0.10).abs() < 1e-9, "65530 → 4 is +10 counts: {}", s.pose().pos.y);
+        // The MCU reboots: counters restart near 0, RESET rises; no jump.
+        s.on_bytes(&at(1, 3, Flags::RESET), 0.0, &mut events);
+        assert!((s.pose().pos.y - 0.10).abs() < 1e-9, "{}", s.pose().pos.y);
+        s.on_bytes(&at(2, 8, Flags::RESET), 0.0, &mut events);
+        assert!((s.pose().pos.y - 0.15).abs() < 1e-9, "{}", s.pose().pos.y);
     }
 
     #[test]

@@ -120,6 +120,8 @@ telemetry_row! {
     pwm3: i16,
     /// PWM sent to wheel 4.
     pwm4: i16,
+    /// Localization was degraded (samples lost on the link).
+    degraded: bool,
 }
 
 #[cfg(test)]
@@ -143,6 +145,7 @@ mod tests {
             pwm2: -80,
             pwm3: -81,
             pwm4: 71,
+            degraded: false,
         }
     }
 

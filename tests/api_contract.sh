@@ -31,4 +31,4 @@ for _ in $(seq 1 100); do
 done
 [ -n "$addr" ] || { echo "the daemon did not start:"; cat "$data/stderr"; exit 1; }
 
-"$venv/bin/st" --config-file tests/schemathesis.toml run "http://$addr/api/openapi.json" "$@"
+"$venv/bin/st" --config-file tests/schemathesis.toml run "http://$addr/api/openapi.json" --checks all "$@"

@@ -88,3 +88,38 @@ fn ik_baseline_completes_the_complex_paths() {
         assert!(r.completed(), "{p:?}: {:?}", r.end);
     }
 }
+
+/// Protocol 2's cumulative counters: a sample lost to line noise loses no
+/// motion. On a link with 1 % of bytes corrupted (both ways), the estimate
+/// follows the truth as closely as on a clean one, and the run reports the
+/// samples it lost.
+#[test]
+fn a_noisy_link_loses_samples_but_not_motion() {
+    let drift = |rate: f64| {
+        let p = eight();
+        let cfg = RunConfig { controller: ControllerKind::LagPlus, ..paper_run_config(&p) };
+        let mut t = paper_trial(&p, cfg, SEED, vec![]);
+        t.twin.faults.corrupt_byte_rate = rate;
+        t.keep_trace = true;
+        let r = run_trial(&t, &Linearizer::paper()).expect("twin handshake");
+        // The estimate against the truth at the estimate's own instant (the
+        // stamp of its latest sample); at the tick, lost samples also make
+        // the estimate older, which is latency, not lost motion.
+        let worst =
+            r.trace.iter().filter_map(|p| Some((p.est - p.truth_at_sample?).norm())).fold(0.0, f64::max);
+        let at_tick = r.trace.iter().map(|p| (p.est - p.truth).norm()).fold(0.0, f64::max);
+        (r, worst, at_tick)
+    };
+    let (clean, clean_worst, clean_tick) = drift(0.0);
+    let (noisy, noisy_worst, noisy_tick) = drift(0.01);
+    eprintln!(
+        "8 with lag_plus: max |estimate − truth| at the sample {clean_worst:.3} mm clean, {noisy_worst:.3} mm at \
+         1 % corruption; at the tick {clean_tick:.3} / {noisy_tick:.3} mm ({} samples lost, degraded: {})",
+        noisy.end.samples_lost, noisy.end.degraded
+    );
+    assert!(clean.completed() && noisy.completed(), "{:?} / {:?}", clean.end, noisy.end);
+    assert_eq!(clean.end.samples_lost, 0);
+    assert!(noisy.end.samples_lost > 100, "the noise must actually cost samples: {:?}", noisy.end);
+    assert!(noisy_worst < 0.5, "estimate {noisy_worst:.3} mm from the truth");
+    assert!(clean_worst < 0.5, "estimate {clean_worst:.3} mm from the truth");
+}

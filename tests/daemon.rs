@@ -111,7 +111,7 @@ fn estop_stops_the_wheels_aborts_and_latches() {
             .as_array()
             .is_some_and(|w| w.iter().any(|x| x.as_f64().unwrap().abs() > 10.0))
     });
-    let (code, _) = d.send("POST", "/api/estop", "");
+    let (code, _) = d.send("POST", "/api/estop", "{}");
     assert_eq!(code, 200);
     let t0 = Instant::now();
     d.wait_for("/api/sim/truth", Duration::from_secs(2), |t| {
@@ -126,7 +126,7 @@ fn estop_stops_the_wheels_aborts_and_latches() {
     let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
     assert_eq!(code, 409, "new runs refused while latched: {v}");
     assert!(v["error"].as_str().unwrap().contains("e-stop"));
-    d.send("POST", "/api/estop/clear", "");
+    d.send("POST", "/api/estop/clear", "{}");
     let (code, _) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
     assert_eq!(code, 201);
     // A second run while one is active: 409.
@@ -199,13 +199,22 @@ fn auth_with_a_token() {
     assert!(err.contains("token"), "{err}");
     let d = Daemon::start(&data, &["--bind", "0.0.0.0:0", "--token", "s3cret"]);
     let body = r#"{"name":"l","preset":{"kind":"line","alpha0_deg":0}}"#;
-    assert_eq!(d.send("POST", "/api/paths", body).0, 401);
+    let anon = |m: &str, p: &str, b: Option<&[u8]>| support::request(&d.addr, m, p, b, &[]).unwrap().0;
+    assert_eq!(anon("POST", "/api/paths", Some(body.as_bytes())), 401);
     assert_eq!(d.send_with("POST", "/api/paths", body, &[("Authorization", "Bearer nope")]).0, 401);
     assert_eq!(d.send_with("POST", "/api/paths", body, &[("Authorization", "Bearer s3cret")]).0, 201);
-    assert_eq!(d.get("/api/paths").0, 200, "reads need no token");
-    assert_eq!(d.send("POST", "/api/estop", "").0, 401);
-    let (code, _) = support::request(&d.addr, "GET", "/api/ws", None, &[]).unwrap();
-    assert_eq!(code, 401, "the WebSocket needs the token too");
+    assert_eq!(anon("GET", "/api/paths", None), 401, "reads need the token too");
+    assert_eq!(anon("GET", "/api/status", None), 401);
+    assert_eq!(anon("GET", "/metrics", None), 401);
+    assert_eq!(anon("GET", "/api/health", None), 200, "health does not");
+    assert_eq!(anon("GET", "/", None), 200, "nor does the web UI's page");
+    assert_eq!(anon("POST", "/api/estop", Some(b"{}")), 401);
+    assert_eq!(
+        d.send_with("GET", "/api/status", "", &[("Authorization", "bearer s3cret")]).0,
+        200,
+        "scheme case"
+    );
+    assert_eq!(anon("GET", "/api/ws", None), 401, "the WebSocket needs the token too");
     let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     rt.block_on(async {
         assert!(tokio_tungstenite::connect_async(format!("ws://{}/api/ws", d.addr)).await.is_err());
@@ -218,9 +227,11 @@ fn auth_with_a_token() {
 #[test]
 fn validation_names_the_problem() {
     let d = Daemon::start(&temp_dir("valid"), &STALE);
-    let big = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[0,0]"; 200_000].join(","));
-    assert!(big.len() > 1 << 20);
-    assert_eq!(d.send("POST", "/api/paths", &big).0, 413);
+    let big = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[-12345.678,98765.432]"; 200_000].join(","));
+    assert!(big.len() > 4 << 20);
+    let (code, v) = d.send("POST", "/api/paths", &big);
+    assert_eq!(code, 413, "{v}");
+    assert!(v["error"].as_str().unwrap().contains("too large"), "{v}");
     let cases: &[(&str, &str, u16, &str)] = &[
         ("/api/paths", r#"{"name":"x","points":[[0,0],[NaN,1]]}"#, 400, "JSON"),
         ("/api/paths", r#"{"name":"x","points":[[0,0],[1e999,1]]}"#, 400, "JSON"),
@@ -253,10 +264,17 @@ fn validation_names_the_problem() {
         assert!(msg.contains(word), "{path} {body}: error `{msg}` should name {word}");
     }
     let many = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[1.5,2]"; 100_001].join(","));
-    assert!(many.len() < 1 << 20);
     let (code, v) = d.send("POST", "/api/paths", &many);
     assert_eq!(code, 422, "{v}");
     assert!(v["error"].as_str().unwrap().contains("100000"));
+    // The documented 100,000 points fit with realistic decimals (2.3 MB).
+    let pts: Vec<String> = (0..100_000)
+        .map(|i| format!("[{:.3},{:.3}]", -12345.678 + i as f64 * 0.25, 98765.432 - i as f64 * 0.5))
+        .collect();
+    let full = format!(r#"{{"name":"x","points":[{}]}}"#, pts.join(","));
+    assert!(full.len() > 2 << 20);
+    let (code, v) = d.send("POST", "/api/paths", &full);
+    assert_eq!(code, 201, "{v}");
     assert_eq!(d.get("/api/runs/12345").0, 404);
     assert_eq!(d.get("/api/nope").0, 404);
     // The daemon is still fine.
@@ -339,7 +357,7 @@ fn calibration_through_the_api_from_start_to_active() {
     let (code, svg) = d.get_raw(&format!("/api/calibrations/{id}/plots/fits.svg"));
     assert_eq!(code, 200);
     assert!(String::from_utf8_lossy(&svg).starts_with("<svg"));
-    let (code, v) = d.send("POST", &format!("/api/calibrations/{id}/activate"), "");
+    let (code, v) = d.send("POST", &format!("/api/calibrations/{id}/activate"), "{}");
     assert_eq!(code, 200, "{v}");
     let s =
         d.wait_for("/api/status", Duration::from_secs(3), |s| s["calibration"]["name"] != "paper eqs. 9-12");
@@ -349,7 +367,7 @@ fn calibration_through_the_api_from_start_to_active() {
 #[test]
 fn every_rejection_is_json_with_the_documented_status() {
     let d = Daemon::start(&temp_dir("errors"), &STALE);
-    let big = vec![b' '; (1 << 20) + 10];
+    let big = vec![b' '; (4 << 20) + 10];
     let cases: Vec<(&str, &str, Option<&[u8]>, u16)> = vec![
         ("GET", "/api/runs/abc", None, 400),
         ("GET", "/api/runs?limit=many", None, 400),

@@ -188,24 +188,29 @@ fn mouse_counts_integrate_to_the_true_travel_when_noise_is_off() {
     cfg.mice.noise_counts = 0.0;
     cfg.mice.scale_error = [0.0, 0.0];
     let mut ls = lockstep(cfg);
+    // The counters are cumulative and wrap at 2^16: sum the differences.
     let mut counts = [[0i64; 2]; 2];
-    let collect = |ls: &mut Lockstep, counts: &mut [[i64; 2]; 2]| {
+    let mut last = [[0u16; 2]; 2];
+    let collect = |ls: &mut Lockstep, counts: &mut [[i64; 2]; 2], last: &mut [[u16; 2]; 2]| {
         for e in ls.take_events() {
             if let Event::Sample(s) = e {
-                for (total, got) in counts.iter_mut().flatten().zip(s.mice.iter().flatten()) {
-                    *total += *got as i64;
+                for m in 0..2 {
+                    for a in 0..2 {
+                        counts[m][a] += s.mice[m][a].wrapping_sub(last[m][a]) as i16 as i64;
+                        last[m][a] = s.mice[m][a];
+                    }
                 }
             }
         }
     };
     for (duty, us) in [([150, -60, 150, -60], 2_000_000), ([-90, 200, 100, -255], 3_000_000)] {
         ls.hold_pwm(duty, us, |_, _| {});
-        collect(&mut ls, &mut counts);
+        collect(&mut ls, &mut counts, &mut last);
     }
     // Let the last reports out, then compare.
     ls.send(&HostMsg::Stop);
     ls.run_for_us(500_000);
-    collect(&mut ls, &mut counts);
+    collect(&mut ls, &mut counts, &mut last);
     let travel = ls.twin.mouse_travel_mm();
     for m in 0..2 {
         let got = Vec2::new(counts[m][0] as f64 * 0.01, counts[m][1] as f64 * 0.01);

@@ -245,4 +245,22 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
     std::thread::sleep(Duration::from_millis(800));
     browser.screenshot("5-calibration.png");
     browser.wait_text("#cal-active", Duration::from_secs(5), |s| s.contains("twin seed"));
+
+    // A name that is markup is shown as text, never run.
+    let mut f: Value = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+    let evil = r#"<img src=x onerror="window.__xss=1">"#;
+    f["name"] = evil.into();
+    let (code, v) = daemon.send("PUT", "/api/calibration", &f.to_string());
+    assert_eq!(code, 200, "{v}");
+    browser.click("[data-tab=path]");
+    browser.click("[data-tab=calibration]");
+    browser.wait_text("#cals-body", Duration::from_secs(5), |s| s.contains(evil));
+    browser.click("#cals-body tr:first-child button");
+    browser.wait_text("#cal-detail", Duration::from_secs(5), |s| s.contains(evil));
+    browser.wait_text("#cal-active", Duration::from_secs(5), |s| s.contains(evil));
+    std::thread::sleep(Duration::from_millis(500));
+    assert_eq!(
+        browser.script("return window.__xss === undefined && !document.querySelector('img[src=x]');"),
+        json!(true)
+    );
 }

@@ -47,12 +47,26 @@ export async function api(method, path, body) {
   return data;
 }
 
-/// A GET of text (CSV, NDJSON), with the token.
-export async function apiText(path) {
+/// A GET of anything that is not JSON (CSV, NDJSON, SVG), with the token:
+/// images and download links cannot carry the header themselves.
+export async function apiBlob(path) {
   const headers = token() ? { Authorization: `Bearer ${token()}` } : {};
   const r = await fetch(path, { headers });
   if (!r.ok) throw new ApiError(r.status, `${r.status} ${r.statusText}`);
-  return r.text();
+  return r.blob();
+}
+
+export async function apiText(path) {
+  return (await apiBlob(path)).text();
+}
+
+/// Saves a GET response as a file.
+export async function download(path, filename) {
+  const a = document.createElement('a');
+  a.href = URL.createObjectURL(await apiBlob(path));
+  a.download = filename;
+  a.click();
+  setTimeout(() => URL.revokeObjectURL(a.href), 1000);
 }
 
 /// Runs an action, showing any error to the user; returns its result or undefined.

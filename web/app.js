@@ -118,6 +118,10 @@ async function poll() {
     $('loop-p99').textContent = p99.toFixed(2);
     $('loop-pill').className = `pill ${Math.abs(p99 - s.loop.period_ms.nominal) <= 0.2 ? 'ok' : 'warn'}`;
     $('estop').classList.toggle('latched', s.estop);
+    const faults = s.faults.filter(f => !f.startsWith('the robot link') && !f.startsWith('the e-stop'));
+    if (s.link.degraded) faults.push(`link degraded: ${(s.link.loss_fraction * 100).toFixed(0)} % of samples lost`);
+    $('faults').textContent = faults.join(' · ');
+    $('faults').classList.toggle('hidden', faults.length === 0);
     $('estop-clear').classList.toggle('hidden', !s.estop);
     runs.status(s.run);
     $('run-state').textContent = runs.label();

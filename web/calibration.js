@@ -1,7 +1,7 @@
 // The calibration view: start the procedure, follow it, inspect the
 // figures and R² of a result, and make it the active calibration.
 
-import { api, attempt, alertUser } from './api.js';
+import { api, apiBlob, attempt, alertUser } from './api.js';
 import { $, el, button, row } from './dom.js';
 
 export class CalibrationView {
@@ -67,8 +67,10 @@ export class CalibrationView {
     const head = el('tr', {}, ['actuation', 'dead zone', 'R²', 'RMSE [PWM]', 'steps'].map(h => el('th', {}, h)));
     const title = `calibration #${id}: ${f.name}${f.complete ? '' : ' (incomplete)'} · v_max ${f.v_max_mm_s} mm/s`;
     const figures = ['step_responses.svg', 'fits.svg', 'velocity_vs_pwm.svg'].map(name => {
-      const img = el('img', { alt: name, src: `/api/calibrations/${id}/plots/${name}` });
-      img.onerror = () => alertUser(`figure ${name} could not be loaded`);
+      const img = el('img', { alt: name });
+      apiBlob(`/api/calibrations/${id}/plots/${name}`)
+        .then(b => { img.src = URL.createObjectURL(b); })
+        .catch(e => alertUser(`figure ${name} could not be loaded: ${e.message}`));
       return img;
     });
     $('cal-detail').replaceChildren(

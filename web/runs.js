@@ -1,8 +1,8 @@
 // The run panel (controller, reference, speed, gains — live), start and
 // stop, the run history with metrics, and replay of a stored run.
 
-import { api, apiText, attempt, alertUser } from './api.js';
-import { $, button, el, fmt, options, row, sig } from './dom.js';
+import { api, apiText, attempt, alertUser, download } from './api.js';
+import { $, button, fmt, options, row, sig } from './dom.js';
 
 export class RunPanel {
   constructor(field, editor) {
@@ -111,7 +111,7 @@ export class RunPanel {
     const names = new Map(this.editor.paths.map(p => [p.id, p.name]));
     $('runs-body').replaceChildren(...r.runs.map(run => {
       const m = run.metrics;
-      const csv = el('a', { href: `/api/runs/${run.id}/telemetry?format=csv`, download: `run-${run.id}.csv` }, 'csv');
+      const csv = button('csv', () => attempt('downloading the CSV', () => download(`/api/runs/${run.id}/telemetry?format=csv`, `run-${run.id}.csv`)));
       const num = text => ({ text, class: 'num' });
       return row([
         run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,

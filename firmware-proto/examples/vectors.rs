@@ -24,6 +24,8 @@ fn main() {
     for m in vectors::MCU {
         show(m);
     }
+    show(&vectors::FROZEN_HOST);
+    show(&vectors::FROZEN_MCU);
 }
 
 mod vectors {

@@ -29,7 +29,7 @@ pub use message::{FaultCode, Flags, HelloReply, HostMsg, MAX_DUTY, McuMsg, Sampl
 pub use stream::StreamDecoder;
 
 /// Protocol version spoken by this crate; both ends must agree.
-pub const PROTOCOL_VERSION: u16 = 1;
+pub const PROTOCOL_VERSION: u16 = 2;
 
 /// Version of the firmware core, `[major, minor, patch]`.
-pub const FIRMWARE_VERSION: [u8; 3] = [0, 1, 0];
+pub const FIRMWARE_VERSION: [u8; 3] = [0, 2, 0];

@@ -97,9 +97,11 @@ pub struct Sample {
     pub seq: u32,
     /// MCU clock at emission, microseconds since boot; wraps after ~71.6 min.
     pub t_us: u32,
-    /// Mouse counts since the previous sample: `mice[m] = [dx, dy]` for
-    /// mouse 1 (`m = 0`) and mouse 2 (`m = 1`), robot frame (x right, y forward).
-    pub mice: [[i16; 2]; 2],
+    /// Each mouse's counts since boot, per axis, wrapping at 2¹⁶:
+    /// `mice[m] = [x, y]` for mouse 1 (`m = 0`) and mouse 2 (`m = 1`), robot
+    /// frame (x right, y forward). The host takes the difference of
+    /// consecutive samples modulo 2¹⁶, so a lost sample loses no motion.
+    pub mice: [[u16; 2]; 2],
     /// `seq` of the last `SetPwm` applied (0 before the first one).
     pub applied_cmd_seq: u32,
     /// Status bits, see [`Flags`].

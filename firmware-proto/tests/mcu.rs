@@ -195,8 +195,13 @@ fn out_of_range_duty_is_refused() {
     assert_eq!(b.received(), vec![McuMsg::Fault { code: FaultCode::InvalidDuty, detail: 9 }]);
 }
 
+/// The counters as signed values (what the host gets by differencing from 0).
+fn signed(m: [[u16; 2]; 2]) -> [[i16; 2]; 2] {
+    m.map(|a| a.map(|c| c as i16))
+}
+
 #[test]
-fn mouse_packets_accumulate_into_samples() {
+fn mouse_packets_accumulate_into_wrapping_counters() {
     let mut b = Bench::new();
     b.run_ms(4);
     b.mouse(0, pkt(10, -20));
@@ -205,9 +210,19 @@ fn mouse_packets_accumulate_into_samples() {
     b.run_ms(1);
     let s = b.samples();
     assert_eq!(s.len(), 1);
-    assert_eq!(s[0].mice, [[10 - 256, -20 + 255], [-1, 7]]);
+    assert_eq!(signed(s[0].mice), [[10 - 256, -20 + 255], [-1, 7]]);
     b.run_ms(5);
-    assert_eq!(b.samples()[0].mice, [[0, 0], [0, 0]], "counts reset after each sample");
+    let later = b.samples()[0];
+    assert_eq!(signed(later.mice), [[10 - 256, -20 + 255], [-1, 7]], "cumulative: unchanged without packets");
+    // 300 packets of +255 carry mouse 2's x past 2^16: the counter wraps, the difference does not.
+    let before = later.mice[1][0];
+    for _ in 0..300 {
+        b.mouse(1, pkt(255, 0));
+    }
+    b.run_ms(5);
+    let after = b.samples()[0].mice[1][0];
+    assert_eq!(after.wrapping_sub(before), (300u32 * 255 % 65536) as u16);
+    assert!(after < before, "it wrapped");
 }
 
 #[test]
@@ -217,7 +232,7 @@ fn overflow_packets_are_flagged_and_their_axis_dropped() {
     b.mouse(1, Ps2Packet { dx: 255, dy: 3, x_overflow: true, y_overflow: false, buttons: 0 });
     b.run_ms(1);
     let s = b.samples()[0];
-    assert_eq!(s.mice[1], [0, 3]);
+    assert_eq!(s.mice[1], [0, 3], "x overflowed: not counted");
     assert!(s.flags.contains(Flags::MOUSE2_OVERFLOW));
     assert!(!s.flags.contains(Flags::MOUSE1_OVERFLOW));
     b.run_ms(5);

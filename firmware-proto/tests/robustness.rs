@@ -40,7 +40,7 @@ proptest! {
         seqs in prop::collection::vec(any::<u32>(), 1..10),
     ) {
         let msgs: Vec<McuMsg> = seqs.iter().map(|&s| McuMsg::Sample(Sample {
-            seq: s, t_us: s.wrapping_mul(7), mice: [[1, -2], [3, -4]],
+            seq: s, t_us: s.wrapping_mul(7), mice: [[1, 65_534], [3, 65_532]],
             applied_cmd_seq: s / 2, flags: Flags::MOTORS_IDLE, battery_mv: 12_000,
         })).collect();
         let mut stream = garbage.clone();

@@ -38,7 +38,7 @@ fn mcu_msg() -> impl Strategy<Value = McuMsg> {
                 watchdog_ms: w,
             })
         ),
-        (any::<u32>(), any::<u32>(), any::<[[i16; 2]; 2]>(), any::<u32>(), any::<u8>(), any::<u16>())
+        (any::<u32>(), any::<u32>(), any::<[[u16; 2]; 2]>(), any::<u32>(), any::<u8>(), any::<u16>())
             .prop_map(|(seq, t_us, mice, a, f, b)| McuMsg::Sample(Sample {
                 seq,
                 t_us,
@@ -104,7 +104,7 @@ fn worst_case_sizes_fit() {
     let big_sample = McuMsg::Sample(Sample {
         seq: u32::MAX,
         t_us: u32::MAX,
-        mice: [[i16::MIN; 2]; 2],
+        mice: [[u16::MAX; 2]; 2],
         applied_cmd_seq: u32::MAX,
         flags: Flags(0xFF),
         battery_mv: u16::MAX,

@@ -11,7 +11,7 @@ fn unhex(s: &str) -> Vec<u8> {
 
 /// Same order as `msgs::HOST`, then `msgs::MCU`; copied from PROTOCOL.md.
 const HOST_WIRE: &[&str] = &[
-    "00 01 06 01 69 22 de 36 00",
+    "00 01 06 02 d3 73 d7 af 00",
     "00 08 01 ac 02 f0 01 ef 01 07 fd 03 90 65 fc c9 00",
     "00 06 02 a1 8e 0c 3c 00",
     "00 09 03 64 88 27 26 b4 7f 2a 00",
@@ -19,8 +19,8 @@ const HOST_WIRE: &[&str] = &[
 ];
 
 const MCU_WIRE: &[&str] = &[
-    "00 01 02 01 02 01 09 0a 88 27 64 ed 7a 7e f1 00",
-    "00 15 01 d2 09 90 cb f8 02 23 32 05 30 ac 02 44 a8 5f b3 0e 22 59 00",
+    "00 01 02 02 02 02 09 0a 88 27 64 a0 0f 65 f9 00",
+    "00 19 01 d2 09 90 cb f8 02 ee ff 03 19 c0 b8 02 03 ac 02 44 a8 5f 58 f7 40 b8 00",
     "00 0b 02 ef fd b6 f5 0d 3b 75 2b f4 00",
     "00 09 03 01 ac 02 0c 88 8f de 00",
     "00 09 04 64 88 27 9f 8c a8 b7 00",
@@ -54,10 +54,20 @@ fn mcu_vectors() {
     }
 }
 
+/// Version 1's `Hello` and `HelloReply`: their encoding never changes.
+const FROZEN_WIRE: [&str; 2] =
+    ["00 01 06 01 69 22 de 36 00", "00 01 02 01 02 01 09 0a 88 27 64 ed 7a 7e f1 00"];
+
+#[test]
+fn hello_and_its_reply_are_frozen() {
+    check::<HostMsg>(&msgs::FROZEN_HOST, FROZEN_WIRE[0]);
+    check::<McuMsg>(&msgs::FROZEN_MCU, FROZEN_WIRE[1]);
+}
+
 #[test]
 fn protocol_md_carries_the_same_vectors() {
     let doc = include_str!("../PROTOCOL.md");
-    for w in HOST_WIRE.iter().chain(MCU_WIRE) {
+    for w in HOST_WIRE.iter().chain(MCU_WIRE).chain(&FROZEN_WIRE) {
         assert!(doc.contains(w), "PROTOCOL.md lacks the vector `{w}`");
     }
 }

@@ -19,6 +19,13 @@ use crate::robot::Actuation;
 /// Largest dip of a fitted PWM(v), in PWM, a calibration may have.
 pub const MAX_DROP_PWM: f64 = 2.0;
 
+/// How far a fit may stray outside 0..255 at the ends of its range, PWM.
+pub const FIT_OVERSHOOT_PWM: f64 = 10.0;
+
+/// Largest velocity limit a calibration may give, mm/s: beyond any robot of
+/// this class (a 60 mm wheel would need ~160 RPM), so a larger one is a mistake.
+pub const V_MAX_LIMIT_MM_S: f64 = 500.0;
+
 /// The only version this build reads and writes.
 pub const CALIBRATION_VERSION: u32 = 1;
 
@@ -29,8 +36,8 @@ pub struct ActuationFit {
     /// `[c3, c2, c1, c0]`.
     #[schema(min_items = 4, max_items = 4)]
     pub coeffs: [f64; 4],
-    /// First PWM that moves.
-    #[schema(maximum = 255)]
+    /// First PWM that moves, 1..254.
+    #[schema(minimum = 1, maximum = 254)]
     pub dead_zone_pwm: u8,
     /// Coefficient of determination of the fit (absent in hand-written files).
     #[serde(default)]
@@ -109,6 +116,7 @@ pub struct CalibrationFile {
     #[serde(default)]
     pub name: String,
     /// Velocity limit, mm/s.
+    #[schema(exclusive_minimum = 0.0, maximum = 500.0)]
     pub v_max_mm_s: f64,
     /// Per actuation, keyed `W1W4_F`, `W1W4_B`, `W2W3_F`, `W2W3_B`.
     pub actuations: Actuations,
@@ -203,30 +211,50 @@ impl CalibrationFile {
         if self.version != CALIBRATION_VERSION {
             return Err(CalibrationError::Version(self.version));
         }
-        if !(self.v_max_mm_s.is_finite() && self.v_max_mm_s > 0.0 && self.v_max_mm_s <= 1000.0) {
+        let v_max = self.v_max_mm_s;
+        if !(v_max.is_finite() && v_max > 0.0 && v_max <= V_MAX_LIMIT_MM_S) {
             return Err(CalibrationError::Invalid(format!(
-                "v_max_mm_s must be in (0, 1000], got {}",
-                self.v_max_mm_s
+                "v_max_mm_s must be in (0, {V_MAX_LIMIT_MM_S}] mm/s, got {v_max}"
             )));
         }
         let mut curves = Vec::with_capacity(4);
         for a in Actuation::ALL {
             let e = self.actuations.get(a);
+            let bad = |what: String| Err(CalibrationError::Invalid(format!("{}: {what}", a.name())));
             if e.coeffs.iter().any(|c| !c.is_finite()) {
-                return Err(CalibrationError::Invalid(format!("{}: coefficients must be finite", a.name())));
+                return bad("coefficients must be finite".into());
+            }
+            if !(1..=254).contains(&e.dead_zone_pwm) {
+                return bad(format!("dead_zone_pwm must be in 1..254, got {}", e.dead_zone_pwm));
             }
             let cubic = Cubic::new(e.coeffs);
-            // A fit may sag a little where the characteristic is nearly flat
-            // (W2W3_F around 13 mm/s); more than 2 PWM would make the
-            // linearizer command less PWM for more speed.
-            let drop = cubic.max_drop(0.0, self.v_max_mm_s);
+            // Over everything the linearizer can command: within the PWM
+            // range, give or take a fit's overshoot at the ends, which the
+            // linearizer clamps (the paper's own W2W3_B reaches 255.6 at
+            // 37 mm/s; a fit's top lands within a few PWM of 255) …
+            let (lo, hi) = cubic.range(0.0, v_max);
+            if lo < -FIT_OVERSHOOT_PWM || hi > 255.0 + FIT_OVERSHOOT_PWM {
+                return bad(format!(
+                    "PWM(v) must stay within 0..255 over 0..{v_max} mm/s, but spans {lo:.4e}..{hi:.4e}"
+                ));
+            }
+            // … non-decreasing … A fit may sag a little where the
+            // characteristic is nearly flat (W2W3_F around 13 mm/s); the
+            // linearizer commands the running maximum there, but more than
+            // MAX_DROP_PWM would mean the fit is wrong.
+            let drop = cubic.max_drop(0.0, v_max);
             if drop > MAX_DROP_PWM {
-                return Err(CalibrationError::Invalid(format!(
-                    "{}: PWM(v) falls by {drop:.1} PWM somewhere over 0..{} mm/s (at most {MAX_DROP_PWM} allowed): \
-                     the fit is not usable as a linearizer; sweep more PWM values",
-                    a.name(),
-                    self.v_max_mm_s
-                )));
+                return bad(format!(
+                    "PWM(v) must not decrease over 0..{v_max} mm/s, but falls by {drop:.1} PWM (at most \
+                     {MAX_DROP_PWM} allowed): the fit is not usable as a linearizer; sweep more PWM values"
+                ));
+            }
+            // … and reaching the dead zone, or no command would move the wheels.
+            if cubic.eval(v_max) < e.dead_zone_pwm as f64 {
+                return bad(format!(
+                    "PWM(v) never reaches the dead zone ({}) below v_max_mm_s ({v_max}): no command would move the wheels",
+                    e.dead_zone_pwm
+                ));
             }
             curves.push(ActuationCurve { cubic, dead_zone_pwm: e.dead_zone_pwm });
         }
@@ -272,5 +300,20 @@ mod tests {
         f.actuations.get_mut(Actuation::W2W3F).coeffs = [0.0, 0.0, -1.0, 60.0];
         assert!(f.linearizer().unwrap_err().to_string().contains("falls by"));
         assert!(CalibrationFile::from_json("{}").is_err());
+        // What a hostile or broken upload would do to the wheels.
+        let mut f = CalibrationFile::paper();
+        f.actuations.get_mut(Actuation::W1W4B).coeffs = [1e308; 4];
+        let e = f.linearizer().unwrap_err().to_string();
+        assert!(e.contains("W1W4_B") && e.contains("0..255"), "{e}");
+        let mut f = CalibrationFile::paper();
+        f.actuations.get_mut(Actuation::W2W3B).coeffs = [0.0; 4];
+        let e = f.linearizer().unwrap_err().to_string();
+        assert!(e.contains("W2W3_B") && e.contains("never reaches the dead zone"), "{e}");
+        let mut f = CalibrationFile::paper();
+        f.actuations.get_mut(Actuation::W1W4F).dead_zone_pwm = 0;
+        assert!(f.linearizer().unwrap_err().to_string().contains("W1W4_F: dead_zone_pwm"));
+        let mut f = CalibrationFile::paper();
+        f.v_max_mm_s = 1e9;
+        assert!(f.linearizer().unwrap_err().to_string().contains("v_max_mm_s"));
     }
 }

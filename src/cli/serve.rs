@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use mwr::daemon::{ServeConfig, serve};
+use mwr::daemon::{ServeConfig, prepare, serve};
 use mwr::supervisor::SupervisorConfig;
 use serde::Deserialize;
 
@@ -41,6 +41,14 @@ pub struct ServeArgs {
     /// Configuration of the embedded twin (JSON).
     #[arg(long)]
     twin_config: Option<PathBuf>,
+    /// Another name this daemon may be reached by (the Host header), e.g.
+    /// `robot.local`; repeatable. Its address and localhost always work.
+    #[arg(long = "allow-host", value_name = "NAME")]
+    allow_hosts: Vec<String>,
+    /// Another web origin whose pages may use the API, e.g.
+    /// `http://dashboard.lan:3000`; repeatable.
+    #[arg(long = "allow-origin", value_name = "ORIGIN")]
+    allow_origins: Vec<String>,
     /// TOML file with any of the options above (command-line flags win).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -59,6 +67,10 @@ struct FileConfig {
     period_ms: Option<f64>,
     stale_ms: Option<f64>,
     twin_config: Option<PathBuf>,
+    #[serde(default)]
+    allow_hosts: Vec<String>,
+    #[serde(default)]
+    allow_origins: Vec<String>,
 }
 
 fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
@@ -98,22 +110,41 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
                 mouse_spacing_mm: twin.mouse_spacing_mm,
                 ..Default::default()
             },
+            ..SupervisorConfig::default()
         },
         twin,
+        allowed: mwr::daemon::api::guard::Allowed {
+            hosts: a.allow_hosts.into_iter().chain(f.allow_hosts).collect(),
+            origins: a.allow_origins.into_iter().chain(f.allow_origins).collect(),
+        },
     })
+}
+
+/// Lifts the open-file limit to its hard maximum: every connection is a
+/// descriptor, and the default soft limit (often 1024) is a ceiling a busy
+/// dashboard or a hostile client reaches.
+fn raise_file_limit() {
+    use nix::sys::resource::{Resource, getrlimit, setrlimit};
+    if let Ok((soft, hard)) = getrlimit(Resource::RLIMIT_NOFILE)
+        && soft < hard
+    {
+        let _ = setrlimit(Resource::RLIMIT_NOFILE, hard, hard);
+    }
 }
 
 /// Runs the daemon until SIGINT or SIGTERM.
 pub fn run(args: ServeArgs) -> anyhow::Result<()> {
     let cfg = resolve(args)?;
-    cfg.check()?;
+    raise_file_limit();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
+        // Everything that can refuse to start does so before "listening".
+        let bind = cfg.bind;
+        let prepared = prepare(cfg).await?;
         let listener =
-            tokio::net::TcpListener::bind(cfg.bind).await.with_context(|| format!("binding {}", cfg.bind))?;
-        let cfg = ServeConfig { bind: listener.local_addr()?, ..cfg };
-        println!("mwr listening on http://{}/", cfg.bind);
-        serve(cfg, listener, shutdown_signal()).await?;
+            tokio::net::TcpListener::bind(bind).await.with_context(|| format!("binding {bind}"))?;
+        println!("mwr listening on http://{}/", listener.local_addr()?);
+        serve(prepared, listener, shutdown_signal()).await?;
         anyhow::Ok(())
     })
 }

@@ -71,6 +71,24 @@ impl Cubic {
         drop
     }
 
+    /// The smallest and largest PWM(v) over `[v_lo, v_hi]` (a fine grid
+    /// plus the cubic's turning points).
+    pub fn range(&self, v_lo: f64, v_hi: f64) -> (f64, f64) {
+        let [c3, c2, c1, _] = self.coeffs;
+        // Turning points: roots of 3c3 v² + 2c2 v + c1.
+        let (a, b, c) = (3.0 * c3, 2.0 * c2, c1);
+        let mut vs: Vec<f64> = (0..=400).map(|i| v_lo + (v_hi - v_lo) * i as f64 / 400.0).collect();
+        let disc = b * b - 4.0 * a * c;
+        if a != 0.0 && disc >= 0.0 {
+            vs.push((-b + disc.sqrt()) / (2.0 * a));
+            vs.push((-b - disc.sqrt()) / (2.0 * a));
+        }
+        vs.into_iter()
+            .filter(|v| (v_lo..=v_hi).contains(v))
+            .map(|v| self.eval(v))
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p), hi.max(p)))
+    }
+
     /// Whether PWM(v) is strictly increasing on `[0, v_hi]` (checked on a fine grid).
     pub fn is_monotonic(&self, v_hi: f64) -> bool {
         (0..=400).all(|i| self.slope(v_hi * i as f64 / 400.0) > 0.0)
@@ -103,13 +121,23 @@ pub struct ActuationCurve {
     pub dead_zone_pwm: u8,
 }
 
+/// Grid of the monotone envelope, points over [0, v_max].
+const ENVELOPE_POINTS: usize = 512;
+
 /// The four linearization elements and the velocity limit.
+///
+/// What it commands is the *running maximum* of each cubic over
+/// [0, |v|] — never less PWM for more speed — even where a fit sags a
+/// little (a calibration is refused if it sags more than
+/// [`MAX_DROP_PWM`](crate::calibrate::file::MAX_DROP_PWM)).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Linearizer {
     curves: [ActuationCurve; 4],
     v_max_mm_s: f64,
     /// Where each cubic reaches its dead zone; solved once, read every tick.
     v_min_mm_s: [f64; 4],
+    /// Per curve, the cubic's maximum over [0, v_k] on the envelope grid.
+    peak_before: Box<[[f64; ENVELOPE_POINTS]; 4]>,
 }
 
 impl Default for Linearizer {
@@ -126,7 +154,18 @@ impl Linearizer {
             let c = &curves[i];
             c.cubic.solve_v(c.dead_zone_pwm as f64, v_max_mm_s).unwrap_or(0.0)
         });
-        Self { curves, v_max_mm_s, v_min_mm_s }
+        let peak_before = Box::new(std::array::from_fn(|i| {
+            let mut peak = f64::MIN;
+            std::array::from_fn(|k| {
+                peak = peak.max(curves[i].cubic.eval(Self::grid_v(v_max_mm_s, k)));
+                peak
+            })
+        }));
+        Self { curves, v_max_mm_s, v_min_mm_s, peak_before }
+    }
+
+    fn grid_v(v_max: f64, k: usize) -> f64 {
+        v_max * k as f64 / (ENVELOPE_POINTS - 1) as f64
     }
 
     /// The paper's coefficients.
@@ -156,7 +195,10 @@ impl Linearizer {
         }
         let a = Actuation::of_wheel(index, v_mm_s);
         let v = v_mm_s.abs().min(self.v_max_mm_s);
-        let pwm = self.curves[a.index()].cubic.eval(v).round().clamp(0.0, 255.0) as i16;
+        let k = ((v / self.v_max_mm_s) * (ENVELOPE_POINTS - 1) as f64) as usize;
+        let envelope =
+            self.curves[a.index()].cubic.eval(v).max(self.peak_before[a.index()][k.min(ENVELOPE_POINTS - 1)]);
+        let pwm = envelope.round().clamp(0.0, 255.0) as i16;
         if v_mm_s < 0.0 { -pwm } else { pwm }
     }
 
@@ -196,6 +238,21 @@ mod tests {
         }
         let v255 = PAPER_CUBICS[3].solve_v(255.0, 60.0).unwrap();
         assert!((36.5..38.5).contains(&v255), "W2W3_B tops out at {v255}");
+    }
+
+    #[test]
+    fn a_sagging_fit_is_commanded_by_its_monotone_envelope() {
+        // Rises to 60 at 10 mm/s, dips to ~58 by 15, then rises again.
+        let sag = Cubic::new([0.004, -0.14, 1.6, 50.0]);
+        assert!(!sag.is_monotonic(30.0));
+        let curve = ActuationCurve { cubic: sag, dead_zone_pwm: 50 };
+        let l = Linearizer::new([curve; 4], 30.0);
+        let mut last = 0;
+        for i in 1..=300 {
+            let p = l.pwm(0, i as f64 * 0.1);
+            assert!(p >= last, "{} mm/s: {p} after {last}", i as f64 * 0.1);
+            last = p;
+        }
     }
 
     #[test]

@@ -223,8 +223,8 @@ impl Path {
 }
 
 /// A generated path (the API's `preset`), every shape starting at the origin.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum Preset {
     /// A straight line from the origin. `alpha0_deg` is measured as the paper's
     /// α: the start as seen from the end, so the line runs toward α0 + 180°
@@ -259,6 +259,43 @@ pub enum Preset {
         #[schema(exclusive_minimum = 0.0, maximum = 100000.0, default = 100.0)]
         radius_mm: f64,
     },
+}
+
+/// By hand, so that an error names the field (see [`crate::tagged`]).
+impl<'de> Deserialize<'de> for Preset {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Line {
+            alpha0_deg: f64,
+            #[serde(default = "default_line_length")]
+            length_mm: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Shape {
+            #[serde(default = "default_size")]
+            size_mm: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Circle {
+            #[serde(default = "default_radius")]
+            radius_mm: f64,
+        }
+        use crate::tagged::{fields, split, unknown};
+        let (kind, rest) = split(d, "kind")?;
+        Ok(match kind.as_str() {
+            "line" => {
+                let Line { alpha0_deg, length_mm } = fields(rest)?;
+                Preset::Line { alpha0_deg, length_mm }
+            }
+            "eight" => Preset::Eight { size_mm: fields::<Shape, _>(rest)?.size_mm },
+            "infinity" => Preset::Infinity { size_mm: fields::<Shape, _>(rest)?.size_mm },
+            "circle" => Preset::Circle { radius_mm: fields::<Circle, _>(rest)?.radius_mm },
+            other => return Err(unknown("kind", other, &["line", "eight", "infinity", "circle"])),
+        })
+    }
 }
 
 fn default_line_length() -> f64 {

@@ -12,6 +12,7 @@
 //! this process and reached through the same serial code.
 
 pub mod api;
+pub mod http;
 pub mod link;
 pub mod loop_stats;
 pub mod robot_loop;
@@ -90,6 +91,8 @@ pub struct ServeConfig {
     pub twin: TwinConfig,
     /// The supervisor: staleness limit, geometry, localization.
     pub supervisor: SupervisorConfig,
+    /// Other hosts and origins the API accepts.
+    pub allowed: api::guard::Allowed,
 }
 
 /// Why the daemon could not start.
@@ -103,6 +106,9 @@ pub enum ServeError {
     /// Storage.
     #[error(transparent)]
     Storage(#[from] storage::StorageError),
+    /// Another daemon uses the data directory.
+    #[error("{0}")]
+    Locked(String),
     /// The calibration file.
     #[error("calibration {0}: {1}")]
     Calibration(PathBuf, String),
@@ -122,14 +128,22 @@ impl ServeConfig {
     }
 }
 
-/// Runs the daemon on `listener` until `shutdown` resolves; then stops the
-/// robot (waiting for its confirmation), flushes storage and returns.
-pub async fn serve(
+/// A daemon that has checked everything that can fail before it listens:
+/// the configuration, the data directory's lock, the database, the
+/// calibration.
+pub struct Prepared {
     cfg: ServeConfig,
-    listener: TcpListener,
-    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
-) -> Result<(), ServeError> {
+    _lock: storage::lock::DataLock,
+    db: Db,
+    linearizer: (String, Linearizer),
+    defaults: RunDefaults,
+}
+
+/// Checks the configuration, takes the data directory and loads what the
+/// daemon starts with; every refusal names its cause.
+pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     cfg.check()?;
+    let lock = storage::lock::DataLock::acquire(&cfg.data_dir).map_err(ServeError::Locked)?;
     let (db, interrupted) = Db::open(&cfg.data_dir)?;
     if interrupted > 0 {
         tracing::warn!(runs = interrupted, "found runs cut short by a crash; marked interrupted");
@@ -139,6 +153,19 @@ pub async fn serve(
         Some(json) => serde_json::from_str(&json).unwrap_or_default(),
         None => RunDefaults::default(),
     };
+    Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults })
+}
+
+/// Runs the daemon on `listener` until `shutdown` resolves; then stops the
+/// robot (waiting for its confirmation), drains HTTP (bounded), flushes
+/// storage and returns.
+pub async fn serve(
+    prepared: Prepared,
+    listener: TcpListener,
+    shutdown: impl std::future::Future<Output = ()> + Send + 'static,
+) -> Result<(), ServeError> {
+    let Prepared { cfg, _lock, db, linearizer, defaults } = prepared;
+    let cfg = ServeConfig { bind: listener.local_addr().map_err(|e| ServeError::Io("listener", e))?, ..cfg };
 
     let (serial, twin, driver) = match &cfg.serial {
         Some(p) => (p.clone(), None, None),
@@ -169,15 +196,19 @@ pub async fn serve(
             &cfg.supervisor.geometry,
             cfg.supervisor.localizer.mouse_spacing_mm,
         ),
+        guard: api::guard::Guard::new(cfg.bind, cfg.allowed.clone()),
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);
-    let server = axum::serve(listener, app).with_graceful_shutdown(async move {
+    // First the robot stops (and confirms it), then HTTP drains, bounded.
+    let stop_robot = async move {
         shutdown.await;
         tracing::info!("shutting down: stopping the robot");
         let _ = control.command(Command::Shutdown).await;
-    });
-    let result = server.await.map_err(|e| ServeError::Io("http server", e));
+    };
+    let result = http::serve(listener, app, stop_robot, http::HttpLimits::default())
+        .await
+        .map_err(|e| ServeError::Io("http server", e));
     // The loop has confirmed the stop (or timed out); make sure it is gone, then flush.
     let _ = tokio::task::spawn_blocking(move || thread.join()).await;
     db.flush().await;

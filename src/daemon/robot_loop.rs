@@ -78,6 +78,18 @@ pub struct LoopStatus {
     pub alive: bool,
 }
 
+/// One tick's telemetry as published: when, what, and the JSON the
+/// WebSocket sends (serialized once for every client).
+#[derive(Debug, Clone)]
+pub struct Published {
+    /// When the loop published it.
+    pub at: Instant,
+    /// The message.
+    pub telemetry: crate::supervisor::TickTelemetry,
+    /// `telemetry` as JSON.
+    pub json: Bytes,
+}
+
 /// The loop has stopped (the daemon is shutting down).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
 #[error("the control loop has stopped")]
@@ -93,8 +105,9 @@ struct Request {
 pub struct LoopHandle {
     cmd: mpsc::Sender<Request>,
     estop: mpsc::Sender<oneshot::Sender<()>>,
-    /// Telemetry stream (one JSON message per tick).
-    pub telemetry: broadcast::Sender<Bytes>,
+    /// Telemetry stream (one message per tick); a reader that falls more
+    /// than 64 behind skips ahead.
+    pub telemetry: broadcast::Sender<Arc<Published>>,
     status: watch::Receiver<Arc<LoopStatus>>,
 }
 
@@ -184,7 +197,7 @@ struct Adapter {
     link: Link,
     db: Db,
     cmd_tx: mpsc::Sender<Request>,
-    telemetry: broadcast::Sender<Bytes>,
+    telemetry: broadcast::Sender<Arc<Published>>,
     status_tx: watch::Sender<Arc<LoopStatus>>,
     stats: PeriodStats,
     realtime: bool,
@@ -316,8 +329,8 @@ impl Adapter {
         for r in a.store {
             match r {
                 Record::Telemetry { run_id, row } => self.db.send(StorageMsg::Telemetry { run_id, row }),
-                Record::RunEnded { id, state, reason, metrics } => {
-                    self.db.send(StorageMsg::FinishRun { id, state, reason, metrics })
+                Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
+                    self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
                 }
                 Record::CalibrationEnded { records, stopped_because } => self.fit(records, stopped_because),
             }
@@ -326,7 +339,8 @@ impl Adapter {
             && self.telemetry.receiver_count() > 0
             && let Ok(json) = serde_json::to_vec(&t)
         {
-            let _ = self.telemetry.send(Bytes::from(json));
+            let p = Published { at: Instant::now(), telemetry: t, json: Bytes::from(json) };
+            let _ = self.telemetry.send(Arc::new(p));
         }
         if let Some(why) = failed {
             self.close(why);

@@ -38,6 +38,9 @@ pub struct MouseSim {
     jitter_us: u32,
     noise_counts: f64,
     rng: Rng,
+    /// Unplugged since the last report: a replugged PS/2 mouse is reset by
+    /// its host and reports only motion from then on.
+    replugged: bool,
     /// Current fault condition.
     pub condition: MouseCondition,
 }
@@ -57,6 +60,7 @@ impl MouseSim {
             jitter_us: cfg.report_jitter_us.min(cfg.report_period_us.max(100) - 50),
             noise_counts: cfg.noise_counts,
             rng,
+            replugged: false,
             condition: MouseCondition::default(),
         }
     }
@@ -88,7 +92,11 @@ impl MouseSim {
         let j = self.jitter_us as f64;
         self.next_report_us += (self.period_us as f64 + self.rng.range(-j, j)) as u64;
         if self.condition.unplugged {
+            self.replugged = true;
             return None;
+        }
+        if std::mem::take(&mut self.replugged) {
+            self.last_read = self.position_counts.map(|c| c.floor() as i64);
         }
         let mut delta = [0i64; 2];
         for (axis, d) in delta.iter_mut().enumerate() {

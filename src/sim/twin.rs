@@ -92,7 +92,13 @@ pub struct Twin {
     travel_mm: [Vec2; 2],
     /// Earliest next report of either mouse (saves polling both every step).
     next_mouse_us: u64,
+    /// The true pose after each of the last [`HISTORY`] steps, by step count.
+    history: Box<[Pose; HISTORY]>,
+    steps: u64,
 }
+
+/// Steps of pose history kept for [`Twin::pose_at`] (256 ms at 1 kHz).
+const HISTORY: usize = 256;
 
 impl Twin {
     /// A twin at rest at the origin, its MCU just booted.
@@ -111,6 +117,8 @@ impl Twin {
             resets: 0,
             travel_mm: [Vec2::ZERO; 2],
             next_mouse_us: 0,
+            history: Box::new([Pose::ORIGIN; HISTORY]),
+            steps: 0,
             t_us: 0,
             cfg,
         };
@@ -155,6 +163,8 @@ impl Twin {
         self.mice[1].roll(motion.mouse2_mm);
         self.travel_mm[0] += motion.mouse1_mm;
         self.travel_mm[1] += motion.mouse2_mm;
+        self.steps += 1;
+        self.history[(self.steps % HISTORY as u64) as usize] = self.plant.pose();
         if now >= self.next_mouse_us {
             for m in 0..2 {
                 if let Some(p) = self.mice[m].poll(now) {
@@ -204,6 +214,15 @@ impl Twin {
             twist: self.plant.twist(),
             duty: self.fw.pwm().0,
         }
+    }
+
+    /// The true pose at twin time `t_us` (the MCU's clock), if it is among
+    /// the last 256 ms: for judging an estimate made from a sample stamped
+    /// `t_us` without the sample's age in the error.
+    pub fn pose_at(&self, t_us: u64) -> Option<Pose> {
+        let step = t_us / self.step_us();
+        (step <= self.steps && self.steps - step < HISTORY as u64 && step > 0)
+            .then(|| self.history[(step % HISTORY as u64) as usize])
     }
 
     /// Total floor travel under each mouse in its own frame, mm: what a

@@ -7,7 +7,7 @@ use super::{
     TickTelemetry, Tuning,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
-use crate::control::run::{Outcome, Run};
+use crate::control::run::{Outcome, Run, RunTick};
 use crate::telemetry::TelemetryRow;
 
 impl Supervisor {
@@ -23,7 +23,15 @@ impl Supervisor {
                     "run started"
                 );
                 let first_seq = self.session.next_seq();
-                self.job = Some(Job::Run { id: r.id, path_id: r.path_id, run: Box::new(run), first_seq });
+                let lost_at_start = self.session.stats().samples_lost;
+                self.job = Some(Job::Run {
+                    id: r.id,
+                    path_id: r.path_id,
+                    run: Box::new(run),
+                    first_seq,
+                    lost_at_start,
+                    degraded: false,
+                });
                 Ok(())
             }
             Command::StopRun(id) => match &self.job {
@@ -56,7 +64,7 @@ impl Supervisor {
             }
             Command::SetLinearizer(name, lin) => {
                 tracing::info!(calibration = %name, "linearizer changed");
-                self.linearizer = (name, lin);
+                self.linearizer = (name, *lin);
                 Ok(())
             }
             Command::StartCalibration(cfg) => {
@@ -138,9 +146,12 @@ impl Supervisor {
                     self.end_job(None, out);
                     return;
                 }
+                let duty = super::slew(self.pwm, tick.pwm, self.cfg.max_pwm_step);
+                let tick = RunTick { pwm: duty, ..tick };
                 self.last_tick = Some(tick);
-                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose) });
-                tick.pwm
+                let degraded = self.session.loss_fraction() > self.cfg.degraded_loss;
+                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose, degraded) });
+                duty
             }
             Some(Job::Calibration { cal, .. }) => match cal.tick(t, pose) {
                 CalCommand::Pwm(d) => {
@@ -163,7 +174,7 @@ impl Supervisor {
     pub(super) fn end_job(&mut self, reason: Option<StopReason>, out: &mut Actions) {
         self.last_tick = None;
         match self.job.take() {
-            Some(Job::Run { id, mut run, .. }) => {
+            Some(Job::Run { id, mut run, lost_at_start, degraded, .. }) => {
                 if let Some(r) = &reason {
                     run.abort(r.to_string());
                 }
@@ -182,6 +193,8 @@ impl Supervisor {
                     state,
                     reason: why.map(str::to_string),
                     metrics: *run.metrics(),
+                    samples_lost: self.session.stats().samples_lost - lost_at_start,
+                    degraded,
                 });
             }
             Some(Job::Calibration { cal, .. }) => {
@@ -232,11 +245,12 @@ impl Supervisor {
             link_state: self.link.phase,
             rotating: tick.is_some_and(|k| k.rotating),
             estop: self.estop,
+            degraded: self.degraded(),
         }
     }
 }
 
-fn row(k: crate::control::run::RunTick, pose: crate::geometry::Pose) -> TelemetryRow {
+fn row(k: RunTick, pose: crate::geometry::Pose, degraded: bool) -> TelemetryRow {
     let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = k.wheel_v_mm_s;
     let [pwm1, pwm2, pwm3, pwm4] = k.pwm;
     TelemetryRow {
@@ -255,5 +269,6 @@ fn row(k: crate::control::run::RunTick, pose: crate::geometry::Pose) -> Telemetr
         pwm2,
         pwm3,
         pwm4,
+        degraded,
     }
 }

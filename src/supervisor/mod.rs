@@ -63,6 +63,16 @@ pub struct SupervisorConfig {
     pub geometry: WheelGeometry,
     /// Localization.
     pub localizer: LocalizerConfig,
+    /// Largest change of a wheel's PWM from one tick to the next while a
+    /// run drives: a reversal at full duty (510) takes 8 ticks (120 ms) at
+    /// the default 64, however a controller or calibration behaves.
+    pub max_pwm_step: u16,
+    /// A run is stopped when this many samples in a row are lost (their
+    /// motion is bridged by the counters, but not its shape): 20 = 100 ms.
+    pub max_gap_samples: u32,
+    /// Localization counts as *degraded* above this fraction of samples
+    /// lost over the last second.
+    pub degraded_loss: f64,
 }
 
 impl Default for SupervisorConfig {
@@ -72,8 +82,20 @@ impl Default for SupervisorConfig {
             stale_after_s: 0.05,
             geometry: WheelGeometry::default(),
             localizer: LocalizerConfig::default(),
+            max_pwm_step: DEFAULT_MAX_PWM_STEP,
+            max_gap_samples: 20,
+            degraded_loss: 0.10,
         }
     }
+}
+
+/// Default of [`SupervisorConfig::max_pwm_step`].
+pub const DEFAULT_MAX_PWM_STEP: u16 = 64;
+
+/// `want`, moved from `last` by at most `step` per wheel.
+pub fn slew(last: [i16; 4], want: [i16; 4], step: u16) -> [i16; 4] {
+    let s = step.min(510) as i16;
+    std::array::from_fn(|i| last[i] + (want[i] - last[i]).clamp(-s, s))
 }
 
 /// Something that happened.
@@ -116,7 +138,7 @@ pub enum Command {
     /// Change the active run's controller, gains or speed.
     Tune(Tuning),
     /// Use another linearizer from now on.
-    SetLinearizer(String, Linearizer),
+    SetLinearizer(String, Box<Linearizer>),
     /// Start the calibration procedure.
     StartCalibration(CalibrationConfig),
     /// Stop the calibration (keeping what was measured).
@@ -172,6 +194,10 @@ pub enum Record {
         reason: Option<String>,
         /// Final metrics (estimated pose).
         metrics: TrackingMetrics,
+        /// Samples lost during the run (bridged by the counters).
+        samples_lost: u64,
+        /// Localization was degraded at some point of the run.
+        degraded: bool,
     },
     /// The calibration procedure ended: fit and store its steps.
     CalibrationEnded {
@@ -204,7 +230,7 @@ impl Actions {
 
 /// The active job.
 enum Job {
-    Run { id: i64, path_id: i64, run: Box<Run>, first_seq: u32 },
+    Run { id: i64, path_id: i64, run: Box<Run>, first_seq: u32, lost_at_start: u64, degraded: bool },
     Calibration { cal: Box<Calibrator>, first_seq: u32 },
 }
 
@@ -417,6 +443,14 @@ impl Supervisor {
                 self.halt(StopReason::MouseTimeout(m), out);
             }
         }
+        let gap = self.session.last_gap();
+        if gap > self.cfg.max_gap_samples && self.job.is_some() {
+            let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
+            self.halt(StopReason::LocalizationGap(gap, ms), out);
+        }
+        if let Some(Job::Run { degraded, .. }) = &mut self.job {
+            *degraded |= self.session.loss_fraction() > self.cfg.degraded_loss;
+        }
         // The flag persists until a SetPwm re-arms the watchdog: only a trip
         // after this job's first command counts.
         let first_seq = match &self.job {
@@ -473,6 +507,34 @@ impl Supervisor {
             calibration_job: self.cal_job.clone(),
             estop: self.estop,
             pwm: self.pwm,
+            faults: self.faults(),
+            degraded: self.degraded(),
+            loss_fraction: self.session.loss_fraction(),
         }
+    }
+
+    /// Whether localization is degraded: too many samples lost lately.
+    pub fn degraded(&self) -> bool {
+        self.session.loss_fraction() > self.cfg.degraded_loss
+    }
+
+    /// Every fault that keeps a job from starting, in words.
+    pub fn faults(&self) -> Vec<String> {
+        let mut f = Vec::new();
+        if self.link.phase != LinkPhase::Ready {
+            f.push(format!("the robot link is {}", self.link.phase.name()));
+        }
+        if self.estop {
+            f.push("the e-stop is latched".into());
+        }
+        for m in 0..2 {
+            if self.mouse_timeout[m] {
+                f.push(format!("mouse {} is not reporting", m + 1));
+            }
+        }
+        if self.session.localizer().mouse_fault() {
+            f.push("the two mice disagree (one lifted or slipping)".into());
+        }
+        f
     }
 }

@@ -22,6 +22,9 @@ pub enum StopReason {
     Requested,
     /// The daemon is shutting down.
     Shutdown,
+    /// So many samples in a row were lost that dead reckoning cannot
+    /// bridge them safely (the count, and how long they cover, ms).
+    LocalizationGap(u32, f64),
 }
 
 impl std::fmt::Display for StopReason {
@@ -45,6 +48,9 @@ impl std::fmt::Display for StopReason {
             StopReason::EStop => write!(f, "e-stop"),
             StopReason::Requested => write!(f, "stopped by request"),
             StopReason::Shutdown => write!(f, "the daemon is shutting down"),
+            StopReason::LocalizationGap(n, ms) => {
+                write!(f, "localization gap: {n} samples ({ms:.0} ms) lost in a row, too long to bridge")
+            }
         }
     }
 }

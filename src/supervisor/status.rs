@@ -73,6 +73,8 @@ pub struct TickTelemetry {
     pub rotating: bool,
     /// E-stop latched.
     pub estop: bool,
+    /// Localization is degraded (samples lost on the link).
+    pub degraded: bool,
 }
 
 /// Live tuning of the active run.
@@ -167,4 +169,10 @@ pub struct SupervisorStatus {
     pub estop: bool,
     /// PWM commanded now.
     pub pwm: [i16; 4],
+    /// Every fault that keeps jobs from starting, in words.
+    pub faults: Vec<String>,
+    /// Localization is degraded: too many samples lost in the last second.
+    pub degraded: bool,
+    /// Fraction of the last second's samples that were lost.
+    pub loss_fraction: f64,
 }

@@ -37,13 +37,24 @@ struct Rig {
     seq: u32,
     applied: u32,
     flags: Flags,
+    /// Counts each mouse moves per sample.
     counts: [[i16; 2]; 2],
+    /// The MCU's cumulative counters.
+    total: [[u16; 2]; 2],
 }
 
 impl Rig {
     fn new() -> Self {
         let sup = Supervisor::new(SupervisorConfig::default(), ("paper".into(), Linearizer::paper()));
-        Self { sup, now: 0.0, seq: 0, applied: 0, flags: Flags::empty(), counts: [[0; 2]; 2] }
+        Self {
+            sup,
+            now: 0.0,
+            seq: 0,
+            applied: 0,
+            flags: Flags::empty(),
+            counts: [[0; 2]; 2],
+            total: [[0; 2]; 2],
+        }
     }
 
     /// Port opened and handshake answered: the link is ready.
@@ -72,10 +83,15 @@ impl Rig {
 
     fn sample(&mut self) -> Actions {
         self.seq += 1;
+        for m in 0..2 {
+            for a in 0..2 {
+                self.total[m][a] = self.total[m][a].wrapping_add(self.counts[m][a] as u16);
+            }
+        }
         let s = Sample {
             seq: self.seq,
             t_us: self.seq * 5_000,
-            mice: self.counts,
+            mice: self.total,
             applied_cmd_seq: self.applied,
             flags: self.flags,
             battery_mv: 12_200,
@@ -412,4 +428,26 @@ fn stop_is_sent_once_per_batch() {
     r.flags = Flags::RESET.with(Flags::MOUSE1_TIMEOUT);
     let a = r.sample();
     assert_eq!(a.send.iter().filter(|m| **m == HostMsg::Stop).count(), 1, "{:?}", a.send);
+}
+
+#[test]
+fn run_commands_change_by_at_most_the_slew_limit_per_tick() {
+    assert_eq!(slew([255, -255, 0, 10], [-255, 255, 30, 10], 64), [191, -191, 30, 10]);
+    let mut r = Rig::ready();
+    // A target 100 mm behind: the controller asks for full speed backward at once.
+    let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, -100.0)]).unwrap());
+    let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
+    r.command(Command::StartRun(Box::new(RunStart { id: 1, path_id: 1, path, cfg }))).0.unwrap();
+    let mut last = [0i16; 4];
+    for _ in 0..10 {
+        for m in r.period().send {
+            if let HostMsg::SetPwm { duty, .. } = m {
+                for (d, l) in duty.iter().zip(last) {
+                    assert!((d - l).abs() <= DEFAULT_MAX_PWM_STEP as i16, "{last:?} → {duty:?}");
+                }
+                last = duty;
+            }
+        }
+    }
+    assert!(last.iter().any(|d| d.abs() > DEFAULT_MAX_PWM_STEP as i16), "it still gets there: {last:?}");
 }

@@ -5,15 +5,19 @@
 use std::io::{BufRead, BufReader, Read};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
-/// A running daemon; killed on drop.
+/// A running daemon; killed on drop. Requests carry its token, if it has one.
 pub struct Daemon {
     pub child: Child,
     pub addr: String,
     pub data: PathBuf,
+    pub token: Option<String>,
+    /// Everything it logged to stderr so far.
+    pub log: Arc<Mutex<String>>,
 }
 
 /// A fresh temporary directory.
@@ -70,8 +74,19 @@ impl Daemon {
         // Keep draining stdout and stderr so the child never blocks on a full pipe.
         std::thread::spawn(move || for _ in out.lines() {});
         let err = child.stderr.take().unwrap();
-        std::thread::spawn(move || for _ in BufReader::new(err).lines() {});
-        let d = Daemon { child, addr, data: data.to_path_buf() };
+        let log = Arc::new(Mutex::new(String::new()));
+        let sink = log.clone();
+        std::thread::spawn(move || {
+            for line in BufReader::new(err).lines().map_while(Result::ok) {
+                if let Ok(mut l) = sink.lock() {
+                    l.push_str(&line);
+                    l.push('\n');
+                }
+            }
+        });
+        let token =
+            extra.iter().position(|a| *a == "--token").and_then(|i| extra.get(i + 1)).map(|t| t.to_string());
+        let d = Daemon { child, addr, data: data.to_path_buf(), token, log };
         d.wait_ready(Duration::from_secs(20));
         Ok(d)
     }
@@ -90,8 +105,30 @@ impl Daemon {
         panic!("robot link not ready within {within:?}");
     }
 
+    /// What the daemon logged so far.
+    pub fn logged(&self) -> String {
+        self.log.lock().map(|l| l.clone()).unwrap_or_default()
+    }
+
+    fn req(
+        &self,
+        method: &str,
+        path: &str,
+        body: Option<&[u8]>,
+        headers: &[(&str, &str)],
+    ) -> std::io::Result<(u16, Vec<u8>)> {
+        let bearer = self.token.as_ref().map(|t| format!("Bearer {t}"));
+        let mut all: Vec<(&str, &str)> = headers.to_vec();
+        if let Some(b) = &bearer
+            && !headers.iter().any(|(k, _)| k.eq_ignore_ascii_case("authorization"))
+        {
+            all.push(("Authorization", b));
+        }
+        request(&self.addr, method, path, body, &all)
+    }
+
     pub fn try_get(&self, path: &str) -> std::io::Result<(u16, Value)> {
-        let (code, body) = request(&self.addr, "GET", path, None, &[])?;
+        let (code, body) = self.req("GET", path, None, &[])?;
         Ok((code, serde_json::from_slice(&body).unwrap_or(Value::Null)))
     }
 
@@ -100,7 +137,7 @@ impl Daemon {
     }
 
     pub fn get_raw(&self, path: &str) -> (u16, Vec<u8>) {
-        request(&self.addr, "GET", path, None, &[]).unwrap()
+        self.req("GET", path, None, &[]).unwrap()
     }
 
     pub fn send(&self, method: &str, path: &str, body: &str) -> (u16, Value) {
@@ -108,7 +145,7 @@ impl Daemon {
     }
 
     pub fn send_with(&self, method: &str, path: &str, body: &str, headers: &[(&str, &str)]) -> (u16, Value) {
-        let (code, b) = request(&self.addr, method, path, Some(body.as_bytes()), headers).unwrap();
+        let (code, b) = self.req(method, path, Some(body.as_bytes()), headers).unwrap();
         (code, serde_json::from_slice(&b).unwrap_or(Value::Null))
     }
 

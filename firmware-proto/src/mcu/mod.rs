@@ -33,11 +33,11 @@ pub const MOUSE_TIMEOUT_US: u32 = 25_000;
 /// Resolution of the paper's ball mice.
 pub const UM_PER_COUNT: u16 = 10;
 
-/// Per-mouse accumulation between samples.
+/// Per-mouse state: the decoder and the wrapping cumulative counters.
 #[derive(Debug, Clone, Copy, Default)]
 struct Mouse {
     decoder: Ps2Decoder,
-    counts: [i32; 2],
+    counts: [u16; 2],
     last_packet_us: u32,
     timed_out: bool,
     sync_reported: bool,
@@ -141,12 +141,13 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
                 if p.x_overflow || p.y_overflow {
                     self.latched = self.latched.with(Flags::mouse_overflow(m));
                 }
-                // An overflowed axis carries no usable value.
+                // An overflowed axis carries no usable value. Counters wrap
+                // (two's complement), which the host undoes by differencing.
                 if !p.x_overflow {
-                    mouse.counts[0] += p.dx as i32;
+                    mouse.counts[0] = mouse.counts[0].wrapping_add(p.dx as u16);
                 }
                 if !p.y_overflow {
-                    mouse.counts[1] += p.dy as i32;
+                    mouse.counts[1] = mouse.counts[1].wrapping_add(p.dy as u16);
                 }
             }
             Some(Err(ps2::Ps2Error::Sync)) if !mouse.sync_reported => {
@@ -184,13 +185,10 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
     }
 
     fn emit_sample(&mut self, now: u32) {
-        let mut mice = [[0i16; 2]; 2];
+        let mut mice = [[0u16; 2]; 2];
         let mut flags = self.latched;
-        for (m, mouse) in self.mice.iter_mut().enumerate() {
-            for (out, count) in mice[m].iter_mut().zip(&mut mouse.counts) {
-                *out = (*count).clamp(i16::MIN as i32, i16::MAX as i32) as i16;
-                *count = 0;
-            }
+        for (m, mouse) in self.mice.iter().enumerate() {
+            mice[m] = mouse.counts;
             if mouse.timed_out {
                 flags = flags.with(Flags::mouse_timeout(m));
             }

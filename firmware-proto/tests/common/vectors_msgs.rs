@@ -3,7 +3,7 @@
 use firmware_proto::{FaultCode, Flags, HelloReply, HostMsg, McuMsg, Sample};
 
 pub const HOST: &[HostMsg] = &[
-    HostMsg::Hello { protocol_version: 1 },
+    HostMsg::Hello { protocol_version: 2 },
     HostMsg::SetPwm { seq: 300, duty: [120, -120, 0, -255] },
     HostMsg::Stop,
     HostMsg::Configure { watchdog_ms: 100, sample_period_us: 5000 },
@@ -12,8 +12,8 @@ pub const HOST: &[HostMsg] = &[
 
 pub const MCU: &[McuMsg] = &[
     McuMsg::HelloReply(HelloReply {
-        protocol_version: 1,
-        firmware_version: [0, 1, 0],
+        protocol_version: 2,
+        firmware_version: [0, 2, 0],
         um_per_count: 10,
         sample_period_us: 5000,
         watchdog_ms: 100,
@@ -21,7 +21,7 @@ pub const MCU: &[McuMsg] = &[
     McuMsg::Sample(Sample {
         seq: 1234,
         t_us: 6_170_000,
-        mice: [[-18, 25], [-3, 24]],
+        mice: [[65_518, 25], [40_000, 3]],
         applied_cmd_seq: 300,
         flags: Flags(Flags::MOUSE2_OVERFLOW.0 | Flags::MOTORS_IDLE.0),
         battery_mv: 12_200,
@@ -30,3 +30,15 @@ pub const MCU: &[McuMsg] = &[
     McuMsg::Fault { code: FaultCode::InvalidDuty, detail: 300 },
     McuMsg::Configured { watchdog_ms: 100, sample_period_us: 5000 },
 ];
+
+/// `Hello` and `HelloReply` of protocol version 1: frozen, so a host of any
+/// version reads them and can name the MCU's version.
+pub const FROZEN_HOST: HostMsg = HostMsg::Hello { protocol_version: 1 };
+/// See [`FROZEN_HOST`].
+pub const FROZEN_MCU: McuMsg = McuMsg::HelloReply(HelloReply {
+    protocol_version: 1,
+    firmware_version: [0, 1, 0],
+    um_per_count: 10,
+    sample_period_us: 5000,
+    watchdog_ms: 100,
+});

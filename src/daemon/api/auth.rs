@@ -1,30 +1,46 @@
-//! The bearer token: with one configured, mutating requests and the
-//! WebSocket need `Authorization: Bearer <token>` (the WebSocket may pass
-//! `?token=` instead, because browsers cannot set headers on it).
+//! The bearer token. With one configured, every `/api` route but
+//! `/api/health` — reads too — and `/metrics` need
+//! `Authorization: Bearer <token>` (the scheme is case-insensitive, RFC 9110
+//! §11.1). The WebSocket may pass `?token=` (percent-encoded) instead,
+//! because browsers cannot set headers on it. The web UI's static files need
+//! nothing. The token is compared in constant time and never logged.
 
 use axum::extract::{Request, State};
-use axum::http::{HeaderMap, Method, StatusCode};
+use axum::http::{StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
 use super::{ApiError, Shared};
 
+/// Whether `path` is behind the token.
+fn guarded(path: &str) -> bool {
+    (path.starts_with("/api/") && path != "/api/health") || path == "/metrics"
+}
+
+/// The token a request presents, if any.
+fn presented(req: &Request) -> Option<String> {
+    let bearer = req
+        .headers()
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.split_once(' '))
+        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
+        .map(|(_, t)| t.trim().to_string());
+    if bearer.is_some() || req.uri().path() != "/api/ws" {
+        return bearer;
+    }
+    let query = req.uri().query()?;
+    let raw = query.split('&').find_map(|kv| kv.strip_prefix("token="))?;
+    percent_encoding::percent_decode_str(raw).decode_utf8().ok().map(|t| t.into_owned())
+}
+
 /// The middleware.
-pub async fn auth(State(state): State<Shared>, headers: HeaderMap, req: Request, next: Next) -> Response {
+pub async fn auth(State(state): State<Shared>, req: Request, next: Next) -> Response {
     let Some(token) = state.token.as_deref() else { return next.run(req).await };
-    let path = req.uri().path();
-    let needs = !matches!(*req.method(), Method::GET | Method::HEAD | Method::OPTIONS) || path == "/api/ws";
-    if !needs {
+    if !guarded(req.uri().path()) {
         return next.run(req).await;
     }
-    let bearer = headers
-        .get(axum::http::header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.strip_prefix("Bearer "))
-        .map(str::trim);
-    let query = req.uri().query().and_then(|q| q.split('&').find_map(|kv| kv.strip_prefix("token=")));
-    let given = bearer.or(if path == "/api/ws" { query } else { None });
-    if given.is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
+    if presented(&req).is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
         next.run(req).await
     } else {
         ApiError(StatusCode::UNAUTHORIZED, "missing or wrong bearer token (Authorization: Bearer …)".into())
@@ -34,4 +50,29 @@ pub async fn auth(State(state): State<Shared>, headers: HeaderMap, req: Request,
 
 fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
     a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn req(uri: &str, auth: Option<&str>) -> Request {
+        let mut b = Request::builder().uri(uri);
+        if let Some(a) = auth {
+            b = b.header(header::AUTHORIZATION, a);
+        }
+        b.body(axum::body::Body::empty()).unwrap()
+    }
+
+    #[test]
+    fn schemes_and_query_tokens() {
+        assert_eq!(presented(&req("/api/runs", Some("bearer s3"))).as_deref(), Some("s3"));
+        assert_eq!(presented(&req("/api/runs", Some("BEARER s3"))).as_deref(), Some("s3"));
+        assert_eq!(presented(&req("/api/runs", Some("Basic s3"))), None);
+        assert_eq!(presented(&req("/api/ws?token=a%2Fb%40c%2Bd%3D", None)).as_deref(), Some("a/b@c+d="));
+        assert_eq!(presented(&req("/api/runs?token=x", None)), None, "query tokens only for the WebSocket");
+        assert!(
+            guarded("/api/status") && guarded("/metrics") && !guarded("/api/health") && !guarded("/app.js")
+        );
+    }
 }

@@ -8,7 +8,7 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::extract::{ApiPath, JsonBody, MaybeJson, check_name};
+use super::extract::{ApiPath, JsonBody, check_name};
 use super::robot::Empty;
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
@@ -109,14 +109,18 @@ pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<ActiveCal
 async fn activate_file(state: &Shared, file: CalibrationFile, id: i64) -> ApiResult<()> {
     let lin = file.linearizer().map_err(|e| ApiError::invalid(e.to_string()))?;
     let name = if file.name.is_empty() { format!("calibration {id}") } else { file.name };
-    state.control.command(Command::SetLinearizer(name, lin)).await??;
+    state.control.command(Command::SetLinearizer(name, Box::new(lin))).await??;
     Ok(())
 }
 
 /// Upload a calibration file and make it active.
 #[utoipa::path(put, path = "/api/calibration", tag = "calibration", operation_id = "put_calibration",
     request_body = CalibrationFile,
-    responses((status = 200, description = "stored and active", body = Activated)))]
+    responses((status = 200, description = "stored and active", body = Activated, links(
+        ("GetCalibration" = (operation_id = "get_stored_calibration", parameters(("id" = "$response.body#/id")))),
+        ("ActivateCalibration" = (operation_id = "activate_calibration", parameters(("id" = "$response.body#/id")))),
+        ("CalibrationPlot" = (operation_id = "calibration_plot", parameters(("id" = "$response.body#/id"))))
+    ))))]
 pub async fn put_active(
     State(state): State<Shared>,
     JsonBody(file): JsonBody<CalibrationFile>,
@@ -163,13 +167,13 @@ pub async fn get_one(
 /// Make a stored calibration the active one.
 #[utoipa::path(post, path = "/api/calibrations/{id}/activate", tag = "calibration", operation_id = "activate_calibration",
     params(("id" = i64, Path, description = "calibration id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
-    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "active", body = Activated),
               (status = 404, description = "no such calibration", body = ErrorBody)))]
 pub async fn activate(
     State(state): State<Shared>,
     ApiPath(id): ApiPath<i64>,
-    MaybeJson(_empty): MaybeJson<Empty>,
+    JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<Activated>> {
     let f = load(&state, id).await?;
     f.linearizer().map_err(|e| ApiError::invalid(format!("calibration {id}: {e}")))?;
@@ -200,12 +204,12 @@ pub async fn plot(
 
 /// Start the calibration procedure.
 #[utoipa::path(post, path = "/api/calibration/run", tag = "calibration", operation_id = "start_calibration",
-    request_body(content = Option<CalibrationConfig>, description = "the sweep; nothing means the defaults"),
+    request_body(content = CalibrationConfig, description = "the sweep; `{}` is the defaults"),
     responses((status = 202, description = "started", body = CalibrationStarted),
               (status = 409, description = "a run or calibration is active, the e-stop is latched, or the link is not ready", body = ErrorBody)))]
 pub async fn start(
     State(state): State<Shared>,
-    MaybeJson(cfg): MaybeJson<CalibrationConfig>,
+    JsonBody(cfg): JsonBody<CalibrationConfig>,
 ) -> ApiResult<(StatusCode, Json<CalibrationStarted>)> {
     cfg.validate().map_err(ApiError::invalid)?;
     let estimated_s = cfg.estimated_duration_s();
@@ -223,11 +227,11 @@ pub async fn job(State(state): State<Shared>) -> ApiResult<Json<CalibrationJobSt
 
 /// Stop the procedure; what was measured is fitted and stored.
 #[utoipa::path(post, path = "/api/calibration/stop", tag = "calibration", operation_id = "stop_calibration",
-    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "stopping", body = Stopping)))]
 pub async fn stop(
     State(state): State<Shared>,
-    MaybeJson(_empty): MaybeJson<Empty>,
+    JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<Stopping>> {
     state.control.command(Command::StopCalibration).await??;
     Ok(Json(Stopping { stopping: true }))

@@ -84,21 +84,23 @@ pub fn finish(mut doc: utoipa::openapi::OpenApi) -> utoipa::openapi::OpenApi {
     doc.info.version = env!("CARGO_PKG_VERSION").to_string();
     for (path, item) in doc.paths.paths.iter_mut() {
         let ops = [&mut item.get, &mut item.put, &mut item.post, &mut item.delete];
-        for (i, op) in ops.into_iter().enumerate() {
+        for op in ops.into_iter() {
             let Some(op) = op.as_mut() else { continue };
-            let mutating = i > 0;
             let has_params = op.parameters.as_ref().is_some_and(|p| !p.is_empty());
             if op.request_body.is_some() {
                 add(op, "400", "malformed JSON, or not a JSON object");
-                add(op, "413", "the body is larger than 1 MiB");
+                add(op, "413", "the body is larger than 4 MiB");
+                add(op, "415", "the body is not declared `Content-Type: application/json`");
                 add(op, "422", "a field is invalid (the message names it)");
             }
             if has_params {
                 add(op, "400", "a path or query parameter is malformed");
             }
-            if mutating || path == "/api/ws" {
+            if path != "/api/health" {
                 add(op, "401", "missing or wrong bearer token (only when the daemon has one)");
             }
+            add(op, "403", "sent by a web page of another origin");
+            add(op, "421", "the Host header does not name this daemon");
             add(op, "503", "the daemon is shutting down");
         }
     }

@@ -15,11 +15,8 @@ use super::error::ApiError;
 /// the field. 400 for malformed JSON, 422 for JSON of the wrong shape.
 pub struct JsonBody<T>(pub T);
 
-/// Like [`JsonBody`], but an empty body (or `null`) means `T::default()` —
-/// for requests whose fields are all optional.
-pub struct MaybeJson<T>(pub T);
-
-/// The raw bytes of a body, with the size limit turned into a JSON 413.
+/// The raw bytes of a JSON body: declared `application/json` (415
+/// otherwise), the size limit turned into a JSON 413.
 pub struct RawBody(pub Bytes);
 
 fn body_error(e: BytesRejection) -> ApiError {
@@ -34,7 +31,9 @@ fn body_error(e: BytesRejection) -> ApiError {
 impl<S: Send + Sync> FromRequest<S> for RawBody {
     type Rejection = ApiError;
 
+    /// The body of a request declared `application/json` (415 otherwise).
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
+        super::guard::content_type(req.method(), req.headers())?;
         Bytes::from_request(req, state).await.map(RawBody).map_err(body_error)
     }
 }
@@ -45,19 +44,6 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequest<S> for JsonBody<T> {
     async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
         let RawBody(bytes) = RawBody::from_request(req, state).await?;
         parse_json(&bytes).map(JsonBody)
-    }
-}
-
-impl<S: Send + Sync, T: DeserializeOwned + Default> FromRequest<S> for MaybeJson<T> {
-    type Rejection = ApiError;
-
-    async fn from_request(req: Request, state: &S) -> Result<Self, Self::Rejection> {
-        let RawBody(bytes) = RawBody::from_request(req, state).await?;
-        let text = bytes.trim_ascii();
-        if text.is_empty() || text == b"null" {
-            return Ok(MaybeJson(T::default()));
-        }
-        parse_json(&bytes).map(MaybeJson)
     }
 }
 

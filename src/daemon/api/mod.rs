@@ -16,6 +16,7 @@ mod calibration;
 mod docs;
 pub mod error;
 pub mod extract;
+pub mod guard;
 mod paths;
 pub mod robot;
 mod runs;
@@ -39,8 +40,9 @@ use super::storage::Db;
 use crate::sim::PtyTwin;
 pub use error::{ApiError, ApiResult, ErrorBody};
 
-/// Largest request body.
-pub const BODY_LIMIT: usize = 1 << 20;
+/// Largest request body: 100,000 path points with realistic decimals fit
+/// (`[-12345.678,98765.432],` is 23 bytes a point).
+pub const BODY_LIMIT: usize = 4 << 20;
 
 /// Shared by every handler.
 pub struct AppState {
@@ -56,6 +58,8 @@ pub struct AppState {
     pub defaults: RwLock<RunDefaults>,
     /// The robot, as `/api/robot` describes it.
     pub robot: robot::RobotJson,
+    /// Host, Origin and Content-Type checks.
+    pub guard: guard::Guard,
 }
 
 /// Shared state as handlers receive it.
@@ -101,6 +105,7 @@ pub fn router(state: Shared) -> Router {
     api.fallback(assets::serve)
         .layer(axum::Extension(doc))
         .layer(middleware::from_fn_with_state(state.clone(), auth::auth))
+        .layer(middleware::from_fn_with_state(state.clone(), guard::guard))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .layer(middleware::from_fn(error::json_errors))
         .with_state(state)

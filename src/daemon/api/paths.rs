@@ -131,7 +131,10 @@ fn build(body: &[u8]) -> ApiResult<(String, Path, Option<Preset>)> {
 /// Store a path.
 #[utoipa::path(post, path = "/api/paths", tag = "paths", operation_id = "create_path",
     request_body(content = inline(NewPath), description = "`{name, points}` or `{name, preset}`"),
-    responses((status = 201, description = "stored", body = PathCreated)))]
+    responses((status = 201, description = "stored", body = PathCreated, links(
+        ("GetPath" = (operation_id = "get_path", parameters(("id" = "$response.body#/id")))),
+        ("DeletePath" = (operation_id = "delete_path", parameters(("id" = "$response.body#/id"))))
+    ))))]
 pub async fn create(
     State(state): State<Shared>,
     RawBody(body): RawBody,

@@ -6,7 +6,7 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::extract::{JsonBody, MaybeJson, check_range};
+use super::extract::{JsonBody, check_range};
 use super::runs::check_tuning;
 use super::status::loop_status;
 use super::{ApiResult, ErrorBody, Shared};
@@ -32,11 +32,11 @@ pub struct EStopState {
 
 /// Motors off now, the run aborted, new runs refused until cleared.
 #[utoipa::path(post, path = "/api/estop", tag = "robot", operation_id = "estop",
-    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "latched; the loop has sent Stop", body = EStopState)))]
 pub async fn estop(
     State(state): State<Shared>,
-    MaybeJson(_empty): MaybeJson<Empty>,
+    JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<EStopState>> {
     state.control.estop().await?;
     state.db.flush().await;
@@ -45,11 +45,11 @@ pub async fn estop(
 
 /// Allow runs again.
 #[utoipa::path(post, path = "/api/estop/clear", tag = "robot", operation_id = "estop_clear",
-    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "cleared", body = EStopState)))]
 pub async fn estop_clear(
     State(state): State<Shared>,
-    MaybeJson(_empty): MaybeJson<Empty>,
+    JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<EStopState>> {
     state.control.command(Command::EStopClear).await??;
     Ok(Json(EStopState { estop: false }))
@@ -194,12 +194,12 @@ pub struct PoseReset {
 
 /// Restart dead reckoning (default: the origin, facing +y).
 #[utoipa::path(post, path = "/api/pose/reset", tag = "robot", operation_id = "reset_pose",
-    request_body(content = Option<PoseBody>, description = "the new pose; nothing means the origin"),
+    request_body(content = PoseBody, description = "the new pose; `{}` is the origin"),
     responses((status = 200, description = "reset", body = PoseReset),
               (status = 409, description = "a run or calibration is active", body = ErrorBody)))]
 pub async fn reset_pose(
     State(state): State<Shared>,
-    MaybeJson(b): MaybeJson<PoseBody>,
+    JsonBody(b): JsonBody<PoseBody>,
 ) -> ApiResult<Json<PoseReset>> {
     check_range("x_mm", b.x_mm, -1e5, 1e5, true)?;
     check_range("y_mm", b.y_mm, -1e5, 1e5, true)?;

@@ -10,6 +10,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::extract::{ApiPath, ApiQuery, JsonBody, check_range};
+use super::robot::Empty;
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::{ControllerKind, Gains};
@@ -91,7 +92,11 @@ pub(super) fn check_tuning(speed: f64, pos_kp: f64, head_kp: f64, v_max: f64) ->
 
 /// Start a run.
 #[utoipa::path(post, path = "/api/runs", tag = "runs", operation_id = "create_run", request_body = NewRun,
-    responses((status = 201, description = "started", body = RunCreated),
+    responses((status = 201, description = "started", body = RunCreated, links(
+                  ("GetRun" = (operation_id = "get_run", parameters(("id" = "$response.body#/id")))),
+                  ("StopRun" = (operation_id = "stop_run", parameters(("id" = "$response.body#/id")))),
+                  ("RunTelemetry" = (operation_id = "run_telemetry", parameters(("id" = "$response.body#/id"))))
+              )),
               (status = 404, description = "no such path", body = ErrorBody),
               (status = 409, description = "another run or a calibration is active, the e-stop is latched, \
                 the link is not ready, or the speed exceeds the calibration's limit", body = ErrorBody)))]
@@ -203,10 +208,15 @@ pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> 
 /// Stop a run (the motors stop at once).
 #[utoipa::path(post, path = "/api/runs/{id}/stop", tag = "runs", operation_id = "stop_run",
     params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "stopped", body = RunStopped),
               (status = 404, description = "no such run", body = ErrorBody),
               (status = 409, description = "the run is not running", body = ErrorBody)))]
-pub async fn stop(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<RunStopped>> {
+pub async fn stop(
+    State(state): State<Shared>,
+    ApiPath(id): ApiPath<i64>,
+    JsonBody(Empty {}): JsonBody<Empty>,
+) -> ApiResult<Json<RunStopped>> {
     match state.control.command(Command::StopRun(id)).await? {
         Ok(()) => {
             state.db.flush().await;

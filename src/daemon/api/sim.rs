@@ -6,7 +6,7 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::extract::{JsonBody, MaybeJson};
+use super::extract::JsonBody;
 use super::robot::Empty;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::sim::{FaultKind, PtyTwin};
@@ -35,8 +35,8 @@ pub struct Truth {
 }
 
 /// A fault to inject, for `duration_s` (ignored by `mcu_reset`).
-#[derive(Debug, Clone, Copy, Deserialize, ToSchema)]
-#[serde(tag = "kind", rename_all = "snake_case", deny_unknown_fields)]
+#[derive(Debug, Clone, Copy, ToSchema)]
+#[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FaultRequest {
     /// Nothing crosses the line either way.
     LinkCut {
@@ -76,6 +76,61 @@ pub enum FaultRequest {
         #[schema(minimum = 0.0, maximum = 3600.0)]
         duration_s: f64,
     },
+}
+
+/// By hand, so that an error names the field (see [`crate::tagged`]).
+impl<'de> Deserialize<'de> for FaultRequest {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Timed {
+            duration_s: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct None {}
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Mouse {
+            mouse: u8,
+            duration_s: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Slip {
+            mouse: u8,
+            factor: f64,
+            duration_s: f64,
+        }
+        use crate::tagged::{fields, split, unknown};
+        let (kind, rest) = split(d, "kind")?;
+        Ok(match kind.as_str() {
+            "link_cut" => FaultRequest::LinkCut { duration_s: fields::<Timed, _>(rest)?.duration_s },
+            "mcu_reset" => {
+                fields::<None, _>(rest)?;
+                FaultRequest::McuReset {}
+            }
+            "mouse_lifted" => {
+                let Mouse { mouse, duration_s } = fields(rest)?;
+                FaultRequest::MouseLifted { mouse, duration_s }
+            }
+            "mouse_slip" => {
+                let Slip { mouse, factor, duration_s } = fields(rest)?;
+                FaultRequest::MouseSlip { mouse, factor, duration_s }
+            }
+            "mouse_unplugged" => {
+                let Mouse { mouse, duration_s } = fields(rest)?;
+                FaultRequest::MouseUnplugged { mouse, duration_s }
+            }
+            other => {
+                return Err(unknown(
+                    "kind",
+                    other,
+                    &["link_cut", "mcu_reset", "mouse_lifted", "mouse_slip", "mouse_unplugged"],
+                ));
+            }
+        })
+    }
 }
 
 impl FaultRequest {
@@ -159,12 +214,12 @@ pub async fn inject(
 
 /// End every injected fault.
 #[utoipa::path(post, path = "/api/sim/faults/clear", tag = "sim", operation_id = "sim_clear",
-    request_body(content = Option<Empty>, description = "nothing, or `{}`"),
+    request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "cleared", body = Cleared),
               (status = 404, description = "no twin: a real robot is connected", body = ErrorBody)))]
 pub async fn clear(
     State(state): State<Shared>,
-    MaybeJson(_empty): MaybeJson<Empty>,
+    JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<Cleared>> {
     twin(&state)?.clear_faults();
     Ok(Json(Cleared { cleared: true }))

@@ -58,6 +58,10 @@ pub struct LinkJson {
     pub firmware: Option<String>,
     /// The MCU's protocol version after a mismatch.
     pub robot_protocol: Option<u16>,
+    /// Fraction of the last second's samples lost on the line.
+    pub loss_fraction: f64,
+    /// Localization is degraded: too many samples lost (their motion is bridged).
+    pub degraded: bool,
 }
 
 /// Loop periods over the last ticks, ms.
@@ -154,6 +158,8 @@ pub struct StatusResponse {
     pub calibration: CalibrationStatus,
     /// E-stop latched.
     pub estop: bool,
+    /// Every active fault that keeps runs and calibrations from starting.
+    pub faults: Vec<String>,
     /// WebSocket subscribers.
     pub ws_clients: usize,
     /// Whether the robot is the embedded twin.
@@ -195,6 +201,8 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
             battery_mv: sup.battery_mv,
             firmware: sup.firmware.map(|v| format!("{}.{}.{}", v[0], v[1], v[2])),
             robot_protocol: sup.robot_protocol,
+            loss_fraction: sup.loss_fraction,
+            degraded: sup.degraded,
         },
         control_loop: LoopJson {
             ticks: f.ticks,
@@ -229,6 +237,7 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
             job: sup.calibration_job.clone(),
         },
         estop: sup.estop,
+        faults: sup.faults.clone(),
         ws_clients: state.control.telemetry.receiver_count(),
         sim: state.twin.is_some(),
     }))

@@ -1,17 +1,37 @@
 //! `GET /api/ws`: one JSON message per control tick (`TickTelemetry`).
 //!
-//! Every client reads the loop's broadcast channel through its own cursor. A
-//! client that falls behind by more than the channel holds (64 ticks, about
-//! a second) skips ahead and loses messages; the loop never waits for it.
+//! Every client reads the loop's broadcast channel through its own cursor,
+//! so the loop never waits for anyone. What a client is sent is bounded in
+//! count (the channel holds 64 ticks; a client further behind skips ahead)
+//! and in age (a message older than [`MAX_AGE`] when its turn comes is
+//! dropped). The socket's send buffer is kept small, so the kernel cannot
+//! hold minutes of old messages for a client that stopped reading; a client
+//! whose send has not completed within [`STALL`] is disconnected (and the
+//! web UI reconnects). What a stalled client's own kernel already received
+//! is beyond the server's reach.
 
-use axum::extract::State;
+use std::os::fd::BorrowedFd;
+use std::sync::Arc;
+use std::time::Duration;
+
 use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{Message, Utf8Bytes, WebSocket, WebSocketUpgrade};
+use axum::extract::{Extension, State};
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use tokio::sync::broadcast::error::RecvError;
 
 use super::{ApiError, ErrorBody, Shared};
+use crate::daemon::http::ConnSocket;
+use crate::daemon::robot_loop::Published;
+
+/// A message older than this is not sent.
+pub const MAX_AGE: Duration = Duration::from_secs(1);
+/// A client whose send does not complete within this is disconnected.
+pub const STALL: Duration = Duration::from_secs(1);
+/// The socket's send buffer, bytes (the kernel doubles it): about a second
+/// of telemetry.
+const SEND_BUFFER: usize = 8 * 1024;
 
 /// Upgrades to a WebSocket streaming telemetry.
 #[utoipa::path(get, path = "/api/ws", tag = "status", operation_id = "telemetry_stream",
@@ -19,12 +39,14 @@ use super::{ApiError, ErrorBody, Shared};
               (status = 426, description = "not a WebSocket request: upgrade required", body = ErrorBody)))]
 pub async fn upgrade(
     State(state): State<Shared>,
+    socket: Option<Extension<ConnSocket>>,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Response {
     match ws {
         Ok(ws) => {
             let rx = state.control.telemetry.subscribe();
-            ws.on_upgrade(move |socket| stream(socket, rx))
+            let fd = socket.map(|Extension(s)| s);
+            ws.on_upgrade(move |ws| stream(ws, rx, fd))
         }
         // Whatever is missing, the answer is the same: upgrade (RFC 9110 §15.5.22).
         Err(e) => ApiError(
@@ -35,14 +57,43 @@ pub async fn upgrade(
     }
 }
 
-async fn stream(mut socket: WebSocket, mut rx: tokio::sync::broadcast::Receiver<bytes::Bytes>) {
+/// Runs `f` on the connection's socket.
+fn with_socket(s: Option<ConnSocket>, f: impl FnOnce(BorrowedFd<'_>)) {
+    if let Some(ConnSocket(raw)) = s {
+        // SAFETY: the descriptor belongs to the TCP connection this
+        // WebSocket was upgraded from; `stream` owns that connection (inside
+        // `socket`) until it returns, so the descriptor is open and refers
+        // to this socket whenever this runs.
+        f(unsafe { BorrowedFd::borrow_raw(raw) });
+    }
+}
+
+async fn stream(
+    mut socket: WebSocket,
+    mut rx: tokio::sync::broadcast::Receiver<Arc<Published>>,
+    fd: Option<ConnSocket>,
+) {
+    with_socket(fd, |s| {
+        let _ = nix::sys::socket::setsockopt(&s, nix::sys::socket::sockopt::SndBuf, &SEND_BUFFER);
+    });
     loop {
         tokio::select! {
             msg = rx.recv() => match msg {
-                Ok(bytes) => {
-                    let Ok(text) = Utf8Bytes::try_from(bytes) else { continue };
-                    if socket.send(Message::Text(text)).await.is_err() {
-                        return;
+                Ok(p) if p.at.elapsed() > MAX_AGE => continue,
+                Ok(p) => {
+                    let Ok(text) = Utf8Bytes::try_from(p.json.clone()) else { continue };
+                    match tokio::time::timeout(STALL, socket.send(Message::Text(text))).await {
+                        Ok(Ok(())) => {}
+                        Ok(Err(_)) => return,
+                        Err(_) => {
+                            tracing::info!("a WebSocket client stopped reading; disconnecting it");
+                            // Reset rather than close: nothing more of ours reaches it.
+                            with_socket(fd, |s| {
+                                let linger = nix::libc::linger { l_onoff: 1, l_linger: 0 };
+                                let _ = nix::sys::socket::setsockopt(&s, nix::sys::socket::sockopt::Linger, &linger);
+                            });
+                            return;
+                        }
                     }
                 }
                 Err(RecvError::Lagged(_)) => continue,

@@ -24,6 +24,7 @@ use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::telemetry::{ColumnValue, TelemetryRow};
 
+pub mod lock;
 mod read;
 pub mod schema;
 
@@ -74,6 +75,10 @@ pub struct RunRecord {
     pub calibration: String,
     /// The full run configuration.
     pub config: RunConfig,
+    /// Samples lost on the link during the run (their motion is bridged).
+    pub samples_lost: u64,
+    /// Localization was degraded at some point of the run.
+    pub degraded: bool,
 }
 
 /// A stored path.
@@ -141,6 +146,10 @@ pub enum StorageMsg {
         reason: Option<String>,
         /// Final metrics.
         metrics: TrackingMetrics,
+        /// Samples lost during the run.
+        samples_lost: u64,
+        /// Localization was degraded.
+        degraded: bool,
     },
     /// Store a path; replies with its id.
     SavePath {
@@ -367,10 +376,23 @@ fn handle(conn: &Connection, msg: StorageMsg) {
             let _ = reply.send(r);
         }
         StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
-        StorageMsg::FinishRun { id, state, reason, metrics: m } => log(conn.execute(
+        StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } => log(conn.execute(
             "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae = ?5, ise = ?6,
-               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9 WHERE id = ?1",
-            params![id, state, reason, now, m.iae, m.ise, m.max_error_mm, m.rms_error_mm, m.duration_s],
+               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11
+             WHERE id = ?1",
+            params![
+                id,
+                state,
+                reason,
+                now,
+                m.iae,
+                m.ise,
+                m.max_error_mm,
+                m.rms_error_mm,
+                m.duration_s,
+                samples_lost as i64,
+                degraded
+            ],
         )),
         StorageMsg::SavePath { name, points, preset, length_mm, reply } => {
             let pts = serde_json::to_string(&points).unwrap_or_else(|_| "[]".into());

@@ -26,7 +26,7 @@ pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>
 }
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
-    iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config FROM runs";
+    iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded FROM runs";
 
 fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
     let config: String = r.get(14)?;
@@ -51,6 +51,8 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
         },
         calibration: r.get(13)?,
         config,
+        samples_lost: r.get::<_, i64>(15)? as u64,
+        degraded: r.get(16)?,
     })
 }
 

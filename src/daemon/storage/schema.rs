@@ -53,6 +53,12 @@ const MIGRATIONS: &[M<'static>] = &[
          ALTER TABLE telemetry RENAME COLUMN v3 TO v3_mm_s;
          ALTER TABLE telemetry RENAME COLUMN v4 TO v4_mm_s;",
     ),
+    // 3: protocol 2 bridges lost samples; runs and ticks say how degraded they were.
+    M::up(
+        "ALTER TABLE runs ADD COLUMN samples_lost INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE runs ADD COLUMN degraded INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE telemetry ADD COLUMN degraded INTEGER NOT NULL DEFAULT 0;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.
