@@ -107,14 +107,7 @@ impl Harness {
 
     /// A harness on the twin `twin` with the daemon's defaults.
     pub fn with_defaults(twin: TwinConfig, linearizer: Linearizer) -> Result<Self, HarnessError> {
-        let cfg = SupervisorConfig {
-            geometry: twin.geometry,
-            localizer: crate::control::localization::LocalizerConfig {
-                mouse_spacing_mm: twin.mouse_spacing_mm,
-                ..Default::default()
-            },
-            ..SupervisorConfig::default()
-        };
+        let cfg = SupervisorConfig { robot: twin.robot.clone(), ..SupervisorConfig::default() };
         Self::new(twin, cfg, linearizer)
     }
 

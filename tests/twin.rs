@@ -54,7 +54,7 @@ impl Lockstep {
 }
 
 fn lockstep(cfg: TwinConfig) -> Lockstep {
-    let localizer = LocalizerConfig { mouse_spacing_mm: cfg.mouse_spacing_mm, ..Default::default() };
+    let localizer = LocalizerConfig { mouse_spacing_mm: cfg.robot.mouse_spacing_mm, ..Default::default() };
     let mut ls = Lockstep { twin: Twin::new(cfg), session: Session::new(localizer), events: Vec::new() };
     let hello = ls.session.hello();
     ls.send(&hello);
@@ -123,7 +123,7 @@ fn a_diagonal_drive_slowly_turns_the_robot_by_its_imbalance() {
         // Slip off: its random walk is of the same order as the drift over 8 s.
         let mut cfg = TwinConfig { seed, ..TwinConfig::default() };
         cfg.actuators.slip_sigma = 0.0;
-        let lever = cfg.geometry.lever_mm();
+        let lever = cfg.robot.geometry().lever_mm();
         let mut ls = lockstep(cfg);
         let secs = 8.0;
         ls.hold_pwm(Actuation::W1W4F.duties(120), (secs * 1e6) as u64, |_, _| {});

@@ -23,8 +23,9 @@ export class Field {
 
   /// The robot to draw, from GET /api/robot.
   setRobot(robot) {
-    const hw = robot.half_track_mm, hl = robot.half_wheelbase_mm;
-    const wheelR = robot.wheel_diameter_mm / 2, wheelW = Math.max(10, wheelR * 0.8);
+    const w = robot.description.wheels;
+    const hw = w.half_track_mm, hl = w.half_wheelbase_mm;
+    const wheelR = w.diameter_mm / 2, wheelW = Math.max(10, wheelR * 0.8);
     this.#shape = {
       body: { w: 2 * hw + 2 * wheelW + 10, l: 2 * hl + 2 * wheelR + 10 },
       wheels: robot.wheels_mm,

@@ -6,6 +6,8 @@ use firmware_proto::{
 };
 use proptest::prelude::*;
 
+// The frozen messages are for the vector test; this target uses the list.
+#[allow(dead_code)]
 #[path = "common/vectors_msgs.rs"]
 mod msgs;
 

@@ -59,11 +59,13 @@ where
     T: serde::Serialize + serde::de::DeserializeOwned + PartialEq + core::fmt::Debug,
 {
     let mut out = [0u8; MAX_FRAME_LEN];
-    let n = encode_frame(msg, &mut out).expect("every message fits MAX_FRAME_LEN");
+    let n = encode_frame(msg, &mut out)
+        .map_err(|e| TestCaseError::fail(format!("does not fit a frame: {e:?}")))?;
     prop_assert_eq!(out[0], 0);
     prop_assert_eq!(out[n - 1], 0);
     prop_assert!(!out[1..n - 1].contains(&0));
-    let decoded: T = decode_frame(&mut out[1..n - 1]).unwrap();
+    let decoded: T = decode_frame(&mut out[1..n - 1])
+        .map_err(|e| TestCaseError::fail(format!("does not decode: {e:?}")))?;
     prop_assert_eq!(&decoded, msg);
     Ok(())
 }

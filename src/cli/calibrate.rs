@@ -31,9 +31,15 @@ pub struct CalibrateArgs {
     /// Do not ask before moving a real robot.
     #[arg(long)]
     yes: bool,
-    /// Twin configuration for `--sim` and `--pty`, JSON.
+    /// The robot's description (robot.toml); default ./robot.toml, else the paper's robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Twin plant for `--sim` and `--pty`, JSON.
     #[arg(long)]
     twin_config: Option<PathBuf>,
+    /// How the `--pty` twin is really built, if not as --robot says.
+    #[arg(long)]
+    twin_robot: Option<PathBuf>,
     /// Twin seed for `--sim` and `--pty`.
     #[arg(long)]
     seed: Option<u64>,
@@ -113,8 +119,14 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         twin.seed = s;
     }
+    let (robot, _) = super::robot::resolve(args.robot.as_ref(), None)?;
+    twin.robot = match &args.twin_robot {
+        Some(p) if args.pty => super::robot::read(p)?,
+        Some(_) => anyhow::bail!("--twin-robot goes with --pty (the lockstep twin is built as --robot says)"),
+        None => robot.clone(),
+    };
     if args.serial.is_some() || args.pty {
-        return live::run(&args, cfg, (name, active), twin);
+        return live::run(&args, cfg, (name, active), twin, robot);
     }
     anyhow::ensure!(
         args.sim,
@@ -139,9 +151,9 @@ mod live {
     use mwr::calibrate::file::CalibrationFile;
     use mwr::calibrate::procedure::CalibrationConfig;
     use mwr::control::linearizer::Linearizer;
-    use mwr::control::localization::LocalizerConfig;
     use mwr::daemon::robot_loop::{self, LoopConfig};
     use mwr::daemon::storage::{self, Db};
+    use mwr::robot::RobotDescription;
     use mwr::sim::{PtyTwin, TwinConfig};
     use mwr::supervisor::{CalJob, Command, LinkPhase, SupervisorConfig};
 
@@ -152,6 +164,7 @@ mod live {
         cfg: CalibrationConfig,
         active: (String, Linearizer),
         twin: TwinConfig,
+        robot: RobotDescription,
     ) -> anyhow::Result<()> {
         let est = cfg.estimated_duration_s();
         let side = 2.0 * cfg.area_half_side_mm(active.1.v_max_mm_s());
@@ -168,7 +181,7 @@ mod live {
         }
         let data = std::env::temp_dir().join(format!("mwr-calibrate-{}", std::process::id()));
         let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-        let result = rt.block_on(drive(args, cfg, active, twin, &data));
+        let result = rt.block_on(drive(args, cfg, active, twin, robot, &data));
         let _ = std::fs::remove_dir_all(&data);
         let (file, wall) = result?;
         finish(&file, args, Some(wall))
@@ -179,6 +192,7 @@ mod live {
         cfg: CalibrationConfig,
         active: (String, Linearizer),
         twin_cfg: TwinConfig,
+        robot: RobotDescription,
         data: &std::path::Path,
     ) -> anyhow::Result<(CalibrationFile, f64)> {
         let (db, _) = Db::open(data)?;
@@ -194,14 +208,7 @@ mod live {
             period: Duration::from_millis(15),
             serial_path: path.clone(),
             baud: args.baud,
-            supervisor: SupervisorConfig {
-                geometry: twin_cfg.geometry,
-                localizer: LocalizerConfig {
-                    mouse_spacing_mm: twin_cfg.mouse_spacing_mm,
-                    ..Default::default()
-                },
-                ..SupervisorConfig::default()
-            },
+            supervisor: SupervisorConfig { robot, ..SupervisorConfig::default() },
             linearizer: active,
         };
         let (handle, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver)?;

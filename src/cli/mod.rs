@@ -2,6 +2,7 @@
 
 mod bench;
 mod calibrate;
+mod robot;
 mod serve;
 mod sim;
 

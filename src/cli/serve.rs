@@ -6,6 +6,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use mwr::daemon::{ServeConfig, prepare, serve};
+use mwr::robot::RobotDescription;
 use mwr::supervisor::SupervisorConfig;
 use serde::Deserialize;
 
@@ -38,9 +39,17 @@ pub struct ServeArgs {
     /// No sample for this long is a fault, ms.
     #[arg(long)]
     stale_ms: Option<f64>,
-    /// Configuration of the embedded twin (JSON).
+    /// The robot's description (robot.toml); default: a `[robot]` table of
+    /// --config, else ./robot.toml, else the paper's robot.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// The embedded twin's plant (JSON: motors, mice, battery, faults).
     #[arg(long)]
     twin_config: Option<PathBuf>,
+    /// How the embedded twin is really built, if not as --robot says (a
+    /// robot.toml): to try a miswired robot.
+    #[arg(long)]
+    twin_robot: Option<PathBuf>,
     /// Another name this daemon may be reached by (the Host header), e.g.
     /// `robot.local`; repeatable. Its address and localhost always work.
     #[arg(long = "allow-host", value_name = "NAME")]
@@ -67,6 +76,8 @@ struct FileConfig {
     period_ms: Option<f64>,
     stale_ms: Option<f64>,
     twin_config: Option<PathBuf>,
+    twin_robot: Option<PathBuf>,
+    robot: Option<RobotDescription>,
     #[serde(default)]
     allow_hosts: Vec<String>,
     #[serde(default)]
@@ -93,7 +104,13 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
     );
     let baud = a.baud.or(f.baud).unwrap_or(115_200);
     anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
-    let twin = load_twin_config(a.twin_config.as_ref().or(f.twin_config.as_ref()))?;
+    let (robot, source) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
+    tracing::info!(robot = %robot.name, from = %source, "robot description");
+    let mut twin = load_twin_config(a.twin_config.as_ref().or(f.twin_config.as_ref()))?;
+    twin.robot = match a.twin_robot.as_ref().or(f.twin_robot.as_ref()) {
+        Some(p) => super::robot::read(p)?,
+        None => robot.clone(),
+    };
     Ok(ServeConfig {
         bind: a.bind.or(f.bind).unwrap_or_else(|| "127.0.0.1:8080".parse().expect("literal")),
         token: a.token.or(f.token).filter(|t| !t.is_empty()),
@@ -105,11 +122,7 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
         supervisor: SupervisorConfig {
             period_s: period_ms / 1e3,
             stale_after_s: stale_ms / 1e3,
-            geometry: twin.geometry,
-            localizer: mwr::control::localization::LocalizerConfig {
-                mouse_spacing_mm: twin.mouse_spacing_mm,
-                ..Default::default()
-            },
+            robot,
             ..SupervisorConfig::default()
         },
         twin,

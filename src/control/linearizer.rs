@@ -177,6 +177,14 @@ impl Linearizer {
         Self::new(curves, PAPER_V_MAX_MM_S)
     }
 
+    /// The same curves with the limit lowered to `v_max_mm_s` if that is lower.
+    pub fn capped(&self, v_max_mm_s: f64) -> Self {
+        if v_max_mm_s >= self.v_max_mm_s {
+            return self.clone();
+        }
+        Self::new(self.curves, v_max_mm_s)
+    }
+
     /// Commands are clamped to `±v_max_mm_s`.
     pub fn v_max_mm_s(&self) -> f64 {
         self.v_max_mm_s

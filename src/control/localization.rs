@@ -16,6 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Pose, Vec2};
+use crate::robot::description::MouseMount;
 
 /// How body displacements are integrated into the world pose.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -49,6 +50,9 @@ pub struct LocalizerConfig {
     /// mouse on a robot moving at 10 mm/s along its axis trips in 0.1 s, while
     /// quantisation and a 0.5 % scale mismatch stay an order of magnitude below.
     pub fault_threshold_mm: f64,
+    /// How each mouse's sensor sits on the robot (from the robot
+    /// description). Default: axes aligned with the robot's.
+    pub mounts: [MouseMount; 2],
 }
 
 impl Default for LocalizerConfig {
@@ -59,6 +63,7 @@ impl Default for LocalizerConfig {
             integration: Integration::Exact,
             fault_window: 50,
             fault_threshold_mm: 1.0,
+            mounts: [MouseMount::default(); 2],
         }
     }
 }
@@ -103,6 +108,14 @@ impl Localizer {
         }
     }
 
+    /// Takes a new configuration (another robot description), keeping the pose.
+    pub fn reconfigure(&mut self, cfg: LocalizerConfig) {
+        let pose = self.pose;
+        let um = self.cfg.um_per_count;
+        *self = Localizer::new(LocalizerConfig { um_per_count: um, ..cfg });
+        self.reset(pose);
+    }
+
     /// Restarts dead reckoning at `pose`, clearing the residual window.
     pub fn reset(&mut self, pose: Pose) {
         self.pose = pose;
@@ -127,11 +140,13 @@ impl Localizer {
         self.fault
     }
 
-    /// Integrates one sample of counts `[[dx1, dy1], [dx2, dy2]]`.
+    /// Integrates one sample of counts `[[dx1, dy1], [dx2, dy2]]`, each in
+    /// its sensor's own axes.
     pub fn update(&mut self, counts: [[i16; 2]; 2]) {
         let k = self.cfg.um_per_count * 1e-3;
-        let d1 = Vec2::new(counts[0][0] as f64 * k, counts[0][1] as f64 * k);
-        let d2 = Vec2::new(counts[1][0] as f64 * k, counts[1][1] as f64 * k);
+        let [m1, m2] = self.cfg.mounts;
+        let d1 = m1.to_robot(counts[0][0] as f64 * k, counts[0][1] as f64 * k);
+        let d2 = m2.to_robot(counts[1][0] as f64 * k, counts[1][1] as f64 * k);
         self.track_residual(d2.y - d1.y);
 
         let spacing = self.cfg.mouse_spacing_mm;

@@ -192,10 +192,6 @@ pub async fn serve(
         twin,
         token: cfg.token.clone(),
         defaults: RwLock::new(defaults),
-        robot: api::robot::RobotJson::new(
-            &cfg.supervisor.geometry,
-            cfg.supervisor.localizer.mouse_spacing_mm,
-        ),
         guard: api::guard::Guard::new(cfg.bind, cfg.allowed.clone()),
     });
     let app = api::router(state.clone());

@@ -8,7 +8,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::control::linearizer::{Cubic, PAPER_CUBICS, PAPER_DEAD_ZONES};
-use crate::robot::WheelGeometry;
+use crate::robot::RobotDescription;
 
 /// Everything that defines a simulated robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -18,10 +18,12 @@ pub struct TwinConfig {
     pub seed: u64,
     /// Physics step, µs. Default 1000 (1 kHz).
     pub physics_step_us: u32,
-    /// Wheel placement. Default 180 mm wheelbase × 210 mm track.
-    pub geometry: WheelGeometry,
-    /// Distance from mouse 1 (centre) to mouse 2 along the forward axis, mm. Default 100.
-    pub mouse_spacing_mm: f64,
+    /// The robot as it is really built: geometry, motor wiring, mouse
+    /// mounting. Not part of the twin's JSON file: it is the daemon's
+    /// `--robot` description unless `--twin-robot` gives another (a
+    /// miswired robot, to test `mwr doctor` and the supervisor with).
+    #[serde(skip)]
+    pub robot: RobotDescription,
     /// Motors and drivetrain.
     pub actuators: ActuatorConfig,
     /// The two ball mice.
@@ -39,8 +41,7 @@ impl Default for TwinConfig {
         Self {
             seed: 1,
             physics_step_us: 1000,
-            geometry: WheelGeometry::default(),
-            mouse_spacing_mm: 100.0,
+            robot: RobotDescription::default(),
             actuators: ActuatorConfig::default(),
             mice: MiceConfig::default(),
             battery: BatteryConfig::default(),
@@ -60,9 +61,7 @@ impl TwinConfig {
                 Err(format!("`{name}` must be a positive number, got {v}"))
             }
         };
-        positive("mouse_spacing_mm", self.mouse_spacing_mm)?;
-        positive("geometry.half_wheelbase_mm", self.geometry.half_wheelbase_mm)?;
-        positive("geometry.half_track_mm", self.geometry.half_track_mm)?;
+        self.robot.validate().map_err(|e| e.to_string())?;
         positive("actuators.speed_scale", self.actuators.speed_scale)?;
         if self.actuators.cubics.iter().flat_map(|c| c.coeffs).any(|c| !c.is_finite()) {
             return Err("`actuators.cubics` must hold finite coefficients".into());

@@ -11,6 +11,7 @@ use firmware_proto::mcu::ps2::Ps2Packet;
 use super::config::MiceConfig;
 use super::rng::Rng;
 use crate::geometry::Vec2;
+use crate::robot::description::MouseMount;
 
 /// What can be wrong with one mouse right now.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -41,13 +42,15 @@ pub struct MouseSim {
     /// Unplugged since the last report: a replugged PS/2 mouse is reset by
     /// its host and reports only motion from then on.
     replugged: bool,
+    /// How its sensor really sits on the robot.
+    mount: MouseMount,
     /// Current fault condition.
     pub condition: MouseCondition,
 }
 
 impl MouseSim {
-    /// Mouse `index` (0 or 1) as configured.
-    pub fn new(cfg: &MiceConfig, index: usize, seed: u64) -> Self {
+    /// Mouse `index` (0 or 1) as configured, mounted as `mount`.
+    pub fn new(cfg: &MiceConfig, index: usize, seed: u64, mount: MouseMount) -> Self {
         let scale = 1.0 + cfg.scale_error.get(index).copied().unwrap_or(0.0);
         let mut rng = Rng::derive(seed, 10 + index as u64);
         let first = rng.range(0.0, cfg.report_period_us as f64) as u64;
@@ -61,16 +64,19 @@ impl MouseSim {
             noise_counts: cfg.noise_counts,
             rng,
             replugged: false,
+            mount,
             condition: MouseCondition::default(),
         }
     }
 
-    /// The floor moved under the mouse by `d_mm` (mouse frame).
+    /// The floor moved under the mouse by `d_mm` (robot frame); the sensor
+    /// counts it along its own axes.
     #[inline]
     pub fn roll(&mut self, d_mm: Vec2) {
         let k = self.counts_per_mm * self.condition.follow;
-        self.position_counts[0] += d_mm.x * k;
-        self.position_counts[1] += d_mm.y * k;
+        let (sx, sy) = self.mount.to_sensor(d_mm);
+        self.position_counts[0] += sx * k;
+        self.position_counts[1] += sy * k;
     }
 
     /// When the next report is due, µs.

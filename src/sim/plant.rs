@@ -44,6 +44,7 @@ pub struct StepMotion {
 #[derive(Debug, Clone)]
 pub struct Plant {
     mouse_spacing_mm: f64,
+    robot: crate::robot::RobotDescription,
     dt_s: f64,
     /// Per wheel, forward then backward: √2 × gain × the actuation's speed, mm/s.
     wheel_tables: Box<[[SpeedTable; 2]; 4]>,
@@ -93,11 +94,12 @@ impl Plant {
             })
         }));
         Self {
-            mouse_spacing_mm: cfg.mouse_spacing_mm,
+            mouse_spacing_mm: cfg.robot.mouse_spacing_mm,
+            robot: cfg.robot.clone(),
             dt_s,
             wheel_tables,
             gain,
-            inv_4l: 1.0 / (4.0 * cfg.geometry.lever_mm()),
+            inv_4l: 1.0 / (4.0 * cfg.robot.geometry().lever_mm()),
             delay: vec![[0; 4]; delay_len],
             delay_head: 0,
             lag_alpha: 1.0 - (-dt_s / (a.motor_tau_ms * 1e-3).max(1e-9)).exp(),
@@ -120,9 +122,11 @@ impl Plant {
         }
     }
 
-    /// Advances one physics step with `duty` applied by the MCU now.
+    /// Advances one physics step with the MCU's channel duties applied now
+    /// (each wheel gets the channel its motor is really wired to).
     #[inline]
-    pub fn step(&mut self, duty: [i16; 4]) -> StepMotion {
+    pub fn step(&mut self, channel_duty: [i16; 4]) -> StepMotion {
+        let duty = self.robot.to_wheels(channel_duty);
         let effective = if self.delay.is_empty() {
             duty
         } else {

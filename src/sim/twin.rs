@@ -108,7 +108,10 @@ impl Twin {
         let to_host = Line::new(cfg.baud, f.corrupt_byte_rate, f.drop_byte_rate, Rng::derive(cfg.seed, 21));
         let mut twin = Self {
             plant: Plant::new(&cfg),
-            mice: [MouseSim::new(&cfg.mice, 0, cfg.seed), MouseSim::new(&cfg.mice, 1, cfg.seed)],
+            mice: [
+                MouseSim::new(&cfg.mice, 0, cfg.seed, cfg.robot.mouse(0)),
+                MouseSim::new(&cfg.mice, 1, cfg.seed, cfg.robot.mouse(1)),
+            ],
             fw: boot(0, cfg.battery.nominal_mv),
             to_mcu,
             to_host,

@@ -15,7 +15,7 @@ impl Supervisor {
         match c {
             Command::StartRun(r) => {
                 self.can_start()?;
-                let run = Run::new(r.path.clone(), r.cfg, self.cfg.geometry);
+                let run = Run::new(r.path.clone(), r.cfg, self.cfg.robot.geometry());
                 tracing::info!(
                     run = r.id,
                     path = r.path_id,
@@ -31,6 +31,9 @@ impl Supervisor {
                     first_seq,
                     lost_at_start,
                     degraded: false,
+                    motion: Box::default(),
+                    last_pose: self.session.pose(),
+                    closest_mm: f64::INFINITY,
                 });
                 Ok(())
             }
@@ -58,13 +61,22 @@ impl Supervisor {
                 if let Some(Job::Run { run, .. }) = &mut self.job {
                     run.set_gains(t.gains);
                     run.set_speed(t.speed_mm_s);
-                    run.set_controller(t.controller, self.cfg.geometry);
+                    run.set_controller(t.controller, self.cfg.robot.geometry());
                 }
                 Ok(())
             }
             Command::SetLinearizer(name, lin) => {
                 tracing::info!(calibration = %name, "linearizer changed");
-                self.linearizer = (name, *lin);
+                self.linearizer = (name, lin.capped(self.cfg.robot.v_max_mm_s));
+                Ok(())
+            }
+            Command::SetRobot(robot) => {
+                self.idle()?;
+                tracing::info!(robot = %robot.name, "robot description changed");
+                self.linearizer.1 = self.linearizer.1.capped(robot.v_max_mm_s);
+                self.cfg.robot = *robot;
+                let loc = self.localizer_config();
+                self.session.localizer_mut().reconfigure(loc);
                 Ok(())
             }
             Command::StartCalibration(cfg) => {
@@ -137,16 +149,37 @@ impl Supervisor {
     pub(super) fn drive(&mut self, out: &mut Actions) {
         let pose = self.session.pose();
         let t = self.session.robot_time_s();
+        let lim = self.cfg.robot.pwm_limit as i16;
+        let geometry = self.cfg.robot.geometry();
         let duty = match &mut self.job {
             None => return,
-            Some(Job::Run { id, run, .. }) => {
+            Some(Job::Run { id, run, motion, last_pose, closest_mm, .. }) => {
                 let tick = run.tick(t, pose, &self.linearizer.1);
                 if run.outcome().is_some() {
                     self.stop_motors(out);
                     self.end_job(None, out);
                     return;
                 }
-                let duty = super::slew(self.pwm, tick.pwm, self.cfg.max_pwm_step);
+                // The mice against the command: a wiring or mounting fault
+                // shows as motion in another direction.
+                let moved = last_pose.to_robot(pose.pos - last_pose.pos);
+                let turned = pose.heading_rad - last_pose.heading_rad;
+                *last_pose = pose;
+                let mismatch = motion.tick(&geometry, tick.wheel_v_mm_s, self.cfg.period_s, moved, turned);
+                // Diverging is measured from the closest approach so far: a
+                // run may start away from its path and close in on it.
+                *closest_mm = closest_mm.min(tick.error_mm);
+                let stop = if tick.error_mm > *closest_mm + self.cfg.abort_error_mm {
+                    Some(StopReason::Diverging(tick.error_mm))
+                } else {
+                    mismatch.map(|m| StopReason::MotionMismatch(m.0))
+                };
+                if let Some(reason) = stop {
+                    self.halt(reason, out);
+                    return;
+                }
+                let want = tick.pwm.map(|d| d.clamp(-lim, lim));
+                let duty = super::slew(self.pwm, want, self.cfg.max_pwm_step);
                 let tick = RunTick { pwm: duty, ..tick };
                 self.last_tick = Some(tick);
                 let degraded = self.session.loss_fraction() > self.cfg.degraded_loss;
@@ -156,7 +189,7 @@ impl Supervisor {
             Some(Job::Calibration { cal, .. }) => match cal.tick(t, pose) {
                 CalCommand::Pwm(d) => {
                     self.cal_job = Some(CalJob::Running { progress: cal.progress() });
-                    d
+                    d.map(|d| d.clamp(-lim, lim))
                 }
                 CalCommand::Done => {
                     self.stop_motors(out);
@@ -165,7 +198,7 @@ impl Supervisor {
                 }
             },
         };
-        out.send.push(self.session.set_pwm(duty));
+        out.send.push(self.session.set_pwm(self.cfg.robot.to_channels(duty)));
         self.pwm = duty;
     }
 

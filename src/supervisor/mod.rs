@@ -20,6 +20,7 @@
 //! and the [`LinkPhase`]; nothing else keeps a copy of either.
 
 pub mod link;
+pub mod motion;
 pub mod reason;
 pub mod status;
 
@@ -39,7 +40,7 @@ use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
 use crate::control::run::{Run, RunConfig, RunState, RunTick};
 use crate::geometry::Pose;
-use crate::robot::WheelGeometry;
+use crate::robot::RobotDescription;
 use crate::session::{self, Session};
 use crate::telemetry::TelemetryRow;
 pub use link::LinkPhase;
@@ -59,10 +60,13 @@ pub struct SupervisorConfig {
     pub period_s: f64,
     /// No sample for this long while the link is ready is a fault, s.
     pub stale_after_s: f64,
-    /// Wheel geometry (for `ik`).
-    pub geometry: WheelGeometry,
-    /// Localization.
+    /// The robot: geometry, wiring, mice, limits.
+    pub robot: RobotDescription,
+    /// Localization's tuning (its mouse spacing and mountings come from `robot`).
     pub localizer: LocalizerConfig,
+    /// A run whose cross-track error grows this far beyond its closest
+    /// approach to the path is stopped as diverging, mm.
+    pub abort_error_mm: f64,
     /// Largest change of a wheel's PWM from one tick to the next while a
     /// run drives: a reversal at full duty (510) takes 8 ticks (120 ms) at
     /// the default 64, however a controller or calibration behaves.
@@ -80,8 +84,9 @@ impl Default for SupervisorConfig {
         Self {
             period_s: 0.015,
             stale_after_s: 0.05,
-            geometry: WheelGeometry::default(),
+            robot: RobotDescription::default(),
             localizer: LocalizerConfig::default(),
+            abort_error_mm: 50.0,
             max_pwm_step: DEFAULT_MAX_PWM_STEP,
             max_gap_samples: 20,
             degraded_loss: 0.10,
@@ -139,6 +144,8 @@ pub enum Command {
     Tune(Tuning),
     /// Use another linearizer from now on.
     SetLinearizer(String, Box<Linearizer>),
+    /// Use another robot description from now on (refused while a job runs).
+    SetRobot(Box<RobotDescription>),
     /// Start the calibration procedure.
     StartCalibration(CalibrationConfig),
     /// Stop the calibration (keeping what was measured).
@@ -230,8 +237,22 @@ impl Actions {
 
 /// The active job.
 enum Job {
-    Run { id: i64, path_id: i64, run: Box<Run>, first_seq: u32, lost_at_start: u64, degraded: bool },
-    Calibration { cal: Box<Calibrator>, first_seq: u32 },
+    Run {
+        id: i64,
+        path_id: i64,
+        run: Box<Run>,
+        first_seq: u32,
+        lost_at_start: u64,
+        degraded: bool,
+        motion: Box<motion::MotionCheck>,
+        last_pose: Pose,
+        /// The smallest cross-track error seen in this run, mm.
+        closest_mm: f64,
+    },
+    Calibration {
+        cal: Box<Calibrator>,
+        first_seq: u32,
+    },
 }
 
 /// The supervisor.
@@ -254,8 +275,9 @@ pub struct Supervisor {
 impl Supervisor {
     /// A supervisor with no port yet, using `linearizer` (name, curves).
     pub fn new(cfg: SupervisorConfig, linearizer: (String, Linearizer)) -> Self {
+        let linearizer = (linearizer.0, linearizer.1.capped(cfg.robot.v_max_mm_s));
         Self {
-            session: Session::new(cfg.localizer),
+            session: Session::new(Self::localizer_for(&cfg)),
             cfg,
             link: LinkWatch::default(),
             job: None,
@@ -269,6 +291,23 @@ impl Supervisor {
             last_tick: None,
             scratch: Vec::with_capacity(16),
         }
+    }
+
+    fn localizer_for(cfg: &SupervisorConfig) -> LocalizerConfig {
+        LocalizerConfig {
+            mouse_spacing_mm: cfg.robot.mouse_spacing_mm,
+            mounts: cfg.robot.mice.both(),
+            ..cfg.localizer
+        }
+    }
+
+    pub(crate) fn localizer_config(&self) -> LocalizerConfig {
+        Self::localizer_for(&self.cfg)
+    }
+
+    /// The robot description in use.
+    pub fn robot(&self) -> &RobotDescription {
+        &self.cfg.robot
     }
 
     /// The link phase.
@@ -510,6 +549,7 @@ impl Supervisor {
             faults: self.faults(),
             degraded: self.degraded(),
             loss_fraction: self.session.loss_fraction(),
+            robot: self.cfg.robot.clone(),
         }
     }
 

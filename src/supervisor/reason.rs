@@ -22,6 +22,10 @@ pub enum StopReason {
     Requested,
     /// The daemon is shutting down.
     Shutdown,
+    /// The mice say the robot does not move as commanded (in words).
+    MotionMismatch(String),
+    /// The cross-track error grew past the limit, mm.
+    Diverging(f64),
     /// So many samples in a row were lost that dead reckoning cannot
     /// bridge them safely (the count, and how long they cover, ms).
     LocalizationGap(u32, f64),
@@ -48,6 +52,12 @@ impl std::fmt::Display for StopReason {
             StopReason::EStop => write!(f, "e-stop"),
             StopReason::Requested => write!(f, "stopped by request"),
             StopReason::Shutdown => write!(f, "the daemon is shutting down"),
+            StopReason::MotionMismatch(w) => write!(
+                f,
+                "the robot does not move as commanded ({w}): check the motor wiring and the mice's mounting \
+                 (mwr doctor)"
+            ),
+            StopReason::Diverging(e) => write!(f, "diverging: {e:.0} mm off the path"),
             StopReason::LocalizationGap(n, ms) => {
                 write!(f, "localization gap: {n} samples ({ms:.0} ms) lost in a row, too long to bridge")
             }

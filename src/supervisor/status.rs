@@ -175,4 +175,6 @@ pub struct SupervisorStatus {
     pub degraded: bool,
     /// Fraction of the last second's samples that were lost.
     pub loss_fraction: f64,
+    /// The robot description in use.
+    pub robot: crate::robot::RobotDescription,
 }

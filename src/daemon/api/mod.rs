@@ -56,8 +56,6 @@ pub struct AppState {
     pub token: Option<String>,
     /// Defaults for new runs (`/api/config`).
     pub defaults: RwLock<RunDefaults>,
-    /// The robot, as `/api/robot` describes it.
-    pub robot: robot::RobotJson,
     /// Host, Origin and Content-Type checks.
     pub guard: guard::Guard,
 }

@@ -15,6 +15,7 @@ use crate::control::reference::ReferenceKind;
 use crate::daemon::RunDefaults;
 use crate::daemon::storage::StorageMsg;
 use crate::geometry::{Pose, Vec2};
+use crate::robot::RobotDescription;
 use crate::supervisor::status::PoseJson;
 use crate::supervisor::{Command, Tuning};
 
@@ -128,43 +129,35 @@ pub async fn options() -> Json<Options> {
     Json(Options { controllers, references })
 }
 
-/// The robot, for drawing it.
+/// The robot the daemon drives: its description, and where its wheels and
+/// mice are (robot frame: x right, y forward) for drawing it.
 #[derive(Debug, Clone, Serialize, ToSchema)]
 pub struct RobotJson {
-    /// Half the distance between front and rear axles, mm.
-    pub half_wheelbase_mm: f64,
-    /// Half the distance between left and right wheels, mm.
-    pub half_track_mm: f64,
-    /// Wheel diameter, mm.
-    pub wheel_diameter_mm: f64,
-    /// Mouse 1 → mouse 2 distance along the forward axis, mm.
-    pub mouse_spacing_mm: f64,
-    /// Wheel centres `[x_mm, y_mm]`, robot frame (x right, y forward), wheels 1..4.
+    /// The description (`robot.toml`).
+    pub description: RobotDescription,
+    /// Wheel centres `[x_mm, y_mm]`, wheels 1..4.
     pub wheels_mm: [[f64; 2]; 4],
-    /// Mouse positions `[x_mm, y_mm]`, robot frame, mice 1 and 2.
+    /// Mouse positions `[x_mm, y_mm]`, mice 1 and 2.
     pub mice_mm: [[f64; 2]; 2],
 }
 
 impl RobotJson {
-    /// From the geometry the supervisor uses.
-    pub fn new(g: &crate::robot::WheelGeometry, mouse_spacing_mm: f64) -> Self {
-        let (x, y) = (g.half_track_mm, g.half_wheelbase_mm);
+    /// From a description.
+    pub fn new(d: &RobotDescription) -> Self {
+        let (x, y) = (d.wheels.half_track_mm, d.wheels.half_wheelbase_mm);
         Self {
-            half_wheelbase_mm: y,
-            half_track_mm: x,
-            wheel_diameter_mm: crate::robot::WHEEL_DIAMETER_MM,
-            mouse_spacing_mm,
+            description: d.clone(),
             wheels_mm: [[x, y], [-x, y], [x, -y], [-x, -y]],
-            mice_mm: [[0.0, 0.0], [0.0, mouse_spacing_mm]],
+            mice_mm: [[0.0, 0.0], [0.0, d.mouse_spacing_mm]],
         }
     }
 }
 
-/// The robot's geometry.
+/// The robot description in use.
 #[utoipa::path(get, path = "/api/robot", tag = "robot", operation_id = "robot",
     responses((status = 200, description = "the robot", body = RobotJson)))]
-pub async fn robot(State(state): State<Shared>) -> Json<RobotJson> {
-    Json(state.robot.clone())
+pub async fn robot(State(state): State<Shared>) -> ApiResult<Json<RobotJson>> {
+    Ok(Json(RobotJson::new(&loop_status(&state)?.sup.robot)))
 }
 
 /// Where dead reckoning restarts.

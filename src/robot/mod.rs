@@ -13,6 +13,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::Vec2;
 
+pub mod description;
+
+pub use description::RobotDescription;
+
 /// Wheel diameter of the paper's robot, mm.
 pub const WHEEL_DIAMETER_MM: f64 = 60.0;
 
