@@ -22,8 +22,10 @@ use crate::supervisor::RunStart;
 /// A trial to run.
 #[derive(Debug, Clone)]
 pub struct Trial {
-    /// The robot.
+    /// The robot (as it really is built: `twin.robot`).
     pub twin: TwinConfig,
+    /// The description the supervisor drives it with; `None`: the truth.
+    pub described: Option<crate::robot::RobotDescription>,
     /// The path.
     pub path: Arc<Path>,
     /// How to drive it.
@@ -100,7 +102,9 @@ const TRIAL_LIMIT_S: f64 = 3600.0;
 
 /// Runs a trial to its end.
 pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, HarnessError> {
-    let mut h = Harness::with_defaults(trial.twin.clone(), linearizer.clone())?;
+    let robot = trial.described.clone().unwrap_or_else(|| trial.twin.robot.clone());
+    let cfg = crate::supervisor::SupervisorConfig { robot, ..Default::default() };
+    let mut h = Harness::new(trial.twin.clone(), cfg, linearizer.clone())?;
     let mut truth_m = TrackingMetrics::default();
     let mut trace = Vec::new();
     let mut last_t: Option<f64> = None;
@@ -139,5 +143,11 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
 pub fn paper_trial(preset: &Preset, run: RunConfig, seed: u64, faults: Vec<FaultEvent>) -> Trial {
     let mut twin = TwinConfig { seed, ..TwinConfig::default() };
     twin.faults.events = faults;
-    Trial { twin, path: Arc::new(preset.build().expect("valid preset")), run, keep_trace: false }
+    Trial {
+        twin,
+        described: None,
+        path: Arc::new(preset.build().expect("valid preset")),
+        run,
+        keep_trace: false,
+    }
 }

@@ -14,11 +14,12 @@ use crate::calibrate::step::StepRecord;
 use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::run::RunState;
+use crate::doctor::{DoctorConfig, Stage};
 use crate::geometry::Pose;
 use crate::session::encode_into;
 use crate::sim::{FaultKind, Truth, Twin, TwinConfig};
 use crate::supervisor::{
-    Actions, Command, Event, LinkPhase, Record, Refused, RunStart, Supervisor, SupervisorConfig,
+    Actions, Command, DoctorJob, Event, LinkPhase, Record, Refused, RunStart, Supervisor, SupervisorConfig,
 };
 use crate::telemetry::TelemetryRow;
 
@@ -212,6 +213,34 @@ impl Harness {
                     }
                     _ => {}
                 }
+            }
+        }
+        Err(HarnessError::Timeout(limit_s))
+    }
+
+    /// Runs the bring-up to its end. When it asks for the hand turn, the
+    /// twin is turned one full turn over `hand_turn_s` (as a person would),
+    /// or the step is skipped (`None`).
+    pub fn doctor(&mut self, cfg: DoctorConfig, hand_turn_s: Option<f64>) -> Result<DoctorJob, HarnessError> {
+        let limit_s = cfg.motion_duration_s() + hand_turn_s.unwrap_or(0.0) + 10.0;
+        self.command(Command::StartDoctor(cfg))?;
+        let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
+        let mut turned = false;
+        while self.twin.time_us() < end_us {
+            self.step();
+            match self.sup.doctor_job() {
+                Some(DoctorJob::Running { stage: Stage::HandTurn { .. } }) if !turned => {
+                    turned = true;
+                    if let Some(s) = hand_turn_s {
+                        self.inject(FaultKind::HandTurn { turns: 1.0 }, s);
+                        // A moment after the turn ends, the user says so.
+                        self.run_for_us(((s + 0.3) * 1e6) as u64);
+                    }
+                    self.command(Command::DoctorHandTurn(hand_turn_s.is_some()))?;
+                }
+                Some(DoctorJob::Running { .. }) => {}
+                Some(done) => return Ok(done.clone()),
+                None => {}
             }
         }
         Err(HarnessError::Timeout(limit_s))

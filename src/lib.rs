@@ -11,6 +11,7 @@
 //! - [`harness`]: the twin under the supervisor, in lockstep.
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
 //! - [`calibrate`]: the linearizer from open-loop step responses.
+//! - [`doctor`]: bring-up — the mice judge the wiring against the robot description.
 //! - [`svg`]: the figures.
 //! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
@@ -19,6 +20,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod control;
 pub mod daemon;
+pub mod doctor;
 pub mod experiment;
 pub mod geometry;
 pub mod harness;

@@ -93,6 +93,7 @@ pub struct Session {
     robot_time_us: u64,
     last_gap: u32,
     loss: LossWindow,
+    mouse_counts: [[i64; 2]; 2],
 }
 
 impl Session {
@@ -110,6 +111,7 @@ impl Session {
             robot_time_us: 0,
             last_gap: 0,
             loss: LossWindow::new(),
+            mouse_counts: [[0; 2]; 2],
         }
     }
 
@@ -168,7 +170,12 @@ impl Session {
                             self.loss.push(true);
                         }
                         let d = |m: usize, a: usize| s.mice[m][a].wrapping_sub(prev.mice[m][a]) as i16;
-                        self.localizer.update([[d(0, 0), d(0, 1)], [d(1, 0), d(1, 1)]]);
+                        let counts = [[d(0, 0), d(0, 1)], [d(1, 0), d(1, 1)]];
+                        for (total, c) in self.mouse_counts.iter_mut().flatten().zip(counts.iter().flatten())
+                        {
+                            *total += *c as i64;
+                        }
+                        self.localizer.update(counts);
                     }
                     // Unwrap the MCU's 32-bit clock; a reboot (time going
                     // backwards) adds nothing rather than a near-2³² jump.
@@ -187,6 +194,13 @@ impl Session {
                 events.push(Event::Configured { watchdog_ms, sample_period_us })
             }
         }
+    }
+
+    /// Each mouse's counts since the session began, in its sensor's own
+    /// axes (`[[x1, y1], [x2, y2]]`), across counter wraps and reboots: what
+    /// the bring-up reads to judge the mounting.
+    pub fn mouse_counts(&self) -> [[i64; 2]; 2] {
+        self.mouse_counts
     }
 
     /// Samples missing just before the latest one (bridged by its counters).
@@ -319,6 +333,7 @@ mod tests {
         assert!((s.pose().pos.y - 0.10).abs() < 1e-9, "{}", s.pose().pos.y);
         s.on_bytes(&at(2, 8, Flags::RESET), 0.0, &mut events);
         assert!((s.pose().pos.y - 0.15).abs() < 1e-9, "{}", s.pose().pos.y);
+        assert_eq!(s.mouse_counts(), [[0, 15], [0, 15]], "raw counts unwrapped, the reboot bridged");
     }
 
     #[test]

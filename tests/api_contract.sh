@@ -20,7 +20,10 @@ fi
 
 data=$(mktemp -d)
 out="$data/stdout"
-./target/release/mwr serve --bind 127.0.0.1:0 --data "$data" --stale-ms 250 >"$out" 2>"$data/stderr" &
+# PUT /api/robot writes the description: into this run's own file.
+: >"$data/robot.toml"
+./target/release/mwr serve --bind 127.0.0.1:0 --data "$data" --robot "$data/robot.toml" --stale-ms 250 \
+    >"$out" 2>"$data/stderr" &
 pid=$!
 trap 'kill -TERM $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$data"' EXIT
 addr=""

@@ -67,7 +67,8 @@ fn calibration_pays_off_on_a_perturbed_twin() {
     let calibrated = file.linearizer().unwrap();
     let eight = Preset::Eight { size_mm: 200.0 };
     let run = RunConfig { controller: ControllerKind::Lag, ..paper_run_config(&eight) };
-    let trial = Trial { twin, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
+    let trial =
+        Trial { twin, described: None, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
     let paper = run_trial(&trial, &Linearizer::paper()).unwrap();
     let ours = run_trial(&trial, &calibrated).unwrap();
     assert!(ours.completed(), "{:?}", ours.end);

@@ -264,3 +264,39 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
         json!(true)
     );
 }
+
+/// The Robot tab on a twin whose mouse 2 is mounted turned 90°: the user
+/// starts the motion test, turns the robot (the twin's "simulate" button),
+/// reads the finding and the diff, applies it; the page then describes the
+/// corrected robot.
+#[test]
+fn the_robot_tab_finds_a_turned_mouse_and_applies_the_fix() {
+    let data = temp_dir("web-doctor");
+    let truth = data.join("truth.toml");
+    std::fs::write(&truth, "[mice.mouse2]\nrotation_deg = 90.0\n").unwrap();
+    let daemon = Daemon::start(&data, &["--stale-ms", "250", "--twin-robot", truth.to_str().unwrap()]);
+    let browser = Driver::start(&temp_dir("chromium-doctor"));
+    browser.goto(&format!("http://{}/", daemon.addr));
+    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.click("[data-tab=robot]");
+    browser.wait_text("#robot-desc", Duration::from_secs(5), |s| s.contains("mouse 2 (ahead) 0°"));
+    browser.wait_text("#robot-firmware", Duration::from_secs(5), |s| s.contains('.'));
+    // The page asks before anything moves.
+    browser.script("window.__asked = 0; window.confirm = () => { window.__asked++; return true; };");
+    browser.click("#doctor-start");
+    assert_eq!(browser.script("return window.__asked;"), json!(1));
+    browser.wait_text("#doctor-state", Duration::from_secs(5), |s| s.starts_with("test "));
+    browser.screenshot("6-doctor-motion.png");
+    browser.wait_text("#doctor-state", Duration::from_secs(30), |s| s.contains("hand turn"));
+    browser.click("#doctor-simulate");
+    let findings =
+        browser.wait_text("#doctor-findings", Duration::from_secs(15), |s| s.contains("mouse 2 is turned"));
+    assert!(findings.contains("+90°"), "{findings}");
+    let diff = browser.text("#doctor-diff");
+    assert!(diff.contains("[mice.mouse2]") && diff.contains("+rotation_deg = 90.0"), "{diff}");
+    browser.screenshot("7-doctor-findings.png");
+    browser.click("#doctor-apply");
+    browser.wait_text("#robot-desc", Duration::from_secs(5), |s| s.contains("mouse 2 (ahead) 90°"));
+    let written = std::fs::read_to_string(data.join("robot.toml")).expect("robot.toml written");
+    assert!(written.contains("rotation_deg = 90.0"), "{written}");
+}

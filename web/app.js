@@ -8,11 +8,14 @@ import { Chart } from './charts.js';
 import { PathEditor } from './paths.js';
 import { RunPanel } from './runs.js';
 import { CalibrationView } from './calibration.js';
+import { RobotView } from './robot.js';
 
 const field = new Field($('field'));
 const editor = new PathEditor(field, id => { $('run-path').value = id; });
 const runs = new RunPanel(field, editor);
 const cal = new CalibrationView();
+const robot = new RobotView(field);
+let robotTab = false;
 const errChart = new Chart($('chart-error'), { series: [{ name: 'error', color: '#d62728' }] });
 const pwmChart = new Chart($('chart-pwm'), {
   series: ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd'].map((color, i) => ({ name: `w${i + 1}`, color })),
@@ -26,6 +29,8 @@ for (const b of document.querySelectorAll('.tabs button')) {
     field.editing = b.dataset.tab === 'path';
     if (b.dataset.tab === 'history') runs.history();
     if (b.dataset.tab === 'calibration') cal.refresh();
+    robotTab = b.dataset.tab === 'robot';
+    if (robotTab) robot.poll();
   };
 }
 
@@ -126,6 +131,8 @@ async function poll() {
     runs.status(s.run);
     $('run-state').textContent = runs.label();
     cal.status(s.calibration);
+    robot.status(s);
+    if (robotTab) robot.poll();
   } catch (e) {
     if (++statusFailures === 3) alertUser(`status unavailable: ${e.message}`);
     $('link-state').textContent = 'daemon unreachable';
@@ -135,7 +142,7 @@ async function poll() {
 setInterval(poll, 500);
 poll();
 
-attempt('reading the robot', () => api('GET', '/api/robot')).then(r => { if (r) field.setRobot(r); });
+robot.load();
 editor.refresh();
 runs.load();
 runs.history();

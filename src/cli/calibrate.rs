@@ -119,7 +119,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     if let Some(s) = args.seed {
         twin.seed = s;
     }
-    let (robot, _) = super::robot::resolve(args.robot.as_ref(), None)?;
+    let (robot, _, _) = super::robot::resolve(args.robot.as_ref(), None)?;
     twin.robot = match &args.twin_robot {
         Some(p) if args.pty => super::robot::read(p)?,
         Some(_) => anyhow::bail!("--twin-robot goes with --pty (the lockstep twin is built as --robot says)"),
@@ -144,20 +144,19 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
 /// serial code, without its HTTP side.
 mod live {
     use std::io::{BufRead, IsTerminal, Write};
-    use std::sync::Arc;
     use std::time::Duration;
 
     use anyhow::Context;
     use mwr::calibrate::file::CalibrationFile;
     use mwr::calibrate::procedure::CalibrationConfig;
     use mwr::control::linearizer::Linearizer;
-    use mwr::daemon::robot_loop::{self, LoopConfig};
-    use mwr::daemon::storage::{self, Db};
+    use mwr::daemon::storage;
     use mwr::robot::RobotDescription;
-    use mwr::sim::{PtyTwin, TwinConfig};
-    use mwr::supervisor::{CalJob, Command, LinkPhase, SupervisorConfig};
+    use mwr::sim::TwinConfig;
+    use mwr::supervisor::{CalJob, Command};
 
     use super::{CalibrateArgs, finish, progress_bar, show};
+    use crate::cli::live::Live;
 
     pub fn run(
         args: &CalibrateArgs,
@@ -179,11 +178,8 @@ mod live {
             let mut line = String::new();
             std::io::stdin().lock().read_line(&mut line)?;
         }
-        let data = std::env::temp_dir().join(format!("mwr-calibrate-{}", std::process::id()));
         let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
-        let result = rt.block_on(drive(args, cfg, active, twin, robot, &data));
-        let _ = std::fs::remove_dir_all(&data);
-        let (file, wall) = result?;
+        let (file, wall) = rt.block_on(drive(args, cfg, active, twin, robot))?;
         finish(&file, args, Some(wall))
     }
 
@@ -193,35 +189,11 @@ mod live {
         active: (String, Linearizer),
         twin_cfg: TwinConfig,
         robot: RobotDescription,
-        data: &std::path::Path,
     ) -> anyhow::Result<(CalibrationFile, f64)> {
-        let (db, _) = Db::open(data)?;
-        let (path, twin, driver) = match &args.serial {
-            Some(p) => (p.clone(), None, None),
-            None => {
-                let (t, d) = PtyTwin::open(twin_cfg.clone()).context("opening a pty for the twin")?;
-                let stop = t.stop_flag();
-                (t.path().to_path_buf(), Some(Arc::new(t)), Some((d, stop)))
-            }
-        };
-        let loop_cfg = LoopConfig {
-            period: Duration::from_millis(15),
-            serial_path: path.clone(),
-            baud: args.baud,
-            supervisor: SupervisorConfig { robot, ..SupervisorConfig::default() },
-            linearizer: active,
-        };
-        let (handle, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver)?;
+        let live = Live::start(args.serial.as_deref(), args.baud, twin_cfg, robot, active, "calibrate")?;
         let t0 = std::time::Instant::now();
-        // Wait for the robot.
-        let mut status = handle.watch();
-        let ready = tokio::time::timeout(
-            Duration::from_secs(10),
-            status.wait_for(|s| s.sup.link == LinkPhase::Ready || !s.alive),
-        )
-        .await
-        .is_ok_and(|s| s.is_ok_and(|s| s.alive));
-        anyhow::ensure!(ready, "no handshake from the robot on {}", path.display());
+        live.wait_ready(Duration::from_secs(10)).await?;
+        let handle = &live.handle;
         handle
             .command(Command::StartCalibration(cfg))
             .await
@@ -249,15 +221,16 @@ mod live {
             }
         };
         bar.finish_and_clear();
-        let _ = handle.command(Command::Shutdown).await;
-        let _ = tokio::task::spawn_blocking(move || thread.join()).await;
-        let (_, json) = db
+        let json = live
+            .db
             .read(move |c| storage::calibration_json(c, Some(id)))
             .await?
+            .map(|(_, json)| json)
             .context("calibration result not stored")?;
-        drop(twin);
+        let port = live.port.clone();
+        live.shutdown().await;
         let mut file = CalibrationFile::from_json(&json).map_err(|e| anyhow::anyhow!("{e}"))?;
-        file.name = format!("{} on {}", file.name, path.display());
+        file.name = format!("{} on {}", file.name, port.display());
         Ok((file, t0.elapsed().as_secs_f64()))
     }
 }

@@ -2,6 +2,9 @@
 
 mod bench;
 mod calibrate;
+mod doctor;
+mod live;
+mod ports;
 mod robot;
 mod serve;
 mod sim;
@@ -34,6 +37,11 @@ enum Command {
     Sim(sim::SimArgs),
     /// Build the linearizer from open-loop step responses (`docs/method.md` §3).
     Calibrate(calibrate::CalibrateArgs),
+    /// Bring-up: check the robot against its description (the mice judge
+    /// the wiring) and propose a corrected robot.toml.
+    Doctor(doctor::DoctorArgs),
+    /// List the serial ports (USB adapters, the Pico's CDC port).
+    Ports,
     /// Reproduce the paper's experiments, and measure performance.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -58,6 +66,8 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Serve(a)) => serve::run(a),
         Some(Command::Sim(a)) => sim::run(a),
         Some(Command::Calibrate(a)) => calibrate::run(a),
+        Some(Command::Doctor(a)) => doctor::run(a),
+        Some(Command::Ports) => ports::run(),
         Some(Command::Bench(c)) => bench::run(c),
     }
 }

@@ -104,7 +104,7 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
     );
     let baud = a.baud.or(f.baud).unwrap_or(115_200);
     anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
-    let (robot, source) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
+    let (robot, source, robot_file) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
     tracing::info!(robot = %robot.name, from = %source, "robot description");
     let mut twin = load_twin_config(a.twin_config.as_ref().or(f.twin_config.as_ref()))?;
     twin.robot = match a.twin_robot.as_ref().or(f.twin_robot.as_ref()) {
@@ -126,6 +126,7 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
             ..SupervisorConfig::default()
         },
         twin,
+        robot_file,
         allowed: mwr::daemon::api::guard::Allowed {
             hosts: a.allow_hosts.into_iter().chain(f.allow_hosts).collect(),
             origins: a.allow_origins.into_iter().chain(f.allow_origins).collect(),

@@ -84,7 +84,7 @@ impl Link {
                 true
             }
             Err(e) => {
-                self.last_error = Some(format!("{}: {e}", self.path.display()));
+                self.last_error = Some(explain_open_error(&self.path, &e));
                 self.next_attempt = now + self.backoff;
                 self.backoff = (self.backoff * 2).min(BACKOFF_MAX);
                 false
@@ -172,4 +172,47 @@ pub struct LinkCounters {
     pub writes_dropped: u64,
     /// The last port error.
     pub last_error: Option<String>,
+}
+
+/// Why a port would not open, in the words a user needs: what to do about
+/// the usual causes (no such device, not in the `dialout` group, another
+/// program holding it).
+pub fn explain_open_error(path: &Path, e: &tokio_serial::Error) -> String {
+    use std::io::ErrorKind as Io;
+    use tokio_serial::ErrorKind as K;
+    let p = path.display();
+    match e.kind {
+        K::Io(Io::NotFound) => {
+            format!("{p}: no such device: is the board plugged in? `mwr ports` lists the serial ports")
+        }
+        K::Io(Io::PermissionDenied) => format!(
+            "{p}: permission denied: add yourself to the group that owns it (usually `dialout`: \
+             sudo usermod -aG dialout $USER, then log out and in again)"
+        ),
+        K::NoDevice => format!(
+            "{p}: the port is busy: another program has it open (another mwr, a serial monitor, \
+             ModemManager); close it and retry ({})",
+            e.description
+        ),
+        _ => format!("{p}: {e}"),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn open_errors_say_what_to_do() {
+        let e = tokio_serial::new("/dev/mwr-no-such-port", 115_200).open_native_async().err().unwrap();
+        let words = explain_open_error(Path::new("/dev/mwr-no-such-port"), &e);
+        assert!(words.contains("no such device") && words.contains("mwr ports"), "{words}");
+        let denied = tokio_serial::Error::new(
+            tokio_serial::ErrorKind::Io(std::io::ErrorKind::PermissionDenied),
+            "Permission denied",
+        );
+        assert!(explain_open_error(Path::new("/dev/ttyACM0"), &denied).contains("dialout"));
+        let busy = tokio_serial::Error::new(tokio_serial::ErrorKind::NoDevice, "Device or resource busy");
+        assert!(explain_open_error(Path::new("/dev/ttyACM0"), &busy).contains("busy"));
+    }
 }

@@ -93,6 +93,9 @@ pub struct ServeConfig {
     pub supervisor: SupervisorConfig,
     /// Other hosts and origins the API accepts.
     pub allowed: api::guard::Allowed,
+    /// Where `PUT /api/robot` writes the description (`None`: it came from a
+    /// config file's `[robot]` table and is changed only in memory).
+    pub robot_file: Option<PathBuf>,
 }
 
 /// Why the daemon could not start.
@@ -193,6 +196,7 @@ pub async fn serve(
         token: cfg.token.clone(),
         defaults: RwLock::new(defaults),
         guard: api::guard::Guard::new(cfg.bind, cfg.allowed.clone()),
+        robot_file: cfg.robot_file.clone(),
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);

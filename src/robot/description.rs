@@ -38,6 +38,7 @@ use crate::geometry::Vec2;
 pub struct MouseMount {
     /// The sensor's x axis, degrees counter-clockwise from the robot's x
     /// (right), before any mirroring. Default 0.
+    #[schema(minimum = -360.0, maximum = 360.0)]
     pub rotation_deg: f64,
     /// The sensor's x axis is reversed. Default false.
     pub mirror_x: bool,
@@ -45,6 +46,7 @@ pub struct MouseMount {
     pub mirror_y: bool,
     /// Millimetres of travel per nominal millimetre counted (the mouse's
     /// true resolution relative to what the MCU reports). Default 1.
+    #[schema(minimum = 0.5, maximum = 2.0)]
     pub counts_scale: f64,
 }
 
@@ -98,10 +100,13 @@ impl Mice {
 #[serde(default, deny_unknown_fields)]
 pub struct Wheels {
     /// Half the distance between front and rear axles, mm. Default 90.
+    #[schema(minimum = 10.0, maximum = 2000.0)]
     pub half_wheelbase_mm: f64,
     /// Half the distance between left and right wheels, mm. Default 105.
+    #[schema(minimum = 10.0, maximum = 2000.0)]
     pub half_track_mm: f64,
     /// Wheel diameter, mm. Default 60.
+    #[schema(minimum = 5.0, maximum = 1000.0)]
     pub diameter_mm: f64,
 }
 
@@ -116,7 +121,8 @@ impl Default for Wheels {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct MotorWiring {
-    /// The MCU's motor channel, 0..3.
+    /// The MCU's motor channel, 0..3 (each channel drives one wheel).
+    #[schema(maximum = 3)]
     pub channel: u8,
     /// Positive duty turns this wheel backward (the motor's leads are swapped).
     #[serde(default)]
@@ -160,13 +166,17 @@ impl Motors {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotDescription {
-    /// A label. Default "paper robot".
+    /// A label, printable characters. Default "paper robot".
+    #[schema(max_length = 200)]
     pub name: String,
     /// Mouse 1 → mouse 2 along the forward axis (D), mm. Default 100.
+    #[schema(minimum = 10.0, maximum = 2000.0)]
     pub mouse_spacing_mm: f64,
     /// Largest duty ever sent to a motor, 1..=255. Default 255.
+    #[schema(minimum = 1, maximum = 255)]
     pub pwm_limit: u8,
     /// Commands never exceed this, mm/s, whatever the calibration allows. Default 37.
+    #[schema(minimum = 1.0, maximum = 500.0)]
     pub v_max_mm_s: f64,
     /// Wheel placement.
     pub wheels: Wheels,
@@ -212,24 +222,24 @@ impl RobotDescription {
     /// Refuses what cannot describe a robot, naming the field.
     pub fn validate(&self) -> Result<(), DescriptionError> {
         let bad = |field: &str, what: String| Err(DescriptionError(format!("`{field}` {what}")));
-        let positive = |field: &str, v: f64, max: f64| {
-            if v.is_finite() && v > 0.0 && v <= max {
+        let within = |field: &str, v: f64, min: f64, max: f64| {
+            if v.is_finite() && (min..=max).contains(&v) {
                 Ok(())
             } else {
-                bad(field, format!("must be a positive number up to {max}, got {v}"))
+                bad(field, format!("must be a number from {min} to {max}, got {v}"))
             }
         };
         if self.name.chars().count() > 200 || self.name.chars().any(char::is_control) {
             return bad("name", "must be at most 200 printable characters".into());
         }
-        positive("mouse_spacing_mm", self.mouse_spacing_mm, 2000.0)?;
-        positive("v_max_mm_s", self.v_max_mm_s, crate::calibrate::file::V_MAX_LIMIT_MM_S)?;
+        within("mouse_spacing_mm", self.mouse_spacing_mm, 10.0, 2000.0)?;
+        within("v_max_mm_s", self.v_max_mm_s, 1.0, crate::calibrate::file::V_MAX_LIMIT_MM_S)?;
         if self.pwm_limit == 0 {
             return bad("pwm_limit", "must be 1..255, got 0".into());
         }
-        positive("wheels.half_wheelbase_mm", self.wheels.half_wheelbase_mm, 2000.0)?;
-        positive("wheels.half_track_mm", self.wheels.half_track_mm, 2000.0)?;
-        positive("wheels.diameter_mm", self.wheels.diameter_mm, 1000.0)?;
+        within("wheels.half_wheelbase_mm", self.wheels.half_wheelbase_mm, 10.0, 2000.0)?;
+        within("wheels.half_track_mm", self.wheels.half_track_mm, 10.0, 2000.0)?;
+        within("wheels.diameter_mm", self.wheels.diameter_mm, 5.0, 1000.0)?;
         let mut owner: [Option<usize>; 4] = [None; 4];
         for (i, m) in self.motors.all().iter().enumerate() {
             let c = m.channel as usize;

@@ -220,4 +220,11 @@ pub enum FaultKind {
         /// Which mouse.
         mouse: usize,
     },
+    /// A person turns the robot by hand about its centre, `turns` full
+    /// turns (counter-clockwise positive) spread evenly over the fault's
+    /// duration: the bring-up's hand-turn step.
+    HandTurn {
+        /// Full turns, e.g. 1.0.
+        turns: f64,
+    },
 }

@@ -68,6 +68,8 @@ pub struct Plant {
     /// Whether the battery model does anything (it costs time every step).
     battery_active: bool,
     twist: Twist,
+    /// A turn rate imposed from outside (a hand turning the robot), rad/s.
+    pushed_omega_rad_s: f64,
 }
 
 /// Slip is re-drawn every this many steps (it is slow; drawing it each step costs time).
@@ -119,7 +121,14 @@ impl Plant {
             battery_active: cfg.battery.internal_resistance_mohm != 0.0
                 || cfg.battery.drain_mv_per_min != 0.0,
             twist: Twist::default(),
+            pushed_omega_rad_s: 0.0,
         }
+    }
+
+    /// Turns the robot about its centre at `omega_rad_s` on top of what its
+    /// wheels do (a hand turning it; the rollers let it), until set to 0.
+    pub fn push_turn(&mut self, omega_rad_s: f64) {
+        self.pushed_omega_rad_s = omega_rad_s;
     }
 
     /// Advances one physics step with the MCU's channel duties applied now
@@ -167,7 +176,7 @@ impl Plant {
         let [g1, g2, g3, g4] = ground;
         let t = Twist {
             v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
-            omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l,
+            omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l + self.pushed_omega_rad_s,
         };
         self.twist = t;
         let dt = self.dt_s;

@@ -3,11 +3,13 @@
 
 use super::status::{PointJson, PoseJson, WheelsJson};
 use super::{
-    Actions, CalJob, Command, Job, LinkPhase, LiveRun, Record, Refused, StopReason, Supervisor,
+    Actions, CalJob, Command, DoctorJob, Job, LinkPhase, LiveRun, Record, Refused, StopReason, Supervisor,
     TickTelemetry, Tuning,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
 use crate::control::run::{Outcome, Run, RunTick};
+use crate::doctor::BringUp;
+use crate::doctor::procedure::Step;
 use crate::telemetry::TelemetryRow;
 
 impl Supervisor {
@@ -34,6 +36,7 @@ impl Supervisor {
                     motion: Box::default(),
                     last_pose: self.session.pose(),
                     closest_mm: f64::INFINITY,
+                    stall: Default::default(),
                 });
                 Ok(())
             }
@@ -79,6 +82,30 @@ impl Supervisor {
                 self.session.localizer_mut().reconfigure(loc);
                 Ok(())
             }
+            Command::StartDoctor(cfg) => {
+                cfg.validate().map_err(Refused::Invalid)?;
+                self.can_start_bringup()?;
+                tracing::info!(pwm = cfg.pwm, "bring-up started");
+                let bringup = BringUp::new(cfg);
+                self.doctor_job = Some(DoctorJob::Running { stage: bringup.stage() });
+                let first_seq = self.session.next_seq();
+                let start_pose = self.session.pose();
+                self.job = Some(Job::Doctor { bringup: Box::new(bringup), first_seq, start_pose });
+                Ok(())
+            }
+            Command::DoctorHandTurn(done) => match &mut self.job {
+                Some(Job::Doctor { bringup, .. }) => {
+                    let counts = done.then(|| self.session.mouse_counts());
+                    bringup.hand_turn_done(counts).map_err(|e| Refused::NotNow(e.into()))
+                }
+                _ => Err(Refused::NotNow("no bring-up is running".into())),
+            },
+            Command::StopDoctor => {
+                if matches!(self.job, Some(Job::Doctor { .. })) {
+                    self.halt(StopReason::Requested, out);
+                }
+                Ok(())
+            }
             Command::StartCalibration(cfg) => {
                 self.can_start()?;
                 let cal = Calibrator::new(cfg, self.linearizer.1.clone());
@@ -117,11 +144,13 @@ impl Supervisor {
         match &self.job {
             Some(Job::Run { .. }) => Err(Refused::Busy("run")),
             Some(Job::Calibration { .. }) => Err(Refused::Busy("calibration")),
+            Some(Job::Doctor { .. }) => Err(Refused::Busy("bring-up")),
             None => Ok(()),
         }
     }
 
-    fn can_start(&self) -> Result<(), Refused> {
+    /// The bring-up starts whatever the mice do: judging them is its job.
+    fn can_start_bringup(&self) -> Result<(), Refused> {
         if self.shutting_down {
             return Err(Refused::ShuttingDown);
         }
@@ -132,6 +161,11 @@ impl Supervisor {
         if self.link.phase != LinkPhase::Ready {
             return Err(Refused::NotReady(self.link.phase.name()));
         }
+        Ok(())
+    }
+
+    fn can_start(&self) -> Result<(), Refused> {
+        self.can_start_bringup()?;
         if let Some(m) = self.mouse_timeout.iter().position(|t| *t) {
             return Err(Refused::Fault(format!(
                 "{}: wait until it reports again",
@@ -153,7 +187,7 @@ impl Supervisor {
         let geometry = self.cfg.robot.geometry();
         let duty = match &mut self.job {
             None => return,
-            Some(Job::Run { id, run, motion, last_pose, closest_mm, .. }) => {
+            Some(Job::Run { id, run, motion, last_pose, closest_mm, stall, .. }) => {
                 let tick = run.tick(t, pose, &self.linearizer.1);
                 if run.outcome().is_some() {
                     self.stop_motors(out);
@@ -169,10 +203,15 @@ impl Supervisor {
                 // Diverging is measured from the closest approach so far: a
                 // run may start away from its path and close in on it.
                 *closest_mm = closest_mm.min(tick.error_mm);
+                // Before the reference reaches the end; what happens after is
+                // the run's own ending.
+                let stalled = stall.tick(t, pose).filter(|_| !tick.target.at_end);
                 let stop = if tick.error_mm > *closest_mm + self.cfg.abort_error_mm {
                     Some(StopReason::Diverging(tick.error_mm))
+                } else if let Some(m) = mismatch {
+                    Some(StopReason::MotionMismatch(m.0))
                 } else {
-                    mismatch.map(|m| StopReason::MotionMismatch(m.0))
+                    stalled.map(StopReason::Stalled)
                 };
                 if let Some(reason) = stop {
                     self.halt(reason, out);
@@ -185,6 +224,28 @@ impl Supervisor {
                 let degraded = self.session.loss_fraction() > self.cfg.degraded_loss;
                 out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose, degraded) });
                 duty
+            }
+            Some(Job::Doctor { bringup, start_pose, .. }) => {
+                match bringup.tick(t, self.session.mouse_counts(), self.mouse_timeout) {
+                    Step::Drive(d) => {
+                        self.doctor_job = Some(DoctorJob::Running { stage: bringup.stage() });
+                        d.map(|d| d.clamp(-lim, lim))
+                    }
+                    Step::Done => {
+                        let evidence = bringup.evidence().clone();
+                        let start = *start_pose;
+                        self.stop_motors(out);
+                        self.session.localizer_mut().reset(start);
+                        let um = self.session.localizer().config().um_per_count;
+                        let diagnosis = crate::doctor::diagnose(&evidence, &self.cfg.robot, um);
+                        for f in &diagnosis.findings {
+                            tracing::info!(severity = ?f.severity, "bring-up: {}", f.text);
+                        }
+                        self.doctor_job = Some(DoctorJob::Done { diagnosis: Box::new(diagnosis) });
+                        self.job = None;
+                        return;
+                    }
+                }
             }
             Some(Job::Calibration { cal, .. }) => match cal.tick(t, pose) {
                 CalCommand::Pwm(d) => {
@@ -229,6 +290,12 @@ impl Supervisor {
                     samples_lost: self.session.stats().samples_lost - lost_at_start,
                     degraded,
                 });
+            }
+            Some(Job::Doctor { start_pose, .. }) => {
+                self.session.localizer_mut().reset(start_pose);
+                let reason = reason.map_or_else(|| "ended".to_string(), |r| r.to_string());
+                tracing::warn!(%reason, "bring-up stopped");
+                self.doctor_job = Some(DoctorJob::Failed { reason });
             }
             Some(Job::Calibration { cal, .. }) => {
                 let records = cal.records().to_vec();

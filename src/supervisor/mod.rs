@@ -39,6 +39,7 @@ use crate::control::localization::LocalizerConfig;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
 use crate::control::run::{Run, RunConfig, RunState, RunTick};
+use crate::doctor::{BringUp, DoctorConfig};
 use crate::geometry::Pose;
 use crate::robot::RobotDescription;
 use crate::session::{self, Session};
@@ -46,7 +47,7 @@ use crate::telemetry::TelemetryRow;
 pub use link::LinkPhase;
 use link::LinkWatch;
 pub use reason::StopReason;
-pub use status::{CalJob, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
+pub use status::{CalJob, DoctorJob, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
 
 /// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a row.
 pub const WATCHDOG_MS: u16 = 100;
@@ -146,6 +147,13 @@ pub enum Command {
     SetLinearizer(String, Box<Linearizer>),
     /// Use another robot description from now on (refused while a job runs).
     SetRobot(Box<RobotDescription>),
+    /// Start the bring-up (the motion test that checks the wiring).
+    StartDoctor(DoctorConfig),
+    /// The user turned the robot one full turn by hand (`true`), or skips
+    /// that step (`false`).
+    DoctorHandTurn(bool),
+    /// Stop the bring-up.
+    StopDoctor,
     /// Start the calibration procedure.
     StartCalibration(CalibrationConfig),
     /// Stop the calibration (keeping what was measured).
@@ -179,6 +187,12 @@ pub enum Refused {
     /// The daemon is shutting down.
     #[error("the daemon is shutting down")]
     ShuttingDown,
+    /// The request's settings cannot be used (the text names the field).
+    #[error("{0}")]
+    Invalid(String),
+    /// The request does not fit what is happening now (the text says why).
+    #[error("{0}")]
+    NotNow(String),
 }
 
 /// Something to store.
@@ -248,10 +262,19 @@ enum Job {
         last_pose: Pose,
         /// The smallest cross-track error seen in this run, mm.
         closest_mm: f64,
+        stall: motion::StallWatch,
     },
     Calibration {
         cal: Box<Calibrator>,
         first_seq: u32,
+    },
+    Doctor {
+        bringup: Box<BringUp>,
+        first_seq: u32,
+        /// The robot comes back here (each wheel forward then back, one
+        /// full turn), while dead reckoning with a possibly wrong
+        /// description does not: restored at the end.
+        start_pose: Pose,
     },
 }
 
@@ -262,6 +285,7 @@ pub struct Supervisor {
     link: LinkWatch,
     job: Option<Job>,
     cal_job: Option<CalJob>,
+    doctor_job: Option<DoctorJob>,
     linearizer: (String, Linearizer),
     estop: bool,
     shutting_down: bool,
@@ -282,6 +306,7 @@ impl Supervisor {
             link: LinkWatch::default(),
             job: None,
             cal_job: None,
+            doctor_job: None,
             linearizer,
             estop: false,
             shutting_down: false,
@@ -333,6 +358,11 @@ impl Supervisor {
     /// Whether a run or calibration is active.
     pub fn busy(&self) -> bool {
         self.job.is_some()
+    }
+
+    /// The bring-up's state, if one ran.
+    pub fn doctor_job(&self) -> Option<&DoctorJob> {
+        self.doctor_job.as_ref()
     }
 
     /// The calibration procedure's state, if one ran.
@@ -418,7 +448,10 @@ impl Supervisor {
             }
         }
         self.scratch = events;
-        if self.session.localizer().mouse_fault() && self.job.is_some() {
+        // The bring-up is there to find out why the mice disagree.
+        if self.session.localizer().mouse_fault()
+            && matches!(self.job, Some(Job::Run { .. } | Job::Calibration { .. }))
+        {
             self.halt(StopReason::MiceDisagree, out);
         }
     }
@@ -478,7 +511,8 @@ impl Supervisor {
                 tracing::warn!(mouse = m + 1, "mouse stopped reporting");
             }
             self.mouse_timeout[m] = timed_out;
-            if timed_out && self.job.is_some() {
+            // The bring-up reports a silent mouse as a finding.
+            if timed_out && matches!(self.job, Some(Job::Run { .. } | Job::Calibration { .. })) {
                 self.halt(StopReason::MouseTimeout(m), out);
             }
         }
@@ -493,7 +527,11 @@ impl Supervisor {
         // The flag persists until a SetPwm re-arms the watchdog: only a trip
         // after this job's first command counts.
         let first_seq = match &self.job {
-            Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => Some(*first_seq),
+            Some(
+                Job::Run { first_seq, .. }
+                | Job::Calibration { first_seq, .. }
+                | Job::Doctor { first_seq, .. },
+            ) => Some(*first_seq),
             None => None,
         };
         if let Some(first) = first_seq
@@ -550,6 +588,9 @@ impl Supervisor {
             degraded: self.degraded(),
             loss_fraction: self.session.loss_fraction(),
             robot: self.cfg.robot.clone(),
+            doctor: self.doctor_job.clone(),
+            mouse_counts: self.session.mouse_counts(),
+            um_per_count: self.session.localizer().config().um_per_count,
         }
     }
 

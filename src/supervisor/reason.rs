@@ -26,6 +26,8 @@ pub enum StopReason {
     MotionMismatch(String),
     /// The cross-track error grew past the limit, mm.
     Diverging(f64),
+    /// The robot stayed put this long, s, while its reference moved on.
+    Stalled(f64),
     /// So many samples in a row were lost that dead reckoning cannot
     /// bridge them safely (the count, and how long they cover, ms).
     LocalizationGap(u32, f64),
@@ -58,6 +60,12 @@ impl std::fmt::Display for StopReason {
                  (mwr doctor)"
             ),
             StopReason::Diverging(e) => write!(f, "diverging: {e:.0} mm off the path"),
+            StopReason::Stalled(s) => write!(
+                f,
+                "stalled: the robot has not moved for {s:.0} s while its reference moved on: the dead zones \
+                 may be wider than the calibration says (calibrate), or the wiring differs from the \
+                 description (mwr doctor)"
+            ),
             StopReason::LocalizationGap(n, ms) => {
                 write!(f, "localization gap: {n} samples ({ms:.0} ms) lost in a row, too long to bridge")
             }

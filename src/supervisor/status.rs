@@ -8,6 +8,7 @@ use super::link::LinkPhase;
 use crate::calibrate::procedure::Progress;
 use crate::control::controller::{ControllerKind, Gains};
 use crate::control::metrics::TrackingMetrics;
+use crate::doctor::{Diagnosis, Stage};
 use crate::geometry::{Pose, Vec2};
 
 /// A pose as the API speaks it: millimetres, degrees counter-clockwise.
@@ -128,6 +129,27 @@ pub enum CalJob {
     },
 }
 
+/// The bring-up run from the API or `mwr doctor`, as it stands.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+#[serde(tag = "state", rename_all = "snake_case")]
+pub enum DoctorJob {
+    /// Testing.
+    Running {
+        /// Where it is.
+        stage: Stage,
+    },
+    /// Finished: what was found, and the description proposed.
+    Done {
+        /// The result.
+        diagnosis: Box<Diagnosis>,
+    },
+    /// Stopped before it finished.
+    Failed {
+        /// Why.
+        reason: String,
+    },
+}
+
 /// The supervisor's state, published after every event and tick.
 #[derive(Debug, Clone, Serialize)]
 pub struct SupervisorStatus {
@@ -177,4 +199,11 @@ pub struct SupervisorStatus {
     pub loss_fraction: f64,
     /// The robot description in use.
     pub robot: crate::robot::RobotDescription,
+    /// The bring-up, if one ran.
+    pub doctor: Option<DoctorJob>,
+    /// Each mouse's raw counts since the link came up, sensor axes
+    /// (`[[x1, y1], [x2, y2]]`).
+    pub mouse_counts: [[i64; 2]; 2],
+    /// The mice's resolution as the MCU reports it, µm per count.
+    pub um_per_count: f64,
 }

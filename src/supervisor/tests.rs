@@ -451,3 +451,34 @@ fn run_commands_change_by_at_most_the_slew_limit_per_tick() {
     }
     assert!(last.iter().any(|d| d.abs() > DEFAULT_MAX_PWM_STEP as i16), "it still gets there: {last:?}");
 }
+
+#[test]
+fn the_bring_up_drives_one_wheel_at_a_time_and_stops_with_the_estop() {
+    let mut r = Rig::ready();
+    r.period();
+    let (ok, _) = r.command(Command::StartDoctor(DoctorConfig { pwm: 250, ..DoctorConfig::default() }));
+    assert!(matches!(ok, Err(Refused::Invalid(w)) if w.contains("`pwm`")));
+    let (ok, _) = r.command(Command::StartDoctor(DoctorConfig::default()));
+    assert_eq!(ok, Ok(()));
+    assert_eq!(r.command(Command::ResetPose(Pose::ORIGIN)).0, Err(Refused::Busy("bring-up")));
+    // The mice may disagree during the test (judging them is its job).
+    r.counts = [[0, 50], [0, -50]];
+    let mut driven = None;
+    for _ in 0..60 {
+        let a = r.period();
+        assert!(!a.stops() || r.sup.doctor_job().is_some_and(|j| !matches!(j, DoctorJob::Running { .. })));
+        if let Some(HostMsg::SetPwm { duty, .. }) =
+            a.send.iter().find(|m| matches!(m, HostMsg::SetPwm { .. }))
+            && *duty != [0; 4]
+        {
+            driven = Some(*duty);
+            break;
+        }
+    }
+    assert_eq!(driven, Some([150, 0, 0, 0]), "wheel 1 alone, forward");
+    assert!(matches!(r.sup.doctor_job(), Some(DoctorJob::Running { .. })));
+    let (_, a) = r.command(Command::EStop);
+    assert!(a.stops());
+    assert!(matches!(r.sup.doctor_job(), Some(DoctorJob::Failed { reason }) if reason.contains("e-stop")));
+    assert!(!r.sup.busy());
+}

@@ -54,8 +54,11 @@ impl Daemon {
             args.extend(["--bind", "127.0.0.1:0"]);
         }
         args.extend_from_slice(extra);
+        // In the data directory: a `robot.toml` the daemon reads or writes
+        // by default belongs to the test, not to the repository.
         let mut child = Command::new(env!("CARGO_BIN_EXE_mwr"))
             .args(&args)
+            .current_dir(data)
             .env("RUST_LOG", "mwr=info")
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())

@@ -25,6 +25,7 @@ assets! {
     "paths.js" => "text/javascript; charset=utf-8",
     "runs.js" => "text/javascript; charset=utf-8",
     "calibration.js" => "text/javascript; charset=utf-8",
+    "robot.js" => "text/javascript; charset=utf-8",
 }
 
 /// Looks an asset up by its URL path (`/` is `index.html`).

@@ -31,7 +31,8 @@ use crate::supervisor::TickTelemetry;
         (name = "status", description = "Health, status and metrics"),
         (name = "paths", description = "Paths to track"),
         (name = "runs", description = "Runs: start, stop, results, telemetry"),
-        (name = "robot", description = "E-stop, run defaults, pose"),
+        (name = "robot", description = "The robot description, e-stop, run defaults, pose"),
+        (name = "doctor", description = "Bring-up: the mice judge the wiring against the description"),
         (name = "calibration", description = "The linearizer and the calibration procedure"),
         (name = "sim", description = "The embedded twin (only without --serial)"),
         (name = "docs", description = "This document")

@@ -68,6 +68,7 @@ impl From<Refused> for ApiError {
     fn from(r: Refused) -> Self {
         match r {
             Refused::ShuttingDown => Self::unavailable(),
+            Refused::Invalid(why) => Self::invalid(why),
             r => Self::conflict(r.to_string()),
         }
     }

@@ -14,6 +14,7 @@ mod assets;
 mod auth;
 mod calibration;
 mod docs;
+mod doctor;
 pub mod error;
 pub mod extract;
 pub mod guard;
@@ -58,6 +59,8 @@ pub struct AppState {
     pub defaults: RwLock<RunDefaults>,
     /// Host, Origin and Content-Type checks.
     pub guard: guard::Guard,
+    /// Where a changed robot description is written, if anywhere.
+    pub robot_file: Option<std::path::PathBuf>,
 }
 
 /// Shared state as handlers receive it.
@@ -79,7 +82,11 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(robot::estop_clear))
         .routes(routes!(robot::get_config, robot::put_config))
         .routes(routes!(robot::options))
-        .routes(routes!(robot::robot))
+        .routes(routes!(robot::robot, robot::put_robot))
+        .routes(routes!(doctor::state))
+        .routes(routes!(doctor::start))
+        .routes(routes!(doctor::hand_turn))
+        .routes(routes!(doctor::stop))
         .routes(routes!(robot::reset_pose))
         .routes(routes!(calibration::get_active, calibration::put_active))
         .routes(routes!(calibration::job, calibration::start))

@@ -9,7 +9,7 @@ use utoipa::ToSchema;
 use super::extract::{JsonBody, check_range};
 use super::runs::check_tuning;
 use super::status::loop_status;
-use super::{ApiResult, ErrorBody, Shared};
+use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::{ControllerKind, Gains};
 use crate::control::reference::ReferenceKind;
 use crate::daemon::RunDefaults;
@@ -18,6 +18,7 @@ use crate::geometry::{Pose, Vec2};
 use crate::robot::RobotDescription;
 use crate::supervisor::status::PoseJson;
 use crate::supervisor::{Command, Tuning};
+use axum::http::StatusCode;
 
 /// An empty request body (`{}`), for actions that take no parameters.
 #[derive(Debug, Default, Deserialize, ToSchema)]
@@ -158,6 +159,58 @@ impl RobotJson {
     responses((status = 200, description = "the robot", body = RobotJson)))]
 pub async fn robot(State(state): State<Shared>) -> ApiResult<Json<RobotJson>> {
     Ok(Json(RobotJson::new(&loop_status(&state)?.sup.robot)))
+}
+
+/// `PUT /api/robot`'s answer.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RobotChanged {
+    /// The robot now in use.
+    pub robot: RobotJson,
+    /// The file the description was written to; `null` when it came from
+    /// the `[robot]` table of the config file, which mwr does not rewrite.
+    pub written_to: Option<String>,
+}
+
+/// Use another robot description from now on (e.g. the bring-up's
+/// proposal), and write it to the robot file.
+#[utoipa::path(put, path = "/api/robot", tag = "robot", operation_id = "put_robot",
+    request_body(content = RobotDescription, description = "the description; every key optional, defaults the paper's robot"),
+    responses((status = 200, description = "in use, and written", body = RobotChanged),
+              (status = 409, description = "a job is active", body = ErrorBody),
+              (status = 422, description = "a value cannot describe a robot (the field is named)", body = ErrorBody)))]
+pub async fn put_robot(
+    State(state): State<Shared>,
+    JsonBody(d): JsonBody<RobotDescription>,
+) -> ApiResult<Json<RobotChanged>> {
+    d.validate().map_err(|e| ApiError::invalid(e.to_string()))?;
+    state.control.command(Command::SetRobot(Box::new(d.clone()))).await??;
+    let written_to = match &state.robot_file {
+        Some(path) => {
+            write_description(path, &d).await.map_err(|e| {
+                ApiError(
+                    StatusCode::INTERNAL_SERVER_ERROR,
+                    format!("the description is in use, but writing {} failed: {e}", path.display()),
+                )
+            })?;
+            tracing::info!(file = %path.display(), "robot description written");
+            Some(path.display().to_string())
+        }
+        None => None,
+    };
+    Ok(Json(RobotChanged { robot: RobotJson::new(&d), written_to }))
+}
+
+/// Writes beside the file and renames over it: a crash leaves the old
+/// file or the new one, never half of one.
+async fn write_description(path: &std::path::Path, d: &RobotDescription) -> std::io::Result<()> {
+    let text = format!("# Robot description, written by mwr (PUT /api/robot).\n\n{}", d.to_toml());
+    let (path, tmp) = (path.to_path_buf(), path.with_extension("toml.tmp"));
+    tokio::task::spawn_blocking(move || {
+        std::fs::write(&tmp, text)?;
+        std::fs::rename(&tmp, &path)
+    })
+    .await
+    .map_err(std::io::Error::other)?
 }
 
 /// Where dead reckoning restarts.

@@ -76,6 +76,16 @@ pub enum FaultRequest {
         #[schema(minimum = 0.0, maximum = 3600.0)]
         duration_s: f64,
     },
+    /// Someone turns the robot by hand about its centre (the bring-up's
+    /// hand-turn step), `turns` full turns over `duration_s`.
+    HandTurn {
+        /// Full turns, counter-clockwise positive.
+        #[schema(minimum = -10.0, maximum = 10.0)]
+        turns: f64,
+        /// How long the turn takes, s.
+        #[schema(minimum = 0.5, maximum = 60.0)]
+        duration_s: f64,
+    },
 }
 
 /// By hand, so that an error names the field (see [`crate::tagged`]).
@@ -93,6 +103,12 @@ impl<'de> Deserialize<'de> for FaultRequest {
         #[serde(deny_unknown_fields)]
         struct Mouse {
             mouse: u8,
+            duration_s: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Turn {
+            turns: f64,
             duration_s: f64,
         }
         #[derive(Deserialize)]
@@ -122,11 +138,15 @@ impl<'de> Deserialize<'de> for FaultRequest {
                 let Mouse { mouse, duration_s } = fields(rest)?;
                 FaultRequest::MouseUnplugged { mouse, duration_s }
             }
+            "hand_turn" => {
+                let Turn { turns, duration_s } = fields(rest)?;
+                FaultRequest::HandTurn { turns, duration_s }
+            }
             other => {
                 return Err(unknown(
                     "kind",
                     other,
-                    &["link_cut", "mcu_reset", "mouse_lifted", "mouse_slip", "mouse_unplugged"],
+                    &["link_cut", "mcu_reset", "mouse_lifted", "mouse_slip", "mouse_unplugged", "hand_turn"],
                 ));
             }
         })
@@ -155,6 +175,11 @@ impl FaultRequest {
             }
             FaultRequest::MouseUnplugged { mouse: m, duration_s } => {
                 (FaultKind::MouseUnplugged { mouse: mouse(m)? }, duration(duration_s)?)
+            }
+            FaultRequest::HandTurn { turns, duration_s } => {
+                let turns = super::extract::check_range("turns", turns, -10.0, 10.0, true)?;
+                let d = super::extract::check_range("duration_s", duration_s, 0.5, 60.0, true)?;
+                (FaultKind::HandTurn { turns }, d)
             }
         })
     }

@@ -112,6 +112,11 @@ pub struct MiceJson {
     pub fault: bool,
     /// Per mouse: not reporting.
     pub timeout: [bool; 2],
+    /// Each mouse's raw counts since the link came up, in its sensor's
+    /// own axes: `[[x1, y1], [x2, y2]]`.
+    pub counts: [[i64; 2]; 2],
+    /// The mice's resolution as the MCU reports it, µm per count.
+    pub um_per_count: f64,
 }
 
 /// The active run.
@@ -223,6 +228,8 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
             residual_mm: sup.mouse_residual_mm,
             fault: sup.mice_disagree,
             timeout: sup.mouse_timeout,
+            counts: sup.mouse_counts,
+            um_per_count: sup.um_per_count,
         },
         run: sup.run.as_ref().map(|r| LiveRunJson {
             id: r.id,

@@ -1,0 +1,499 @@
+//! What the mice saw, judged against the robot description: which wheel
+//! really turned, which way, how each mouse is really mounted, how far
+//! apart the mice are. Sans-IO and deterministic.
+//!
+//! **The method.** Every test drove one wheel one way. Under a hypothesis —
+//! a signed permutation of the wheels (the described wheel `j` is really
+//! wheel `π(j)`, turning `σⱼ` = ±1 the commanded way: 384 of them) and, for
+//! each mouse, one of the eight axis-aligned corrections to its described
+//! mounting (turned by a multiple of 90°, or mirrored) — the kinematics
+//! predict the *direction* of each mouse's motion in every test: mouse 1
+//! (at the centre) moves with the body, mouse 2 adds the turn times its
+//! lever `D`. How *far* each test moved depends on the motor, so each test
+//! gets its own non-negative scale, fitted by least squares. The hypothesis
+//! with the smallest residual wins; among those that fit about as well, the
+//! one that changes the description least. That tie-break matters: a
+//! mirror-image robot (left and right wheels swapped, both mice mirrored)
+//! predicts exactly the same motion as the described one.
+//!
+//! The hand turn measures `D` directly: turning by 2π, mouse 2 travels
+//! `2πD` across the robot's forward axis relative to mouse 1 whatever
+//! point the robot is turned about.
+
+use serde::Serialize;
+use utoipa::ToSchema;
+
+use super::fix::{mount_finding, remount, rewire, wiring_findings};
+use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
+use super::procedure::Evidence;
+use super::wheel_name;
+use crate::geometry::Vec2;
+use crate::robot::RobotDescription;
+
+/// How bad a finding is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Severity {
+    /// As described.
+    Ok,
+    /// Worth a look; not a wiring fault.
+    Warning,
+    /// The robot differs from its description; the proposal fixes it.
+    Fault,
+}
+
+/// One thing found, in words.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Finding {
+    /// How bad.
+    pub severity: Severity,
+    /// What, and what to do.
+    pub text: String,
+}
+
+/// The result of a bring-up.
+#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
+pub struct Diagnosis {
+    /// What was found, faults first.
+    pub findings: Vec<Finding>,
+    /// The description that matches what the mice saw.
+    pub proposed: RobotDescription,
+    /// Whether `proposed` differs from the description in use.
+    pub changed: bool,
+    /// The proposal against the description in use, as TOML lines.
+    pub diff: String,
+    /// The winning hypothesis's residual, relative to the motion measured
+    /// (0 = a perfect fit); `None` if nothing moved.
+    pub fit_residual: Option<f64>,
+    /// Mouse spacing measured by the hand turn, mm.
+    pub measured_spacing_mm: Option<f64>,
+}
+
+/// One full hypothesis and how well it fits.
+#[derive(Debug, Clone, Copy)]
+struct Fit {
+    wiring: Wiring,
+    mice: [usize; 2],
+    residual: f64,
+    changes: usize,
+}
+
+/// A test reduced to what the search needs.
+struct Observed {
+    wheel: usize,
+    sign: f64,
+    m: [Vec2; 2],
+}
+
+/// Robot-frame motion of each mouse (as described) per unit of one wheel's
+/// surface travel, for real wheel `a` turning forward.
+fn signature(a: usize, lever_mm: f64, spacing_mm: f64) -> [Vec2; 2] {
+    let t = match a {
+        0 | 3 => Vec2::new(-0.25, 0.25),
+        _ => Vec2::new(0.25, 0.25),
+    };
+    let turn = if a.is_multiple_of(2) { 1.0 } else { -1.0 } / (4.0 * lever_mm);
+    [t, Vec2::new(t.x - turn * spacing_mm, t.y)]
+}
+
+/// Sum over tests of what a per-test scale ≥ 0 leaves unexplained.
+fn residual(obs: &[Observed], sig: &[[Vec2; 2]; 4], w: &Wiring, a: [&Mat; 2], used: [bool; 2]) -> f64 {
+    let mut total = 0.0;
+    for o in obs {
+        let real = w.perm[o.wheel];
+        let s = w.sign[o.wheel] * o.sign;
+        let (mut qm, mut qq, mut mm) = (0.0_f64, 0.0_f64, 0.0_f64);
+        for i in 0..2 {
+            if used[i] {
+                let q = mul(a[i], sig[real][i]).scale(s);
+                qm += q.dot(o.m[i]);
+                qq += q.dot(q);
+                mm += o.m[i].dot(o.m[i]);
+            }
+        }
+        let c = if qq > 0.0 { (qm / qq).max(0.0) } else { 0.0 };
+        total += mm - c * qm.max(0.0);
+    }
+    total
+}
+
+/// Judges `evidence` against `robot`; `um_per_count` is the mice's
+/// resolution as the MCU reports it.
+pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64) -> Diagnosis {
+    let k = um_per_count * 1e-3;
+    let to_mm = |c: [[i64; 2]; 2]| -> [Vec2; 2] {
+        std::array::from_fn(|i| robot.mouse(i).to_robot(c[i][0] as f64 * k, c[i][1] as f64 * k))
+    };
+    let mut findings = Vec::new();
+    let mut proposed = robot.clone();
+    let mut fit_residual = None;
+    let mut measured_spacing_mm = None;
+    let say = |findings: &mut Vec<Finding>, severity, text: String| findings.push(Finding { severity, text });
+
+    for (i, silent) in evidence.mouse_silent.iter().enumerate() {
+        if *silent {
+            say(
+                &mut findings,
+                Severity::Fault,
+                format!(
+                    "mouse {} is not reporting (the MCU gets no packets from it): check its cable, its 5 V \
+                     supply and its clock/data pins; the motion test needs both mice",
+                    i + 1
+                ),
+            );
+        }
+    }
+    let quiet = to_mm(evidence.quiet);
+    for (i, q) in quiet.iter().enumerate() {
+        if q.norm() > 0.5 {
+            say(
+                &mut findings,
+                Severity::Warning,
+                format!(
+                    "mouse {} counted {:.1} mm while the robot stood still: a noisy sensor, a loose \
+                     mounting, or the robot was touched",
+                    i + 1,
+                    q.norm()
+                ),
+            );
+        }
+    }
+
+    let obs: Vec<Observed> = evidence
+        .tests
+        .iter()
+        .map(|r| Observed { wheel: (r.test.wheel as usize - 1) & 3, sign: r.test.sign(), m: to_mm(r.counts) })
+        .collect();
+    // A mouse that saw (almost) nothing while the other saw motion does not
+    // touch the floor; judge with the other one alone.
+    let seen: [f64; 2] = std::array::from_fn(|i| obs.iter().map(|o| o.m[i].norm()).sum());
+    let most = seen[0].max(seen[1]);
+    let used: [bool; 2] = std::array::from_fn(|i| most > 1.0 && seen[i] > 0.05 * most);
+    for i in 0..2 {
+        if !used[i] && most > 1.0 {
+            say(
+                &mut findings,
+                Severity::Fault,
+                format!(
+                    "mouse {} saw no motion ({:.1} mm in all tests, the other mouse {:.0} mm): it does not \
+                     touch the floor, or its ball or sensor is stuck",
+                    i + 1,
+                    seen[i],
+                    most
+                ),
+            );
+        }
+    }
+    // Tests in which the robot did not move say nothing about the wiring.
+    let norms: Vec<f64> =
+        obs.iter().map(|o| (0..2).filter(|&i| used[i]).map(|i| o.m[i].norm()).sum()).collect();
+    let typical = {
+        let mut n = norms.clone();
+        n.sort_by(f64::total_cmp);
+        n.get(n.len() / 2).copied().unwrap_or(0.0)
+    };
+    let moved: Vec<bool> = norms.iter().map(|n| *n > 0.3_f64.max(0.1 * typical)).collect();
+    for wheel in 0..4 {
+        let tests: Vec<usize> = (0..obs.len()).filter(|&t| obs[t].wheel == wheel).collect();
+        if !tests.is_empty() && tests.iter().all(|&t| !moved[t]) && most > 1.0 {
+            say(
+                &mut findings,
+                Severity::Fault,
+                format!(
+                    "wheel {} ({}) did not move the robot at PWM {}: its motor is not connected or not \
+                     powered, its driver channel is dead, or the duty is inside its dead zone",
+                    wheel + 1,
+                    wheel_name(wheel),
+                    evidence.pwm
+                ),
+            );
+        }
+    }
+    let obs: Vec<Observed> = obs.into_iter().zip(&moved).filter(|(_, m)| **m).map(|(o, _)| o).collect();
+
+    let mut best_mice = [0usize; 2];
+    if obs.is_empty() {
+        if evidence.mouse_silent == [false; 2] && !evidence.tests.is_empty() {
+            say(
+                &mut findings,
+                Severity::Fault,
+                "the robot did not move in any test (or neither mouse sees the floor): check the motor \
+                 supply, the H-bridge enable pins and that the mice touch the floor"
+                    .into(),
+            );
+        }
+    } else {
+        let sig: [[Vec2; 2]; 4] =
+            std::array::from_fn(|a| signature(a, robot.geometry().lever_mm(), robot.mouse_spacing_mm));
+        let total: f64 =
+            obs.iter().map(|o| (0..2).filter(|&i| used[i]).map(|i| o.m[i].dot(o.m[i])).sum::<f64>()).sum();
+        let mut fits = Vec::with_capacity(384 * 64);
+        for w in Wiring::all() {
+            for (a1, m1) in D4.iter().enumerate() {
+                for (a2, m2) in D4.iter().enumerate() {
+                    // A mouse that is not used keeps its described mounting.
+                    if (!used[0] && a1 != 0) || (!used[1] && a2 != 0) {
+                        continue;
+                    }
+                    let r = residual(&obs, &sig, &w, [m1, m2], used) / total;
+                    let changes = w.changes() + (a1 != 0) as usize + (a2 != 0) as usize;
+                    fits.push(Fit { wiring: w, mice: [a1, a2], residual: r, changes });
+                }
+            }
+        }
+        let r_min = fits.iter().map(|f| f.residual).fold(f64::INFINITY, f64::min);
+        let good_enough = 1.5 * r_min + 0.01;
+        let best = fits
+            .iter()
+            .filter(|f| f.residual <= good_enough)
+            .min_by(|a, b| a.changes.cmp(&b.changes).then(a.residual.total_cmp(&b.residual)))
+            .copied()
+            .expect("the best fit is good enough");
+        fit_residual = Some(best.residual);
+        best_mice = best.mice;
+        if best.residual > 0.15 {
+            say(
+                &mut findings,
+                Severity::Warning,
+                format!(
+                    "the motion fits no wiring well (residual {:.0} %): a wheel slipping, a roller jammed, \
+                     a mouse not at its described place, or the wheel geometry far off; the proposal is \
+                     a best guess",
+                    best.residual * 100.0
+                ),
+            );
+        }
+        proposed.motors = rewire(&robot.motors, &best.wiring);
+        wiring_findings(&robot.motors, &proposed.motors, &best.wiring, &mut findings);
+        for i in 0..2 {
+            if !used[i] {
+                continue;
+            }
+            let m = remount(&robot.mouse(i), &D4[best.mice[i]]);
+            mount_finding(i, &D4[best.mice[i]], &mut findings);
+            if i == 0 {
+                proposed.mice.mouse1 = m;
+            } else {
+                proposed.mice.mouse2 = m;
+            }
+        }
+        // Both mice move alike along the robot's forward axis in any rigid
+        // motion: their ratio there is their relative resolution.
+        if used == [true, true] {
+            let corrected: Vec<[Vec2; 2]> = obs
+                .iter()
+                .map(|o| std::array::from_fn(|i| mul(&transpose(&D4[best.mice[i]]), o.m[i])))
+                .collect();
+            let num: f64 = corrected.iter().map(|p| p[0].y * p[1].y).sum();
+            let den: f64 = corrected.iter().map(|p| p[0].y * p[0].y).sum();
+            let ratio = num / den;
+            if den > 1.0 && ratio.is_finite() && (ratio - 1.0).abs() > 0.03 {
+                let scale = round_to(proposed.mice.mouse2.counts_scale / ratio, 1e-3).clamp(0.5, 2.0);
+                say(
+                    &mut findings,
+                    Severity::Fault,
+                    format!(
+                        "mouse 2 counts {:+.1} % relative to mouse 1 along the forward axis: its \
+                         counts_scale should be {scale} (mouse 1 is the reference; check both against a \
+                         ruler)",
+                        (ratio - 1.0) * 100.0
+                    ),
+                );
+                proposed.mice.mouse2.counts_scale = scale;
+            }
+        }
+    }
+
+    match evidence.hand_turn {
+        Some(c) => {
+            let m = to_mm(c);
+            let p: [Vec2; 2] = std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), m[i]));
+            let rel = proposed.mice.mouse2.counts_scale / robot.mice.mouse2.counts_scale;
+            let across = p[0].x - p[1].x * rel;
+            let along = p[1].y * rel - p[0].y;
+            let turns = across.abs() / (std::f64::consts::TAU * robot.mouse_spacing_mm);
+            if !(0.5..=2.0).contains(&turns) {
+                say(
+                    &mut findings,
+                    Severity::Warning,
+                    format!(
+                        "the hand turn measured {:.0}° (with the described spacing), not one full turn: \
+                         the spacing was not measured; turn the robot exactly once and repeat",
+                        turns * 360.0
+                    ),
+                );
+            } else {
+                let d = across.abs() / std::f64::consts::TAU;
+                measured_spacing_mm = Some(d);
+                if along.abs() > 0.1 * across.abs() {
+                    say(
+                        &mut findings,
+                        Severity::Warning,
+                        format!(
+                            "during the hand turn the mice moved {along:.1} mm apart along the forward axis: \
+                             mouse 2 may not be straight ahead of mouse 1, or a mouse slipped"
+                        ),
+                    );
+                }
+                let described = robot.mouse_spacing_mm;
+                if (d - described).abs() > (0.01 * described).max(0.5) {
+                    let rounded = round_to(d, 0.1);
+                    say(
+                        &mut findings,
+                        Severity::Fault,
+                        format!(
+                            "the mice are {rounded} mm apart, not {described} mm as described: \
+                             mouse_spacing_mm = {rounded}"
+                        ),
+                    );
+                    proposed.mouse_spacing_mm = rounded;
+                } else {
+                    say(
+                        &mut findings,
+                        Severity::Ok,
+                        format!("mouse spacing: measured {d:.1} mm, the described {described} mm holds"),
+                    );
+                }
+            }
+        }
+        None if !evidence.tests.is_empty() => {
+            say(&mut findings, Severity::Warning, "no hand turn: the mouse spacing was not checked".into())
+        }
+        None => {}
+    }
+    findings.sort_by_key(|f| match f.severity {
+        Severity::Fault => 0,
+        Severity::Warning => 1,
+        Severity::Ok => 2,
+    });
+    let diff = super::toml_diff(robot, &proposed);
+    Diagnosis { changed: proposed != *robot, findings, proposed, diff, fit_residual, measured_spacing_mm }
+}
+
+fn round_to(v: f64, step: f64) -> f64 {
+    (v / step).round() * step
+}
+
+/// The description's wiring corrected by what was found.
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::doctor::procedure::{MotionTest, TestRecord};
+    use crate::robot::description::MotorWiring;
+
+    /// What the mice of a robot built as `truth` would count in each test
+    /// when it is driven as `described` says (1 mm of surface travel per test).
+    fn evidence(described: &RobotDescription, truth: &RobotDescription, hand_turn: bool) -> Evidence {
+        let lever = truth.geometry().lever_mm();
+        let counts = |d: [Vec2; 2]| -> [[i64; 2]; 2] {
+            std::array::from_fn(|i| {
+                let (sx, sy) = truth.mouse(i).to_sensor(d[i]);
+                [(sx * 100.0).round() as i64, (sy * 100.0).round() as i64]
+            })
+        };
+        let tests = MotionTest::ALL
+            .iter()
+            .map(|&test| {
+                let channels = described.to_channels(test.duties(100));
+                let wheels = truth.to_wheels(channels).map(|d| d as f64 * 0.05);
+                let t = truth.geometry().forward(wheels);
+                let _ = lever;
+                let m1 = t.v_mm_s;
+                let m2 = Vec2::new(m1.x - t.omega_rad_s * truth.mouse_spacing_mm, m1.y);
+                TestRecord { test, counts: counts([m1, m2]) }
+            })
+            .collect();
+        let turn = std::f64::consts::TAU;
+        Evidence {
+            tests,
+            hand_turn: hand_turn
+                .then(|| counts([Vec2::ZERO, Vec2::new(-turn * truth.mouse_spacing_mm, 0.0)])),
+            ..Evidence::default()
+        }
+    }
+
+    fn check(truth: RobotDescription, words: &str) {
+        let described = RobotDescription::default();
+        let d = diagnose(&evidence(&described, &truth, true), &described, 10.0);
+        let text: Vec<&str> = d.findings.iter().map(|f| f.text.as_str()).collect();
+        assert!(text.iter().any(|t| t.contains(words)), "{words:?} not in {text:#?}");
+        assert_eq!(d.proposed.motors, truth.motors, "{text:#?}");
+        for i in 0..2 {
+            let (a, b) = (d.proposed.mouse(i).axes(), truth.mouse(i).axes());
+            assert!((a.0 - b.0).norm() < 1e-9 && (a.1 - b.1).norm() < 1e-9, "mouse {i}: {text:#?}");
+        }
+        assert!((d.proposed.mouse_spacing_mm - truth.mouse_spacing_mm).abs() < 0.2);
+        // The search predicts with the described spacing: a wrong one leaves a little.
+        assert!(d.changed && d.fit_residual.unwrap() < 0.01, "{:?}", d.fit_residual);
+    }
+
+    #[test]
+    fn a_robot_as_described_passes_with_no_change() {
+        let r = RobotDescription::default();
+        let d = diagnose(&evidence(&r, &r, true), &r, 10.0);
+        assert!(!d.changed, "{:#?}", d.findings);
+        assert!(d.findings.iter().all(|f| f.severity == Severity::Ok), "{:#?}", d.findings);
+        assert!(d.diff.is_empty());
+        assert!((d.measured_spacing_mm.unwrap() - 100.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn each_wiring_fault_is_named_and_fixed() {
+        let mut t = RobotDescription::default();
+        t.motors.wheel3.inverted = true;
+        check(t, "wheel 3 (rear-right) turns the wrong way");
+
+        let mut t = RobotDescription::default();
+        t.motors.wheel1.channel = 1;
+        t.motors.wheel2.channel = 0;
+        check(t, "wheels 1 (front-right) and 2 (front-left) are swapped");
+
+        let mut t = RobotDescription::default();
+        t.mice.mouse2.rotation_deg = 90.0;
+        check(t, "mouse 2 is turned");
+
+        let mut t = RobotDescription::default();
+        t.mice.mouse1.mirror_x = true;
+        check(t, "mouse 1 is mirrored");
+
+        check(RobotDescription { mouse_spacing_mm: 80.0, ..Default::default() }, "80 mm apart, not 100 mm");
+
+        let mut t = RobotDescription::default();
+        t.motors.wheel4 = MotorWiring { channel: 1, inverted: true };
+        t.motors.wheel2 = MotorWiring { channel: 3, inverted: false };
+        t.mice.mouse1.rotation_deg = -90.0;
+        check(t, "wheels 2 (front-left) and 4 (rear-left) are swapped");
+    }
+
+    #[test]
+    fn a_dead_wheel_and_a_lifted_mouse_are_reported() {
+        let r = RobotDescription::default();
+        let mut e = evidence(&r, &r, false);
+        for t in e.tests.iter_mut().filter(|t| t.test.wheel == 2) {
+            t.counts = [[0; 2]; 2];
+        }
+        let d = diagnose(&e, &r, 10.0);
+        assert!(
+            d.findings.iter().any(|f| f.text.starts_with("wheel 2 (front-left) did not move")),
+            "{:#?}",
+            d.findings
+        );
+        assert_eq!(d.proposed.motors, r.motors, "an unmoved wheel keeps its wiring");
+
+        let mut e = evidence(&r, &r, false);
+        for t in &mut e.tests {
+            t.counts[1] = [0, 0];
+        }
+        let d = diagnose(&e, &r, 10.0);
+        assert!(d.findings.iter().any(|f| f.text.starts_with("mouse 2 saw no motion")), "{:#?}", d.findings);
+    }
+
+    #[test]
+    fn the_diff_shows_only_what_changes() {
+        let mut t = RobotDescription::default();
+        t.motors.wheel3.inverted = true;
+        let r = RobotDescription::default();
+        let d = diagnose(&evidence(&r, &t, false), &r, 10.0);
+        assert_eq!(d.diff, "[motors.wheel3]\n-inverted = false\n+inverted = true\n");
+    }
+}
