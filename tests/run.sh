@@ -12,12 +12,18 @@ if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null
     DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
 fi
 
-# The firmware core must build for the paper's MCU class (Cortex-M0).
+# The firmware core must build for the paper's MCU class (Cortex-M0), and
+# the board firmware for the Raspberry Pi Pico (its own workspace).
 if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
     || rustup target add thumbv6m-none-eabi >/dev/null 2>&1; then
     cargo build -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release
+    (cd firmware-proto/rp2040 && cargo build --release)
+    elf=firmware-proto/rp2040/target/thumbv6m-none-eabi/release/mwr-firmware-rp2040
+    if command -v size >/dev/null 2>&1; then
+        size "$elf" | awk 'NR == 2 { printf "RP2040 firmware: %d bytes of flash, %d bytes of static RAM\n", $1 + $2, $2 + $3 }'
+    fi
 else
-    echo "tests/run.sh: SKIPPED the thumbv6m-none-eabi build: rustup could not add the target"
+    echo "tests/run.sh: SKIPPED the thumbv6m-none-eabi builds (firmware core, RP2040 firmware): rustup could not add the target"
 fi
 
 cargo test --workspace --release

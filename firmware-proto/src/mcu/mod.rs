@@ -1,5 +1,8 @@
 //! The MCU firmware core: hardware-independent, `no_std`, allocation-free.
 //!
+//! [`ps2_host`] is the host side of the PS/2 protocol a board runs per
+//! mouse (pin-independent; the board moves the bits).
+//!
 //! A board's `main` owns a [`Firmware`] and calls three methods:
 //! [`Firmware::on_uart_byte`] from the UART receive path,
 //! [`Firmware::on_mouse_byte`] from each PS/2 driver, and [`Firmware::poll`]
@@ -9,6 +12,7 @@
 
 pub mod hal;
 pub mod ps2;
+pub mod ps2_host;
 pub mod watchdog;
 
 use hal::{Battery, Clock, Pwm, SerialTx};
@@ -30,7 +34,7 @@ pub const WATCHDOG_MS_RANGE: (u16, u16) = (20, 2_000);
 pub const SAMPLE_PERIOD_US_RANGE: (u32, u32) = (1_000, 100_000);
 /// A mouse that sent no packet for this long is flagged as timed out.
 pub const MOUSE_TIMEOUT_US: u32 = 25_000;
-/// Resolution of the paper's ball mice.
+/// Resolution reported unless a board sets its own (the twin's mice).
 pub const UM_PER_COUNT: u16 = 10;
 
 /// Per-mouse state: the decoder and the wrapping cumulative counters.
@@ -60,6 +64,7 @@ pub struct Firmware<C, P, T, B> {
     applied_cmd_seq: u32,
     reset_since_hello: bool,
     latched: Flags,
+    um_per_count: u16,
 }
 
 impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
@@ -83,7 +88,14 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
             applied_cmd_seq: 0,
             reset_since_hello: true,
             latched: Flags::empty(),
+            um_per_count: UM_PER_COUNT,
         }
+    }
+
+    /// The mice's resolution this board reports at handshake (a PS/2 mouse
+    /// at 8 counts/mm is 125 µm per count); default [`UM_PER_COUNT`].
+    pub fn set_um_per_count(&mut self, um: u16) {
+        self.um_per_count = um.max(1);
     }
 
     /// The clock, for boards (and the twin) that drive it.
@@ -224,7 +236,7 @@ impl<C: Clock, P: Pwm, T: SerialTx, B: Battery> Firmware<C, P, T, B> {
                 self.send(&McuMsg::HelloReply(HelloReply {
                     protocol_version: PROTOCOL_VERSION,
                     firmware_version: FIRMWARE_VERSION,
-                    um_per_count: UM_PER_COUNT,
+                    um_per_count: self.um_per_count,
                     sample_period_us: self.sample_period_us,
                     watchdog_ms: self.watchdog.timeout_ms(),
                 }));

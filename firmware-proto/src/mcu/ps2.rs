@@ -6,9 +6,10 @@
 //! byte 2:  Y movement, low 8 bits, sign in byte 0 b5; positive Y = away from the user
 //! ```
 //!
-//! The bit-level PS/2 driver (clock interrupt, parity, the `0xFA`
-//! acknowledge of each remote-mode Read Data poll) is board-specific; it hands
-//! packet bytes to this decoder. Sync is kept by bit 3 of the first byte and
+//! The host side of the protocol below it — bits, parity, Reset, remote
+//! mode, the `0xFA` acknowledge of each Read Data poll — is
+//! [`super::ps2_host`]; a board moves its bits and hands complete packets to
+//! this decoder. Sync is kept by bit 3 of the first byte and
 //! by a gap timeout: a byte arriving long after the previous one starts a
 //! new packet, as Linux's psmouse driver does.
 
