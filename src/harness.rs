@@ -259,7 +259,7 @@ impl Harness {
         let mut done = usize::MAX;
         while self.twin.time_us() < end_us {
             for r in self.step().store {
-                if let Record::CalibrationEnded { records, stopped_because } = r {
+                if let Record::CalibrationEnded { records, stopped_because, .. } = r {
                     self.run_for_us(CONTROL_PERIOD_US);
                     return Ok((records, stopped_because));
                 }

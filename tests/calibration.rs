@@ -80,3 +80,40 @@ fn calibration_pays_off_on_a_perturbed_twin() {
         paper.truth.iae
     );
 }
+
+/// The time estimate a user is shown matches the procedure's duration on
+/// the twin (which runs the same 15 ms ticks as a real-time robot), and the
+/// step count is fixed from the start.
+#[test]
+fn the_estimate_and_the_step_count_hold_from_start_to_end() {
+    let configs = [
+        CalibrationConfig::default(),
+        CalibrationConfig { step_s: 1.0, settle_s: 0.3, ..CalibrationConfig::default() },
+        CalibrationConfig { pwm_step: 20, refine_dead_zones: false, ..CalibrationConfig::default() },
+        CalibrationConfig { pwm_from: 40, pwm_step: 15, step_s: 3.0, ..CalibrationConfig::default() },
+    ];
+    for (k, cfg) in configs.into_iter().enumerate() {
+        for seed in [1, 5] {
+            let twin = TwinConfig { seed, ..TwinConfig::default() };
+            let mut h = mwr::harness::Harness::with_defaults(twin, Linearizer::paper()).unwrap();
+            let t0 = h.time_s();
+            let estimate = cfg.estimated_duration_s();
+            let mut totals = std::collections::BTreeSet::new();
+            let mut last_done = 0;
+            let (records, stopped) = h
+                .calibrate(cfg.clone(), |p| {
+                    totals.insert(p.steps_total);
+                    last_done = p.steps_done;
+                })
+                .unwrap();
+            assert!(stopped.is_none(), "config {k}: stopped: {stopped:?}");
+            let took = h.time_s() - t0;
+            let off = (estimate - took) / took;
+            eprintln!("config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s ({:+.1} %), {} steps", off * 100.0, records.len());
+            assert!(off.abs() < 0.10, "config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s");
+            assert_eq!(totals.len(), 1, "config {k}: the step count changed: {totals:?}");
+            let total = *totals.iter().next().unwrap();
+            assert!(records.len() <= total && last_done <= total, "config {k}: {} records of {total}", records.len());
+        }
+    }
+}

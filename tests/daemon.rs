@@ -336,7 +336,7 @@ fn calibration_through_the_api_from_start_to_active() {
     // A short sweep (7 PWM values, short steps) to keep the test brief. The
     // dead-zone refinement stays on: without it nothing pins the cubic below
     // the first moving PWM (~25 mm/s) and the fit may swing there.
-    let cfg = r#"{"pwm_from":50,"pwm_to":250,"pwm_step":40,"step_s":0.6,"settle_s":0.3}"#;
+    let cfg = r#"{"pwm_from":50,"pwm_to":250,"pwm_step":40,"step_s":0.6,"settle_s":0.3,"activate":true}"#;
     let (code, v) = d.send("POST", "/api/calibration/run", cfg);
     assert_eq!(code, 202, "{v}");
     assert!(v["estimated_s"].as_f64().unwrap() > 0.0 && v["area_mm"][0].as_f64().unwrap() > 0.0);
@@ -344,11 +344,21 @@ fn calibration_through_the_api_from_start_to_active() {
     assert_eq!(code, 409, "no run while calibrating");
     let s =
         d.wait_for("/api/status", Duration::from_secs(5), |s| s["calibration"]["job"]["state"] == "running");
-    assert!(s["calibration"]["job"]["progress"]["steps_total"].as_u64().unwrap() >= 28);
+    // 50..250 by 40 and 255: 7 PWMs, and ⌈log₂ 40⌉ = 6 refinement rounds, × 4 actuations.
+    let total = s["calibration"]["job"]["progress"]["steps_total"].as_u64().unwrap();
+    assert_eq!(total, 52, "{s}");
+    let mut totals = std::collections::BTreeSet::new();
     let job = d.wait_for("/api/calibration/run", Duration::from_secs(300), |v| {
+        if let Some(t) = v["job"]["progress"]["steps_total"].as_u64() {
+            totals.insert(t);
+        }
         matches!(v["job"]["state"].as_str(), Some("done") | Some("failed"))
     });
+    assert_eq!(totals.into_iter().collect::<Vec<_>>(), vec![total], "the step count is fixed from the start");
     assert_eq!(job["job"]["state"], "done", "{job}");
+    assert_eq!(job["job"]["active"], true, "`activate: true` made it active: {job}");
+    let (_, active) = d.get("/api/calibration");
+    assert_eq!(active["stored_id"], job["job"]["calibration_id"], "{active}");
     let id = job["job"]["calibration_id"].as_i64().unwrap();
     let (_, file) = d.get(&format!("/api/calibrations/{id}"));
     for a in ["W1W4_F", "W1W4_B", "W2W3_F", "W2W3_B"] {
@@ -357,11 +367,11 @@ fn calibration_through_the_api_from_start_to_active() {
     let (code, svg) = d.get_raw(&format!("/api/calibrations/{id}/plots/fits.svg"));
     assert_eq!(code, 200);
     assert!(String::from_utf8_lossy(&svg).starts_with("<svg"));
-    let (code, v) = d.send("POST", &format!("/api/calibrations/{id}/activate"), "{}");
-    assert_eq!(code, 200, "{v}");
     let s =
         d.wait_for("/api/status", Duration::from_secs(3), |s| s["calibration"]["name"] != "paper eqs. 9-12");
     assert!(s["calibration"]["name"].as_str().unwrap().starts_with("calibration"), "{s}");
+    let (code, v) = d.send("POST", &format!("/api/calibrations/{id}/activate"), "{}");
+    assert_eq!(code, 200, "{v}");
 }
 
 #[test]

@@ -8,7 +8,7 @@ export class CalibrationView {
   constructor() {
     this.lastState = null;
     $('cal-start').onclick = async () => {
-      const r = await attempt('starting calibration', () => api('POST', '/api/calibration/run', {}));
+      const r = await attempt('starting calibration', () => api('POST', '/api/calibration/run', { activate: $('cal-activate').checked }));
       if (r) alertUser(`calibrating: about ${Math.round(r.estimated_s / 60)} min; keep ${r.area_mm[0].toFixed(0)} × ${r.area_mm[1].toFixed(0)} mm clear`, 'info');
     };
     $('cal-stop').onclick = () => attempt('stopping calibration', () => api('POST', '/api/calibration/stop', {}));
@@ -30,7 +30,7 @@ export class CalibrationView {
       $('cal-state').textContent = 'fitting…';
     } else if (job.state === 'done') {
       p.value = p.max;
-      $('cal-state').textContent = `done: calibration #${job.calibration_id}`;
+      $('cal-state').textContent = `done: calibration #${job.calibration_id}${job.active ? ' (now active)' : ''}`;
       if (this.lastState !== 'done') { this.refresh(); this.show(job.calibration_id); }
     } else if (job.state === 'failed') {
       $('cal-state').textContent = `failed: ${job.reason}`;

@@ -100,7 +100,8 @@ export class RunPanel {
     const r = await attempt('reading the finished run', () => api('GET', `/api/runs/${id}`));
     if (!r) return;
     this.lastState = { id, state: r.state };
-    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason})` : ''} · IAE ${fmt(r.metrics.iae, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm · ${fmt(r.metrics.duration_s)} s`;
+    const end = r.metrics.final_error_mm == null ? '' : ` · ended ${fmt(r.metrics.final_error_mm, 2)} mm from the end`;
+    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason.replace('_', ' ')})` : ''} · IAE ${fmt(r.metrics.iae, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm${end} · ${fmt(r.metrics.duration_s)} s`;
     if (r.state !== 'completed') alertUser(`run #${id} ${r.state}: ${r.reason || ''}`, r.state === 'aborted' ? 'info' : 'error');
     this.history();
   }
@@ -115,8 +116,9 @@ export class RunPanel {
       const num = text => ({ text, class: 'num' });
       return row([
         run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
-        { text: run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
-        num(fmt(m.iae, 2)), num(sig(m.ise)), num(sig(m.max_error_mm)), num(fmt(m.duration_s)),
+        { text: m.settled === 'stalled' ? 'completed (stalled)' : run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
+        num(fmt(m.iae, 2)), num(sig(m.ise)), num(sig(m.max_error_mm)),
+        num(fmt(m.final_error_mm, 2)), num(fmt(m.duration_s)),
         { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv] },
       ]);
     }));

@@ -6,13 +6,15 @@
 //! robot is **aligned**: the heading is turned back to where it started and,
 //! if it has wandered more than `return_tolerance_mm`, the robot drives back.
 //! After the sweep each dead zone is narrowed by bisection between the last
-//! PWM that did not move and the first that did.
+//! PWM that did not move and the first that did: ⌈log₂ pwm_step⌉ rounds,
+//! planned from the start, so the step count a user is shown never changes
+//! (a round that has nothing left to narrow counts as done).
 
 use serde::{Deserialize, Serialize};
 
 use super::step::StepRecord;
 use crate::control::heading::rotation_wheels;
-use crate::control::linearizer::Linearizer;
+use crate::control::linearizer::{Linearizer, PAPER_CUBICS};
 use crate::geometry::{Pose, Vec2, wrap_deg_180};
 use crate::robot::{Actuation, Pair};
 
@@ -43,6 +45,9 @@ pub struct CalibrationConfig {
     pub align_timeout_s: f64,
     /// Narrow each dead zone by bisection after the sweep. Default true.
     pub refine_dead_zones: bool,
+    /// Make the result the active calibration when the sweep completes (a
+    /// sweep stopped early is stored, never activated). Default false.
+    pub activate: bool,
 }
 
 impl Default for CalibrationConfig {
@@ -58,6 +63,7 @@ impl Default for CalibrationConfig {
             heading_tolerance_deg: 0.5,
             align_timeout_s: 10.0,
             refine_dead_zones: true,
+            activate: false,
         }
     }
 }
@@ -91,10 +97,32 @@ impl CalibrationConfig {
         v
     }
 
-    /// Rough duration of the whole procedure on a real robot, s.
+    /// Bisection rounds per dead zone: enough to narrow one sweep step to 1 PWM.
+    pub fn refine_rounds(&self) -> u32 {
+        if self.refine_dead_zones { (self.pwm_step.max(1) as f64).log2().ceil() as u32 } else { 0 }
+    }
+
+    /// Steps of the whole procedure: the sweep over four actuations, then
+    /// the refinement rounds. Fixed when the job starts.
+    pub fn planned_steps(&self) -> usize {
+        (self.pwms().len() + self.refine_rounds() as usize) * 4
+    }
+
+    /// Duration of the whole procedure, s: every step, its settle time and
+    /// the alignment after it. Aligning is turning back the heading the step
+    /// left and, every few steps, driving back to the start; both grow with
+    /// how far the step went, which is taken from the paper's curves (the
+    /// robot's own are what the procedure is about to measure). The two
+    /// constants are measured on the twin, whose 15 ms ticks are a real-time
+    /// robot's (`tests/calibration.rs` checks four sweeps within 10 %).
     pub fn estimated_duration_s(&self) -> f64 {
-        let steps = self.pwms().len() * 4 + if self.refine_dead_zones { 16 } else { 0 };
-        steps as f64 * (self.step_s + self.settle_s + 1.0)
+        let travel = |pwm: u8| {
+            PAPER_CUBICS.iter().map(|c| c.solve_v(pwm as f64, 80.0).unwrap_or(0.0)).sum::<f64>() / 4.0
+                * self.step_s
+        };
+        let sweep: f64 = self.pwms().into_iter().map(|p| 4.0 * (ALIGN_S + ALIGN_S_PER_MM * travel(p))).sum();
+        let refine = 4.0 * self.refine_rounds() as f64 * ALIGN_S;
+        self.planned_steps() as f64 * (self.step_s + self.settle_s) + sweep + refine
     }
 
     /// Half-side of the square the robot stays in, mm: the longest step at
@@ -103,6 +131,12 @@ impl CalibrationConfig {
         v_max_mm_s * 1.1 * self.step_s + self.return_tolerance_mm + 20.0
     }
 }
+
+/// Alignment after a step that did not move, s (the 0.2 s of stillness
+/// that ends it, and the ticks around it).
+const ALIGN_S: f64 = 0.67;
+/// Alignment per mm the step travelled, s/mm.
+const ALIGN_S_PER_MM: f64 = 0.05;
 
 /// What the robot should do this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -146,7 +180,9 @@ pub struct Calibrator {
     cfg: CalibrationConfig,
     lin: Linearizer,
     queue: std::collections::VecDeque<(Actuation, u8)>,
-    refine_planned: bool,
+    refine_rounds_left: u32,
+    /// Refinement steps that turned out not to be needed.
+    skipped: usize,
     records: Vec<StepRecord>,
     phase: Phase,
     start: Option<Pose>,
@@ -161,6 +197,7 @@ impl Calibrator {
     /// A procedure that aligns and returns using `lin` (the active linearizer).
     pub fn new(cfg: CalibrationConfig, lin: Linearizer) -> Self {
         let mut queue = std::collections::VecDeque::new();
+        let refine_rounds = cfg.refine_rounds();
         for pwm in cfg.pwms() {
             for a in Actuation::ALL {
                 queue.push_back((a, pwm));
@@ -170,7 +207,8 @@ impl Calibrator {
             cfg,
             lin,
             queue,
-            refine_planned: false,
+            refine_rounds_left: refine_rounds,
+            skipped: 0,
             records: Vec::new(),
             phase: Phase::Align { since_s: f64::NAN, still_s: 0.0 },
             start: None,
@@ -204,16 +242,16 @@ impl Calibrator {
 
     /// Progress.
     pub fn progress(&self) -> Progress {
-        let refine = if self.cfg.refine_dead_zones && !self.refine_planned { 12 } else { 0 };
         let current = match self.phase {
             Phase::Done => None,
             _ => self.queue.front().map(|&(actuation, pwm)| StepId { actuation, pwm }),
         };
-        Progress {
-            steps_done: self.records.len(),
-            steps_total: self.records.len() + self.queue.len() + refine,
-            current,
-        }
+        let steps_total = self.cfg.planned_steps();
+        let steps_done = match self.phase {
+            Phase::Done => steps_total,
+            _ => (self.records.len() + self.skipped).min(steps_total),
+        };
+        Progress { steps_done, steps_total, current }
     }
 
     /// One tick at `now_s` with the estimated pose.
@@ -284,7 +322,7 @@ impl Calibrator {
     /// Starts the next step, planning dead-zone refinement when the sweep is
     /// over; `false` (and `Done`) when nothing is left.
     fn begin_step(&mut self, now_s: f64, pose: Pose) -> bool {
-        if self.queue.is_empty() && self.cfg.refine_dead_zones {
+        while self.queue.is_empty() && self.refine_rounds_left > 0 {
             self.plan_refinement();
         }
         if self.queue.is_empty() {
@@ -301,13 +339,14 @@ impl Calibrator {
     /// One bisection round per actuation: between the highest PWM that did
     /// not move below the lowest that did.
     fn plan_refinement(&mut self) {
-        self.refine_planned = true;
+        self.refine_rounds_left -= 1;
         for a in Actuation::ALL {
             let steps: Vec<&StepRecord> = self.records.iter().filter(|r| r.actuation == a).collect();
-            let Some(hi) = steps.iter().filter(|r| r.moved).map(|r| r.pwm).min() else { continue };
-            let lo = steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
-            if hi - lo > 1 {
-                self.queue.push_back((a, lo + (hi - lo) / 2));
+            let hi = steps.iter().filter(|r| r.moved).map(|r| r.pwm).min();
+            let lo = |hi| steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
+            match hi {
+                Some(hi) if hi - lo(hi) > 1 => self.queue.push_back((a, lo(hi) + (hi - lo(hi)) / 2)),
+                _ => self.skipped += 1,
             }
         }
     }

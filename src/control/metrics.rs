@@ -2,7 +2,37 @@
 
 use serde::{Deserialize, Serialize};
 
-/// IAE, ISE, max, RMS and duration of a run's cross-track error.
+/// How a completed run came to rest (`docs/method.md` §6, `control::ending`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum Settled {
+    /// Stopped within the arrival tolerance of the end point.
+    InTolerance,
+    /// Stopped outside it: no motion beyond noise while the commands stayed
+    /// put (inside the dead zones, or the error no longer shrinking).
+    Stalled,
+}
+
+impl Settled {
+    /// Both values.
+    pub const ALL: [Settled; 2] = [Settled::InTolerance, Settled::Stalled];
+
+    /// The API (and database) name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Settled::InTolerance => "in_tolerance",
+            Settled::Stalled => "stalled",
+        }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|k| k.name() == s)
+    }
+}
+
+/// IAE, ISE, max, RMS and duration of a run's cross-track error, and where
+/// it ended.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct TrackingMetrics {
     /// Integral of absolute error, mm·s: Σ|e|·Δt.
@@ -15,6 +45,13 @@ pub struct TrackingMetrics {
     pub rms_error_mm: f64,
     /// Time covered, s.
     pub duration_s: f64,
+    /// Distance of the estimated position from the path's end point when the
+    /// run ended, mm; `null` while it runs.
+    #[serde(default)]
+    pub final_error_mm: Option<f64>,
+    /// How a completed run came to rest; `null` unless completed.
+    #[serde(default)]
+    pub settled: Option<Settled>,
 }
 
 impl TrackingMetrics {

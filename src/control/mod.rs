@@ -8,10 +8,12 @@
 //! - [`path`], [`reference`]: what to track (§4.5, §5).
 //! - [`controller`]: `lag`, `ik`, `lag_plus` behind one trait.
 //! - [`metrics`]: IAE, ISE, max, RMS.
+//! - [`ending`]: how a run ends (arrival deadband, settled, stalled).
 //! - [`run`]: a run from start to outcome.
 
 pub mod angle_gain;
 pub mod controller;
+pub mod ending;
 pub mod heading;
 pub mod linearizer;
 pub mod localization;

@@ -1,10 +1,11 @@
 //! One run: a path, a reference, a controller and the linearizer, ticked by
 //! whoever owns the clock (the daemon's loop, the lockstep twin).
 //!
-//! A run **completes** when the reference has reached the end of the path
-//! and the robot has stayed within `tolerance_mm` of the end point, stopped,
-//! for `settle_s`; it **fails** on timeout; it can be **aborted** at any
-//! time. Once it has an outcome it commands zero.
+//! How it ends is [`super::ending`]'s business, the same for every
+//! controller: **completed** in tolerance or stalled, **failed** only on a
+//! timeout while still moving or oscillating; it can be **aborted** at any
+//! time. Once it has an outcome it commands zero, and its metrics carry the
+//! final error and how it settled.
 
 use std::sync::Arc;
 
@@ -12,7 +13,8 @@ use serde::{Deserialize, Serialize};
 
 use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
 use super::linearizer::Linearizer;
-use super::metrics::TrackingMetrics;
+use super::ending::{Ending, EndingConfig};
+use super::metrics::{Settled, TrackingMetrics};
 use super::path::Path;
 use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
 use crate::geometry::{Pose, Vec2};
@@ -34,6 +36,9 @@ pub struct RunConfig {
     pub tolerance_mm: f64,
     /// How long the robot must stay arrived and stopped, s. Default 0.3.
     pub settle_s: f64,
+    /// After the reference ends, no motion beyond noise for this long (while
+    /// the commands stop growing) ends the run as stalled, s. Default 2.
+    pub stall_s: f64,
     /// Give up after this long, s; `None` = derived from the path. Default `None`.
     pub timeout_s: Option<f64>,
     /// Leash of the ramp target, mm. Default 25.
@@ -49,6 +54,7 @@ impl Default for RunConfig {
             gains: Gains::default(),
             tolerance_mm: 3.0,
             settle_s: 0.3,
+            stall_s: 2.0,
             timeout_s: None,
             max_lead_mm: DEFAULT_MAX_LEAD_MM,
         }
@@ -59,8 +65,8 @@ impl Default for RunConfig {
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "state", content = "reason", rename_all = "snake_case")]
 pub enum Outcome {
-    /// Reached the end and stopped.
-    Completed,
+    /// Reached the end and came to rest, in tolerance or stalled.
+    Completed(Settled),
     /// Stopped by request (API, e-stop) or by a fault.
     Aborted(String),
     /// Did not finish: timeout.
@@ -109,7 +115,7 @@ impl Outcome {
     /// The state a run with this outcome ends in, and its reason.
     pub fn state(&self) -> (RunState, Option<&str>) {
         match self {
-            Outcome::Completed => (RunState::Completed, None),
+            Outcome::Completed(s) => (RunState::Completed, Some(s.name())),
             Outcome::Aborted(r) => (RunState::Aborted, Some(r)),
             Outcome::Failed(r) => (RunState::Failed, Some(r)),
         }
@@ -131,6 +137,8 @@ pub struct RunTick {
     pub pwm: [i16; 4],
     /// Heading priority active.
     pub rotating: bool,
+    /// Held at zero in the arrival deadband.
+    pub holding: bool,
 }
 
 /// A run in progress (or finished).
@@ -144,10 +152,8 @@ pub struct Run {
     heading_setpoint_rad: f64,
     progress_s: f64,
     metrics: TrackingMetrics,
-    settled_s: f64,
+    ending: Ending,
     last_pos: Vec2,
-    speed_ema_mm_s: f64,
-    timeout_s: f64,
     outcome: Option<Outcome>,
 }
 
@@ -158,10 +164,16 @@ impl Run {
             ReferenceKind::Ramp => path.length_mm() / cfg.speed_mm_s.max(1.0),
             ReferenceKind::Step => path.length_mm() / 10.0,
         };
+        let ending = Ending::new(EndingConfig {
+            tolerance_mm: cfg.tolerance_mm,
+            settle_s: cfg.settle_s,
+            stall_s: cfg.stall_s,
+            timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
+        });
         Self {
             controller: cfg.controller.build(geometry),
             reference: Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm),
-            timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
+            ending,
             path,
             cfg,
             start_s: None,
@@ -169,9 +181,7 @@ impl Run {
             heading_setpoint_rad: 0.0,
             progress_s: 0.0,
             metrics: TrackingMetrics::default(),
-            settled_s: 0.0,
             last_pos: Vec2::ZERO,
-            speed_ema_mm_s: 0.0,
             outcome: None,
         }
     }
@@ -213,8 +223,17 @@ impl Run {
     /// Ends the run now (no effect if it already ended).
     pub fn abort(&mut self, reason: impl Into<String>) {
         if self.outcome.is_none() {
-            self.outcome = Some(Outcome::Aborted(reason.into()));
+            self.finish(Outcome::Aborted(reason.into()));
         }
+    }
+
+    fn finish(&mut self, outcome: Outcome) {
+        self.metrics.final_error_mm = Some((self.last_pos - self.path.end()).norm());
+        self.metrics.settled = match outcome {
+            Outcome::Completed(s) => Some(s),
+            _ => None,
+        };
+        self.outcome = Some(outcome);
     }
 
     /// One control tick at time `now_s` with the estimated `pose`.
@@ -235,20 +254,30 @@ impl Run {
         self.progress_s = progress.s_mm;
 
         let mut out = ControlOutput::default();
+        let mut holding = false;
         if self.outcome.is_none() {
             self.metrics.add(error_mm, dt);
-            let input = ControlInput {
-                dt_s: dt,
-                pose,
-                target,
-                path: &self.path,
-                progress,
-                heading_setpoint_rad: self.heading_setpoint_rad,
-                linearizer,
-                gains: self.cfg.gains,
-            };
-            out = self.controller.update(&input);
-            self.check_end(t, dt, pose.pos, &target);
+            self.last_pos = pose.pos;
+            let end = self.path.end();
+            holding = self.ending.hold(pose.pos, end, target.at_end);
+            if holding {
+                self.controller.hold();
+            } else {
+                let input = ControlInput {
+                    dt_s: dt,
+                    pose,
+                    target,
+                    path: &self.path,
+                    progress,
+                    heading_setpoint_rad: self.heading_setpoint_rad,
+                    linearizer,
+                    gains: self.cfg.gains,
+                };
+                out = self.controller.update(&input);
+            }
+            if let Some(o) = self.ending.update(t, dt, pose.pos, end, target.at_end, out.wheel_v_mm_s) {
+                self.finish(o);
+            }
         }
         if self.outcome.is_some() {
             out = ControlOutput::default();
@@ -260,26 +289,7 @@ impl Run {
             wheel_v_mm_s: out.wheel_v_mm_s,
             pwm: linearizer.pwm4(out.wheel_v_mm_s),
             rotating: out.rotating,
-        }
-    }
-
-    fn check_end(&mut self, t: f64, dt: f64, pos: Vec2, target: &RefPoint) {
-        if dt > 0.0 {
-            let v = (pos - self.last_pos).norm() / dt;
-            let a = (dt / 0.1).min(1.0);
-            self.speed_ema_mm_s += (v - self.speed_ema_mm_s) * a;
-        }
-        self.last_pos = pos;
-        let arrived = target.at_end && (pos - self.path.end()).norm() <= self.cfg.tolerance_mm;
-        if arrived && self.speed_ema_mm_s < 1.0 {
-            self.settled_s += dt;
-        } else {
-            self.settled_s = 0.0;
-        }
-        if self.settled_s >= self.cfg.settle_s {
-            self.outcome = Some(Outcome::Completed);
-        } else if t > self.timeout_s {
-            self.outcome = Some(Outcome::Failed(format!("timeout after {:.1} s", t)));
+            holding,
         }
     }
 }

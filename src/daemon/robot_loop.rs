@@ -28,7 +28,7 @@ use crate::calibrate::step::StepRecord;
 use crate::session::encode_into;
 use crate::sim::TwinDriver;
 use crate::supervisor::{
-    Actions, Command, Event, Record, Refused, Supervisor, SupervisorConfig, SupervisorStatus,
+    Actions, CalibrationSaved, Command, Event, Record, Refused, Supervisor, SupervisorConfig, SupervisorStatus,
 };
 
 /// Static configuration of the loop.
@@ -332,7 +332,9 @@ impl Adapter {
                 Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
                     self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
                 }
-                Record::CalibrationEnded { records, stopped_because } => self.fit(records, stopped_because),
+                Record::CalibrationEnded { records, stopped_because, activate } => {
+                    self.fit(records, stopped_because, activate)
+                }
             }
         }
         if let Some(t) = a.telemetry
@@ -365,22 +367,36 @@ impl Adapter {
     }
 
     /// Fits and stores a calibration off the loop, then tells the supervisor.
-    fn fit(&self, records: Vec<StepRecord>, stopped_because: Option<String>) {
+    /// Fits and stores a calibration off the loop; if the job asked for it
+    /// and the sweep completed, the result becomes the active linearizer
+    /// before the job reports done.
+    fn fit(&self, records: Vec<StepRecord>, stopped_because: Option<String>, activate: bool) {
         let db = self.db.clone();
         let tx = self.cmd_tx.clone();
         tokio::task::spawn_blocking(move || {
             let name = format!("calibration {}", crate::daemon::storage::unix_now() as u64);
-            let result = crate::calibrate::build_file(&name, records, stopped_because.is_none())
+            let complete = stopped_because.is_none();
+            let activate = activate && complete;
+            let result = crate::calibrate::build_file(&name, records, complete)
                 .map_err(|e| format!("not enough data to fit: {e}"))
-                .and_then(|file| serde_json::to_string(&file).map_err(|e| e.to_string()))
-                .and_then(|json| {
+                .and_then(|file| {
+                    let lin = if activate { Some(file.linearizer().map_err(|e| e.to_string())?) } else { None };
+                    let json = serde_json::to_string(&file).map_err(|e| e.to_string())?;
+                    Ok((json, lin))
+                })
+                .and_then(|(json, lin)| {
                     let (reply, rx) = oneshot::channel();
-                    db.send(StorageMsg::SaveCalibration { name: name.clone(), json, activate: false, reply });
-                    match rx.blocking_recv() {
-                        Ok(Ok(id)) => Ok((id, name)),
-                        Ok(Err(e)) => Err(e.to_string()),
-                        Err(_) => Err("storage stopped".into()),
+                    db.send(StorageMsg::SaveCalibration { name: name.clone(), json, activate, reply });
+                    let id = match rx.blocking_recv() {
+                        Ok(Ok(id)) => id,
+                        Ok(Err(e)) => return Err(e.to_string()),
+                        Err(_) => return Err("storage stopped".into()),
+                    };
+                    if let Some(lin) = lin {
+                        let cmd = Command::SetLinearizer(name.clone(), Box::new(lin));
+                        let _ = tx.blocking_send(Request { cmd, reply: None });
                     }
+                    Ok(CalibrationSaved { id, name, active: activate })
                 });
             let _ = tx.blocking_send(Request { cmd: Command::CalibrationResult(result), reply: None });
         });

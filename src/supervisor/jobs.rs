@@ -122,7 +122,7 @@ impl Supervisor {
             }
             Command::CalibrationResult(r) => {
                 self.cal_job = Some(match r {
-                    Ok((calibration_id, name)) => CalJob::Done { calibration_id, name },
+                    Ok(s) => CalJob::Done { calibration_id: s.id, name: s.name, active: s.active },
                     Err(reason) => CalJob::Failed { reason },
                 });
                 Ok(())
@@ -306,6 +306,7 @@ impl Supervisor {
                 out.store.push(Record::CalibrationEnded {
                     records,
                     stopped_because: reason.map(|r| r.to_string()),
+                    activate: cal.config().activate,
                 });
             }
             None => {}

@@ -159,7 +159,7 @@ pub enum Command {
     /// Stop the calibration (keeping what was measured).
     StopCalibration,
     /// The calibration's steps were fitted and stored (id, name), or not.
-    CalibrationResult(Result<(i64, String), String>),
+    CalibrationResult(Result<CalibrationSaved, String>),
     /// Restart dead reckoning at a pose.
     ResetPose(Pose),
     /// End every job and stop the motors for good.
@@ -226,7 +226,20 @@ pub enum Record {
         records: Vec<StepRecord>,
         /// Why it stopped early, if it did.
         stopped_because: Option<String>,
+        /// Make the fitted result active (if it completed).
+        activate: bool,
     },
+}
+
+/// A fitted calibration, stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CalibrationSaved {
+    /// Its id in storage.
+    pub id: i64,
+    /// Its name.
+    pub name: String,
+    /// Made active (the job asked for it, and the sweep completed).
+    pub active: bool,
 }
 
 /// What the caller must do, in this order: send, store, publish, answer.

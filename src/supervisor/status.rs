@@ -121,6 +121,8 @@ pub enum CalJob {
         calibration_id: i64,
         /// Its name.
         name: String,
+        /// Whether it was made the active calibration.
+        active: bool,
     },
     /// No usable result.
     Failed {

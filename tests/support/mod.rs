@@ -153,7 +153,7 @@ impl Daemon {
     }
 
     /// Polls `GET path` until `pred` holds.
-    pub fn wait_for(&self, path: &str, within: Duration, pred: impl Fn(&Value) -> bool) -> Value {
+    pub fn wait_for(&self, path: &str, within: Duration, mut pred: impl FnMut(&Value) -> bool) -> Value {
         let t = Instant::now();
         let mut last = Value::Null;
         while t.elapsed() < within {

@@ -27,6 +27,13 @@
 //! 6. **Dead-zone compensation**: a wheel command between a small threshold
 //!    and the actuation's dead-zone speed is raised to that speed, so small
 //!    corrections and small pair differences actually move the motors.
+//! 7. **End-point integral**: once the reference has reached the end, the
+//!    along-track error is integrated too (clamped, frozen while saturated,
+//!    forgotten when the run holds the motors in its arrival deadband). On
+//!    a robot whose dead zones are wider than the calibration says, the
+//!    compensated command of item 6 still sits inside the real dead zone a
+//!    few mm short of the end; the integral walks it out, at most
+//!    `end_i_max_mm_s` past the P command, and the deadband then stops it.
 
 use serde::{Deserialize, Serialize};
 
@@ -53,6 +60,10 @@ pub struct LagPlusConfig {
     pub heading_priority_deg: f64,
     /// Wheel commands below this are off, mm/s; above it, at least the dead-zone speed. Default 0.15.
     pub dead_zone_floor_mm_s: f64,
+    /// End-point I gain once the reference is at the end, 1/s². Default 1.5.
+    pub end_ki: f64,
+    /// Largest end-point integral, mm/s. Default 10.
+    pub end_i_max_mm_s: f64,
 }
 
 impl Default for LagPlusConfig {
@@ -65,6 +76,8 @@ impl Default for LagPlusConfig {
             preview_s: 0.12,
             heading_priority_deg: 5.0,
             dead_zone_floor_mm_s: 0.15,
+            end_ki: 1.5,
+            end_i_max_mm_s: 10.0,
         }
     }
 }
@@ -74,6 +87,7 @@ impl Default for LagPlusConfig {
 pub struct LagPlus {
     cfg: LagPlusConfig,
     ct_integral_mm_s: f64,
+    end_integral_mm_s: Vec2,
     last_saturated: bool,
 }
 
@@ -110,7 +124,12 @@ impl Controller for LagPlus {
         let to_target = input.target.pos - pos;
         let along_err = to_target - normal.scale(to_target.dot(normal));
         let ff = if input.target.at_end {
-            Vec2::ZERO
+            if !self.last_saturated {
+                let i = self.end_integral_mm_s + along_err.scale(c.end_ki * input.dt_s);
+                let n = i.norm();
+                self.end_integral_mm_s = if n > c.end_i_max_mm_s { i.scale(c.end_i_max_mm_s / n) } else { i };
+            }
+            self.end_integral_mm_s
         } else {
             let s_ahead = input.target.s_mm + input.target.vel.norm() * c.preview_s;
             input.path.tangent_at(s_ahead).scale(input.target.vel.norm())
@@ -139,6 +158,11 @@ impl Controller for LagPlus {
             *v = compensate_dead_zone(input, j, *v, c.dead_zone_floor_mm_s);
         }
         ControlOutput { wheel_v_mm_s: w, rotating: false }
+    }
+
+    fn hold(&mut self) {
+        self.ct_integral_mm_s = 0.0;
+        self.end_integral_mm_s = Vec2::ZERO;
     }
 }
 

@@ -132,6 +132,11 @@ pub struct ControlOutput {
 pub trait Controller: Send {
     /// One control tick.
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput;
+
+    /// The run holds the motors at zero this tick (the arrival deadband):
+    /// forget what was accumulated (integrals) so that a release starts
+    /// from a clean slate instead of a kick.
+    fn hold(&mut self) {}
 }
 
 /// Scales `v` so that no wheel exceeds `v_max`, keeping the ratios (and so

@@ -48,6 +48,10 @@ pub struct NewRun {
     /// Arrival tolerance at the end point, mm.
     #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub tolerance_mm: Option<f64>,
+    /// After the reference ends, this long without motion (commands not
+    /// growing) ends the run `completed` with `settled: stalled`, s. Default 2.
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
+    pub stall_s: Option<f64>,
     /// Give up after this long, s (default: from the path's length).
     #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
@@ -117,6 +121,9 @@ pub async fn create(
     check_tuning(cfg.speed_mm_s, cfg.gains.pos_kp, cfg.gains.head_kp, v_max)?;
     if let Some(t) = req.tolerance_mm {
         cfg.tolerance_mm = check_range("tolerance_mm", t, 0.0, 100.0, false)?;
+    }
+    if let Some(t) = req.stall_s {
+        cfg.stall_s = check_range("stall_s", t, 0.0, 600.0, false)?;
     }
     if let Some(t) = req.timeout_s {
         cfg.timeout_s = Some(check_range("timeout_s", t, 0.0, 86_400.0, false)?);

@@ -378,7 +378,8 @@ fn handle(conn: &Connection, msg: StorageMsg) {
         StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
         StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } => log(conn.execute(
             "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae = ?5, ise = ?6,
-               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11
+               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
+               final_error_mm = ?12, settled = ?13
              WHERE id = ?1",
             params![
                 id,
@@ -391,7 +392,9 @@ fn handle(conn: &Connection, msg: StorageMsg) {
                 m.rms_error_mm,
                 m.duration_s,
                 samples_lost as i64,
-                degraded
+                degraded,
+                m.final_error_mm,
+                m.settled
             ],
         )),
         StorageMsg::SavePath { name, points, preset, length_mm, reply } => {

@@ -26,7 +26,8 @@ pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>
 }
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
-    iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded FROM runs";
+    iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
+    final_error_mm, settled FROM runs";
 
 fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
     let config: String = r.get(14)?;
@@ -48,6 +49,8 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
             max_error_mm: r.get(10)?,
             rms_error_mm: r.get(11)?,
             duration_s: r.get(12)?,
+            final_error_mm: r.get(17)?,
+            settled: r.get(18)?,
         },
         calibration: r.get(13)?,
         config,

@@ -11,6 +11,7 @@ use rusqlite::types::{FromSql, FromSqlError, FromSqlResult, ToSql, ToSqlOutput, 
 use rusqlite_migration::{M, Migrations};
 
 use crate::control::controller::ControllerKind;
+use crate::control::metrics::Settled;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::RunState;
 
@@ -59,6 +60,11 @@ const MIGRATIONS: &[M<'static>] = &[
          ALTER TABLE runs ADD COLUMN degraded INTEGER NOT NULL DEFAULT 0;
          ALTER TABLE telemetry ADD COLUMN degraded INTEGER NOT NULL DEFAULT 0;",
     ),
+    // 4: runs say where they ended and how they came to rest.
+    M::up(
+        "ALTER TABLE runs ADD COLUMN final_error_mm REAL;
+         ALTER TABLE runs ADD COLUMN settled TEXT;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.
@@ -84,6 +90,7 @@ macro_rules! stored_by_name {
 stored_by_name!(RunState, "run state");
 stored_by_name!(ControllerKind, "controller");
 stored_by_name!(ReferenceKind, "reference");
+stored_by_name!(Settled, "settled");
 
 #[cfg(test)]
 mod tests {
