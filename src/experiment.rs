@@ -139,6 +139,17 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
     Ok(TrialResult { end, est, truth: truth_m, final_drift_mm, distance_mm: distance, trace })
 }
 
+/// The paper's protocol starts with calibrating the robot: the default
+/// calibration sweep on `twin` (its faults left out), from the paper's
+/// curves, fitted into the linearizer the runs then use.
+pub fn calibrated(twin: &TwinConfig) -> Result<Linearizer, crate::calibrate::CalibrateError> {
+    let mut clean = twin.clone();
+    clean.faults = Default::default();
+    let cfg = crate::calibrate::procedure::CalibrationConfig::default();
+    let file = crate::calibrate::lockstep(clean, cfg, Linearizer::paper(), |_| {})?;
+    Ok(file.linearizer()?)
+}
+
 /// Convenience: a trial of a preset with the paper's protocol.
 pub fn paper_trial(preset: &Preset, run: RunConfig, seed: u64, faults: Vec<FaultEvent>) -> Trial {
     let mut twin = TwinConfig { seed, ..TwinConfig::default() };

@@ -1,17 +1,31 @@
-//! `mwr bench paper`'s artefacts: results.json's shape and what the
-//! benchmark issue requires of a default run (one repeat here, for time).
+//! `mwr bench paper`'s artefacts: results.json's shape, what the benchmark
+//! issue requires of a default run, and the paper's findings on the
+//! realistic default twin (calibrated first, as `mwr bench paper` does).
 
+use mwr::bench::findings::{judge, widened_dead_zone_runs};
 use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::report::{figures, results_json, tables_md};
-use mwr::control::linearizer::Linearizer;
+use mwr::experiment::calibrated;
 use serde_json::Value;
 
 #[test]
 fn the_suite_writes_what_the_paper_reports() {
-    let opts = PaperOptions { repeats: 1, ..PaperOptions::default() };
-    let runs = run_suite(&opts, &Linearizer::paper(), |_, _| {});
-    assert_eq!(runs.len(), 34 * 3);
-    let doc: Value = serde_json::from_str(&results_json(&runs, &opts, 0.0)).unwrap();
+    let opts = PaperOptions::default();
+    let lin = calibrated(&opts.twin).unwrap();
+    let runs = run_suite(&opts, &lin, |_, _| {});
+    assert_eq!(runs.len(), 34 * 3 * 3);
+    let found = judge(&runs, &widened_dead_zone_runs(&opts, &lin));
+    for f in &found {
+        eprintln!("[{}] {} — {}", f.reproduced, f.paper, f.twin);
+    }
+    // The Done-when of the realistic twin: the 90°/270° deterioration, the
+    // ∞'s dead-zone deviation and the 10 mm on the complex paths reproduce
+    // (the COV finding is reported, not required).
+    for i in [0, 1, 3] {
+        assert!(found[i].reproduced, "{}: {}", found[i].paper, found[i].twin);
+    }
+    let doc: Value = serde_json::from_str(&results_json(&runs, &opts, 0.0, &found)).unwrap();
+    assert_eq!(doc["findings"].as_array().map(Vec::len), Some(4));
     let rs = doc["runs"].as_array().unwrap();
     for r in rs {
         for k in ["controller", "path", "repeat", "seed", "completed", "duration_s"] {
@@ -36,7 +50,8 @@ fn the_suite_writes_what_the_paper_reports() {
             / find("lag", p)["true"]["iae"].as_f64().unwrap();
         assert!(ratio <= 0.5, "{p}: lag_plus/lag IAE {ratio:.2}");
     }
-    let md = tables_md(&runs);
+    let md = tables_md(&runs, &found);
+    assert!(md.contains("The paper's findings"));
     assert!(md.contains("Table 1 — IAE") && md.contains("Table 2 — ISE") && md.contains("| 84.375 |"));
     let figs = figures(&runs);
     let names: Vec<&str> = figs.iter().map(|(n, _)| n.as_str()).collect();

@@ -18,8 +18,8 @@ fn true_velocity(a: &ActuatorConfig, act: Actuation, pwm: f64) -> f64 {
 }
 
 #[test]
-fn recovers_the_default_twins_characteristics() {
-    let twin = TwinConfig::default();
+fn recovers_the_ideal_twins_characteristics() {
+    let twin = TwinConfig::ideal();
     let truth = twin.actuators.clone();
     let cfg = CalibrationConfig::default();
     let file = calibrate::lockstep(twin, cfg.clone(), Linearizer::paper(), |_| {}).unwrap();
@@ -81,9 +81,11 @@ fn calibration_pays_off_on_a_perturbed_twin() {
     );
 }
 
-/// The time estimate a user is shown matches the procedure's duration on
-/// the twin (which runs the same 15 ms ticks as a real-time robot), and the
-/// step count is fixed from the start.
+/// The time a user is shown: the plan's estimate before the start is
+/// within 20 % of the duration on every unit of the realistic twin (whose
+/// 15 ms ticks are a real-time robot's), and the live estimate — elapsed
+/// plus remaining, from a quarter of the way in — within 10 %; the step
+/// count is fixed from the start.
 #[test]
 fn the_estimate_and_the_step_count_hold_from_start_to_end() {
     let configs = [
@@ -93,24 +95,38 @@ fn the_estimate_and_the_step_count_hold_from_start_to_end() {
         CalibrationConfig { pwm_from: 40, pwm_step: 15, step_s: 3.0, ..CalibrationConfig::default() },
     ];
     for (k, cfg) in configs.into_iter().enumerate() {
-        for seed in [1, 5] {
+        for seed in [1, 3, 5] {
             let twin = TwinConfig { seed, ..TwinConfig::default() };
             let mut h = mwr::harness::Harness::with_defaults(twin, Linearizer::paper()).unwrap();
             let t0 = h.time_s();
             let estimate = cfg.estimated_duration_s();
             let mut totals = std::collections::BTreeSet::new();
             let mut last_done = 0;
+            let mut live = Vec::new();
             let (records, stopped) = h
                 .calibrate(cfg.clone(), |p| {
                     totals.insert(p.steps_total);
                     last_done = p.steps_done;
+                    live.push((p.steps_done as f64 / p.steps_total as f64, p.elapsed_s + p.remaining_s));
                 })
                 .unwrap();
             assert!(stopped.is_none(), "config {k}: stopped: {stopped:?}");
             let took = h.time_s() - t0;
             let off = (estimate - took) / took;
-            eprintln!("config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s ({:+.1} %), {} steps", off * 100.0, records.len());
-            assert!(off.abs() < 0.10, "config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s");
+            let live_off = |from: f64| {
+                live.iter().filter(|l| l.0 >= from).map(|l| (l.1 - took).abs() / took).fold(0.0, f64::max)
+            };
+            let (live_off, live_half) = (live_off(0.25), live_off(0.5));
+            eprintln!(
+                "config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s ({:+.1} %), live within {:.1} % \
+                 from 25 %, {:.1} % from 50 %, {} steps",
+                off * 100.0,
+                live_off * 100.0,
+                live_half * 100.0,
+                records.len()
+            );
+            assert!(off.abs() < 0.20, "config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s");
+            assert!(live_off < 0.10, "config {k} seed {seed}: the live estimate was {:.1} % off", live_off * 100.0);
             assert_eq!(totals.len(), 1, "config {k}: the step count changed: {totals:?}");
             let total = *totals.iter().next().unwrap();
             assert!(records.len() <= total && last_done <= total, "config {k}: {} records of {total}", records.len());

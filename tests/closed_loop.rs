@@ -1,20 +1,26 @@
-//! The control core closed-loop on the lockstep twin (default plant, fixed
-//! seeds): the control core's *Done when*.
+//! The control core closed-loop on the lockstep twin (the realistic default
+//! plant, calibrated first as the paper's robot was; fixed seeds).
 
 use mwr::control::controller::ControllerKind;
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::{Preset, paper_line_angles};
 use mwr::control::run::{RunConfig, RunState};
-use mwr::experiment::{TrialResult, paper_run_config, paper_trial, run_trial};
+use mwr::experiment::{TrialResult, calibrated, paper_run_config, paper_trial, run_trial};
 use mwr::sim::{FaultEvent, FaultKind};
 
 const SEED: u64 = 11;
+
+/// The realistic twin of `SEED`, calibrated once (the paper's protocol).
+fn linearizer() -> &'static Linearizer {
+    static LIN: std::sync::OnceLock<Linearizer> = std::sync::OnceLock::new();
+    LIN.get_or_init(|| calibrated(&paper_trial(&eight(), RunConfig::default(), SEED, vec![]).twin).unwrap())
+}
 
 fn trial(preset: &Preset, controller: ControllerKind, faults: Vec<FaultEvent>, trace: bool) -> TrialResult {
     let cfg = RunConfig { controller, ..paper_run_config(preset) };
     let mut t = paper_trial(preset, cfg, SEED, faults);
     t.keep_trace = trace;
-    run_trial(&t, &Linearizer::paper()).expect("twin handshake")
+    run_trial(&t, linearizer()).expect("twin handshake")
 }
 
 fn eight() -> Preset {
@@ -101,7 +107,7 @@ fn a_noisy_link_loses_samples_but_not_motion() {
         let mut t = paper_trial(&p, cfg, SEED, vec![]);
         t.twin.faults.corrupt_byte_rate = rate;
         t.keep_trace = true;
-        let r = run_trial(&t, &Linearizer::paper()).expect("twin handshake");
+        let r = run_trial(&t, linearizer()).expect("twin handshake");
         // The estimate against the truth at the estimate's own instant (the
         // stamp of its latest sample); at the tick, lost samples also make
         // the estimate older, which is latency, not lost motion.

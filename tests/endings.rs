@@ -12,12 +12,16 @@ use mwr::control::path::Preset;
 use mwr::control::reference::ReferenceKind;
 use mwr::control::run::RunConfig;
 use mwr::experiment::{TrialResult, paper_run_config, paper_trial, run_trial};
+use mwr::sim::TwinConfig;
 
 const OFF: [i16; 4] = [8, -6, 10, 5];
 
 fn mismatched(preset: &Preset, controller: ControllerKind, speed_scale: f64, seed: u64) -> TrialResult {
     let cfg = RunConfig { controller, ..paper_run_config(preset) };
     let mut t = paper_trial(preset, cfg, seed, vec![]);
+    // The ideal twin, so that its dead zones are off the calibration by
+    // exactly these offsets (the realistic one adds its own on top).
+    t.twin = TwinConfig { seed, ..TwinConfig::ideal() };
     for i in 0..4 {
         t.twin.actuators.dead_zone_pwm[i] = (PAPER_DEAD_ZONES[i] as i16 + OFF[i]) as u8;
     }

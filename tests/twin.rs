@@ -1,4 +1,5 @@
-//! The twin against the paper's robot (issue: the twin's *Done when*).
+//! The twin against the paper's robot: the ideal preset is the paper's
+//! curves; the realistic default differs from them as `docs/twin.md` says.
 
 use firmware_proto::{Flags, HostMsg};
 use mwr::control::linearizer::PAPER_CUBICS;
@@ -66,8 +67,8 @@ fn lockstep(cfg: TwinConfig) -> Lockstep {
 
 /// Mean 45° velocity (robot frame, along the actuation's direction) over the
 /// second half of a `secs`-second open-loop step.
-fn step_velocity(a: Actuation, pwm: u8, secs: f64) -> f64 {
-    let mut ls = lockstep(TwinConfig::default());
+fn step_velocity(cfg: TwinConfig, a: Actuation, pwm: u8, secs: f64) -> f64 {
+    let mut ls = lockstep(cfg);
     let dir = a.direction();
     let (mut sum, mut n) = (0.0, 0);
     let mut t = 0.0;
@@ -86,7 +87,7 @@ fn open_loop_steps_follow_the_papers_curves_within_2_percent() {
     for a in Actuation::ALL {
         for pwm in [60u8, 100, 160, 255] {
             let want = PAPER_CUBICS[a.index()].solve_v(pwm as f64, 80.0).unwrap();
-            let got = step_velocity(a, pwm, 4.0);
+            let got = step_velocity(TwinConfig::ideal(), a, pwm, 4.0);
             let rel = (got - want).abs() / want;
             assert!(
                 rel < 0.02,
@@ -103,13 +104,13 @@ fn nothing_moves_below_the_dead_zone() {
     for (a, pwm) in
         [(Actuation::W1W4F, 44), (Actuation::W1W4B, 44), (Actuation::W2W3F, 54), (Actuation::W2W3B, 54)]
     {
-        let mut ls = lockstep(TwinConfig::default());
+        let mut ls = lockstep(TwinConfig::ideal());
         ls.hold_pwm(a.duties(pwm), 2_000_000, |_, _| {});
         let t = ls.twin.truth();
         assert_eq!(t.pose.pos, Vec2::ZERO, "{} at {pwm} moved", a.name());
         assert_eq!(t.wheel_mm_s, [0.0; 4]);
         // And one step above, it does move.
-        let mut ls = lockstep(TwinConfig::default());
+        let mut ls = lockstep(TwinConfig::ideal());
         ls.hold_pwm(a.duties(pwm + 1), 2_000_000, |_, _| {});
         assert!(ls.twin.truth().pose.pos.norm() > 0.02, "{} at {} did not move", a.name(), pwm + 1);
     }
@@ -121,7 +122,7 @@ fn nothing_moves_below_the_dead_zone() {
 fn a_diagonal_drive_slowly_turns_the_robot_by_its_imbalance() {
     for seed in 1..6 {
         // Slip off: its random walk is of the same order as the drift over 8 s.
-        let mut cfg = TwinConfig { seed, ..TwinConfig::default() };
+        let mut cfg = TwinConfig { seed, ..TwinConfig::ideal() };
         cfg.actuators.slip_sigma = 0.0;
         let lever = cfg.robot.geometry().lever_mm();
         let mut ls = lockstep(cfg);
@@ -262,4 +263,88 @@ fn line_noise_is_rejected_and_samples_keep_flowing() {
     assert!(stats.decoder.frames_bad() > 10, "{stats:?}");
     assert!(stats.samples > 1800, "{stats:?}");
     assert!(stats.samples_lost > 10 && stats.samples_lost < 200, "{stats:?}");
+}
+
+/// Mean over the actuations and PWMs of the open-loop speed error against
+/// the paper's curve, relative; and the largest from PWM 130 up.
+fn realistic_deviation(seed: u64) -> (f64, f64) {
+    let mut errs = Vec::new();
+    for a in Actuation::ALL {
+        for pwm in [70u8, 130, 200] {
+            let want = PAPER_CUBICS[a.index()].solve_v(pwm as f64, 80.0).unwrap();
+            let got = step_velocity(TwinConfig { seed, ..TwinConfig::default() }, a, pwm, 3.0);
+            errs.push((pwm, (got - want).abs() / want));
+        }
+    }
+    let mean = errs.iter().map(|e| e.1).sum::<f64>() / errs.len() as f64;
+    (mean, errs.iter().filter(|e| e.0 >= 130).map(|e| e.1).fold(0.0, f64::max))
+}
+
+#[test]
+fn the_realistic_twin_departs_from_the_fitted_curves_by_a_few_percent() {
+    for seed in [1, 2, 3] {
+        let (mean, max) = realistic_deviation(seed);
+        eprintln!("seed {seed}: mean {:.1} %, max from PWM 130 {:.1} %", mean * 100.0, max * 100.0);
+        // The largest errors are at PWM 70, a few PWM above the dead zones,
+        // where a motor's ±3 PWM dead-zone offset is a large share of its
+        // speed (up to 30 %); higher up it is the curve deviation, the
+        // spread and the battery's sag.
+        assert!((0.01..0.08).contains(&mean) && max < 0.15, "seed {seed}: mean {mean:.3}, max {max:.3}");
+    }
+}
+
+#[test]
+fn static_friction_needs_more_pwm_to_start_than_to_keep_running() {
+    let mut cfg = TwinConfig::default();
+    cfg.actuators.dead_zone_spread_pwm = 0;
+    let (dz, breakaway) = (cfg.actuators.dead_zone_pwm[0] as i16, cfg.actuators.breakaway_pwm as i16);
+    // From rest, a few PWM above the running dead zone does nothing ...
+    let mut ls = lockstep(cfg.clone());
+    ls.hold_pwm(Actuation::W1W4F.duties((dz + breakaway - 2) as u8), 1_500_000, |_, _| {});
+    assert_eq!(ls.twin.truth().wheel_mm_s, [0.0; 4], "started below the breakaway PWM");
+    // ... the breakaway PWM starts it, and it then keeps running just above the dead zone.
+    ls.hold_pwm(Actuation::W1W4F.duties((dz + breakaway + 1) as u8), 1_000_000, |_, _| {});
+    ls.hold_pwm(Actuation::W1W4F.duties((dz + 1) as u8), 1_500_000, |_, _| {});
+    let w = ls.twin.truth().wheel_mm_s;
+    assert!(w[0] > 0.3 && w[3] > 0.3, "a rolling wheel stopped above its dead zone: {w:?}");
+}
+
+#[test]
+fn the_battery_sags_under_load_and_the_samples_say_so() {
+    let mut ls = lockstep(TwinConfig::default());
+    ls.hold_pwm([0; 4], 300_000, |_, _| {});
+    let idle = ls.twin.plant().battery_mv();
+    let mut reported = 0u16;
+    ls.hold_pwm([255, 255, 255, 255], 1_000_000, |_, _| {});
+    for e in ls.take_events() {
+        if let Event::Sample(s) = e {
+            reported = s.battery_mv;
+        }
+    }
+    let loaded = ls.twin.plant().battery_mv();
+    // 4 motors × 2 A × 150 mΩ = 1.2 V.
+    assert!((idle - loaded - 1200.0).abs() < 50.0, "idle {idle:.0} mV, loaded {loaded:.0} mV");
+    assert!((reported as f64 - loaded).abs() < 20.0, "the MCU reported {reported} mV, truth {loaded:.0}");
+    let ideal_twin = {
+        let mut ls = lockstep(TwinConfig::ideal());
+        ls.hold_pwm([255, 255, 255, 255], 500_000, |_, _| {});
+        ls.twin.plant().battery_mv()
+    };
+    assert_eq!(ideal_twin, TwinConfig::ideal().battery.nominal_mv, "the ideal battery never sags");
+}
+
+#[test]
+fn slip_grows_with_acceleration() {
+    // Slip noise off on both, so only the acceleration term differs.
+    let travel = |k: f64| {
+        let mut cfg = TwinConfig::ideal();
+        cfg.actuators.slip_sigma = 0.0;
+        cfg.actuators.accel_slip_s2_per_mm = k;
+        let mut ls = lockstep(cfg);
+        ls.hold_pwm(Actuation::W1W4F.duties(255), 150_000, |_, _| {});
+        ls.twin.truth().pose.pos.norm()
+    };
+    let (none, some) = (travel(0.0), travel(1e-4));
+    let lost = 1.0 - some / none;
+    assert!((0.01..0.06).contains(&lost), "the first 150 ms of a full-duty step lost {:.1} %", lost * 100.0);
 }

@@ -25,7 +25,8 @@ export class CalibrationView {
     } else if (job.state === 'running') {
       p.max = job.progress.steps_total; p.value = job.progress.steps_done;
       const cur = job.progress.current;
-      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur.actuation} at PWM ${cur.pwm}` : ''}`;
+      const left = Math.max(0, Math.round(job.progress.remaining_s / 60));
+      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur.actuation} at PWM ${cur.pwm}` : ''} · about ${left} min left`;
     } else if (job.state === 'fitting') {
       $('cal-state').textContent = 'fitting…';
     } else if (job.state === 'done') {

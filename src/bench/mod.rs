@@ -2,9 +2,11 @@
 //! and the performance figures.
 //!
 //! - [`paper`]: the suite on the lockstep twin.
+//! - [`findings`]: the paper's findings beside the twin's figures.
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
 
+pub mod findings;
 pub mod paper;
 pub mod perf;
 pub mod report;

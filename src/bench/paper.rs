@@ -2,8 +2,10 @@
 //!
 //! 32 straight paths of 300 mm (α0 = 0°, 5.625°, …, 84.375° and 180°, …,
 //! 264.375°, step reference) and the 8 and the ∞ (200 mm, ramp at 20 mm/s),
-//! each repeated with different seeds. A path and repeat share one seed
-//! across controllers, so they face the same robot.
+//! each repeated with different seeds. Every run faces the same robot (one
+//! `unit_seed`: its motors' spread and deviations) — calibrated once, as
+//! the paper's was — while the noise (`seed`: slip, mice, timing) differs
+//! per path and repeat, shared across controllers.
 
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
@@ -15,6 +17,7 @@ use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::{Preset, paper_line_angles};
 use crate::experiment::{TracePoint, paper_run_config, paper_trial, run_trial};
+use crate::sim::TwinConfig;
 
 /// The six straight paths nearest 90° and 270°, where the paper found LA-G
 /// struggling (a small velocity difference between the pairs is needed).
@@ -109,6 +112,9 @@ pub struct PaperOptions {
     pub controllers: Vec<ControllerKind>,
     /// Worker threads.
     pub threads: usize,
+    /// The robot: the twin every run is built from (its `unit_seed` fixes
+    /// the unit; `seed` is set per run).
+    pub twin: TwinConfig,
 }
 
 impl Default for PaperOptions {
@@ -118,6 +124,7 @@ impl Default for PaperOptions {
             seed: 1,
             controllers: ControllerKind::ALL.to_vec(),
             threads: std::thread::available_parallelism().map_or(2, |n| n.get()),
+            twin: TwinConfig { unit_seed: Some(1), ..TwinConfig::default() },
         }
     }
 }
@@ -151,7 +158,7 @@ pub fn run_suite(
                     let Some(&(pi, p, r, c)) = jobs.get(i) else { break };
                     let p = p.clone();
                     let seed = opts.seed + 1000 * r as u64 + pi as u64;
-                    let run = one(p, r, c, seed, linearizer);
+                    let run = one(p, r, c, &TwinConfig { seed, ..opts.twin.clone() }, linearizer);
                     if let Ok(mut o) = out.lock() {
                         o.push((i, run));
                     }
@@ -173,9 +180,12 @@ pub fn run_suite(
     runs
 }
 
-fn one(p: SuitePath, repeat: u32, controller: ControllerKind, seed: u64, lin: &Linearizer) -> BenchRun {
+/// One run of `p` on `twin`.
+pub fn one(p: SuitePath, repeat: u32, controller: ControllerKind, twin: &TwinConfig, lin: &Linearizer) -> BenchRun {
+    let seed = twin.seed;
     let cfg = crate::control::run::RunConfig { controller, ..paper_run_config(&p.preset) };
     let mut trial = paper_trial(&p.preset, cfg, seed, Vec::new());
+    trial.twin = twin.clone();
     trial.keep_trace = repeat == 0;
     match run_trial(&trial, lin) {
         Ok(r) => BenchRun {

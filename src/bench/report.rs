@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
+use super::findings::{self, Finding};
 use super::paper::{BenchRun, NEAR_90_270, PaperOptions, suite};
 use crate::control::controller::ControllerKind;
 use crate::control::path::Preset;
@@ -47,14 +48,16 @@ fn present(runs: &[BenchRun]) -> Vec<ControllerKind> {
 }
 
 /// `results.json`.
-pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64) -> String {
+pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64, findings: &[Finding]) -> String {
     let doc = json!({
+        "findings": findings,
         "suite": {
             "description": "docs/method.md §5 on the lockstep twin: 32 straight 300 mm paths (step reference), the 8 and the ∞ (200 mm, ramp 20 mm/s)",
             "repeats": opts.repeats,
             "seed": opts.seed,
             "controllers": present(runs).iter().map(|k| k.name()).collect::<Vec<_>>(),
             "wall_s": wall_s,
+            "twin": opts.twin,
         },
         "runs": runs,
     });
@@ -62,10 +65,13 @@ pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64) -> Stri
 }
 
 /// `tables.md`.
-pub fn tables_md(runs: &[BenchRun]) -> String {
+pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
     let ctrls = present(runs);
     let mut md = String::new();
     let _ = writeln!(md, "# The paper's experiments on the twin\n");
+    if !found.is_empty() {
+        let _ = writeln!(md, "## The paper's findings on this twin (`lag`)\n\n{}", findings::markdown(found));
+    }
     let _ = writeln!(
         md,
         "Cross-track error of the **true** pose (the twin's ground truth), mean over the repeats, \
@@ -230,6 +236,7 @@ pub fn write_all(
     runs: &[BenchRun],
     opts: &PaperOptions,
     wall_s: f64,
+    found: &[Finding],
 ) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let mut written = Vec::new();
@@ -239,8 +246,8 @@ pub fn write_all(
         written.push(p);
         Ok(())
     };
-    put("results.json", &results_json(runs, opts, wall_s))?;
-    put("tables.md", &tables_md(runs))?;
+    put("results.json", &results_json(runs, opts, wall_s, found))?;
+    put("tables.md", &tables_md(runs, found))?;
     for (name, svg) in figures(runs) {
         put(&name, &svg)?;
     }

@@ -38,6 +38,9 @@ pub enum CalibrateError {
     /// The twin did not come up, or the procedure did not end.
     #[error(transparent)]
     Twin(#[from] HarnessError),
+    /// The fitted file does not make a linearizer.
+    #[error(transparent)]
+    File(#[from] file::CalibrationError),
 }
 
 /// Fits every actuation from the step records; marks outliers in them.

@@ -113,16 +113,26 @@ impl CalibrationConfig {
     /// left and, every few steps, driving back to the start; both grow with
     /// how far the step went, which is taken from the paper's curves (the
     /// robot's own are what the procedure is about to measure). The two
-    /// constants are measured on the twin, whose 15 ms ticks are a real-time
+    /// constants are measured on the realistic twin, whose 15 ms ticks are a real-time
     /// robot's (`tests/calibration.rs` checks four sweeps within 10 %).
+    ///
+    /// How long aligning takes depends on the robot (how much each step
+    /// turns it), ±10 % between units of the realistic twin; the job's
+    /// [`Progress::remaining_s`] corrects it by the time the finished steps
+    /// really took.
     pub fn estimated_duration_s(&self) -> f64 {
-        let travel = |pwm: u8| {
+        let sweep: f64 = self.pwms().into_iter().map(|p| 4.0 * self.prior_step_s(Some(p))).sum();
+        sweep + 4.0 * self.refine_rounds() as f64 * self.prior_step_s(None)
+    }
+
+    /// Expected duration of one step at `pwm` (`None`: a dead-zone
+    /// refinement step, which barely moves), alignment included, s.
+    fn prior_step_s(&self, pwm: Option<u8>) -> f64 {
+        let travel_mm = pwm.map_or(0.0, |pwm| {
             PAPER_CUBICS.iter().map(|c| c.solve_v(pwm as f64, 80.0).unwrap_or(0.0)).sum::<f64>() / 4.0
                 * self.step_s
-        };
-        let sweep: f64 = self.pwms().into_iter().map(|p| 4.0 * (ALIGN_S + ALIGN_S_PER_MM * travel(p))).sum();
-        let refine = 4.0 * self.refine_rounds() as f64 * ALIGN_S;
-        self.planned_steps() as f64 * (self.step_s + self.settle_s) + sweep + refine
+        });
+        self.step_s + self.settle_s + ALIGN_S + ALIGN_S_PER_MM * travel_mm
     }
 
     /// Half-side of the square the robot stays in, mm: the longest step at
@@ -134,9 +144,14 @@ impl CalibrationConfig {
 
 /// Alignment after a step that did not move, s (the 0.2 s of stillness
 /// that ends it, and the ticks around it).
-const ALIGN_S: f64 = 0.67;
+const ALIGN_S: f64 = 0.53;
 /// Alignment per mm the step travelled, s/mm.
-const ALIGN_S_PER_MM: f64 = 0.05;
+const ALIGN_S_PER_MM: f64 = 0.067;
+
+/// How fast an aligning command that does not move the robot is raised, mm/s per s.
+const UNSTICK_MM_S2: f64 = 4.0;
+/// The most an aligning command is raised, mm/s.
+const UNSTICK_MAX_MM_S: f64 = 15.0;
 
 /// What the robot should do this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -173,6 +188,12 @@ pub struct Progress {
     pub steps_total: usize,
     /// What is being stepped now.
     pub current: Option<StepId>,
+    /// Time since the procedure started, s.
+    pub elapsed_s: f64,
+    /// Time left, s: the plan's estimate for the steps left, scaled by how
+    /// long the finished steps took against their estimate (fully from
+    /// half-way on).
+    pub remaining_s: f64,
 }
 
 /// The procedure in progress.
@@ -191,6 +212,17 @@ pub struct Calibrator {
     last_pos: Vec2,
     last_t: f64,
     speed_ema: f64,
+    /// Added to the aligning commands: learned while they did not move the
+    /// robot, and kept (it is this robot's dead zone beyond the active
+    /// calibration's), mm/s.
+    unstick_mm_s: f64,
+    /// How long the current alignment has been going on, s.
+    aligning_s: f64,
+    /// When the procedure started (its first tick), s.
+    started_s: Option<f64>,
+    /// The plan's estimate of the steps finished and of those left, s.
+    prior_done_s: f64,
+    prior_left_s: f64,
 }
 
 impl Calibrator {
@@ -198,6 +230,7 @@ impl Calibrator {
     pub fn new(cfg: CalibrationConfig, lin: Linearizer) -> Self {
         let mut queue = std::collections::VecDeque::new();
         let refine_rounds = cfg.refine_rounds();
+        let cfg_estimate = cfg.estimated_duration_s();
         for pwm in cfg.pwms() {
             for a in Actuation::ALL {
                 queue.push_back((a, pwm));
@@ -217,6 +250,11 @@ impl Calibrator {
             last_pos: Vec2::ZERO,
             last_t: f64::NAN,
             speed_ema: 0.0,
+            unstick_mm_s: 0.0,
+            aligning_s: 0.0,
+            started_s: None,
+            prior_done_s: 0.0,
+            prior_left_s: cfg_estimate,
         }
     }
 
@@ -251,12 +289,25 @@ impl Calibrator {
             Phase::Done => steps_total,
             _ => (self.records.len() + self.skipped).min(steps_total),
         };
-        Progress { steps_done, steps_total, current }
+        let (left, done) = (self.prior_left_s.max(0.0), self.prior_done_s);
+        let elapsed = match (self.started_s, self.last_t) {
+            (Some(s), t) if t.is_finite() => t - s,
+            _ => 0.0,
+        };
+        // The measured pace, trusted more as more of the sweep is in: the
+        // first steps (low PWMs, where the dead zones slow the aligning
+        // most) say little of the later ones.
+        let measured = if self.records.len() >= 4 && done > 0.0 { elapsed / done } else { 1.0 };
+        let weight = (2.0 * done / (done + left).max(1e-9)).min(1.0);
+        let pace = 1.0 + (measured - 1.0) * weight;
+        let remaining_s = if self.phase == Phase::Done { 0.0 } else { left * pace };
+        Progress { steps_done, steps_total, current, elapsed_s: elapsed, remaining_s }
     }
 
     /// One tick at `now_s` with the estimated pose.
     pub fn tick(&mut self, now_s: f64, pose: Pose) -> CalCommand {
         let start = *self.start.get_or_insert(pose);
+        self.started_s.get_or_insert(now_s);
         let dt = if self.last_t.is_nan() { 0.0 } else { (now_s - self.last_t).max(0.0) };
         if dt > 0.0 {
             let v = (pose.pos - self.last_pos).norm() / dt;
@@ -269,8 +320,12 @@ impl Calibrator {
             Phase::Done => CalCommand::Done,
             Phase::Align { since_s, still_s } => {
                 let since_s = if since_s.is_nan() { now_s } else { since_s };
+                self.aligning_s = now_s - since_s;
                 let cmd = self.align(start, pose);
                 let still_s = if cmd.is_none() && self.speed_ema < 0.5 { still_s + dt } else { 0.0 };
+                if cmd.is_some() && self.speed_ema < 0.3 && self.aligning_s > 0.3 {
+                    self.unstick_mm_s = (self.unstick_mm_s + UNSTICK_MM_S2 * dt).min(UNSTICK_MAX_MM_S);
+                }
                 let timed_out = now_s - since_s > self.cfg.align_timeout_s;
                 if (still_s >= 0.2 || timed_out) && self.begin_step(now_s, pose) {
                     return self.step_command();
@@ -295,6 +350,8 @@ impl Calibrator {
                 self.record(t + self.cfg.step_s, pose);
                 if t >= self.cfg.settle_s {
                     let (a, pwm) = self.queue.pop_front().expect("a step was running");
+                    let refining = self.records.len() + self.skipped >= self.cfg.pwms().len() * 4;
+                    self.step_finished(if refining { None } else { Some(pwm) });
                     let trace = std::mem::take(&mut self.trace);
                     self.records.push(StepRecord::new(a, pwm, self.cfg.step_s, trace));
                     self.phase = Phase::Align { since_s: f64::NAN, still_s: 0.0 };
@@ -336,6 +393,13 @@ impl Calibrator {
         true
     }
 
+    /// Moves a finished (or skipped) step's estimate from "left" to "done".
+    fn step_finished(&mut self, pwm: Option<u8>) {
+        let p = self.cfg.prior_step_s(pwm);
+        self.prior_done_s += p;
+        self.prior_left_s -= p;
+    }
+
     /// One bisection round per actuation: between the highest PWM that did
     /// not move below the lowest that did.
     fn plan_refinement(&mut self) {
@@ -346,22 +410,37 @@ impl Calibrator {
             let lo = |hi| steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
             match hi {
                 Some(hi) if hi - lo(hi) > 1 => self.queue.push_back((a, lo(hi) + (hi - lo(hi)) / 2)),
-                _ => self.skipped += 1,
+                _ => {
+                    self.skipped += 1;
+                    self.step_finished(None);
+                }
             }
         }
     }
 
     /// Heading first, then position; `None` once both are within tolerance.
+    ///
+    /// The commands sit just above the active linearizer's dead zones —
+    /// which, before this robot is calibrated, may be narrower than its
+    /// real ones (static friction makes them wider still from rest). While
+    /// a command does not move the robot it is raised by [`UNSTICK_MM_S2`]
+    /// per second, and the raise is kept. A command that moves the robot
+    /// that fast can overshoot a tight tolerance, so the heading tolerance
+    /// widens by its own value every 2 s of aligning (the step is measured
+    /// in its own frame; alignment only keeps the robot in its area).
     fn align(&self, start: Pose, pose: Pose) -> Option<[i16; 4]> {
-        let v_floor = Actuation::ALL.into_iter().map(|a| self.lin.v_min_mm_s(a)).fold(0.0, f64::max) + 0.3;
+        let v_floor = Actuation::ALL.into_iter().map(|a| self.lin.v_min_mm_s(a)).fold(0.0, f64::max)
+            + 0.3
+            + self.unstick_mm_s;
         let err_deg = wrap_deg_180((start.heading_rad - pose.heading_rad).to_degrees());
-        if err_deg.abs() > self.cfg.heading_tolerance_deg {
-            let h = err_deg.signum() * err_deg.abs().clamp(v_floor, 8.0);
+        let tolerance_deg = self.cfg.heading_tolerance_deg * (1.0 + self.aligning_s.max(0.0) / 2.0);
+        if err_deg.abs() > tolerance_deg {
+            let h = err_deg.signum() * err_deg.abs().clamp(v_floor, v_floor.max(8.0));
             return Some(self.lin.pwm4(rotation_wheels(h)));
         }
         let to_start = start.pos - pose.pos;
         if to_start.norm() > self.cfg.return_tolerance_mm * 0.3 && self.returning(to_start) {
-            let speed = (2.0 * to_start.norm()).clamp(v_floor, 20.0);
+            let speed = (2.0 * to_start.norm()).clamp(v_floor, v_floor.max(20.0));
             let u = pose.to_robot(to_start.scale(speed / to_start.norm()));
             let m14 = u.dot(Pair::W1W4.forward_dir());
             let m23 = u.dot(Pair::W2W3.forward_dir());

@@ -8,10 +8,13 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
+use mwr::bench::findings;
 use mwr::bench::perf;
 use mwr::bench::report::{self, stat};
 use mwr::control::controller::ControllerKind;
 use mwr::daemon::loop_stats::PeriodSummary;
+
+use mwr::sim::TwinPreset;
 
 use super::calibrate::load_linearizer;
 
@@ -42,9 +45,14 @@ pub struct PaperArgs {
     /// Worker threads (default: one per CPU).
     #[arg(long)]
     threads: Option<usize>,
-    /// Linearizer (calibration file); default the paper's coefficients.
+    /// Linearizer (calibration file); default: calibrate the twin first,
+    /// as the paper calibrated its robot.
     #[arg(long)]
     calibration: Option<PathBuf>,
+    /// Which twin: `realistic` (motors that differ from their curves as
+    /// real ones do) or `ideal` (exactly the paper's curves).
+    #[arg(long, value_enum, default_value_t = TwinPreset::Realistic)]
+    twin_preset: TwinPreset,
 }
 
 /// Arguments of `mwr bench perf`.
@@ -85,8 +93,23 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
     anyhow::ensure!(a.repeats >= 1, "--repeats must be at least 1");
-    let (_, lin) = load_linearizer(a.calibration.as_ref())?;
-    let mut opts = PaperOptions { repeats: a.repeats, seed: a.seed, controllers, ..PaperOptions::default() };
+    let twin = mwr::sim::TwinConfig { seed: a.seed, unit_seed: Some(a.seed), ..a.twin_preset.config() };
+    let lin = match &a.calibration {
+        Some(_) => load_linearizer(a.calibration.as_ref())?.1,
+        None => {
+            let t = Instant::now();
+            let lin = mwr::experiment::calibrated(&twin).context("calibrating the twin")?;
+            println!(
+                "calibrated the {:?} twin (unit {}) in {:.2} s wall",
+                a.twin_preset,
+                a.seed,
+                t.elapsed().as_secs_f64()
+            );
+            lin
+        }
+    };
+    let mut opts =
+        PaperOptions { repeats: a.repeats, seed: a.seed, controllers, twin, ..PaperOptions::default() };
     if let Some(t) = a.threads {
         opts.threads = t.max(1);
     }
@@ -99,9 +122,15 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     });
+    let widened = if opts.controllers.contains(&ControllerKind::Lag) {
+        findings::widened_dead_zone_runs(&opts, &lin)
+    } else {
+        Vec::new()
+    };
+    let found = findings::judge(&runs, &widened);
     bar.finish_and_clear();
     let wall = t0.elapsed().as_secs_f64();
-    let files = report::write_all(&a.out, &runs, &opts, wall)
+    let files = report::write_all(&a.out, &runs, &opts, wall, &found)
         .with_context(|| format!("writing {}", a.out.display()))?;
     println!("{} runs in {wall:.2} s wall ({} threads)\n", runs.len(), opts.threads);
     println!(
@@ -133,6 +162,12 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         );
     }
     println!("\n(IAE in mm·s of the true pose, means over repeats)");
+    if !found.is_empty() {
+        println!("\nthe paper's findings, on this twin ({:?}, unit {}), `lag`:", a.twin_preset, a.seed);
+        for f in &found {
+            println!("  [{}] {}\n        twin: {}", if f.reproduced { "yes" } else { " no" }, f.paper, f.twin);
+        }
+    }
     for f in files {
         println!("wrote {}", f.display());
     }

@@ -10,7 +10,8 @@ use mwr::robot::RobotDescription;
 use mwr::supervisor::SupervisorConfig;
 use serde::Deserialize;
 
-use super::sim::load_twin_config;
+use super::sim::load_twin;
+use mwr::sim::TwinPreset;
 
 /// Arguments of `mwr serve`; any of them may also come from `--config FILE` (TOML).
 #[derive(Debug, clap::Args)]
@@ -46,6 +47,11 @@ pub struct ServeArgs {
     /// The embedded twin's plant (JSON: motors, mice, battery, faults).
     #[arg(long)]
     twin_config: Option<PathBuf>,
+    /// The embedded twin's base: `realistic` (default: motors that differ
+    /// from their curves as real ones do) or `ideal` (exactly the paper's
+    /// curves); --twin-config's fields are laid over it.
+    #[arg(long, value_enum)]
+    twin_preset: Option<TwinPreset>,
     /// How the embedded twin is really built, if not as --robot says (a
     /// robot.toml): to try a miswired robot.
     #[arg(long)]
@@ -76,6 +82,7 @@ struct FileConfig {
     period_ms: Option<f64>,
     stale_ms: Option<f64>,
     twin_config: Option<PathBuf>,
+    twin_preset: Option<TwinPreset>,
     twin_robot: Option<PathBuf>,
     robot: Option<RobotDescription>,
     #[serde(default)]
@@ -106,7 +113,7 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
     anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
     let (robot, source, robot_file) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
     tracing::info!(robot = %robot.name, from = %source, "robot description");
-    let mut twin = load_twin_config(a.twin_config.as_ref().or(f.twin_config.as_ref()))?;
+    let mut twin = load_twin(a.twin_config.as_ref().or(f.twin_config.as_ref()), a.twin_preset.or(f.twin_preset))?;
     twin.robot = match a.twin_robot.as_ref().or(f.twin_robot.as_ref()) {
         Some(p) => super::robot::read(p)?,
         None => robot.clone(),

@@ -4,7 +4,7 @@ use std::io::Write;
 use std::path::PathBuf;
 
 use anyhow::Context;
-use mwr::sim::{PtyTwin, TwinConfig};
+use mwr::sim::{PtyTwin, TwinConfig, TwinPreset};
 
 /// Arguments of `mwr sim`.
 #[derive(Debug, clap::Args)]
@@ -20,16 +20,25 @@ pub struct SimArgs {
     baud: Option<u32>,
 }
 
-/// Loads a twin configuration from JSON, or the defaults.
+/// Loads a twin configuration from JSON (laid over its `preset`), or the
+/// realistic default.
 pub fn load_twin_config(path: Option<&PathBuf>) -> anyhow::Result<TwinConfig> {
+    load_twin(path, None)
+}
+
+/// As [`load_twin_config`], with `preset` (if given) as the base instead of
+/// the file's own.
+pub fn load_twin(path: Option<&PathBuf>, preset: Option<TwinPreset>) -> anyhow::Result<TwinConfig> {
     match path {
-        None => Ok(TwinConfig::default()),
+        None => Ok(preset.unwrap_or_default().config()),
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let cfg: TwinConfig = serde_json::from_str(&text)
-                .with_context(|| format!("parsing twin config {}", p.display()))?;
-            cfg.validate().map_err(|e| anyhow::anyhow!("twin config {}: {e}", p.display()))?;
-            Ok(cfg)
+            let mut v: serde_json::Value =
+                serde_json::from_str(&text).with_context(|| format!("parsing twin config {}", p.display()))?;
+            if let (Some(preset), Some(obj)) = (preset, v.as_object_mut()) {
+                obj.insert("preset".into(), serde_json::to_value(preset)?);
+            }
+            TwinConfig::from_json(&v.to_string()).map_err(|e| anyhow::anyhow!("twin config {}: {e}", p.display()))
         }
     }
 }

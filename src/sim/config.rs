@@ -1,9 +1,15 @@
 //! One serde struct describes a twin; every field has a documented default.
 //!
-//! The defaults are the paper's robot (`docs/method.md` §1, §3): its four measured
-//! actuator characteristics with their dead zones, a brushed-motor lag and
-//! dead time, the within-pair imbalance that makes a diagonal drive turn,
-//! and 10 µm ball mice sampled every 5 ± 1 ms.
+//! The defaults are the paper's robot (`docs/method.md` §1, §3) as a real
+//! one is built: its four measured actuator characteristics with their dead
+//! zones, a brushed-motor lag and dead time, the within-pair imbalance that
+//! makes a diagonal drive turn, 10 µm ball mice sampled every 5 ± 1 ms —
+//! and what no fitted cubic captures (`docs/twin.md`): each motor's own
+//! smooth deviation from its actuation's curve, motor-to-motor spread of
+//! gain and dead zone, static friction, slip that grows with acceleration,
+//! and a battery that sags under load. [`TwinConfig::ideal`] is the twin
+//! without those (its motors are exactly the paper's curves), for checking
+//! the method against its own equations.
 
 use serde::{Deserialize, Serialize};
 
@@ -16,6 +22,11 @@ use crate::robot::RobotDescription;
 pub struct TwinConfig {
     /// Seed of every random process in the twin. Default 1.
     pub seed: u64,
+    /// Which unit of this robot it is: seeds what is fixed when a robot is
+    /// built (each motor's spread, curve deviation and dead-zone offset, the
+    /// pair imbalance), so that runs with different `seed`s (slip, mouse
+    /// noise, timing) can face the same robot; `null`: `seed`. Default null.
+    pub unit_seed: Option<u64>,
     /// Physics step, µs. Default 1000 (1 kHz).
     pub physics_step_us: u32,
     /// The robot as it is really built: geometry, motor wiring, mouse
@@ -32,6 +43,9 @@ pub struct TwinConfig {
     pub battery: BatteryConfig,
     /// UART speed, baud. Default 115200.
     pub baud: u32,
+    /// The base a twin file's fields are laid over: `realistic` (the
+    /// default) or `ideal`. Only read by [`TwinConfig::from_json`].
+    pub preset: TwinPreset,
     /// Faults to inject.
     pub faults: FaultConfig,
 }
@@ -40,18 +54,74 @@ impl Default for TwinConfig {
     fn default() -> Self {
         Self {
             seed: 1,
+            unit_seed: None,
             physics_step_us: 1000,
             robot: RobotDescription::default(),
             actuators: ActuatorConfig::default(),
             mice: MiceConfig::default(),
             battery: BatteryConfig::default(),
             baud: 115_200,
+            preset: TwinPreset::Realistic,
             faults: FaultConfig::default(),
         }
     }
 }
 
+/// The two built-in twins.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum TwinPreset {
+    /// Motors that differ from their fitted curves as real ones do.
+    #[default]
+    Realistic,
+    /// Motors that are exactly the paper's curves (the method's own checks).
+    Ideal,
+}
+
+impl TwinPreset {
+    /// The twin of this preset.
+    pub fn config(self) -> TwinConfig {
+        match self {
+            TwinPreset::Realistic => TwinConfig::default(),
+            TwinPreset::Ideal => TwinConfig::ideal(),
+        }
+    }
+}
+
 impl TwinConfig {
+    /// Today's twin before realism: every motor exactly its actuation's
+    /// fitted curve (beyond the ±3 % pair imbalance), no static friction, no
+    /// acceleration slip, a battery that never sags.
+    pub fn ideal() -> Self {
+        let mut c = Self::default();
+        c.preset = TwinPreset::Ideal;
+        let a = &mut c.actuators;
+        a.curve_deviation = 0.0;
+        a.motor_spread = 0.0;
+        a.dead_zone_spread_pwm = 0;
+        a.breakaway_pwm = 0;
+        a.side_imbalance = 0.0;
+        a.roller_breakaway_mm_s = 0.0;
+        a.accel_slip_s2_per_mm = 0.0;
+        c.battery = BatteryConfig::ideal();
+        c
+    }
+
+    /// A twin file: its `preset` (default `realistic`) with the file's
+    /// fields laid over it, then validated.
+    pub fn from_json(text: &str) -> Result<Self, String> {
+        let mut file: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+        let preset = match file.get("preset") {
+            None => TwinPreset::default(),
+            Some(p) => serde_json::from_value(p.clone()).map_err(|e| format!("`preset`: {e}"))?,
+        };
+        let mut base = serde_json::to_value(preset.config()).map_err(|e| e.to_string())?;
+        merge(&mut base, file.take());
+        let cfg: TwinConfig = serde_json::from_value(base).map_err(|e| e.to_string())?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
     /// Refuses a twin that cannot be simulated, naming the field.
     pub fn validate(&self) -> Result<(), String> {
         let positive = |name: &str, v: f64| {
@@ -73,8 +143,40 @@ impl TwinConfig {
                 Err(format!("`{name}` must be a probability in [0, 1], got {v}"))
             }
         };
+        let fraction = |name: &str, v: f64, hi: f64| {
+            if v.is_finite() && (0.0..=hi).contains(&v) {
+                Ok(())
+            } else {
+                Err(format!("`{name}` must be in [0, {hi}], got {v}"))
+            }
+        };
+        fraction("actuators.curve_deviation", self.actuators.curve_deviation, 0.5)?;
+        fraction("actuators.motor_spread", self.actuators.motor_spread, 0.5)?;
+        fraction("actuators.side_imbalance", self.actuators.side_imbalance, 0.5)?;
+        fraction("actuators.roller_breakaway_mm_s", self.actuators.roller_breakaway_mm_s, 50.0)?;
+        fraction("actuators.pair_imbalance", self.actuators.pair_imbalance, 0.5)?;
+        fraction("actuators.accel_slip_s2_per_mm", self.actuators.accel_slip_s2_per_mm, 0.01)?;
+        fraction("battery.internal_resistance_mohm", self.battery.internal_resistance_mohm, 10_000.0)?;
+        positive("battery.nominal_mv", self.battery.nominal_mv)?;
         rate("faults.corrupt_byte_rate", self.faults.corrupt_byte_rate)?;
         rate("faults.drop_byte_rate", self.faults.drop_byte_rate)
+    }
+}
+
+/// Lays `over`'s fields over `base`, recursively for objects.
+fn merge(base: &mut serde_json::Value, over: serde_json::Value) {
+    match (base, over) {
+        (serde_json::Value::Object(b), serde_json::Value::Object(o)) => {
+            for (k, v) in o {
+                match b.get_mut(&k) {
+                    Some(slot) => merge(slot, v),
+                    None => {
+                        b.insert(k, v);
+                    }
+                }
+            }
+        }
+        (b, o) => *b = o,
     }
 }
 
@@ -100,6 +202,38 @@ pub struct ActuatorConfig {
     pub slip_sigma: f64,
     /// Correlation time of the slip process, ms. Default 200.
     pub slip_tau_ms: f64,
+    /// Largest smooth deviation of each motor (and direction) from its
+    /// actuation's curve, relative: gearbox and brush friction that a cubic
+    /// fitted to four motors at once cannot follow. Default 0.04.
+    pub curve_deviation: f64,
+    /// Motor-to-motor gain spread beyond the pair imbalance (each motor
+    /// draws one, uniform in ±this). Default 0.04.
+    pub motor_spread: f64,
+    /// Each motor's dead zone differs from its actuation's by up to ± this
+    /// many PWM (uniform, per direction). Default 3.
+    pub dead_zone_spread_pwm: u8,
+    /// Static friction: a wheel at rest starts only this many PWM above its
+    /// running dead zone. Default 8.
+    pub breakaway_pwm: u8,
+    /// Left/right speed difference, relative: the robot's mass (its
+    /// battery) sits off-centre, and the motors on the loaded side run
+    /// slower. Each unit draws 50–100 % of this, to a random side. It turns
+    /// the robot only when all four wheels turn the same way (along y,
+    /// α0 near 90°/270°); strafing cancels it. Default 0.04.
+    pub side_imbalance: f64,
+    /// Static friction of the Mecanum rollers: moving sideways (robot x)
+    /// turns every roller, and rollers at rest stick until the sideways
+    /// speed the wheels ask for reaches this, mm/s; until then the wheels
+    /// scrub and the robot does not move sideways. Driving along y (every
+    /// wheel the same way, α0 near 90°/270°) the rollers rest, so the small
+    /// sideways corrections a P controller asks for are lost; strafing,
+    /// they turn already. Default 3.
+    pub roller_breakaway_mm_s: f64,
+    /// Slip that grows with acceleration: a wheel accelerating at a mm/s²
+    /// along its motion puts only (1 − k·a) of its speed on the floor (and
+    /// decelerating, the robot slides on by as much). Default 1e-4: 4.6 %
+    /// at the start of a full-duty step (≈ 460 mm/s²).
+    pub accel_slip_s2_per_mm: f64,
 }
 
 impl Default for ActuatorConfig {
@@ -113,6 +247,13 @@ impl Default for ActuatorConfig {
             pair_imbalance: 0.03,
             slip_sigma: 0.02,
             slip_tau_ms: 200.0,
+            curve_deviation: 0.04,
+            motor_spread: 0.04,
+            dead_zone_spread_pwm: 3,
+            breakaway_pwm: 8,
+            side_imbalance: 0.04,
+            roller_breakaway_mm_s: 5.0,
+            accel_slip_s2_per_mm: 1e-4,
         }
     }
 }
@@ -149,13 +290,17 @@ impl Default for MiceConfig {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct BatteryConfig {
-    /// Open-circuit voltage at the start, mV. Default 12200.
+    /// The voltage the motor curves hold at, mV. Default 12200.
     pub nominal_mv: f64,
-    /// Internal resistance, mΩ; each motor draws up to 1 A at full duty. Default 0 (no sag).
+    /// Open-circuit voltage at the start, mV; `null`: the nominal. Default null.
+    pub start_mv: Option<f64>,
+    /// Internal resistance and wiring, mΩ; each motor draws up to 2 A at
+    /// full duty. Default 150 (two small SLA in parallel and the wiring).
     pub internal_resistance_mohm: f64,
-    /// Discharge, mV per minute of running. Default 0.
+    /// Discharge, mV per minute of running. Default 10.
     pub drain_mv_per_min: f64,
-    /// Whether motor speed follows the voltage (speed ∝ V / nominal). Default false.
+    /// Whether motor speed follows the voltage (speed ∝ V / nominal): a
+    /// brushed motor's no-load speed is proportional to its voltage. Default true.
     pub speed_follows_voltage: bool,
 }
 
@@ -163,10 +308,18 @@ impl Default for BatteryConfig {
     fn default() -> Self {
         Self {
             nominal_mv: 12_200.0,
-            internal_resistance_mohm: 0.0,
-            drain_mv_per_min: 0.0,
-            speed_follows_voltage: false,
+            start_mv: None,
+            internal_resistance_mohm: 150.0,
+            drain_mv_per_min: 10.0,
+            speed_follows_voltage: true,
         }
+    }
+}
+
+impl BatteryConfig {
+    /// A battery that never sags (the ideal twin's).
+    pub fn ideal() -> Self {
+        Self { internal_resistance_mohm: 0.0, drain_mv_per_min: 0.0, speed_follows_voltage: false, ..Self::default() }
     }
 }
 

@@ -16,6 +16,6 @@ pub mod pty;
 pub mod rng;
 pub mod twin;
 
-pub use config::{FaultEvent, FaultKind, TwinConfig};
+pub use config::{FaultEvent, FaultKind, TwinConfig, TwinPreset};
 pub use pty::{PtyTwin, TwinDriver};
 pub use twin::{Truth, Twin};

@@ -3,10 +3,14 @@
 //!
 //! Per wheel, the duty applied `dead_time` ago selects a steady-state surface
 //! speed — √2 × the 45° velocity at which the actuation's measured cubic
-//! gives that PWM, zero below its dead zone — times the wheel's share of its
-//! pair's imbalance; a first-order lag follows it; zero-mean slip perturbs
-//! what reaches the floor. Forward kinematics gives the body twist, which is
-//! integrated with the heading at mid-step.
+//! gives that PWM (shifted by the motor's own dead-zone offset), zero below
+//! its dead zone — times the motor's smooth deviation from that curve, its
+//! gain (pair imbalance × motor spread) and the battery's voltage ratio; a
+//! first-order lag follows it; a wheel at rest stays there below its
+//! breakaway PWM (static friction); zero-mean slip and slip that grows with
+//! acceleration perturb what reaches the floor. Forward kinematics gives the
+//! body twist, which is integrated with the heading at mid-step. Every
+//! effect and its magnitude: `docs/twin.md`.
 
 use super::config::TwinConfig;
 use super::rng::Rng;
@@ -16,19 +20,54 @@ use crate::robot::{Actuation, SQRT_2, Twist};
 /// Steady-state 45° velocity for every |PWM| 0..=255 of one actuation, mm/s.
 pub type SpeedTable = [f64; 256];
 
-/// The twin's true characteristic: velocity for each PWM, per actuation.
+/// The actuations' characteristics as the twin file gives them: velocity
+/// for each PWM, per actuation (no per-motor effects).
 pub fn speed_tables(cfg: &TwinConfig) -> [SpeedTable; 4] {
+    std::array::from_fn(|i| actuation_table(cfg, i, 0))
+}
+
+/// One actuation's velocity per PWM, its curve shifted by `offset_pwm`
+/// (a motor whose dead zone is that much wider).
+fn actuation_table(cfg: &TwinConfig, i: usize, offset_pwm: i32) -> SpeedTable {
     let a = &cfg.actuators;
-    std::array::from_fn(|i| {
-        let mut t = [0.0; 256];
-        for (pwm, v) in t.iter_mut().enumerate() {
-            if pwm >= a.dead_zone_pwm[i] as usize {
-                // Above the cubic's top (PWM 255 at ~37–40 mm/s) the motor is saturated.
-                *v = a.cubics[i].solve_v(pwm as f64, 80.0).unwrap_or(0.0) * a.speed_scale;
-            }
+    let mut t = [0.0; 256];
+    let dz = a.dead_zone_pwm[i] as i32 + offset_pwm;
+    for (pwm, v) in t.iter_mut().enumerate() {
+        if pwm as i32 >= dz {
+            // Above the cubic's top (PWM 255 at ~37–40 mm/s) the motor is saturated.
+            let p = (pwm as i32 - offset_pwm) as f64;
+            *v = a.cubics[i].solve_v(p, 80.0).unwrap_or(0.0) * a.speed_scale;
         }
-        t
-    })
+    }
+    t
+}
+
+/// A motor's own characteristic: the actuation's curve with this motor's
+/// dead-zone offset, smooth deviation and gain; and its breakaway PWM.
+struct MotorCurve {
+    table: SpeedTable,
+    breakaway_pwm: usize,
+}
+
+impl MotorCurve {
+    fn new(cfg: &TwinConfig, actuation: Actuation, gain: f64, rng: &mut Rng) -> Self {
+        let a = &cfg.actuators;
+        let spread = a.dead_zone_spread_pwm as i32;
+        let offset = if spread > 0 { (rng.range(-(spread as f64), spread as f64 + 1.0).floor() as i32).min(spread) } else { 0 };
+        // Two smooth modes over the working range, at most ±curve_deviation.
+        let (c1, c2) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
+        let norm = (c1.abs() + c2.abs()).max(1e-9);
+        let mut table = actuation_table(cfg, actuation.index(), offset);
+        let dz = (a.dead_zone_pwm[actuation.index()] as i32 + offset).clamp(0, 255) as usize;
+        for (pwm, v) in table.iter_mut().enumerate().skip(dz) {
+            let u = (pwm - dz) as f64 / (255 - dz).max(1) as f64;
+            let pi = std::f64::consts::PI;
+            let dev = a.curve_deviation * (c1 * (pi * u).sin() + c2 * (2.0 * pi * u).sin()) / norm;
+            *v *= SQRT_2 * gain * (1.0 + dev);
+        }
+        let first_moving = table.iter().position(|v| *v != 0.0).unwrap_or(256);
+        Self { table, breakaway_pwm: if a.breakaway_pwm > 0 { first_moving + a.breakaway_pwm as usize } else { 0 } }
+    }
 }
 
 /// What the plant did during one step, for the mice.
@@ -46,8 +85,14 @@ pub struct Plant {
     mouse_spacing_mm: f64,
     robot: crate::robot::RobotDescription,
     dt_s: f64,
-    /// Per wheel, forward then backward: √2 × gain × the actuation's speed, mm/s.
+    /// Per wheel, forward then backward: √2 × gain × the motor's speed, mm/s.
     wheel_tables: Box<[[SpeedTable; 2]; 4]>,
+    /// Per wheel, forward then backward: the PWM that starts it from rest
+    /// (0: no static friction).
+    breakaway_pwm: [[usize; 2]; 4],
+    accel_slip: f64,
+    roller_breakaway_mm_s: f64,
+    rollers_turning: bool,
     gain: [f64; 4],
     inv_4l: f64,
     delay: Vec<[i16; 4]>,
@@ -74,32 +119,47 @@ pub struct Plant {
 
 /// Slip is re-drawn every this many steps (it is slow; drawing it each step costs time).
 const SLIP_EVERY: u32 = 10;
+/// Current of one motor at full duty, A (a small geared DC motor under the
+/// robot's load).
+const AMPS_AT_FULL_DUTY: f64 = 2.0;
+/// Slower than this a wheel is at rest (static friction applies), mm/s.
+const AT_REST_MM_S: f64 = 0.5;
 
 impl Plant {
     /// A robot at the origin, at rest.
     pub fn new(cfg: &TwinConfig) -> Self {
         let dt_s = cfg.physics_step_us as f64 * 1e-6;
         let a = &cfg.actuators;
-        let mut rng = Rng::derive(cfg.seed, 1);
+        let unit = cfg.unit_seed.unwrap_or(cfg.seed);
+        let mut rng = Rng::derive(unit, 1);
         let e14 = rng.range(-a.pair_imbalance, a.pair_imbalance);
         let e23 = rng.range(-a.pair_imbalance, a.pair_imbalance);
         let delay_len = (a.dead_time_ms * 1e-3 / dt_s).round().max(0.0) as usize;
         let slip_dt = dt_s * SLIP_EVERY as f64;
         let slip_tau = (a.slip_tau_ms * 1e-3).max(1e-6);
         let slip_decay = (-slip_dt / slip_tau).exp();
-        let gain = [1.0 + e14, 1.0 + e23, 1.0 - e23, 1.0 - e14];
-        let tables = speed_tables(cfg);
-        let wheel_tables = Box::new(std::array::from_fn(|j| {
-            [1.0, -1.0].map(|dir| {
-                let a = Actuation::of_wheel(j, dir);
-                tables[a.index()].map(|v| SQRT_2 * v * gain[j])
-            })
-        }));
+        let mut motors = Rng::derive(unit, 3);
+        let mut spread: [f64; 4] = std::array::from_fn(|_| 1.0 + motors.range(-a.motor_spread, a.motor_spread));
+        // The loaded side (right: wheels 1 and 3; left: 2 and 4) runs slower.
+        let side = a.side_imbalance * motors.range(0.5, 1.0) * if motors.chance(0.5) { 1.0 } else { -1.0 };
+        for (j, s) in spread.iter_mut().enumerate() {
+            *s *= if j % 2 == 0 { 1.0 + side / 2.0 } else { 1.0 - side / 2.0 };
+        }
+        let gain = [(1.0 + e14) * spread[0], (1.0 + e23) * spread[1], (1.0 - e23) * spread[2], (1.0 - e14) * spread[3]];
+        let curves: [[MotorCurve; 2]; 4] = std::array::from_fn(|j| {
+            [1.0, -1.0].map(|dir| MotorCurve::new(cfg, Actuation::of_wheel(j, dir), gain[j], &mut motors))
+        });
+        let breakaway_pwm = std::array::from_fn(|j| [curves[j][0].breakaway_pwm, curves[j][1].breakaway_pwm]);
+        let wheel_tables = Box::new(curves.map(|c| c.map(|m| m.table)));
         Self {
             mouse_spacing_mm: cfg.robot.mouse_spacing_mm,
             robot: cfg.robot.clone(),
             dt_s,
             wheel_tables,
+            breakaway_pwm,
+            accel_slip: a.accel_slip_s2_per_mm,
+            roller_breakaway_mm_s: a.roller_breakaway_mm_s,
+            rollers_turning: false,
             gain,
             inv_4l: 1.0 / (4.0 * cfg.robot.geometry().lever_mm()),
             delay: vec![[0; 4]; delay_len],
@@ -116,7 +176,7 @@ impl Plant {
             cos_h: 1.0,
             sin_h: 0.0,
             steps: 0,
-            battery_mv: cfg.battery.nominal_mv,
+            battery_mv: cfg.battery.start_mv.unwrap_or(cfg.battery.nominal_mv),
             battery_cfg: cfg.battery.clone(),
             battery_active: cfg.battery.internal_resistance_mohm != 0.0
                 || cfg.battery.drain_mv_per_min != 0.0,
@@ -168,16 +228,42 @@ impl Plant {
         for j in 0..4 {
             let d = effective[j];
             let mag = d.unsigned_abs().min(255) as usize;
-            let target =
-                if d >= 0 { self.wheel_tables[j][0][mag] } else { -self.wheel_tables[j][1][mag] } * volt;
-            self.wheel_mm_s[j] += (target - self.wheel_mm_s[j]) * self.lag_alpha;
-            ground[j] = self.wheel_mm_s[j] * (1.0 + self.slip[j]);
+            let dir = usize::from(d < 0);
+            let w0 = self.wheel_mm_s[j];
+            let target = if w0.abs() < AT_REST_MM_S && mag < self.breakaway_pwm[j][dir] {
+                0.0
+            } else if d >= 0 {
+                self.wheel_tables[j][0][mag] * volt
+            } else {
+                -self.wheel_tables[j][1][mag] * volt
+            };
+            let mut w = w0 + (target - w0) * self.lag_alpha;
+            if target == 0.0 && w.abs() < AT_REST_MM_S && self.breakaway_pwm[j][dir] > 0 {
+                w = 0.0; // static friction holds a wheel that has (nearly) stopped
+            }
+            self.wheel_mm_s[j] = w;
+            let mut factor = 1.0 + self.slip[j];
+            if self.accel_slip != 0.0 {
+                let accel_along = (w - w0) / self.dt_s * w.signum();
+                factor -= (self.accel_slip * accel_along).clamp(-0.5, 0.5);
+            }
+            ground[j] = w * factor;
         }
         let [g1, g2, g3, g4] = ground;
-        let t = Twist {
+        let mut t = Twist {
             v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
             omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l + self.pushed_omega_rad_s,
         };
+        if self.roller_breakaway_mm_s > 0.0 {
+            // Sideways motion turns the rollers; resting rollers stick until
+            // the sideways command overcomes their friction, and the wheels
+            // scrub instead.
+            let vx = t.v_mm_s.x.abs();
+            self.rollers_turning = if self.rollers_turning { vx > AT_REST_MM_S } else { vx >= self.roller_breakaway_mm_s };
+            if !self.rollers_turning {
+                t.v_mm_s.x = 0.0;
+            }
+        }
         self.twist = t;
         let dt = self.dt_s;
         let d_body = t.v_mm_s.scale(dt);
@@ -207,9 +293,9 @@ impl Plant {
 
     fn update_battery(&mut self, duty: [i16; 4]) {
         let b = &self.battery_cfg;
-        let amps: f64 = duty.iter().map(|d| d.unsigned_abs() as f64 / 255.0).sum();
+        let amps: f64 = duty.iter().map(|d| AMPS_AT_FULL_DUTY * d.unsigned_abs() as f64 / 255.0).sum();
         let drained = b.drain_mv_per_min * self.steps as f64 * self.dt_s / 60.0;
-        self.battery_mv = b.nominal_mv - drained - amps * b.internal_resistance_mohm;
+        self.battery_mv = b.start_mv.unwrap_or(b.nominal_mv) - drained - amps * b.internal_resistance_mohm;
     }
 
     /// True pose (ground truth; never given to a controller).
