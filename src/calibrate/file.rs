@@ -126,6 +126,12 @@ pub struct CalibrationFile {
     /// False when the procedure was stopped before the end.
     #[serde(default = "yes")]
     pub complete: bool,
+    /// The battery voltage the steps were measured at (their mean), mV;
+    /// the linearizer scales its commands by this over the voltage now
+    /// (`docs/method.md` §3). Absent: no compensation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1000.0, maximum = 60000.0)]
+    pub battery_mv: Option<f64>,
 }
 
 /// The schema of a list of PWM values (0..=255).
@@ -181,6 +187,7 @@ impl CalibrationFile {
             actuations,
             steps: Vec::new(),
             complete: true,
+            battery_mv: lin.battery_ref_mv(),
         }
     }
 
@@ -261,7 +268,14 @@ impl CalibrationFile {
         let curves: [ActuationCurve; 4] = curves
             .try_into()
             .map_err(|_| CalibrationError::Invalid("a calibration has exactly four actuations".into()))?;
-        Ok(Linearizer::new(curves, self.v_max_mm_s))
+        let lin = Linearizer::new(curves, self.v_max_mm_s);
+        Ok(match self.battery_mv {
+            None => lin,
+            Some(mv) if mv.is_finite() && (1000.0..=60_000.0).contains(&mv) => lin.with_battery_ref(mv),
+            Some(mv) => {
+                return Err(CalibrationError::Invalid(format!("battery_mv must be in 1000..60000 mV, got {mv}")));
+            }
+        })
     }
 }
 

@@ -75,6 +75,8 @@ pub fn build_file(
     let actuations = Actuations::from_fn(|a| fits[a.index()].clone());
     // Like the paper's 37 mm/s under W2W3_B's 37.5: the slowest actuation's top, rounded down.
     let v_max_mm_s = (v_top * 2.0).floor() / 2.0;
+    let readings: Vec<f64> = steps.iter().filter_map(|s| s.battery_mv).collect();
+    let battery_mv = (!readings.is_empty()).then(|| readings.iter().sum::<f64>() / readings.len() as f64);
     Ok(CalibrationFile {
         version: CALIBRATION_VERSION,
         name: name.to_string(),
@@ -82,6 +84,7 @@ pub fn build_file(
         actuations,
         steps,
         complete,
+        battery_mv,
     })
 }
 

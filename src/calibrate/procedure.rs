@@ -223,6 +223,8 @@ pub struct Calibrator {
     /// The plan's estimate of the steps finished and of those left, s.
     prior_done_s: f64,
     prior_left_s: f64,
+    /// Battery readings during the current step: sum (mV) and count.
+    battery: (f64, u32),
 }
 
 impl Calibrator {
@@ -255,12 +257,22 @@ impl Calibrator {
             started_s: None,
             prior_done_s: 0.0,
             prior_left_s: cfg_estimate,
+            battery: (0.0, 0),
         }
     }
 
     /// The configuration.
     pub fn config(&self) -> &CalibrationConfig {
         &self.cfg
+    }
+
+    /// The battery voltage the robot reports now, mV: kept with the step
+    /// running (a calibration holds at the voltage it was made at).
+    pub fn note_battery(&mut self, mv: f64) {
+        if matches!(self.phase, Phase::Step { .. }) && mv.is_finite() && mv > 0.0 {
+            self.battery.0 += mv;
+            self.battery.1 += 1;
+        }
     }
 
     /// Steps measured so far.
@@ -353,7 +365,10 @@ impl Calibrator {
                     let refining = self.records.len() + self.skipped >= self.cfg.pwms().len() * 4;
                     self.step_finished(if refining { None } else { Some(pwm) });
                     let trace = std::mem::take(&mut self.trace);
-                    self.records.push(StepRecord::new(a, pwm, self.cfg.step_s, trace));
+                    let mut record = StepRecord::new(a, pwm, self.cfg.step_s, trace);
+                    let (sum, n) = std::mem::take(&mut self.battery);
+                    record.battery_mv = (n > 0).then(|| sum / n as f64);
+                    self.records.push(record);
                     self.phase = Phase::Align { since_s: f64::NAN, still_s: 0.0 };
                 }
                 CalCommand::Pwm([0; 4])

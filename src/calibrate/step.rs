@@ -48,6 +48,10 @@ pub struct StepRecord {
     /// Left out of the fit as an outlier.
     #[serde(default)]
     pub outlier: bool,
+    /// Mean battery voltage the MCU reported during the step, mV.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 0.0, maximum = 65535.0)]
+    pub battery_mv: Option<f64>,
 }
 
 /// The schema of a trace: `[t_s, x_mm, y_mm]` triples.
@@ -79,6 +83,7 @@ impl StepRecord {
             v_mm_s: 0.0,
             moved: false,
             outlier: false,
+            battery_mv: None,
         };
         r.analyse();
         r

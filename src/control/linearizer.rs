@@ -138,6 +138,8 @@ pub struct Linearizer {
     v_min_mm_s: [f64; 4],
     /// Per curve, the cubic's maximum over [0, v_k] on the envelope grid.
     peak_before: Box<[[f64; ENVELOPE_POINTS]; 4]>,
+    /// The battery voltage the curves were measured at, mV, if known.
+    battery_ref_mv: Option<f64>,
 }
 
 impl Default for Linearizer {
@@ -161,7 +163,7 @@ impl Linearizer {
                 peak
             })
         }));
-        Self { curves, v_max_mm_s, v_min_mm_s, peak_before }
+        Self { curves, v_max_mm_s, v_min_mm_s, peak_before, battery_ref_mv: None }
     }
 
     fn grid_v(v_max: f64, k: usize) -> f64 {
@@ -182,7 +184,7 @@ impl Linearizer {
         if v_max_mm_s >= self.v_max_mm_s {
             return self.clone();
         }
-        Self::new(self.curves, v_max_mm_s)
+        Self { battery_ref_mv: self.battery_ref_mv, ..Self::new(self.curves, v_max_mm_s) }
     }
 
     /// Commands are clamped to `±v_max_mm_s`.
@@ -213,6 +215,33 @@ impl Linearizer {
     /// PWM for all four wheels.
     pub fn pwm4(&self, v_mm_s: [f64; 4]) -> [i16; 4] {
         std::array::from_fn(|i| self.pwm(i, v_mm_s[i]))
+    }
+
+    /// The same curves, measured at `mv` millivolts.
+    pub fn with_battery_ref(mut self, mv: f64) -> Self {
+        self.battery_ref_mv = Some(mv);
+        self
+    }
+
+    /// The battery voltage the curves were measured at, mV.
+    pub fn battery_ref_mv(&self) -> Option<f64> {
+        self.battery_ref_mv
+    }
+
+    /// [`Self::pwm4`] at battery voltage `battery_mv`: a brushed motor's
+    /// speed at a given duty is proportional to its supply voltage, so the
+    /// speed the curves give at V_cal takes the duty of `v · V_cal / V` at
+    /// V (`docs/method.md` §3). Without a reference or a reading — or a
+    /// reading off by more than a factor of two, which is a bad ADC and not a
+    /// battery — the commands are not scaled.
+    pub fn pwm4_at(&self, v_mm_s: [f64; 4], battery_mv: Option<f64>) -> [i16; 4] {
+        match (self.battery_ref_mv, battery_mv) {
+            (Some(cal), Some(now)) if now.is_finite() && now > 0.5 * cal && now < 2.0 * cal => {
+                let k = cal / now;
+                self.pwm4(v_mm_s.map(|v| v * k))
+            }
+            _ => self.pwm4(v_mm_s),
+        }
     }
 
     /// The smallest |v| this actuation turns at: where its cubic reaches the dead zone.

@@ -43,6 +43,9 @@ pub struct RunConfig {
     pub timeout_s: Option<f64>,
     /// Leash of the ramp target, mm. Default 25.
     pub max_lead_mm: f64,
+    /// Scale the commands by the calibration's battery voltage over the
+    /// voltage now (when the calibration recorded one). Default true.
+    pub battery_compensation: bool,
 }
 
 impl Default for RunConfig {
@@ -57,6 +60,7 @@ impl Default for RunConfig {
             stall_s: 2.0,
             timeout_s: None,
             max_lead_mm: DEFAULT_MAX_LEAD_MM,
+            battery_compensation: true,
         }
     }
 }
@@ -236,8 +240,9 @@ impl Run {
         self.outcome = Some(outcome);
     }
 
-    /// One control tick at time `now_s` with the estimated `pose`.
-    pub fn tick(&mut self, now_s: f64, pose: Pose, linearizer: &Linearizer) -> RunTick {
+    /// One control tick at time `now_s` with the estimated `pose` and the
+    /// battery voltage the robot reports, mV.
+    pub fn tick(&mut self, now_s: f64, pose: Pose, linearizer: &Linearizer, battery_mv: Option<f64>) -> RunTick {
         let start = *self.start_s.get_or_insert_with(|| {
             self.heading_setpoint_rad = pose.heading_rad;
             self.last_s = now_s;
@@ -287,7 +292,11 @@ impl Run {
             target,
             error_mm,
             wheel_v_mm_s: out.wheel_v_mm_s,
-            pwm: linearizer.pwm4(out.wheel_v_mm_s),
+            pwm: if self.cfg.battery_compensation {
+                linearizer.pwm4_at(out.wheel_v_mm_s, battery_mv)
+            } else {
+                linearizer.pwm4(out.wheel_v_mm_s)
+            },
             rotating: out.rotating,
             holding,
         }

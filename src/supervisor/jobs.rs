@@ -188,7 +188,8 @@ impl Supervisor {
         let duty = match &mut self.job {
             None => return,
             Some(Job::Run { id, run, motion, last_pose, closest_mm, stall, .. }) => {
-                let tick = run.tick(t, pose, &self.linearizer.1);
+                let battery_mv = self.session.last_sample().map(|s| s.battery_mv as f64);
+                let tick = run.tick(t, pose, &self.linearizer.1, battery_mv);
                 if run.outcome().is_some() {
                     self.stop_motors(out);
                     self.end_job(None, out);
@@ -247,7 +248,12 @@ impl Supervisor {
                     }
                 }
             }
-            Some(Job::Calibration { cal, .. }) => match cal.tick(t, pose) {
+            Some(Job::Calibration { cal, .. }) => match {
+                if let Some(s) = self.session.last_sample() {
+                    cal.note_battery(s.battery_mv as f64);
+                }
+                cal.tick(t, pose)
+            } {
                 CalCommand::Pwm(d) => {
                     self.cal_job = Some(CalJob::Running { progress: cal.progress() });
                     d.map(|d| d.clamp(-lim, lim))

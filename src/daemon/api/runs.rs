@@ -52,6 +52,9 @@ pub struct NewRun {
     /// growing) ends the run `completed` with `settled: stalled`, s. Default 2.
     #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub stall_s: Option<f64>,
+    /// Scale the commands by the calibration's battery voltage over the
+    /// voltage now (if the calibration recorded one). Default true.
+    pub battery_compensation: Option<bool>,
     /// Give up after this long, s (default: from the path's length).
     #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
@@ -121,6 +124,9 @@ pub async fn create(
     check_tuning(cfg.speed_mm_s, cfg.gains.pos_kp, cfg.gains.head_kp, v_max)?;
     if let Some(t) = req.tolerance_mm {
         cfg.tolerance_mm = check_range("tolerance_mm", t, 0.0, 100.0, false)?;
+    }
+    if let Some(b) = req.battery_compensation {
+        cfg.battery_compensation = b;
     }
     if let Some(t) = req.stall_s {
         cfg.stall_s = check_range("stall_s", t, 0.0, 600.0, false)?;
