@@ -133,3 +133,50 @@ fn the_estimate_and_the_step_count_hold_from_start_to_end() {
         }
     }
 }
+
+/// A twin fitted from a calibration of a robot unlike the paper's (the
+/// realistic twin with slower, laggier motors and moved dead zones) predicts
+/// that robot's IAE on the 8 with `lag` within 25 %. (`lag_plus`'s is
+/// reported: it tracks so closely that what single-pair steps cannot show —
+/// each motor's own curve, the rollers' friction — dominates its error, and
+/// the fitted twin predicts about half of it.)
+#[test]
+fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
+    let mut truth = TwinConfig { seed: 6, ..TwinConfig::default() };
+    truth.actuators.speed_scale = 0.9;
+    truth.actuators.motor_tau_ms = 110.0;
+    truth.actuators.dead_time_ms = 55.0;
+    for (i, shift) in [4.0, -3.0, 6.0, -4.0].into_iter().enumerate() {
+        truth.actuators.cubics[i].coeffs[3] += shift;
+        truth.actuators.dead_zone_pwm[i] = (truth.actuators.dead_zone_pwm[i] as f64 + shift) as u8;
+    }
+    let file =
+        calibrate::lockstep(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+    let fit = calibrate::plant_fit::fit_plant(&file, &truth.robot).unwrap();
+    eprintln!(
+        "fitted: dead time {:.1} ms (true 55), τ {:.1} ms (true 110), imbalance {:?}, rms {:.3} mm over {} steps",
+        fit.dead_time_ms, fit.motor_tau_ms, fit.pair_imbalance, fit.response_rms_mm, fit.steps
+    );
+    assert!((fit.motor_tau_ms - 110.0).abs() < 30.0 && (fit.dead_time_ms - 55.0).abs() < 20.0);
+    let lin = file.linearizer().unwrap();
+    let eight = Preset::Eight { size_mm: 200.0 };
+    for controller in [ControllerKind::Lag, ControllerKind::LagPlus] {
+        let run = RunConfig { controller, ..paper_run_config(&eight) };
+        let on = |twin: TwinConfig| {
+            let trial = Trial { twin, described: None, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
+            run_trial(&trial, &lin).unwrap()
+        };
+        let (real, pred) = (on(truth.clone()), on(TwinConfig { seed: truth.seed, ..fit.twin.clone() }));
+        let ratio = pred.truth.iae / real.truth.iae;
+        eprintln!(
+            "{}: IAE on the robot {:.2}, on its fitted twin {:.2} (×{ratio:.2})",
+            controller.name(),
+            real.truth.iae,
+            pred.truth.iae
+        );
+        assert!(real.completed() && pred.completed(), "{:?} / {:?}", real.end, pred.end);
+        if controller == ControllerKind::Lag {
+            assert!((0.75..=1.25).contains(&ratio), "{}: predicted ×{ratio:.2}", controller.name());
+        }
+    }
+}

@@ -10,6 +10,7 @@
 
 pub mod file;
 pub mod fit;
+pub mod plant_fit;
 pub mod plots;
 pub mod procedure;
 pub mod step;

@@ -46,6 +46,11 @@ pub struct CalibrateArgs {
     /// Where to write the calibration file.
     #[arg(long, default_value = "calibration.json")]
     out: PathBuf,
+    /// Also fit the robot's plant (curves, motor lag, dead time, pair
+    /// imbalance) and write it as a twin file here, for `mwr serve
+    /// --twin-config` (or use `mwr serve --twin-from CALIBRATION`).
+    #[arg(long)]
+    twin_out: Option<PathBuf>,
     /// Directory for the SVG figures.
     #[arg(long, default_value = "calibration-plots")]
     plots: PathBuf,
@@ -249,7 +254,28 @@ pub fn finish(file: &CalibrationFile, args: &CalibrateArgs, wall_s: Option<f64>)
     for f in figures {
         println!("plot:        {}", f.display());
     }
+    if let Some(path) = &args.twin_out {
+        let (robot, _, _) = super::robot::resolve(args.robot.as_ref(), None)?;
+        let fit = mwr::calibrate::plant_fit::fit_plant(file, &robot).context("fitting the plant")?;
+        println!("{}", plant_summary(&fit));
+        std::fs::write(path, serde_json::to_string_pretty(&fit.twin)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+        println!("twin:        {}", path.display());
+    }
     Ok(())
+}
+
+/// One line of what a plant fit found.
+pub fn plant_summary(fit: &mwr::calibrate::plant_fit::PlantFit) -> String {
+    format!(
+        "plant: dead time {:.1} ms, motor lag {:.1} ms (fit RMS {:.3} mm over {} steps), pair imbalance W1W4 {:+.2} %, W2W3 {:+.2} %",
+        fit.dead_time_ms,
+        fit.motor_tau_ms,
+        fit.response_rms_mm,
+        fit.steps,
+        fit.pair_imbalance[0] * 100.0,
+        fit.pair_imbalance[1] * 100.0
+    )
 }
 
 /// The table SysId users expect: fit quality per actuation.

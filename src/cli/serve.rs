@@ -11,7 +11,7 @@ use mwr::supervisor::SupervisorConfig;
 use serde::Deserialize;
 
 use super::sim::load_twin;
-use mwr::sim::TwinPreset;
+use mwr::sim::{TwinConfig, TwinPreset};
 
 /// Arguments of `mwr serve`; any of them may also come from `--config FILE` (TOML).
 #[derive(Debug, clap::Args)]
@@ -47,6 +47,11 @@ pub struct ServeArgs {
     /// The embedded twin's plant (JSON: motors, mice, battery, faults).
     #[arg(long)]
     twin_config: Option<PathBuf>,
+    /// Simulate *your* robot: a twin fitted from this calibration file's
+    /// steps (curves, motor lag, dead time, pair imbalance), so gains can
+    /// be tried on the twin before the floor.
+    #[arg(long, conflicts_with_all = ["twin_config", "twin_preset"])]
+    twin_from: Option<PathBuf>,
     /// The embedded twin's base: `realistic` (default: motors that differ
     /// from their curves as real ones do) or `ideal` (exactly the paper's
     /// curves); --twin-config's fields are laid over it.
@@ -118,6 +123,15 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
         Some(p) => super::robot::read(p)?,
         None => robot.clone(),
     };
+    if let Some(p) = &a.twin_from {
+        let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+        let file = mwr::calibrate::file::CalibrationFile::from_json(&text)
+            .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
+        let fit = mwr::calibrate::plant_fit::fit_plant(&file, &twin.robot)
+            .with_context(|| format!("fitting a twin from {}", p.display()))?;
+        tracing::info!(from = %p.display(), "{}", super::calibrate::plant_summary(&fit));
+        twin = TwinConfig { seed: twin.seed, ..fit.twin };
+    }
     Ok(ServeConfig {
         bind: a.bind.or(f.bind).unwrap_or_else(|| "127.0.0.1:8080".parse().expect("literal")),
         token: a.token.or(f.token).filter(|t| !t.is_empty()),

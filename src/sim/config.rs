@@ -155,6 +155,13 @@ impl TwinConfig {
         fraction("actuators.side_imbalance", self.actuators.side_imbalance, 0.5)?;
         fraction("actuators.roller_breakaway_mm_s", self.actuators.roller_breakaway_mm_s, 50.0)?;
         fraction("actuators.pair_imbalance", self.actuators.pair_imbalance, 0.5)?;
+        if let Some(e) = self.actuators.pair_imbalance_fixed {
+            for (i, v) in e.iter().enumerate() {
+                if !(v.is_finite() && v.abs() <= 0.5) {
+                    return Err(format!("`actuators.pair_imbalance_fixed[{i}]` must be in [-0.5, 0.5], got {v}"));
+                }
+            }
+        }
         fraction("actuators.accel_slip_s2_per_mm", self.actuators.accel_slip_s2_per_mm, 0.01)?;
         fraction("battery.internal_resistance_mohm", self.battery.internal_resistance_mohm, 10_000.0)?;
         positive("battery.nominal_mv", self.battery.nominal_mv)?;
@@ -198,6 +205,10 @@ pub struct ActuatorConfig {
     /// Largest within-pair gain imbalance (each pair draws one ε, uniform in
     /// ±this; one wheel runs at 1+ε, its partner at 1−ε). Default 0.03.
     pub pair_imbalance: f64,
+    /// The pair imbalances themselves, `[W1W4, W2W3]` (wheel 1 resp. 2 at
+    /// 1 + ε), instead of drawing them: a twin fitted from a calibration
+    /// knows them. Default null.
+    pub pair_imbalance_fixed: Option<[f64; 2]>,
     /// Relative wheel slip, standard deviation (zero-mean, per wheel). Default 0.02.
     pub slip_sigma: f64,
     /// Correlation time of the slip process, ms. Default 200.
@@ -245,6 +256,7 @@ impl Default for ActuatorConfig {
             motor_tau_ms: 80.0,
             dead_time_ms: 40.0,
             pair_imbalance: 0.03,
+            pair_imbalance_fixed: None,
             slip_sigma: 0.02,
             slip_tau_ms: 200.0,
             curve_deviation: 0.04,

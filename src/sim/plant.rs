@@ -132,8 +132,11 @@ impl Plant {
         let a = &cfg.actuators;
         let unit = cfg.unit_seed.unwrap_or(cfg.seed);
         let mut rng = Rng::derive(unit, 1);
-        let e14 = rng.range(-a.pair_imbalance, a.pair_imbalance);
-        let e23 = rng.range(-a.pair_imbalance, a.pair_imbalance);
+        let mut e14 = rng.range(-a.pair_imbalance, a.pair_imbalance);
+        let mut e23 = rng.range(-a.pair_imbalance, a.pair_imbalance);
+        if let Some([f14, f23]) = a.pair_imbalance_fixed {
+            (e14, e23) = (f14, f23);
+        }
         let delay_len = (a.dead_time_ms * 1e-3 / dt_s).round().max(0.0) as usize;
         let slip_dt = dt_s * SLIP_EVERY as f64;
         let slip_tau = (a.slip_tau_ms * 1e-3).max(1e-6);
