@@ -25,6 +25,19 @@ pub enum BenchCommand {
     Paper(PaperArgs),
     /// Control tick cost, lockstep speed, and the daemon's loop timing under load.
     Perf(PerfArgs),
+    /// Lockstep speed only: the twin alone and with the host session, median of `--runs`.
+    Lockstep(LockstepArgs),
+}
+
+/// Arguments of `mwr bench lockstep`.
+#[derive(Debug, clap::Args)]
+pub struct LockstepArgs {
+    /// Runs (the median is printed, with the range).
+    #[arg(long, default_value_t = 5)]
+    runs: usize,
+    /// Twin time per run, s.
+    #[arg(long, default_value_t = 200.0)]
+    sim_s: f64,
 }
 
 /// Arguments of `mwr bench paper`.
@@ -80,7 +93,26 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Paper(a) => paper(a),
         BenchCommand::Perf(a) => perf_cmd(a),
+        BenchCommand::Lockstep(a) => lockstep_cmd(a),
     }
+}
+
+fn lockstep_cmd(a: LockstepArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.runs >= 1 && a.sim_s > 0.0, "--runs ≥ 1 and --sim-s > 0");
+    let (mut alone, mut session): (Vec<f64>, Vec<f64>) = (0..a.runs).map(|_| perf::lockstep_speed(a.sim_s)).unzip();
+    let show = |name: &str, v: &mut Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        println!(
+            "{name:<38} {:>9.0}× real time (median of {}; {:.0}–{:.0})",
+            v[v.len() / 2],
+            v.len(),
+            v[0],
+            v[v.len() - 1]
+        );
+    };
+    show("lockstep twin alone", &mut alone);
+    show("with session + supervisor + lag_plus run", &mut session);
+    Ok(())
 }
 
 fn paper(a: PaperArgs) -> anyhow::Result<()> {

@@ -227,6 +227,15 @@ impl Plant {
         }
         self.slip_countdown -= 1;
 
+        // At rest with nothing applied and nothing pushing: nothing moves
+        // this step (the slip and battery states above still advance, so a
+        // seed's history is the same with or without this shortcut).
+        if effective == [0; 4] && self.wheel_mm_s == [0.0; 4] && self.pushed_omega_rad_s == 0.0 {
+            self.twist = Twist::default();
+            self.steps += 1;
+            return StepMotion::default();
+        }
+
         let mut ground = [0.0; 4];
         for j in 0..4 {
             let d = effective[j];
