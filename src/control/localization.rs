@@ -78,6 +78,9 @@ pub struct Localizer {
     window_pos: usize,
     residual_sum_mm: f64,
     fault: bool,
+    /// Each mouse's sensor axes in the robot frame times its counts scale:
+    /// `MouseMount::to_robot` worked out once (it takes two sin/cos).
+    axes: [(Vec2, Vec2); 2],
 }
 
 impl Localizer {
@@ -91,6 +94,10 @@ impl Localizer {
             window_pos: 0,
             residual_sum_mm: 0.0,
             fault: false,
+            axes: cfg.mounts.map(|m| {
+                let (ex, ey) = m.axes();
+                (ex.scale(m.counts_scale), ey.scale(m.counts_scale))
+            }),
         };
         l.reset(Pose::ORIGIN);
         l
@@ -144,9 +151,11 @@ impl Localizer {
     /// its sensor's own axes.
     pub fn update(&mut self, counts: [[i16; 2]; 2]) {
         let k = self.cfg.um_per_count * 1e-3;
-        let [m1, m2] = self.cfg.mounts;
-        let d1 = m1.to_robot(counts[0][0] as f64 * k, counts[0][1] as f64 * k);
-        let d2 = m2.to_robot(counts[1][0] as f64 * k, counts[1][1] as f64 * k);
+        let robot = |i: usize| {
+            let (ex, ey) = self.axes[i];
+            ex.scale(counts[i][0] as f64 * k) + ey.scale(counts[i][1] as f64 * k)
+        };
+        let (d1, d2) = (robot(0), robot(1));
         self.track_residual(d2.y - d1.y);
 
         let spacing = self.cfg.mouse_spacing_mm;

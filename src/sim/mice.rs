@@ -43,7 +43,9 @@ pub struct MouseSim {
     /// its host and reports only motion from then on.
     replugged: bool,
     /// How its sensor really sits on the robot.
-    mount: MouseMount,
+    /// The sensor's axes in the robot frame, over the counts scale
+    /// (worked out once: `MouseMount::to_sensor` takes two sin/cos).
+    sensor_axes: (Vec2, Vec2),
     /// Current fault condition.
     pub condition: MouseCondition,
 }
@@ -64,7 +66,11 @@ impl MouseSim {
             noise_counts: cfg.noise_counts,
             rng,
             replugged: false,
-            mount,
+            sensor_axes: {
+                let (ex, ey) = mount.axes();
+                let k = 1.0 / mount.counts_scale;
+                (ex.scale(k), ey.scale(k))
+            },
             condition: MouseCondition::default(),
         }
     }
@@ -74,7 +80,8 @@ impl MouseSim {
     #[inline]
     pub fn roll(&mut self, d_mm: Vec2) {
         let k = self.counts_per_mm * self.condition.follow;
-        let (sx, sy) = self.mount.to_sensor(d_mm);
+        let (ex, ey) = self.sensor_axes;
+        let (sx, sy) = (d_mm.dot(ex), d_mm.dot(ey));
         self.position_counts[0] += sx * k;
         self.position_counts[1] += sy * k;
     }
