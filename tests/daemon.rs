@@ -11,7 +11,7 @@ mod support;
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
-use serde_json::Value;
+use serde_json::{Value, json};
 use support::{Daemon, temp_dir};
 use tokio_tungstenite::tungstenite::Message;
 
@@ -411,4 +411,43 @@ fn every_rejection_is_json_with_the_documented_status() {
     ] {
         assert!(responses(path, method)[code].is_object(), "{method} {path} does not document {code}");
     }
+}
+
+/// `mwr calibrate --sim --twin-out` fits a twin from the sweep, and `mwr
+/// serve --twin-from` simulates the calibrated robot: it comes up, and a
+/// line run on it completes; a calibration without steps is refused with a
+/// clear message.
+#[test]
+fn a_twin_fitted_from_a_calibration_serves_and_drives() {
+    let dir = temp_dir("twinfrom");
+    let (cal, twin) = (dir.join("cal.json"), dir.join("twin.json"));
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["calibrate", "--sim", "--out", cal.to_str().unwrap(), "--twin-out", twin.to_str().unwrap()])
+        .args(["--plots", dir.join("plots").to_str().unwrap()])
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("plant: dead time"), "{stdout}");
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(&twin).unwrap()).unwrap();
+    assert_eq!(t["preset"], "ideal");
+    assert!(t["actuators"]["pair_imbalance_fixed"].is_array(), "{t}");
+    let (data, data2) = (dir.join("data"), dir.join("data2"));
+    std::fs::create_dir_all(&data).unwrap();
+    std::fs::create_dir_all(&data2).unwrap();
+    let d = Daemon::start(&data, &["--twin-from", cal.to_str().unwrap()]);
+    let id = d.line(0.0, 60.0);
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{id}}}"#));
+    assert_eq!(code, 201, "{v}");
+    let run = v["id"].as_i64().unwrap();
+    let r = d.wait_for(&format!("/api/runs/{run}"), Duration::from_secs(30), |r| r["state"] != "running");
+    assert_eq!(r["state"], "completed", "{r}");
+    assert!(r["metrics"]["final_error_mm"].as_f64().is_some_and(|e| e < 5.0), "{r}");
+
+    let empty = dir.join("empty.json");
+    let mut f: Value = serde_json::from_str(&std::fs::read_to_string(&cal).unwrap()).unwrap();
+    f["steps"] = json!([]);
+    std::fs::write(&empty, f.to_string()).unwrap();
+    let err = Daemon::try_start(&data2, &["--twin-from", empty.to_str().unwrap()]).err().unwrap();
+    assert!(err.contains("moving steps"), "{err}");
 }
