@@ -109,12 +109,12 @@ impl MouseSim {
             return None;
         }
         if std::mem::take(&mut self.replugged) {
-            self.last_read = self.position_counts.map(|c| c.floor() as i64);
+            self.last_read = self.position_counts.map(floor_i64);
         }
         let mut delta = [0i64; 2];
         for (axis, d) in delta.iter_mut().enumerate() {
             let noise = if self.noise_counts > 0.0 { self.noise_counts * self.rng.normal() } else { 0.0 };
-            let read = (self.position_counts[axis] + noise).floor() as i64;
+            let read = floor_i64(self.position_counts[axis] + noise);
             *d = read - self.last_read[axis];
             self.last_read[axis] = read;
         }
@@ -127,4 +127,13 @@ impl MouseSim {
             buttons: 0,
         })
     }
+}
+
+/// ⌊x⌋ as an integer. `f64::floor` is a library call on the x86-64
+/// baseline (no SSE4.1 `roundsd`), which made it a twentieth of the idle
+/// twin's time; counts stay far inside ±2⁵³.
+#[inline]
+fn floor_i64(x: f64) -> i64 {
+    let t = x as i64;
+    if (t as f64) > x { t - 1 } else { t }
 }
