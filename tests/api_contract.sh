@@ -18,20 +18,10 @@ if [ ! -x "$venv/bin/st" ]; then
     fi
 fi
 
-data=$(mktemp -d)
-out="$data/stdout"
+. tests/start_daemon.sh
 # PUT /api/robot writes the description: into this run's own file.
-: >"$data/robot.toml"
-./target/release/mwr serve --bind 127.0.0.1:0 --data "$data" --robot "$data/robot.toml" --stale-ms 250 \
-    >"$out" 2>"$data/stderr" &
-pid=$!
-trap 'kill -TERM $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$data"' EXIT
-addr=""
-for _ in $(seq 1 100); do
-    addr=$(sed -n 's|^mwr listening on http://\(.*\)/$|\1|p' "$out")
-    [ -n "$addr" ] && break
-    sleep 0.1
-done
-[ -n "$addr" ] || { echo "the daemon did not start:"; cat "$data/stderr"; exit 1; }
+robot=$(mktemp)
+cleanup=$robot
+start_daemon --robot "$robot"
 
 "$venv/bin/st" --config-file tests/schemathesis.toml run "http://$addr/api/openapi.json" --checks all "$@"

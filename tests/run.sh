@@ -30,3 +30,6 @@ cargo test --workspace --release
 
 # The API contract against a daemon on the twin (schemathesis, in a venv).
 sh tests/api_contract.sh
+
+# The scripting example against a daemon on the twin (standard library only).
+sh tests/python_client.sh
