@@ -32,12 +32,9 @@ fn eight_with(
     compensate: bool,
 ) -> TrialResult {
     let preset = Preset::Eight { size_mm: 200.0 };
-    let run = RunConfig {
-        controller,
-        battery_compensation: compensate,
-        ..paper_run_config(&preset)
-    };
-    let trial = Trial { twin, described: None, path: Arc::new(preset.build().unwrap()), run, keep_trace: true };
+    let run = RunConfig { controller, battery_compensation: compensate, ..paper_run_config(&preset) };
+    let trial =
+        Trial { twin, described: None, path: Arc::new(preset.build().unwrap()), run, keep_trace: true };
     run_trial(&trial, lin).unwrap()
 }
 

@@ -8,6 +8,7 @@ mod support;
 use std::sync::Arc;
 use std::time::Duration;
 
+use mwr::calibrate::{self, procedure::CalibrationConfig};
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::Preset;
 use mwr::control::run::RunState;
@@ -16,7 +17,6 @@ use mwr::experiment::{Trial, TrialResult, paper_run_config, run_trial};
 use mwr::harness::Harness;
 use mwr::robot::RobotDescription;
 use mwr::robot::description::MotorWiring;
-use mwr::calibrate::{self, procedure::CalibrationConfig};
 use mwr::sim::TwinConfig;
 use mwr::supervisor::{DoctorJob, SupervisorConfig};
 use support::{Daemon, temp_dir};

@@ -126,10 +126,18 @@ fn the_estimate_and_the_step_count_hold_from_start_to_end() {
                 records.len()
             );
             assert!(off.abs() < 0.20, "config {k} seed {seed}: estimated {estimate:.1} s, took {took:.1} s");
-            assert!(live_off < 0.10, "config {k} seed {seed}: the live estimate was {:.1} % off", live_off * 100.0);
+            assert!(
+                live_off < 0.10,
+                "config {k} seed {seed}: the live estimate was {:.1} % off",
+                live_off * 100.0
+            );
             assert_eq!(totals.len(), 1, "config {k}: the step count changed: {totals:?}");
             let total = *totals.iter().next().unwrap();
-            assert!(records.len() <= total && last_done <= total, "config {k}: {} records of {total}", records.len());
+            assert!(
+                records.len() <= total && last_done <= total,
+                "config {k}: {} records of {total}",
+                records.len()
+            );
         }
     }
 }
@@ -150,8 +158,8 @@ fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
         truth.actuators.cubics[i].coeffs[3] += shift;
         truth.actuators.dead_zone_pwm[i] = (truth.actuators.dead_zone_pwm[i] as f64 + shift) as u8;
     }
-    let file =
-        calibrate::lockstep(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+    let file = calibrate::lockstep(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {})
+        .unwrap();
     let fit = calibrate::plant_fit::fit_plant(&file, &truth.robot).unwrap();
     eprintln!(
         "fitted: dead time {:.1} ms (true 55), τ {:.1} ms (true 110), imbalance {:?}, rms {:.3} mm over {} steps",
@@ -163,7 +171,13 @@ fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
     for controller in [ControllerKind::Lag, ControllerKind::LagPlus] {
         let run = RunConfig { controller, ..paper_run_config(&eight) };
         let on = |twin: TwinConfig| {
-            let trial = Trial { twin, described: None, path: Arc::new(eight.build().unwrap()), run, keep_trace: false };
+            let trial = Trial {
+                twin,
+                described: None,
+                path: Arc::new(eight.build().unwrap()),
+                run,
+                keep_trace: false,
+            };
             run_trial(&trial, &lin).unwrap()
         };
         let (real, pred) = (on(truth.clone()), on(TwinConfig { seed: truth.seed, ..fit.twin.clone() }));

@@ -64,7 +64,11 @@ fn check(preset: Preset, controller: ControllerKind, speed_scale: f64) -> (Settl
     let settled = r.end.metrics.settled.unwrap_or_else(|| panic!("{what}: no `settled`"));
     let final_mm = r.end.metrics.final_error_mm.unwrap_or_else(|| panic!("{what}: no final error"));
     let limit = 2.0 * nominal_s(&preset, &paper_run_config(&preset)) + 5.0;
-    assert!(r.end.metrics.duration_s <= limit, "{what}: took {:.1} s > {limit:.1} s", r.end.metrics.duration_s);
+    assert!(
+        r.end.metrics.duration_s <= limit,
+        "{what}: took {:.1} s > {limit:.1} s",
+        r.end.metrics.duration_s
+    );
     for w in 0..4 {
         let n = reversals_in_last_second(&r, w);
         assert!(n <= 2, "{what}: wheel {} reversed {n}× in the last second", w + 1);
@@ -116,4 +120,3 @@ fn the_run_record_says_where_it_ended() {
     assert!((got - expect).abs() < 0.5, "final error {got:.2} mm, last estimate {expect:.2} mm from the end");
     assert_eq!(r.reason(), m.settled.map(|s| s.name()), "the reason names how it settled");
 }
-

@@ -51,7 +51,8 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
     if lag.is_empty() {
         return Vec::new();
     }
-    let iae_of = |path: &str| -> Vec<f64> { lag.iter().filter(|r| r.path == path).map(|r| r.truth.iae).collect() };
+    let iae_of =
+        |path: &str| -> Vec<f64> { lag.iter().filter(|r| r.path == path).map(|r| r.truth.iae).collect() };
     let lines: Vec<SuitePath> = suite().into_iter().filter(|p| p.alpha0_deg.is_some()).collect();
     let mut out = Vec::new();
 
@@ -90,8 +91,11 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
         .map(|p| (p.alpha0_deg.unwrap_or_default(), stat(&iae_of(&p.name)).cov))
         .filter(|(_, c)| c.is_finite())
         .collect();
-    let above: Vec<String> =
-        covs.iter().filter(|(a, c)| *c >= 0.5 && *a != 84.375).map(|(a, c)| format!("{a}° ({c:.2})")).collect();
+    let above: Vec<String> = covs
+        .iter()
+        .filter(|(a, c)| *c >= 0.5 && *a != 84.375)
+        .map(|(a, c)| format!("{a}° ({c:.2})"))
+        .collect();
     let (worst_a, worst_c) = covs.iter().copied().fold((0.0, 0.0), |w, x| if x.1 > w.1 { x } else { w });
     let at_84 = covs.iter().find(|(a, _)| *a == 84.375).map_or(f64::NAN, |x| x.1);
     out.push(Finding {

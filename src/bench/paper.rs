@@ -181,7 +181,13 @@ pub fn run_suite(
 }
 
 /// One run of `p` on `twin`.
-pub fn one(p: SuitePath, repeat: u32, controller: ControllerKind, twin: &TwinConfig, lin: &Linearizer) -> BenchRun {
+pub fn one(
+    p: SuitePath,
+    repeat: u32,
+    controller: ControllerKind,
+    twin: &TwinConfig,
+    lin: &Linearizer,
+) -> BenchRun {
     let seed = twin.seed;
     let cfg = crate::control::run::RunConfig { controller, ..paper_run_config(&p.preset) };
     let mut trial = paper_trial(&p.preset, cfg, seed, Vec::new());

@@ -273,7 +273,9 @@ impl CalibrationFile {
             None => lin,
             Some(mv) if mv.is_finite() && (1000.0..=60_000.0).contains(&mv) => lin.with_battery_ref(mv),
             Some(mv) => {
-                return Err(CalibrationError::Invalid(format!("battery_mv must be in 1000..60000 mV, got {mv}")));
+                return Err(CalibrationError::Invalid(format!(
+                    "battery_mv must be in 1000..60000 mV, got {mv}"
+                )));
             }
         })
     }

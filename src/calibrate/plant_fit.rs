@@ -74,7 +74,11 @@ pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<Pla
         .iter()
         .map(|s| {
             let dir = s.actuation.direction();
-            s.trace.iter().filter(|p| p[0] <= s.step_s + 1e-9).map(|p| (p[0], Vec2::new(p[1], p[2]).dot(dir))).collect()
+            s.trace
+                .iter()
+                .filter(|p| p[0] <= s.step_s + 1e-9)
+                .map(|p| (p[0], Vec2::new(p[1], p[2]).dot(dir)))
+                .collect()
         })
         .collect();
     let (d, tau, sse, n) = fit_response(&curves);
@@ -159,7 +163,8 @@ fn fit_response(curves: &[Vec<(f64, f64)>]) -> (f64, f64, f64, usize) {
         best
     };
     let (_, d0, t0, _) = search((0.0, 0.2), (0.005, 0.4), 0.01);
-    let (e, d, tau, n) = search(((d0 - 0.01).max(0.0), d0 + 0.01), ((t0 - 0.01).max(0.002), t0 + 0.01), 0.001);
+    let (e, d, tau, n) =
+        search(((d0 - 0.01).max(0.0), d0 + 0.01), ((t0 - 0.01).max(0.002), t0 + 0.01), 0.001);
     (d, tau, e, n)
 }
 
@@ -202,10 +207,14 @@ mod tests {
     fn the_response_fit_recovers_a_known_lag_and_dead_time() {
         let curves: Vec<Vec<(f64, f64)>> = [10.0, 20.0, 30.0]
             .iter()
-            .map(|v| (0..134).map(|k| {
-                let t = k as f64 * 0.015;
-                (t, v * unit_response(t, 0.045, 0.08))
-            }).collect())
+            .map(|v| {
+                (0..134)
+                    .map(|k| {
+                        let t = k as f64 * 0.015;
+                        (t, v * unit_response(t, 0.045, 0.08))
+                    })
+                    .collect()
+            })
             .collect();
         let (d, tau, e, _) = fit_response(&curves);
         assert!((d - 0.045).abs() < 0.0015 && (tau - 0.08).abs() < 0.0015, "d {d}, τ {tau}");

@@ -7,8 +7,8 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::findings;
+use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
 use mwr::bench::perf;
 use mwr::bench::report::{self, stat};
 use mwr::control::controller::ControllerKind;
@@ -99,7 +99,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
 
 fn lockstep_cmd(a: LockstepArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.runs >= 1 && a.sim_s > 0.0, "--runs ≥ 1 and --sim-s > 0");
-    let (mut alone, mut session): (Vec<f64>, Vec<f64>) = (0..a.runs).map(|_| perf::lockstep_speed(a.sim_s)).unzip();
+    let (mut alone, mut session): (Vec<f64>, Vec<f64>) =
+        (0..a.runs).map(|_| perf::lockstep_speed(a.sim_s)).unzip();
     let show = |name: &str, v: &mut Vec<f64>| {
         v.sort_by(f64::total_cmp);
         println!(
@@ -197,7 +198,12 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     if !found.is_empty() {
         println!("\nthe paper's findings, on this twin ({:?}, unit {}), `lag`:", a.twin_preset, a.seed);
         for f in &found {
-            println!("  [{}] {}\n        twin: {}", if f.reproduced { "yes" } else { " no" }, f.paper, f.twin);
+            println!(
+                "  [{}] {}\n        twin: {}",
+                if f.reproduced { "yes" } else { " no" },
+                f.paper,
+                f.twin
+            );
         }
     }
     for f in files {

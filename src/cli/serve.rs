@@ -118,7 +118,8 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
     anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
     let (robot, source, robot_file) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
     tracing::info!(robot = %robot.name, from = %source, "robot description");
-    let mut twin = load_twin(a.twin_config.as_ref().or(f.twin_config.as_ref()), a.twin_preset.or(f.twin_preset))?;
+    let mut twin =
+        load_twin(a.twin_config.as_ref().or(f.twin_config.as_ref()), a.twin_preset.or(f.twin_preset))?;
     twin.robot = match a.twin_robot.as_ref().or(f.twin_robot.as_ref()) {
         Some(p) => super::robot::read(p)?,
         None => robot.clone(),

@@ -33,12 +33,13 @@ pub fn load_twin(path: Option<&PathBuf>, preset: Option<TwinPreset>) -> anyhow::
         None => Ok(preset.unwrap_or_default().config()),
         Some(p) => {
             let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            let mut v: serde_json::Value =
-                serde_json::from_str(&text).with_context(|| format!("parsing twin config {}", p.display()))?;
+            let mut v: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("parsing twin config {}", p.display()))?;
             if let (Some(preset), Some(obj)) = (preset, v.as_object_mut()) {
                 obj.insert("preset".into(), serde_json::to_value(preset)?);
             }
-            TwinConfig::from_json(&v.to_string()).map_err(|e| anyhow::anyhow!("twin config {}: {e}", p.display()))
+            TwinConfig::from_json(&v.to_string())
+                .map_err(|e| anyhow::anyhow!("twin config {}: {e}", p.display()))
         }
     }
 }

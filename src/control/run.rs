@@ -12,8 +12,8 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
-use super::linearizer::Linearizer;
 use super::ending::{Ending, EndingConfig};
+use super::linearizer::Linearizer;
 use super::metrics::{Settled, TrackingMetrics};
 use super::path::Path;
 use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
@@ -242,7 +242,13 @@ impl Run {
 
     /// One control tick at time `now_s` with the estimated `pose` and the
     /// battery voltage the robot reports, mV.
-    pub fn tick(&mut self, now_s: f64, pose: Pose, linearizer: &Linearizer, battery_mv: Option<f64>) -> RunTick {
+    pub fn tick(
+        &mut self,
+        now_s: f64,
+        pose: Pose,
+        linearizer: &Linearizer,
+        battery_mv: Option<f64>,
+    ) -> RunTick {
         let start = *self.start_s.get_or_insert_with(|| {
             self.heading_setpoint_rad = pose.heading_rad;
             self.last_s = now_s;

@@ -28,7 +28,8 @@ use crate::calibrate::step::StepRecord;
 use crate::session::encode_into;
 use crate::sim::TwinDriver;
 use crate::supervisor::{
-    Actions, CalibrationSaved, Command, Event, Record, Refused, Supervisor, SupervisorConfig, SupervisorStatus,
+    Actions, CalibrationSaved, Command, Event, Record, Refused, Supervisor, SupervisorConfig,
+    SupervisorStatus,
 };
 
 /// Static configuration of the loop.
@@ -380,7 +381,8 @@ impl Adapter {
             let result = crate::calibrate::build_file(&name, records, complete)
                 .map_err(|e| format!("not enough data to fit: {e}"))
                 .and_then(|file| {
-                    let lin = if activate { Some(file.linearizer().map_err(|e| e.to_string())?) } else { None };
+                    let lin =
+                        if activate { Some(file.linearizer().map_err(|e| e.to_string())?) } else { None };
                     let json = serde_json::to_string(&file).map_err(|e| e.to_string())?;
                     Ok((json, lin))
                 })

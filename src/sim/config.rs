@@ -158,7 +158,9 @@ impl TwinConfig {
         if let Some(e) = self.actuators.pair_imbalance_fixed {
             for (i, v) in e.iter().enumerate() {
                 if !(v.is_finite() && v.abs() <= 0.5) {
-                    return Err(format!("`actuators.pair_imbalance_fixed[{i}]` must be in [-0.5, 0.5], got {v}"));
+                    return Err(format!(
+                        "`actuators.pair_imbalance_fixed[{i}]` must be in [-0.5, 0.5], got {v}"
+                    ));
                 }
             }
         }
@@ -331,7 +333,12 @@ impl Default for BatteryConfig {
 impl BatteryConfig {
     /// A battery that never sags (the ideal twin's).
     pub fn ideal() -> Self {
-        Self { internal_resistance_mohm: 0.0, drain_mv_per_min: 0.0, speed_follows_voltage: false, ..Self::default() }
+        Self {
+            internal_resistance_mohm: 0.0,
+            drain_mv_per_min: 0.0,
+            speed_follows_voltage: false,
+            ..Self::default()
+        }
     }
 }
 

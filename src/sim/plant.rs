@@ -53,7 +53,11 @@ impl MotorCurve {
     fn new(cfg: &TwinConfig, actuation: Actuation, gain: f64, rng: &mut Rng) -> Self {
         let a = &cfg.actuators;
         let spread = a.dead_zone_spread_pwm as i32;
-        let offset = if spread > 0 { (rng.range(-(spread as f64), spread as f64 + 1.0).floor() as i32).min(spread) } else { 0 };
+        let offset = if spread > 0 {
+            (rng.range(-(spread as f64), spread as f64 + 1.0).floor() as i32).min(spread)
+        } else {
+            0
+        };
         // Two smooth modes over the working range, at most ±curve_deviation.
         let (c1, c2) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
         let norm = (c1.abs() + c2.abs()).max(1e-9);
@@ -66,7 +70,10 @@ impl MotorCurve {
             *v *= SQRT_2 * gain * (1.0 + dev);
         }
         let first_moving = table.iter().position(|v| *v != 0.0).unwrap_or(256);
-        Self { table, breakaway_pwm: if a.breakaway_pwm > 0 { first_moving + a.breakaway_pwm as usize } else { 0 } }
+        Self {
+            table,
+            breakaway_pwm: if a.breakaway_pwm > 0 { first_moving + a.breakaway_pwm as usize } else { 0 },
+        }
     }
 }
 
@@ -142,13 +149,19 @@ impl Plant {
         let slip_tau = (a.slip_tau_ms * 1e-3).max(1e-6);
         let slip_decay = (-slip_dt / slip_tau).exp();
         let mut motors = Rng::derive(unit, 3);
-        let mut spread: [f64; 4] = std::array::from_fn(|_| 1.0 + motors.range(-a.motor_spread, a.motor_spread));
+        let mut spread: [f64; 4] =
+            std::array::from_fn(|_| 1.0 + motors.range(-a.motor_spread, a.motor_spread));
         // The loaded side (right: wheels 1 and 3; left: 2 and 4) runs slower.
         let side = a.side_imbalance * motors.range(0.5, 1.0) * if motors.chance(0.5) { 1.0 } else { -1.0 };
         for (j, s) in spread.iter_mut().enumerate() {
             *s *= if j % 2 == 0 { 1.0 + side / 2.0 } else { 1.0 - side / 2.0 };
         }
-        let gain = [(1.0 + e14) * spread[0], (1.0 + e23) * spread[1], (1.0 - e23) * spread[2], (1.0 - e14) * spread[3]];
+        let gain = [
+            (1.0 + e14) * spread[0],
+            (1.0 + e23) * spread[1],
+            (1.0 - e23) * spread[2],
+            (1.0 - e14) * spread[3],
+        ];
         let curves: [[MotorCurve; 2]; 4] = std::array::from_fn(|j| {
             [1.0, -1.0].map(|dir| MotorCurve::new(cfg, Actuation::of_wheel(j, dir), gain[j], &mut motors))
         });
@@ -271,7 +284,8 @@ impl Plant {
             // the sideways command overcomes their friction, and the wheels
             // scrub instead.
             let vx = t.v_mm_s.x.abs();
-            self.rollers_turning = if self.rollers_turning { vx > AT_REST_MM_S } else { vx >= self.roller_breakaway_mm_s };
+            self.rollers_turning =
+                if self.rollers_turning { vx > AT_REST_MM_S } else { vx >= self.roller_breakaway_mm_s };
             if !self.rollers_turning {
                 t.v_mm_s.x = 0.0;
             }

@@ -401,8 +401,19 @@ fn a_calibration_stopped_early_is_handed_over_with_its_reason() {
     });
     assert_eq!(why, Some(Some("stopped by request".to_string())));
     assert_eq!(r.sup.status().calibration_job, Some(CalJob::Fitting));
-    assert_eq!(r.command(Command::CalibrationResult(Ok(CalibrationSaved { id: 4, name: "cal".into(), active: false }))).0, Ok(()));
-    assert_eq!(r.sup.status().calibration_job, Some(CalJob::Done { calibration_id: 4, name: "cal".into(), active: false }));
+    assert_eq!(
+        r.command(Command::CalibrationResult(Ok(CalibrationSaved {
+            id: 4,
+            name: "cal".into(),
+            active: false
+        })))
+        .0,
+        Ok(())
+    );
+    assert_eq!(
+        r.sup.status().calibration_job,
+        Some(CalJob::Done { calibration_id: 4, name: "cal".into(), active: false })
+    );
 }
 
 #[test]
