@@ -67,6 +67,12 @@ impl Vec2 {
         Self { x: self.x * k, y: self.y * k }
     }
 
+    /// The same direction, shortened to at most `max_norm` long.
+    pub fn clamped(self, max_norm: f64) -> Self {
+        let n = self.norm();
+        if n > max_norm { self.scale(max_norm / n) } else { self }
+    }
+
     /// Whether both components are finite.
     pub fn is_finite(self) -> bool {
         self.x.is_finite() && self.y.is_finite()

@@ -113,13 +113,14 @@ impl CalibrationConfig {
     /// left and, every few steps, driving back to the start; both grow with
     /// how far the step went, which is taken from the paper's curves (the
     /// robot's own are what the procedure is about to measure). The two
-    /// constants are measured on the realistic twin, whose 15 ms ticks are a real-time
-    /// robot's (`tests/calibration.rs` checks four sweeps within 10 %).
+    /// constants are measured on the realistic twin, whose 15 ms ticks are a
+    /// real-time robot's.
     ///
     /// How long aligning takes depends on the robot (how much each step
-    /// turns it), ±10 % between units of the realistic twin; the job's
-    /// [`Progress::remaining_s`] corrects it by the time the finished steps
-    /// really took.
+    /// turns it): this estimate is within 15 % on three units of the
+    /// realistic twin, and the job's [`Progress::remaining_s`], which
+    /// corrects it by the time the finished steps really took, within 10 %
+    /// from a quarter of the way in (`tests/calibration.rs`).
     pub fn estimated_duration_s(&self) -> f64 {
         let sweep: f64 = self.pwms().into_iter().map(|p| 4.0 * self.prior_step_s(Some(p))).sum();
         sweep + 4.0 * self.refine_rounds() as f64 * self.prior_step_s(None)
@@ -184,7 +185,7 @@ pub struct StepId {
 pub struct Progress {
     /// Steps finished.
     pub steps_done: usize,
-    /// Steps planned (grows a little while dead zones are refined).
+    /// Steps planned: fixed when the job starts.
     pub steps_total: usize,
     /// What is being stepped now.
     pub current: Option<StepId>,
@@ -423,8 +424,8 @@ impl Calibrator {
             let steps: Vec<&StepRecord> = self.records.iter().filter(|r| r.actuation == a).collect();
             let hi = steps.iter().filter(|r| r.moved).map(|r| r.pwm).min();
             let lo = |hi| steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
-            match hi {
-                Some(hi) if hi - lo(hi) > 1 => self.queue.push_back((a, lo(hi) + (hi - lo(hi)) / 2)),
+            match hi.map(|hi| (lo(hi), hi)) {
+                Some((lo, hi)) if hi - lo > 1 => self.queue.push_back((a, lo + (hi - lo) / 2)),
                 _ => {
                     self.skipped += 1;
                     self.step_finished(None);

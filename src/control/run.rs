@@ -141,8 +141,6 @@ pub struct RunTick {
     pub pwm: [i16; 4],
     /// Heading priority active.
     pub rotating: bool,
-    /// Held at zero in the arrival deadband.
-    pub holding: bool,
 }
 
 /// A run in progress (or finished).
@@ -265,13 +263,11 @@ impl Run {
         self.progress_s = progress.s_mm;
 
         let mut out = ControlOutput::default();
-        let mut holding = false;
         if self.outcome.is_none() {
             self.metrics.add(error_mm, dt);
             self.last_pos = pose.pos;
             let end = self.path.end();
-            holding = self.ending.hold(pose.pos, end, target.at_end);
-            if holding {
+            if self.ending.hold(pose.pos, end, target.at_end) {
                 self.controller.hold();
             } else {
                 let input = ControlInput {
@@ -304,7 +300,6 @@ impl Run {
                 linearizer.pwm4(out.wheel_v_mm_s)
             },
             rotating: out.rotating,
-            holding,
         }
     }
 }

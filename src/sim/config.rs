@@ -143,18 +143,18 @@ impl TwinConfig {
                 Err(format!("`{name}` must be a probability in [0, 1], got {v}"))
             }
         };
-        let fraction = |name: &str, v: f64, hi: f64| {
+        let up_to = |name: &str, v: f64, hi: f64| {
             if v.is_finite() && (0.0..=hi).contains(&v) {
                 Ok(())
             } else {
                 Err(format!("`{name}` must be in [0, {hi}], got {v}"))
             }
         };
-        fraction("actuators.curve_deviation", self.actuators.curve_deviation, 0.5)?;
-        fraction("actuators.motor_spread", self.actuators.motor_spread, 0.5)?;
-        fraction("actuators.side_imbalance", self.actuators.side_imbalance, 0.5)?;
-        fraction("actuators.roller_breakaway_mm_s", self.actuators.roller_breakaway_mm_s, 50.0)?;
-        fraction("actuators.pair_imbalance", self.actuators.pair_imbalance, 0.5)?;
+        up_to("actuators.curve_deviation", self.actuators.curve_deviation, 0.5)?;
+        up_to("actuators.motor_spread", self.actuators.motor_spread, 0.5)?;
+        up_to("actuators.side_imbalance", self.actuators.side_imbalance, 0.5)?;
+        up_to("actuators.roller_breakaway_mm_s", self.actuators.roller_breakaway_mm_s, 50.0)?;
+        up_to("actuators.pair_imbalance", self.actuators.pair_imbalance, 0.5)?;
         if let Some(e) = self.actuators.pair_imbalance_fixed {
             for (i, v) in e.iter().enumerate() {
                 if !(v.is_finite() && v.abs() <= 0.5) {
@@ -164,8 +164,8 @@ impl TwinConfig {
                 }
             }
         }
-        fraction("actuators.accel_slip_s2_per_mm", self.actuators.accel_slip_s2_per_mm, 0.01)?;
-        fraction("battery.internal_resistance_mohm", self.battery.internal_resistance_mohm, 10_000.0)?;
+        up_to("actuators.accel_slip_s2_per_mm", self.actuators.accel_slip_s2_per_mm, 0.01)?;
+        up_to("battery.internal_resistance_mohm", self.battery.internal_resistance_mohm, 10_000.0)?;
         positive("battery.nominal_mv", self.battery.nominal_mv)?;
         rate("faults.corrupt_byte_rate", self.faults.corrupt_byte_rate)?;
         rate("faults.drop_byte_rate", self.faults.drop_byte_rate)

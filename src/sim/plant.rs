@@ -20,12 +20,6 @@ use crate::robot::{Actuation, SQRT_2, Twist};
 /// Steady-state 45° velocity for every |PWM| 0..=255 of one actuation, mm/s.
 pub type SpeedTable = [f64; 256];
 
-/// The actuations' characteristics as the twin file gives them: velocity
-/// for each PWM, per actuation (no per-motor effects).
-pub fn speed_tables(cfg: &TwinConfig) -> [SpeedTable; 4] {
-    std::array::from_fn(|i| actuation_table(cfg, i, 0))
-}
-
 /// One actuation's velocity per PWM, its curve shifted by `offset_pwm`
 /// (a motor whose dead zone is that much wider).
 fn actuation_table(cfg: &TwinConfig, i: usize, offset_pwm: i32) -> SpeedTable {

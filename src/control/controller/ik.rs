@@ -25,10 +25,7 @@ impl Controller for Ik {
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let v_max = input.v_max();
         let e = input.target.pos - input.pose.pos;
-        let mut v_world = e.scale(input.gains.pos_kp);
-        if v_world.norm() > v_max {
-            v_world = v_world.scale(v_max / v_world.norm());
-        }
+        let v_world = e.scale(input.gains.pos_kp).clamped(v_max);
         // head_kp·err is a 45° wheel velocity; its surface speed √2× that turns
         // the robot at ω = √2·h / L.
         let h = input.gains.head_kp * input.heading_error_deg();

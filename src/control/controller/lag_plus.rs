@@ -123,26 +123,23 @@ impl Controller for LagPlus {
         // Along-track: P toward the target plus the previewed reference velocity.
         let to_target = input.target.pos - pos;
         let along_err = to_target - normal.scale(to_target.dot(normal));
-        let ff = if input.target.at_end {
+        // While the reference moves: its previewed velocity (item 2); once
+        // it rests at the end: the end-point integral (item 7).
+        let extra = if input.target.at_end {
             if !self.last_saturated {
                 let i = self.end_integral_mm_s + along_err.scale(c.end_ki * input.dt_s);
-                let n = i.norm();
-                self.end_integral_mm_s = if n > c.end_i_max_mm_s { i.scale(c.end_i_max_mm_s / n) } else { i };
+                self.end_integral_mm_s = i.clamped(c.end_i_max_mm_s);
             }
             self.end_integral_mm_s
         } else {
             let s_ahead = input.target.s_mm + input.target.vel.norm() * c.preview_s;
             input.path.tangent_at(s_ahead).scale(input.target.vel.norm())
         };
-        let mut along = along_err.scale(input.gains.pos_kp) + ff;
+        let mut along = along_err.scale(input.gains.pos_kp) + extra;
 
         // Saturation, correction first; leave room for the rotation command.
         let budget = (v_max - h.abs()).max(0.0);
-        let corr = if correction.norm() > budget {
-            correction.scale(budget / correction.norm())
-        } else {
-            correction
-        };
+        let corr = correction.clamped(budget);
         let saturated = pair_peak(input, corr + along) > budget;
         if saturated {
             along = along.scale(shrink_to_fit(input, corr, along, budget));
