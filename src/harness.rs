@@ -199,7 +199,7 @@ impl Harness {
             let a = self.step();
             for r in a.store {
                 match r {
-                    Record::Telemetry { run_id, row } if run_id == id => {
+                    Record::Telemetry { run_id, row, .. } if run_id == id => {
                         let at = self.sup.session().last_sample().map(|s| s.t_us as u64);
                         let truth_at_sample = at.and_then(|t| self.twin.pose_at(t));
                         observe(&TickRecord { row, truth: self.twin.truth(), truth_at_sample });

@@ -13,6 +13,7 @@
 //! - [`calibrate`]: the linearizer from open-loop step responses.
 //! - [`doctor`]: bring-up — the mice judge the wiring against the robot description.
 //! - [`svg`]: the figures.
+//! - [`dash`]: Foxglove live, every run recorded as MCAP, and replay.
 //! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
 
@@ -20,6 +21,7 @@ pub mod bench;
 pub mod calibrate;
 pub mod control;
 pub mod daemon;
+pub mod dash;
 pub mod doctor;
 pub mod experiment;
 pub mod geometry;

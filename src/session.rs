@@ -259,10 +259,11 @@ impl Session {
     }
 }
 
-/// Appends one framed message to `out`.
-pub fn encode_into(msg: &HostMsg, out: &mut Vec<u8>) {
+/// Appends one framed message (a `HostMsg`, or an `McuMsg` for a replay)
+/// to `out`.
+pub fn encode_into<T: serde::Serialize>(msg: &T, out: &mut Vec<u8>) {
     let mut buf = [0u8; MAX_FRAME_LEN];
-    // Every HostMsg fits a frame (asserted by firmware-proto's tests).
+    // Every message fits a frame (asserted by firmware-proto's tests).
     if let Ok(n) = encode_frame(msg, &mut buf) {
         out.extend_from_slice(&buf[..n]);
     }

@@ -172,6 +172,14 @@ fn kill_9_mid_run_is_found_interrupted_with_its_telemetry() {
     // 2.5 s at 15 ms is ~166 ticks; at most one 250 ms batch may be lost.
     assert!(rows >= 100, "only {rows} telemetry rows survived");
     assert!(r["metrics"]["duration_s"].as_f64().unwrap() > 1.5, "{r}");
+    // The recording was cut short too; the restart recovered it, and it
+    // lost no more than the telemetry did (give or take one flush, 17 ticks).
+    let (code, mcap) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
+    assert_eq!(code, 200);
+    let rec = mwr::dash::replay::read(&mcap).expect("the recovered recording reads");
+    assert!(rec.ticks.len() + 17 >= rows, "{} recorded ticks, {rows} telemetry rows", rec.ticks.len());
+    let again = mwr::dash::replay::replay(&rec, None);
+    assert!(again.max_position_diff_mm <= 1e-9, "{}", again.max_position_diff_mm);
 }
 
 #[test]

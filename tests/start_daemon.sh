@@ -5,7 +5,7 @@
 start_daemon() {
     data=$(mktemp -d)
     out="$data/stdout"
-    ./target/release/mwr serve --bind 127.0.0.1:0 --data "$data" --stale-ms 250 "$@" \
+    ./target/release/mwr serve --bind 127.0.0.1:0 --foxglove 127.0.0.1:0 --data "$data" --stale-ms 250 "$@" \
         >"$out" 2>"$data/stderr" &
     pid=$!
     trap 'kill -TERM $pid 2>/dev/null; wait $pid 2>/dev/null; rm -rf "$data" ${cleanup:-}' EXIT

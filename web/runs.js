@@ -113,13 +113,15 @@ export class RunPanel {
     $('runs-body').replaceChildren(...r.runs.map(run => {
       const m = run.metrics;
       const csv = button('csv', () => attempt('downloading the CSV', () => download(`/api/runs/${run.id}/telemetry?format=csv`, `run-${run.id}.csv`)));
+      const mcap = button('mcap', () => attempt('downloading the recording', () => download(`/api/runs/${run.id}/recording.mcap`, `run-${run.id}.mcap`)));
+      mcap.title = 'the run as MCAP: open it in Foxglove or Lichtblick, or replay it with `mwr replay`';
       const num = text => ({ text, class: 'num' });
       return row([
         run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
         { text: m.settled === 'stalled' ? 'completed (stalled)' : run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
         num(fmt(m.iae, 2)), num(sig(m.ise)), num(sig(m.max_error_mm)),
         num(fmt(m.final_error_mm, 2)), num(fmt(m.duration_s)),
-        { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv] },
+        { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv, ' ', mcap] },
       ]);
     }));
   }

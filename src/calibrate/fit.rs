@@ -10,6 +10,15 @@
 //! v is scaled to [0, 1] before the normal equations are formed: with v in
 //! mm/s up to ~40, the v⁶ terms of the raw normal matrix reach 4·10⁹ next to
 //! a 1 in the corner, and the solve loses most of its digits.
+//!
+//! A linearizer needs PWM(v) that does not fall over 0..v_max, and a plain
+//! cubic through a sparse or noisy sweep can dip — below the first moving
+//! point, where no data pins it, or between two points a disturbed step put
+//! out of order. The fit is then made monotone the way constrained least
+//! squares is done by hand: where the slope is most negative it is pinned to
+//! zero (a heavily weighted row in the normal equations), and the fit is
+//! solved again, until no more than [`MONOTONE_TOL_PWM`] of fall is left.
+//! Data that is monotone by itself is fitted exactly as before.
 
 use serde::{Deserialize, Serialize};
 
@@ -39,7 +48,16 @@ pub enum FitError {
     Singular,
 }
 
-/// Fits PWM(v) to `(v_mm_s, pwm)` points. Points whose velocity error in a
+/// How much fall a fit may keep before it is made monotone, PWM: the
+/// paper's own fits sag by up to ~1 PWM where the characteristic is flat,
+/// which the linearizer absorbs; well under the file check's 2 PWM.
+pub const MONOTONE_TOL_PWM: f64 = 1.0;
+
+/// At most this many slope pins: a cubic's slope is a parabola, so one or
+/// two pins normally do; the rest is for safety against a loop.
+const MAX_PINS: usize = 8;
+
+/// Fits PWM(v) to `(v_mm_s, pwm)` points, non-decreasing over `0..max v`. Points whose velocity error in a
 /// first fit exceeds `max(3·RMS, 0.3 mm/s)` are flagged and left out of the second.
 pub fn fit_cubic(points: &[(f64, f64)]) -> Result<CubicFit, FitError> {
     let first = weighted(points, &[])?;
@@ -61,17 +79,42 @@ pub fn fit_cubic(points: &[(f64, f64)]) -> Result<CubicFit, FitError> {
     Ok(CubicFit { cubic, r2, rmse_pwm: (ss_res / kept.len() as f64).sqrt(), outliers })
 }
 
-/// Iteratively reweighted: unweighted first, then twice with 1/slope² weights.
+/// The reweighted fit, with slope pins added until it is monotone over
+/// `0..` the fastest kept point.
 fn weighted(points: &[(f64, f64)], skip: &[usize]) -> Result<Cubic, FitError> {
-    let mut c = solve(points, skip, None)?;
-    for _ in 0..2 {
-        let w: Vec<f64> = points.iter().map(|&(v, _)| 1.0 / c.slope(v).abs().max(0.05).powi(2)).collect();
-        c = solve(points, skip, Some(&w))?;
+    let v_hi =
+        points.iter().enumerate().filter(|(i, _)| !skip.contains(i)).map(|(_, p)| p.0).fold(0.0, f64::max);
+    let mut pins = Vec::new();
+    let mut c = reweighted(points, skip, &pins)?;
+    while pins.len() < MAX_PINS && v_hi > 0.0 && c.max_drop(0.0, v_hi) > MONOTONE_TOL_PWM {
+        let steepest_fall = (0..=400)
+            .map(|i| v_hi * i as f64 / 400.0)
+            .min_by(|a, b| c.slope(*a).total_cmp(&c.slope(*b)))
+            .expect("a non-empty grid");
+        pins.push(steepest_fall);
+        c = reweighted(points, skip, &pins)?;
     }
     Ok(c)
 }
 
-fn solve(points: &[(f64, f64)], skip: &[usize], weights: Option<&[f64]>) -> Result<Cubic, FitError> {
+/// Iteratively reweighted: unweighted first, then twice with 1/slope² weights.
+fn reweighted(points: &[(f64, f64)], skip: &[usize], pins: &[f64]) -> Result<Cubic, FitError> {
+    let mut c = solve(points, skip, None, pins)?;
+    for _ in 0..2 {
+        let w: Vec<f64> = points.iter().map(|&(v, _)| 1.0 / c.slope(v).abs().max(0.05).powi(2)).collect();
+        c = solve(points, skip, Some(&w), pins)?;
+    }
+    Ok(c)
+}
+
+/// Weighted least squares; each of `pins` (velocities, mm/s) adds the
+/// constraint slope = 0 there as a row weighted far above the data.
+fn solve(
+    points: &[(f64, f64)],
+    skip: &[usize],
+    weights: Option<&[f64]>,
+    pins: &[f64],
+) -> Result<Cubic, FitError> {
     let used: Vec<(f64, f64, f64)> = points
         .iter()
         .enumerate()
@@ -95,6 +138,16 @@ fn solve(points: &[(f64, f64)], skip: &[usize], weights: Option<&[f64]>) -> Resu
                 m[r][c] += w * pow[r] * pow[c];
             }
             m[r][4] += w * pow[r] * p;
+        }
+    }
+    let heavy = 1e6 * (0..4).map(|r| m[r][r]).sum::<f64>();
+    for &v in pins {
+        let u = v / scale;
+        let d = [0.0, 1.0, 2.0 * u, 3.0 * u * u];
+        for r in 0..4 {
+            for c in 0..4 {
+                m[r][c] += heavy * d[r] * d[c];
+            }
         }
     }
     let a = gauss(m).ok_or(FitError::Singular)?;
@@ -150,6 +203,35 @@ mod tests {
         let fit = fit_cubic(&pts).unwrap();
         assert_eq!(fit.outliers, vec![7]);
         assert!((fit.cubic.eval(20.0) - truth.eval(20.0)).abs() < 1e-6);
+    }
+
+    #[test]
+    fn a_sparse_sweep_that_would_dip_is_fitted_monotone() {
+        // Monotone data, bunched at the top, one point near the dead zone:
+        // the unconstrained cubic dips between 3 and 25 mm/s.
+        let pts = [(3.0, 52.0), (25.0, 90.0), (29.0, 130.0), (31.5, 170.0), (33.0, 210.0), (34.0, 250.0)];
+        let plain = reweighted(&pts, &[], &[]).unwrap();
+        assert!(plain.max_drop(0.0, 34.0) > 5.0, "the test needs a dipping cubic: {plain:?}");
+        let fit = fit_cubic(&pts).unwrap();
+        assert!(fit.cubic.max_drop(0.0, 34.0) <= MONOTONE_TOL_PWM, "{:?}", fit.cubic);
+        assert!(fit.r2 > 0.95, "still a fit of the data: r² {}", fit.r2);
+        for (v, p) in pts {
+            // Within 1.5 mm/s in velocity, the measured quantity (a cubic
+            // cannot follow this knee exactly once it may not dip).
+            let v_err = (fit.cubic.eval(v) - p) / fit.cubic.slope(v).max(1.0);
+            assert!(v_err.abs() < 1.5, "{v}: {} vs {p}", fit.cubic.eval(v));
+        }
+    }
+
+    #[test]
+    fn the_paper_cubics_are_left_alone() {
+        for truth in PAPER_CUBICS {
+            let pts: Vec<(f64, f64)> = (1..=18).map(|i| i as f64 * 2.0).map(|v| (v, truth.eval(v))).collect();
+            let fit = fit_cubic(&pts).unwrap();
+            for (a, b) in fit.cubic.coeffs.iter().zip(truth.coeffs) {
+                assert!((a - b).abs() < 1e-6 * b.abs().max(1.0), "{:?} vs {:?}", fit.cubic, truth);
+            }
+        }
     }
 
     #[test]

@@ -65,7 +65,7 @@ impl Live {
             supervisor: SupervisorConfig { robot, ..SupervisorConfig::default() },
             linearizer,
         };
-        let (handle, thread) = robot_loop::spawn(cfg, db.clone(), driver)?;
+        let (handle, thread) = robot_loop::spawn(cfg, db.clone(), driver, None)?;
         Ok(Live { handle, port, twin, db, thread: Some(thread), data })
     }
 

@@ -5,6 +5,7 @@ mod calibrate;
 mod doctor;
 mod live;
 mod ports;
+mod replay;
 mod robot;
 mod serve;
 mod sim;
@@ -42,6 +43,9 @@ enum Command {
     Doctor(doctor::DoctorArgs),
     /// List the serial ports (USB adapters, the Pico's CDC port).
     Ports,
+    /// Re-run localization and the fault judgement over a run's recording
+    /// (MCAP); optionally with another robot description, or to Foxglove.
+    Replay(replay::ReplayArgs),
     /// Reproduce the paper's experiments, and measure performance.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -68,6 +72,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Some(Command::Calibrate(a)) => calibrate::run(a),
         Some(Command::Doctor(a)) => doctor::run(a),
         Some(Command::Ports) => ports::run(),
+        Some(Command::Replay(a)) => replay::run(a),
         Some(Command::Bench(c)) => bench::run(c),
     }
 }

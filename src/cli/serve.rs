@@ -69,6 +69,13 @@ pub struct ServeArgs {
     /// `http://dashboard.lan:3000`; repeatable.
     #[arg(long = "allow-origin", value_name = "ORIGIN")]
     allow_origins: Vec<String>,
+    /// The Foxglove WebSocket server (loopback only: the protocol cannot
+    /// carry the token); port 0 picks a free one, shown in /api/status.
+    #[arg(long, value_name = "ADDR")]
+    foxglove: Option<SocketAddr>,
+    /// No Foxglove server.
+    #[arg(long, conflicts_with = "foxglove")]
+    no_foxglove: bool,
     /// TOML file with any of the options above (command-line flags win).
     #[arg(long)]
     config: Option<PathBuf>,
@@ -94,7 +101,13 @@ struct FileConfig {
     allow_hosts: Vec<String>,
     #[serde(default)]
     allow_origins: Vec<String>,
+    foxglove: Option<SocketAddr>,
+    #[serde(default)]
+    no_foxglove: bool,
 }
+
+/// Where the Foxglove server listens unless told otherwise (Foxglove's own default port).
+const FOXGLOVE_DEFAULT: &str = "127.0.0.1:8765";
 
 fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
     let f: FileConfig = match &a.config {
@@ -149,6 +162,12 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
         },
         twin,
         robot_file,
+        foxglove: match (a.no_foxglove || (f.no_foxglove && a.foxglove.is_none()), a.foxglove.or(f.foxglove))
+        {
+            (true, _) => None,
+            (false, Some(addr)) => Some(addr),
+            (false, None) => Some(FOXGLOVE_DEFAULT.parse().expect("literal")),
+        },
         allowed: mwr::daemon::api::guard::Allowed {
             hosts: a.allow_hosts.into_iter().chain(f.allow_hosts).collect(),
             origins: a.allow_origins.into_iter().chain(f.allow_origins).collect(),

@@ -209,9 +209,74 @@ impl Localizer {
     }
 }
 
+/// Everything a [`Localizer`] integrates from, besides its configuration:
+/// taken when a run starts so a recording can be replayed from exactly
+/// the state the run started in (`mwr replay`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LocalizerState {
+    /// The pose.
+    pub pose: Pose,
+    /// Mouse 2's world position (the paper's integration tracks it).
+    pub mouse2_world: Vec2,
+    /// The residual window, mm.
+    pub window: Vec<f64>,
+    /// Next slot in the window.
+    pub window_pos: usize,
+    /// The window's sum, mm.
+    pub residual_sum_mm: f64,
+    /// The mice-disagree flag.
+    pub fault: bool,
+}
+
+impl Localizer {
+    /// Its state now.
+    pub fn state(&self) -> LocalizerState {
+        LocalizerState {
+            pose: self.pose,
+            mouse2_world: self.mouse2_world,
+            window: self.window.clone(),
+            window_pos: self.window_pos,
+            residual_sum_mm: self.residual_sum_mm,
+            fault: self.fault,
+        }
+    }
+
+    /// A localizer with `cfg` continuing from `state`. If the window's
+    /// length does not match `cfg`'s (another configuration), it starts at
+    /// the state's pose with a clear window instead.
+    pub fn restored(cfg: LocalizerConfig, state: &LocalizerState) -> Self {
+        let mut l = Localizer::new(cfg);
+        l.reset(state.pose);
+        if state.window.len() == l.window.len() && state.window_pos < l.window.len() {
+            l.mouse2_world = state.mouse2_world;
+            l.window.clone_from(&state.window);
+            l.window_pos = state.window_pos;
+            l.residual_sum_mm = state.residual_sum_mm;
+            l.fault = state.fault;
+        }
+        l
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_restored_localizer_continues_exactly() {
+        let mut a = Localizer::new(LocalizerConfig { integration: Integration::Paper, ..Default::default() });
+        for i in 0..77 {
+            a.update(counts(0.01 * i as f64, 0.1, 0.001, 100.0));
+        }
+        let mut b = Localizer::restored(*a.config(), &a.state());
+        for i in 0..300 {
+            let c = counts(0.02, 0.05 * (i % 7) as f64, -0.0007, 100.0);
+            a.update(c);
+            b.update(c);
+        }
+        assert_eq!(a.pose(), b.pose());
+        assert_eq!(a.residual_mm(), b.residual_mm());
+    }
 
     /// Counts two mice would report for a constant twist over one sample.
     fn counts(dx: f64, dy: f64, dphi: f64, spacing: f64) -> [[i16; 2]; 2] {

@@ -188,6 +188,11 @@ impl Run {
         }
     }
 
+    /// The path being driven.
+    pub fn path(&self) -> &Arc<Path> {
+        &self.path
+    }
+
     /// The configuration (with live changes applied).
     pub fn config(&self) -> &RunConfig {
         &self.cfg

@@ -96,6 +96,13 @@ pub struct ServeConfig {
     /// Where `PUT /api/robot` writes the description (`None`: it came from a
     /// config file's `[robot]` table and is changed only in memory).
     pub robot_file: Option<PathBuf>,
+    /// The Foxglove WebSocket server's address (`None`: off).
+    pub foxglove: Option<SocketAddr>,
+}
+
+/// Where the run recordings are kept, under the data directory.
+pub fn recordings_dir(data_dir: &std::path::Path) -> PathBuf {
+    data_dir.join("recordings")
 }
 
 /// Why the daemon could not start.
@@ -109,6 +116,9 @@ pub enum ServeError {
     /// Storage.
     #[error(transparent)]
     Storage(#[from] storage::StorageError),
+    /// The Foxglove server.
+    #[error(transparent)]
+    Foxglove(#[from] crate::dash::live::LiveError),
     /// Another daemon uses the data directory.
     #[error("{0}")]
     Locked(String),
@@ -126,6 +136,9 @@ impl ServeConfig {
     pub fn check(&self) -> Result<(), ServeError> {
         if !self.bind.ip().is_loopback() && self.token.is_none() {
             return Err(ServeError::NeedToken(self.bind));
+        }
+        if let Some(fx) = self.foxglove {
+            crate::dash::live::check(fx)?;
         }
         Ok(())
     }
@@ -151,6 +164,7 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     if interrupted > 0 {
         tracing::warn!(runs = interrupted, "found runs cut short by a crash; marked interrupted");
     }
+    crate::dash::recorder::recover_all(&recordings_dir(&cfg.data_dir));
     let linearizer = initial_linearizer(&cfg, &db).await?;
     let defaults = match db.read(|c| storage::setting(c, "defaults")).await? {
         Some(json) => serde_json::from_str(&json).unwrap_or_default(),
@@ -187,8 +201,30 @@ pub async fn serve(
         supervisor: SupervisorConfig { period_s: cfg.period.as_secs_f64(), ..cfg.supervisor.clone() },
         linearizer,
     };
-    let (control, thread) =
-        robot_loop::spawn(loop_cfg, db.clone(), driver).map_err(|e| ServeError::Io("control thread", e))?;
+    let (recorder, recorder_thread) = crate::dash::recorder::spawn(recordings_dir(&cfg.data_dir))
+        .map_err(|e| ServeError::Io("recorder thread", e))?;
+    let (control, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver, Some(recorder))
+        .map_err(|e| ServeError::Io("control thread", e))?;
+    let (foxglove_stop, foxglove_stopped) = tokio::sync::oneshot::channel::<()>();
+    let mut foxglove_url = None;
+    let foxglove = match cfg.foxglove {
+        Some(addr) => {
+            let server = crate::dash::live::LiveServer::start(addr, "mwr").await?;
+            let url = format!("ws://{}:{}", addr.ip(), server.port());
+            tracing::info!("Foxglove: open {url} in Foxglove or Lichtblick");
+            foxglove_url = Some(url);
+            let control = control.clone();
+            Some(tokio::spawn(async move {
+                let stopped = async move {
+                    let _ = foxglove_stopped.await;
+                };
+                if let Err(e) = crate::dash::live::publish(server, control, stopped).await {
+                    tracing::warn!(error = %e, "the Foxglove publisher stopped");
+                }
+            }))
+        }
+        None => None,
+    };
     let state = Arc::new(api::AppState {
         control: control.clone(),
         db: db.clone(),
@@ -197,6 +233,8 @@ pub async fn serve(
         defaults: RwLock::new(defaults),
         guard: api::guard::Guard::new(cfg.bind, cfg.allowed.clone()),
         robot_file: cfg.robot_file.clone(),
+        recordings: recordings_dir(&cfg.data_dir),
+        foxglove_url,
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);
@@ -209,8 +247,17 @@ pub async fn serve(
     let result = http::serve(listener, app, stop_robot, http::HttpLimits::default())
         .await
         .map_err(|e| ServeError::Io("http server", e));
-    // The loop has confirmed the stop (or timed out); make sure it is gone, then flush.
-    let _ = tokio::task::spawn_blocking(move || thread.join()).await;
+    // The loop has confirmed the stop (or timed out); make sure it is gone,
+    // then finish the recording and flush.
+    let _ = foxglove_stop.send(());
+    if let Some(f) = foxglove {
+        let _ = f.await;
+    }
+    let _ = tokio::task::spawn_blocking(move || {
+        let _ = thread.join();
+        let _ = recorder_thread.join();
+    })
+    .await;
     db.flush().await;
     drop(state);
     tracing::info!("stopped");

@@ -25,6 +25,9 @@ use super::loop_stats::PeriodStats;
 use super::storage::{Db, StorageMsg};
 use super::ticker::{Ticker, try_realtime};
 use crate::calibrate::step::StepRecord;
+use crate::dash::channels::StatusFrame;
+use crate::dash::live::now_ns;
+use crate::dash::recorder::{Rec, RecorderHandle};
 use crate::session::encode_into;
 use crate::sim::TwinDriver;
 use crate::supervisor::{
@@ -150,6 +153,7 @@ pub fn spawn(
     cfg: LoopConfig,
     db: Db,
     twin: Option<(TwinDriver, Arc<AtomicBool>)>,
+    recorder: Option<RecorderHandle>,
 ) -> std::io::Result<(LoopHandle, std::thread::JoinHandle<()>)> {
     let (cmd_tx, cmd_rx) = mpsc::channel(256);
     let (estop_tx, estop_rx) = mpsc::channel(16);
@@ -185,6 +189,10 @@ pub fn spawn(
                 last_tick: None,
                 tx_buf: Vec::with_capacity(64),
                 window: Arc::new(Vec::new()),
+                recorder,
+                recording: None,
+                status_recorded: Instant::now(),
+                epoch_unix_ns: now_ns(),
             };
             l.run(cmd_rx, estop_rx).await;
         });
@@ -206,7 +214,15 @@ struct Adapter {
     last_tick: Option<Instant>,
     tx_buf: Vec<u8>,
     window: Arc<Vec<f32>>,
+    recorder: Option<RecorderHandle>,
+    /// The run being recorded.
+    recording: Option<i64>,
+    status_recorded: Instant,
+    epoch_unix_ns: u64,
 }
+
+/// How often the status topics are recorded during a run.
+const STATUS_RECORD_EVERY: Duration = Duration::from_millis(100);
 
 /// How long shutdown waits for a sample confirming the motors idle.
 const SHUTDOWN_CONFIRM: Duration = Duration::from_millis(500);
@@ -319,6 +335,7 @@ impl Adapter {
     /// supervisor is never re-entered while its actions are being applied.
     fn apply(&mut self, a: Actions) {
         let mut failed = None;
+        let ns = self.now_ns();
         for m in &a.send {
             self.tx_buf.clear();
             encode_into(m, &mut self.tx_buf);
@@ -326,17 +343,33 @@ impl Adapter {
                 failed = Some(format!("write failed: {e}"));
                 break;
             }
+            self.record(ns, || Rec::Sent(*m));
         }
         for r in a.store {
             match r {
-                Record::Telemetry { run_id, row } => self.db.send(StorageMsg::Telemetry { run_id, row }),
+                Record::RunStarted(r) => {
+                    if let Some(rec) = &self.recorder {
+                        self.recording = Some(r.id);
+                        rec.send(ns, Rec::Start(r));
+                    }
+                }
+                Record::Sample { sample, .. } => self.record(ns, || Rec::Sample(sample)),
+                Record::Telemetry { run_id, row, sample_seq } => {
+                    self.record(ns, || Rec::Row(Box::new(row), sample_seq));
+                    self.db.send(StorageMsg::Telemetry { run_id, row })
+                }
                 Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
+                    self.record(ns, || Rec::End { state, reason: reason.clone() });
+                    self.recording = None;
                     self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
                 }
                 Record::CalibrationEnded { records, stopped_because, activate } => {
                     self.fit(records, stopped_because, activate)
                 }
             }
+        }
+        if let Some(t) = &a.telemetry {
+            self.record(ns, || Rec::Tick(Box::new(*t)));
         }
         if let Some(t) = a.telemetry
             && self.telemetry.receiver_count() > 0
@@ -364,29 +397,45 @@ impl Adapter {
             },
             alive: true,
         };
+        if self.recording.is_some() && self.status_recorded.elapsed() >= STATUS_RECORD_EVERY {
+            self.status_recorded = Instant::now();
+            let frame = StatusFrame::from_status(&status);
+            self.record(self.now_ns(), || Rec::Status(Box::new(frame)));
+        }
         self.status_tx.send_replace(Arc::new(status));
     }
 
-    /// Fits and stores a calibration off the loop, then tells the supervisor.
+    /// Unix nanoseconds now, on the loop's clock.
+    fn now_ns(&self) -> u64 {
+        self.epoch_unix_ns + self.epoch.elapsed().as_nanos() as u64
+    }
+
+    /// Hands a message to the recorder if a run is being recorded.
+    fn record(&self, ns: u64, rec: impl FnOnce() -> Rec) {
+        if self.recording.is_some()
+            && let Some(r) = &self.recorder
+        {
+            r.send(ns, rec());
+        }
+    }
+
     /// Fits and stores a calibration off the loop; if the job asked for it
     /// and the sweep completed, the result becomes the active linearizer
-    /// before the job reports done.
+    /// before the job reports done. A fit that is stored but not usable as a
+    /// linearizer is still kept — its steps are the evidence of what went
+    /// wrong — and the job fails naming it.
     fn fit(&self, records: Vec<StepRecord>, stopped_because: Option<String>, activate: bool) {
         let db = self.db.clone();
         let tx = self.cmd_tx.clone();
         tokio::task::spawn_blocking(move || {
             let name = format!("calibration {}", crate::daemon::storage::unix_now() as u64);
             let complete = stopped_because.is_none();
-            let activate = activate && complete;
             let result = crate::calibrate::build_file(&name, records, complete)
                 .map_err(|e| format!("not enough data to fit: {e}"))
                 .and_then(|file| {
-                    let lin =
-                        if activate { Some(file.linearizer().map_err(|e| e.to_string())?) } else { None };
+                    let usable = file.linearizer().map_err(|e| e.to_string());
                     let json = serde_json::to_string(&file).map_err(|e| e.to_string())?;
-                    Ok((json, lin))
-                })
-                .and_then(|(json, lin)| {
+                    let activate = activate && complete && usable.is_ok();
                     let (reply, rx) = oneshot::channel();
                     db.send(StorageMsg::SaveCalibration { name: name.clone(), json, activate, reply });
                     let id = match rx.blocking_recv() {
@@ -394,7 +443,8 @@ impl Adapter {
                         Ok(Err(e)) => return Err(e.to_string()),
                         Err(_) => return Err("storage stopped".into()),
                     };
-                    if let Some(lin) = lin {
+                    let lin = usable.map_err(|e| format!("stored as calibration {id}, but {e}"))?;
+                    if activate {
                         let cmd = Command::SetLinearizer(name.clone(), Box::new(lin));
                         let _ = tx.blocking_send(Request { cmd, reply: None });
                     }

@@ -3,13 +3,14 @@
 
 use super::status::{PointJson, PoseJson, WheelsJson};
 use super::{
-    Actions, CalJob, Command, DoctorJob, Job, LinkPhase, LiveRun, Record, Refused, StopReason, Supervisor,
-    TickTelemetry, Tuning,
+    Actions, CalJob, Command, DoctorJob, EndedRun, Job, LinkPhase, LiveRun, Record, Refused, RunRecording,
+    StopReason, Supervisor, TickTelemetry, Tuning,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
 use crate::control::run::{Outcome, Run, RunTick};
 use crate::doctor::BringUp;
 use crate::doctor::procedure::Step;
+use crate::robot::Actuation;
 use crate::telemetry::TelemetryRow;
 
 impl Supervisor {
@@ -26,6 +27,22 @@ impl Supervisor {
                 );
                 let first_seq = self.session.next_seq();
                 let lost_at_start = self.session.stats().samples_lost;
+                let lin = &self.linearizer.1;
+                out.store.push(Record::RunStarted(Box::new(RunRecording {
+                    id: r.id,
+                    path_id: r.path_id,
+                    path: r.path.clone(),
+                    cfg: r.cfg,
+                    robot: self.cfg.robot.clone(),
+                    localizer: *self.session.localizer().config(),
+                    start: self.session.localizer().state(),
+                    prev_sample: self.session.last_sample().copied(),
+                    first_seq,
+                    max_gap_samples: self.cfg.max_gap_samples,
+                    calibration: self.linearizer.0.clone(),
+                    curves: Actuation::ALL.map(|a| *lin.curve(a)),
+                    v_max_mm_s: lin.v_max_mm_s(),
+                })));
                 self.job = Some(Job::Run {
                     id: r.id,
                     path_id: r.path_id,
@@ -223,7 +240,8 @@ impl Supervisor {
                 let tick = RunTick { pwm: duty, ..tick };
                 self.last_tick = Some(tick);
                 let degraded = self.session.loss_fraction() > self.cfg.degraded_loss;
-                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose, degraded) });
+                let sample_seq = self.session.last_sample().map(|s| s.seq);
+                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose, degraded), sample_seq });
                 duty
             }
             Some(Job::Doctor { bringup, start_pose, .. }) => {
@@ -288,6 +306,7 @@ impl Supervisor {
                     iae = run.metrics().iae,
                     "run ended"
                 );
+                self.last_run = Some(EndedRun { id, state, reason: why.map(str::to_string) });
                 out.store.push(Record::RunEnded {
                     id,
                     state,

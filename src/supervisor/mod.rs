@@ -34,8 +34,8 @@ use firmware_proto::{FaultCode, Flags, HostMsg, PROTOCOL_VERSION, Sample};
 
 use crate::calibrate::procedure::{CalibrationConfig, Calibrator};
 use crate::calibrate::step::StepRecord;
-use crate::control::linearizer::Linearizer;
-use crate::control::localization::LocalizerConfig;
+use crate::control::linearizer::{ActuationCurve, Linearizer};
+use crate::control::localization::{LocalizerConfig, LocalizerState};
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
 use crate::control::run::{Run, RunConfig, RunState, RunTick};
@@ -47,7 +47,7 @@ use crate::telemetry::TelemetryRow;
 pub use link::LinkPhase;
 use link::LinkWatch;
 pub use reason::StopReason;
-pub use status::{CalJob, DoctorJob, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
+pub use status::{CalJob, DoctorJob, EndedRun, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
 
 /// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a row.
 pub const WATCHDOG_MS: u16 = 100;
@@ -198,12 +198,23 @@ pub enum Refused {
 /// Something to store.
 #[derive(Debug, Clone)]
 pub enum Record {
+    /// A run started: what a recording needs to replay it.
+    RunStarted(Box<RunRecording>),
+    /// A sample arrived during a run (already integrated).
+    Sample {
+        /// Run id.
+        run_id: i64,
+        /// The sample as the MCU sent it.
+        sample: Sample,
+    },
     /// One tick of the active run.
     Telemetry {
         /// Run id.
         run_id: i64,
         /// The row.
         row: TelemetryRow,
+        /// `seq` of the last sample integrated into the row's pose.
+        sample_seq: Option<u32>,
     },
     /// A run ended.
     RunEnded {
@@ -229,6 +240,39 @@ pub enum Record {
         /// Make the fitted result active (if it completed).
         activate: bool,
     },
+}
+
+/// The start of a run, as a recording keeps it: with the localizer's
+/// state and the sample its next one is differenced against, localization
+/// can be re-run over the recorded samples and land on the same poses.
+#[derive(Debug, Clone)]
+pub struct RunRecording {
+    /// Run id.
+    pub id: i64,
+    /// Path id.
+    pub path_id: i64,
+    /// The path.
+    pub path: Arc<Path>,
+    /// How it is driven.
+    pub cfg: RunConfig,
+    /// The robot description in use.
+    pub robot: RobotDescription,
+    /// The localizer's configuration (the description's, with the MCU's resolution).
+    pub localizer: LocalizerConfig,
+    /// The localizer's state when the run started.
+    pub start: LocalizerState,
+    /// The last sample before the run (the next is differenced against it).
+    pub prev_sample: Option<Sample>,
+    /// The sequence number of the run's first `SetPwm`.
+    pub first_seq: u32,
+    /// [`SupervisorConfig::max_gap_samples`] in effect.
+    pub max_gap_samples: u32,
+    /// The active calibration's name.
+    pub calibration: String,
+    /// Its curves, as the run uses them.
+    pub curves: [ActuationCurve; 4],
+    /// Its velocity limit, mm/s.
+    pub v_max_mm_s: f64,
 }
 
 /// A fitted calibration, stored.
@@ -291,6 +335,33 @@ enum Job {
     },
 }
 
+/// What one sample says is wrong for a job whose first command was
+/// `first_seq` — the first reason the supervisor stops the job for, in
+/// the order it judges them. `mice_matter` is false for the bring-up,
+/// which reports a silent mouse as a finding instead. `mwr replay` judges
+/// recorded samples with this same function.
+pub fn sample_fault(
+    s: &Sample,
+    gap: u32,
+    max_gap_samples: u32,
+    first_seq: u32,
+    mice_matter: bool,
+) -> Option<StopReason> {
+    if let Some(m) = (0..2).find(|&m| mice_matter && s.flags.contains(Flags::mouse_timeout(m))) {
+        return Some(StopReason::MouseTimeout(m));
+    }
+    if gap > max_gap_samples {
+        let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
+        return Some(StopReason::LocalizationGap(gap, ms));
+    }
+    // The flag persists until a SetPwm re-arms the watchdog: only a trip
+    // after this job's first command counts.
+    if s.flags.contains(Flags::WATCHDOG_TRIPPED) && s.applied_cmd_seq.wrapping_sub(first_seq) < u32::MAX / 2 {
+        return Some(StopReason::WatchdogTripped);
+    }
+    None
+}
+
 /// The supervisor.
 pub struct Supervisor {
     cfg: SupervisorConfig,
@@ -299,6 +370,7 @@ pub struct Supervisor {
     job: Option<Job>,
     cal_job: Option<CalJob>,
     doctor_job: Option<DoctorJob>,
+    last_run: Option<EndedRun>,
     linearizer: (String, Linearizer),
     estop: bool,
     shutting_down: bool,
@@ -320,6 +392,7 @@ impl Supervisor {
             job: None,
             cal_job: None,
             doctor_job: None,
+            last_run: None,
             linearizer,
             estop: false,
             shutting_down: false,
@@ -501,6 +574,9 @@ impl Supervisor {
     }
 
     fn on_sample(&mut self, now_s: f64, s: &Sample, out: &mut Actions) {
+        if let Some(Job::Run { id, .. }) = &self.job {
+            out.store.push(Record::Sample { run_id: *id, sample: *s });
+        }
         if self.shutting_down && s.flags.contains(Flags::MOTORS_IDLE) {
             self.idle_confirmed = true;
         }
@@ -524,34 +600,19 @@ impl Supervisor {
                 tracing::warn!(mouse = m + 1, "mouse stopped reporting");
             }
             self.mouse_timeout[m] = timed_out;
-            // The bring-up reports a silent mouse as a finding.
-            if timed_out && matches!(self.job, Some(Job::Run { .. } | Job::Calibration { .. })) {
-                self.halt(StopReason::MouseTimeout(m), out);
-            }
-        }
-        let gap = self.session.last_gap();
-        if gap > self.cfg.max_gap_samples && self.job.is_some() {
-            let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
-            self.halt(StopReason::LocalizationGap(gap, ms), out);
         }
         if let Some(Job::Run { degraded, .. }) = &mut self.job {
             *degraded |= self.session.loss_fraction() > self.cfg.degraded_loss;
         }
-        // The flag persists until a SetPwm re-arms the watchdog: only a trip
-        // after this job's first command counts.
-        let first_seq = match &self.job {
-            Some(
-                Job::Run { first_seq, .. }
-                | Job::Calibration { first_seq, .. }
-                | Job::Doctor { first_seq, .. },
-            ) => Some(*first_seq),
-            None => None,
+        let (first_seq, mice_matter) = match &self.job {
+            Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => (*first_seq, true),
+            // The bring-up reports a silent mouse as a finding.
+            Some(Job::Doctor { first_seq, .. }) => (*first_seq, false),
+            None => return,
         };
-        if let Some(first) = first_seq
-            && s.flags.contains(Flags::WATCHDOG_TRIPPED)
-            && s.applied_cmd_seq.wrapping_sub(first) < u32::MAX / 2
-        {
-            self.halt(StopReason::WatchdogTripped, out);
+        let gap = self.session.last_gap();
+        if let Some(reason) = sample_fault(s, gap, self.cfg.max_gap_samples, first_seq, mice_matter) {
+            self.halt(reason, out);
         }
     }
 
@@ -602,6 +663,11 @@ impl Supervisor {
             loss_fraction: self.session.loss_fraction(),
             robot: self.cfg.robot.clone(),
             doctor: self.doctor_job.clone(),
+            last_run: self.last_run.clone(),
+            run_path: match &self.job {
+                Some(Job::Run { run, .. }) => Some(run.path().clone()),
+                _ => None,
+            },
             mouse_counts: self.session.mouse_counts(),
             um_per_count: self.session.localizer().config().um_per_count,
         }

@@ -208,4 +208,20 @@ pub struct SupervisorStatus {
     pub mouse_counts: [[i64; 2]; 2],
     /// The mice's resolution as the MCU reports it, µm per count.
     pub um_per_count: f64,
+    /// The last run that ended since the daemon started.
+    pub last_run: Option<EndedRun>,
+    /// The active run's path (for the dashboards' scene).
+    #[serde(skip)]
+    pub run_path: Option<std::sync::Arc<crate::control::path::Path>>,
+}
+
+/// How the last run ended: the dashboards' run-state channel reads it.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct EndedRun {
+    /// Run id.
+    pub id: i64,
+    /// Its final state.
+    pub state: crate::control::run::RunState,
+    /// Why, unless completed in tolerance.
+    pub reason: Option<String>,
 }

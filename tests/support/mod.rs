@@ -53,6 +53,10 @@ impl Daemon {
         if !extra.contains(&"--bind") {
             args.extend(["--bind", "127.0.0.1:0"]);
         }
+        // Tests run side by side: each Foxglove server on a port of its own.
+        if !extra.iter().any(|a| a.contains("foxglove")) {
+            args.extend(["--foxglove", "127.0.0.1:0"]);
+        }
         args.extend_from_slice(extra);
         // In the data directory: a `robot.toml` the daemon reads or writes
         // by default belongs to the test, not to the repository.

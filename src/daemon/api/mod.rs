@@ -61,6 +61,10 @@ pub struct AppState {
     pub guard: guard::Guard,
     /// Where a changed robot description is written, if anywhere.
     pub robot_file: Option<std::path::PathBuf>,
+    /// Where the run recordings are.
+    pub recordings: std::path::PathBuf,
+    /// The Foxglove server's address for clients, if it runs.
+    pub foxglove_url: Option<String>,
 }
 
 /// Shared state as handlers receive it.
@@ -78,6 +82,7 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(runs::get_one))
         .routes(routes!(runs::stop))
         .routes(routes!(runs::telemetry))
+        .routes(routes!(runs::recording))
         .routes(routes!(robot::estop))
         .routes(routes!(robot::estop_clear))
         .routes(routes!(robot::get_config, robot::put_config))

@@ -305,3 +305,44 @@ pub async fn telemetry(
         }
     }
 }
+
+/// A run's recording (MCAP): the live Foxglove topics, every raw MCU sample
+/// and every command sent, the robot description and calibration attached.
+/// Open it in Foxglove or Lichtblick, or replay it with `mwr replay`.
+#[utoipa::path(get, path = "/api/runs/{id}/recording.mcap", tag = "runs", operation_id = "run_recording",
+    params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    responses((status = 200, description = "the MCAP file", content_type = "application/octet-stream", body = Vec<u8>),
+              (status = 404, description = "no such run, or no recording of it", body = ErrorBody),
+              (status = 409, description = "the run is still being recorded", body = ErrorBody)))]
+pub async fn recording(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Response> {
+    if loop_status(&state)?.sup.run.as_ref().is_some_and(|r| r.id == id) {
+        return Err(ApiError::conflict(format!(
+            "run {id} is still running; its recording is ready when it ends"
+        )));
+    }
+    let path = crate::dash::recorder::path_for(&state.recordings, id);
+    // The recorder finishes the file just after the run ends: wait briefly.
+    let mut bytes = None;
+    for _ in 0..20 {
+        match tokio::fs::read(&path).await {
+            Ok(b) if b.ends_with(mcap::MAGIC) && b.len() > 2 * mcap::MAGIC.len() => {
+                bytes = Some(b);
+                break;
+            }
+            Ok(_) => tokio::time::sleep(std::time::Duration::from_millis(50)).await,
+            Err(_) => break,
+        }
+    }
+    let Some(bytes) = bytes else {
+        return match state.db.read(move |c| storage::get_run(c, id)).await? {
+            Some(_) => Err(ApiError::not_found(format!("run {id} has no recording"))),
+            None => Err(ApiError::not_found(format!("no run {id}"))),
+        };
+    };
+    let name = format!("attachment; filename=\"run-{id}.mcap\"");
+    Ok((
+        [(header::CONTENT_TYPE, "application/octet-stream".to_string()), (header::CONTENT_DISPOSITION, name)],
+        bytes,
+    )
+        .into_response())
+}

@@ -169,6 +169,9 @@ pub struct StatusResponse {
     pub ws_clients: usize,
     /// Whether the robot is the embedded twin.
     pub sim: bool,
+    /// The Foxglove WebSocket server to open in Foxglove or Lichtblick
+    /// (`ws://127.0.0.1:8765`), if it runs.
+    pub foxglove_url: Option<String>,
 }
 
 /// The loop's state, or 503 once it has stopped.
@@ -247,6 +250,7 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
         faults: sup.faults.clone(),
         ws_clients: state.control.telemetry.receiver_count(),
         sim: state.twin.is_some(),
+        foxglove_url: state.foxglove_url.clone(),
     }))
 }
 

@@ -1,0 +1,145 @@
+//! `mwr replay`: a recorded run through localization and the fault
+//! judgement again; optionally with a corrected robot description, and
+//! re-published to Foxglove.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context;
+use mwr::dash::channels::{Channels, StatusFrame};
+use mwr::dash::live::LiveServer;
+use mwr::dash::replay::{ReplayReport, read, replay};
+use mwr::supervisor::status::{PointJson, PoseJson, WheelsJson};
+use mwr::supervisor::{LinkPhase, TickTelemetry};
+
+/// Arguments of `mwr replay`.
+#[derive(Debug, clap::Args)]
+pub struct ReplayArgs {
+    /// The recording (`GET /api/runs/{id}/recording.mcap`).
+    file: PathBuf,
+    /// Replay with this robot description (robot.toml) instead of the
+    /// recorded one: e.g. a corrected mouse spacing. The differences to the
+    /// recorded poses are printed.
+    #[arg(long)]
+    robot: Option<PathBuf>,
+    /// Re-publish the replayed run to a Foxglove server on this address
+    /// (loopback), paced by the recorded times.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    to_foxglove: Option<SocketAddr>,
+    /// Replay speed for --to-foxglove: 1 is real time, 10 ten times faster.
+    #[arg(long, default_value_t = 1.0)]
+    speed: f64,
+    /// Print the report as JSON (with every tick's recorded and replayed pose).
+    #[arg(long)]
+    json: bool,
+}
+
+/// Runs it.
+pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.speed.is_finite() && a.speed > 0.0, "--speed must be a positive number");
+    let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
+    let rec = read(&bytes).with_context(|| format!("{}", a.file.display()))?;
+    let robot = a.robot.as_ref().map(|p| super::robot::read(p)).transpose()?;
+    let report = replay(&rec, robot.as_ref());
+    if a.json {
+        let poses: Vec<_> =
+            report.poses.iter().map(|p| serde_json::json!([p.t_s, p.recorded, p.replayed])).collect();
+        let mut v = serde_json::to_value(&report)?;
+        v["poses"] = serde_json::Value::Array(poses);
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        print_report(&report, robot.is_some());
+    }
+    if let Some(addr) = a.to_foxglove {
+        let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
+        rt.block_on(republish(addr, a.speed, &rec, &report))?;
+    }
+    Ok(())
+}
+
+fn print_report(r: &ReplayReport, corrected: bool) {
+    println!("replayed {} samples into {} ticks", r.samples, r.ticks);
+    if corrected {
+        println!(
+            "with the given robot description the poses move by up to {:.3} mm and {:.3}°",
+            r.max_position_diff_mm, r.max_heading_diff_deg
+        );
+        if let Some(last) = r.poses.last() {
+            println!(
+                "  end: recorded ({:.2}, {:.2}) mm {:.3}°, replayed ({:.2}, {:.2}) mm {:.3}°",
+                last.recorded[0],
+                last.recorded[1],
+                last.recorded[2],
+                last.replayed[0],
+                last.replayed[1],
+                last.replayed[2]
+            );
+        }
+    } else {
+        println!(
+            "largest difference to the recorded poses: {:.3e} mm, {:.3e}° ({})",
+            r.max_position_diff_mm,
+            r.max_heading_diff_deg,
+            if r.max_position_diff_mm <= 1e-9 { "reproduced" } else { "NOT reproduced" }
+        );
+    }
+    match &r.fault {
+        Some(f) => println!("fault found at sample {} ({:.3} s in): {}", f.sample_seq, f.after_s, f.reason),
+        None => println!("no fault in the samples"),
+    }
+    if let Some(e) = &r.recorded_end {
+        println!(
+            "recorded end: {}{}",
+            e.state.name(),
+            e.reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default()
+        );
+    }
+}
+
+async fn republish(
+    addr: SocketAddr,
+    speed: f64,
+    rec: &mwr::dash::replay::Recording,
+    report: &ReplayReport,
+) -> anyhow::Result<()> {
+    let server = LiveServer::start(addr, "mwr replay").await?;
+    println!("Foxglove: open ws://{}:{} (replaying at {speed}×; Ctrl-C stops)", addr.ip(), server.port());
+    let mut channels = Channels::new(&server.ctx)?;
+    let robot = rec.robot.clone().unwrap_or_default();
+    let Some(t0) = report.poses.first().map(|p| p.at_ns) else { return Ok(()) };
+    let started = tokio::time::Instant::now();
+    let wall0 = mwr::dash::live::now_ns();
+    let mut status_at = 0u64;
+    for (p, (_, tick)) in report.poses.iter().zip(&rec.ticks) {
+        let offset = Duration::from_secs_f64((p.at_ns - t0) as f64 * 1e-9 / speed);
+        tokio::time::sleep_until(started + offset).await;
+        let ns = wall0 + offset.as_nanos() as u64;
+        let r = &tick.row;
+        let t = TickTelemetry {
+            t_s: r.t_s,
+            run_id: Some(rec.start.run_id),
+            pose: PoseJson { x_mm: p.replayed[0], y_mm: p.replayed[1], heading_deg: p.replayed[2] },
+            reference: Some(PointJson { x_mm: r.ref_x_mm, y_mm: r.ref_y_mm }),
+            error_mm: Some(r.error_mm),
+            wheels: WheelsJson {
+                v_mm_s: [r.v1_mm_s, r.v2_mm_s, r.v3_mm_s, r.v4_mm_s],
+                pwm: [r.pwm1, r.pwm2, r.pwm3, r.pwm4],
+            },
+            link_state: LinkPhase::Ready,
+            rotating: false,
+            estop: false,
+            degraded: r.degraded,
+        };
+        channels.tick(&t, ns);
+        if ns.saturating_sub(status_at) >= 500_000_000 {
+            status_at = ns;
+            let frame = StatusFrame::replayed(robot.clone(), rec.path.clone(), rec.start.run_id);
+            channels.status(&frame, ns);
+        }
+    }
+    println!("replay published; the server stays up for 2 s");
+    tokio::time::sleep(Duration::from_secs(2)).await;
+    server.stop();
+    Ok(())
+}

@@ -1,0 +1,121 @@
+//! The Foxglove WebSocket server: the live robot in Foxglove or Lichtblick.
+//!
+//! It publishes what the control loop already publishes — each tick's
+//! telemetry from the broadcast `/api/ws` reads, and the loop's state from
+//! the `watch` `/api/status` reads — so it can never hold the loop up: a
+//! slow Foxglove client loses messages in the server's own queue, and if
+//! this task falls behind the broadcast it skips ahead.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, SystemTime, UNIX_EPOCH};
+
+use foxglove::{Context, WebSocketServerHandle};
+use tokio::sync::broadcast::error::RecvError;
+
+use super::channels::{Channels, StatusFrame};
+use crate::daemon::robot_loop::LoopHandle;
+
+/// Status topics are published at most this often.
+const STATUS_EVERY: Duration = Duration::from_millis(100);
+
+/// Why the Foxglove server could not start.
+#[derive(Debug, thiserror::Error)]
+pub enum LiveError {
+    /// A non-loopback address: the protocol has no way to carry a token.
+    #[error(
+        "refusing to serve Foxglove on {0}: the Foxglove WebSocket protocol cannot carry mwr's token, so \
+         anyone who can reach it would see the robot. Keep --foxglove on 127.0.0.1 and reach it through an \
+         SSH tunnel (ssh -L 8765:127.0.0.1:8765 <robot-host>), or pass --no-foxglove"
+    )]
+    NotLoopback(SocketAddr),
+    /// The server did not start (port taken, …).
+    #[error("the Foxglove server on {0} did not start: {1}")]
+    Start(SocketAddr, foxglove::FoxgloveError),
+}
+
+/// Checks the address before anything starts.
+pub fn check(addr: SocketAddr) -> Result<(), LiveError> {
+    if !addr.ip().is_loopback() {
+        return Err(LiveError::NotLoopback(addr));
+    }
+    Ok(())
+}
+
+/// Unix nanoseconds now.
+pub fn now_ns() -> u64 {
+    SystemTime::now().duration_since(UNIX_EPOCH).map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// A started server and the context its channels live on.
+pub struct LiveServer {
+    /// The context: channels built on it reach the server's clients.
+    pub ctx: Arc<Context>,
+    handle: WebSocketServerHandle,
+}
+
+impl LiveServer {
+    /// Starts the server on `addr` (loopback only; see [`check`]).
+    pub async fn start(addr: SocketAddr, name: &str) -> Result<Self, LiveError> {
+        check(addr)?;
+        let ctx = Context::new();
+        let handle = ctx
+            .websocket_server()
+            .name(name)
+            .bind(addr.ip().to_string(), addr.port())
+            .start()
+            .await
+            .map_err(|e| LiveError::Start(addr, e))?;
+        Ok(Self { ctx, handle })
+    }
+
+    /// The port it listens on.
+    pub fn port(&self) -> u16 {
+        self.handle.port()
+    }
+
+    /// Clients connected now.
+    pub fn clients(&self) -> usize {
+        self.handle.client_count()
+    }
+
+    /// Stops it, closing every client.
+    pub fn stop(self) {
+        let _ = self.handle.stop();
+    }
+}
+
+/// Publishes the loop's telemetry and status until `shutdown` resolves.
+pub async fn publish(
+    server: LiveServer,
+    control: LoopHandle,
+    shutdown: impl std::future::Future<Output = ()>,
+) -> Result<(), foxglove::FoxgloveError> {
+    let mut channels = Channels::new(&server.ctx)?;
+    let mut telemetry = control.telemetry.subscribe();
+    let mut status = control.watch();
+    let mut status_at = tokio::time::Instant::now() - STATUS_EVERY;
+    tokio::pin!(shutdown);
+    loop {
+        tokio::select! {
+            _ = &mut shutdown => break,
+            t = telemetry.recv() => match t {
+                Ok(p) => channels.tick(&p.telemetry, now_ns()),
+                Err(RecvError::Lagged(_)) => continue,
+                Err(RecvError::Closed) => break,
+            },
+            changed = status.changed() => {
+                if changed.is_err() {
+                    break;
+                }
+                if status_at.elapsed() >= STATUS_EVERY {
+                    status_at = tokio::time::Instant::now();
+                    let frame = StatusFrame::from_status(&status.borrow_and_update());
+                    channels.status(&frame, now_ns());
+                }
+            }
+        }
+    }
+    server.stop();
+    Ok(())
+}

@@ -1,0 +1,349 @@
+//! Every run as an MCAP file, written on a thread of its own.
+//!
+//! The control loop hands the recorder what it already has — the run's
+//! start, each raw sample, each command it wrote, each tick's telemetry
+//! and its status about ten times a second — through a bounded queue it
+//! never waits on: if the recorder falls behind, messages are dropped and
+//! counted, the loop keeps its period. The file holds the live topics
+//! ([`super::channels`]) plus the replay topics ([`super::journal`]),
+//! and the robot description and the calibration as attachments.
+//!
+//! The file is flushed (a chunk closed) every quarter second, so a crash
+//! loses about what the SQLite telemetry loses; on the next start,
+//! [`recover`] rewrites a file that has no footer into a complete one.
+
+use std::collections::BTreeMap;
+use std::fs::File;
+use std::io::BufWriter;
+use std::path::{Path as FsPath, PathBuf};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+
+use firmware_proto::{HostMsg, Sample};
+use foxglove::{Context, McapAttachment, McapWriteOptions, McapWriterHandle};
+
+use super::channels::{Channels, StatusFrame};
+use super::journal::{Journal, RunStart};
+use crate::control::run::RunState;
+use crate::supervisor::{RunRecording, TickTelemetry};
+use crate::telemetry::TelemetryRow;
+
+/// Messages the queue holds before the loop's are dropped: ~2 s of a run.
+const QUEUE: usize = 4096;
+/// A chunk is closed (and the file flushed) this often, ns.
+const FLUSH_EVERY_NS: u64 = 250_000_000;
+
+/// What the loop hands over, stamped with the host's wall clock.
+#[derive(Debug)]
+pub enum Rec {
+    /// A run started.
+    Start(Box<RunRecording>),
+    /// A sample arrived.
+    Sample(Sample),
+    /// A message was written to the robot.
+    Sent(HostMsg),
+    /// The run's stored row for a tick, and the last sample in its pose.
+    Row(Box<TelemetryRow>, Option<u32>),
+    /// The tick's live telemetry.
+    Tick(Box<TickTelemetry>),
+    /// The loop's status.
+    Status(Box<StatusFrame>),
+    /// The run ended.
+    End {
+        /// Final state.
+        state: RunState,
+        /// Why.
+        reason: Option<String>,
+    },
+}
+
+/// The loop's end of the queue.
+#[derive(Clone)]
+pub struct RecorderHandle {
+    tx: SyncSender<(u64, Rec)>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl RecorderHandle {
+    /// Hands `rec` over without waiting; counts it if the queue is full.
+    pub fn send(&self, at_ns: u64, rec: Rec) {
+        if let Err(TrySendError::Full(_)) = self.tx.try_send((at_ns, rec)) {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// Messages dropped because the recorder fell behind.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// Where run `id`'s recording is kept.
+pub fn path_for(dir: &FsPath, id: i64) -> PathBuf {
+    dir.join(format!("run-{id}.mcap"))
+}
+
+/// Starts the recorder thread, writing into `dir`. The thread ends, with
+/// the file in progress finished, once every handle is dropped.
+pub fn spawn(dir: PathBuf) -> std::io::Result<(RecorderHandle, std::thread::JoinHandle<()>)> {
+    std::fs::create_dir_all(&dir)?;
+    let (tx, rx) = sync_channel(QUEUE);
+    let thread = std::thread::Builder::new().name("recorder".into()).spawn(move || run(dir, rx))?;
+    Ok((RecorderHandle { tx, dropped: Arc::new(AtomicU64::new(0)) }, thread))
+}
+
+/// Recovers every recording in `dir` that a crash left without a footer.
+pub fn recover_all(dir: &FsPath) {
+    let Ok(entries) = std::fs::read_dir(dir) else { return };
+    for e in entries.flatten() {
+        let p = e.path();
+        if p.extension().is_some_and(|x| x == "mcap") {
+            match recover(&p) {
+                Ok(Some(n)) => {
+                    tracing::warn!(file = %p.display(), messages = n, "recording cut short by a crash: recovered")
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    tracing::warn!(file = %p.display(), error = %e, "recording cut short by a crash: not recoverable")
+                }
+            }
+        }
+    }
+}
+
+struct Open {
+    id: i64,
+    // Dropped after the handle: the channels belong to the context.
+    channels: Channels,
+    journal: Journal,
+    mcap: McapWriterHandle<BufWriter<File>>,
+    flushed_ns: u64,
+    _ctx: Arc<Context>,
+}
+
+fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>) {
+    let mut open: Option<Open> = None;
+    while let Ok((ns, rec)) = rx.recv() {
+        match rec {
+            Rec::Start(r) => {
+                if let Some(o) = open.take() {
+                    finish(o, ns, RunState::Interrupted, Some("a new run started".into()));
+                }
+                match start(&dir, &r, ns) {
+                    Ok(o) => open = Some(o),
+                    Err(e) => tracing::warn!(run = r.id, error = %e, "cannot record this run"),
+                }
+            }
+            Rec::End { state, reason } => {
+                if let Some(o) = open.take() {
+                    finish(o, ns, state, reason);
+                }
+            }
+            other => {
+                let Some(o) = open.as_mut() else { continue };
+                match other {
+                    Rec::Sample(s) => o.journal.sample(&s, ns),
+                    Rec::Sent(m) => o.journal.sent(&m, ns),
+                    Rec::Row(row, seq) => o.journal.tick(&row, seq, ns),
+                    Rec::Tick(t) => o.channels.tick(&t, ns),
+                    Rec::Status(s) => o.channels.status(&s, ns),
+                    Rec::Start(_) | Rec::End { .. } => unreachable!("handled above"),
+                }
+                if ns.saturating_sub(o.flushed_ns) >= FLUSH_EVERY_NS {
+                    if let Err(e) = o.mcap.flush() {
+                        tracing::warn!(run = o.id, error = %e, "recording flush failed");
+                    }
+                    o.flushed_ns = ns;
+                }
+            }
+        }
+    }
+    if let Some(o) = open.take() {
+        finish(o, 0, RunState::Interrupted, Some("the daemon stopped".into()));
+    }
+}
+
+fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::FoxgloveError> {
+    let ctx = Context::new();
+    let path = path_for(dir, r.id);
+    let _ = std::fs::remove_file(&path);
+    // Chunks without compression (no C libraries in the build), closed by
+    // the periodic flush rather than by size.
+    let opts = McapWriteOptions::new().compression(None).chunk_size(None);
+    let mcap = ctx.mcap_writer_with_options(opts).create_new_buffered_file(&path)?;
+    let json = |v: &dyn erased::Json| v.to_json();
+    let attach = |name: &str, data: Vec<u8>| {
+        mcap.attach(&McapAttachment {
+            log_time: ns,
+            create_time: ns,
+            name: name.into(),
+            media_type: "application/json".into(),
+            data: data.into(),
+        })
+    };
+    attach("robot.json", json(&r.robot))?;
+    attach("path.json", json(&r.path.points()))?;
+    let calibration = serde_json::json!({
+        "name": r.calibration,
+        "v_max_mm_s": r.v_max_mm_s,
+        "actuations": r.curves,
+    });
+    attach("calibration.json", serde_json::to_vec_pretty(&calibration).unwrap_or_default())?;
+    let mut meta = BTreeMap::new();
+    meta.insert("run_id".to_string(), r.id.to_string());
+    meta.insert("path_id".to_string(), r.path_id.to_string());
+    meta.insert("controller".to_string(), r.cfg.controller.name().to_string());
+    meta.insert("reference".to_string(), format!("{:?}", r.cfg.reference).to_lowercase());
+    meta.insert("speed_mm_s".to_string(), r.cfg.speed_mm_s.to_string());
+    meta.insert("pos_kp".to_string(), r.cfg.gains.pos_kp.to_string());
+    meta.insert("head_kp".to_string(), r.cfg.gains.head_kp.to_string());
+    meta.insert("robot".to_string(), r.robot.name.clone());
+    meta.insert("calibration".to_string(), r.calibration.clone());
+    meta.insert("mwr_version".to_string(), env!("CARGO_PKG_VERSION").to_string());
+    mcap.write_metadata("mwr.run", meta)?;
+    let mut channels = Channels::new(&ctx)?;
+    let mut journal = Journal::new(&ctx)?;
+    journal.start(
+        &RunStart {
+            run_id: r.id,
+            localizer: r.localizer,
+            state: r.start.clone(),
+            prev_sample: r.prev_sample,
+            first_seq: r.first_seq,
+            max_gap_samples: r.max_gap_samples,
+        },
+        ns,
+    );
+    channels.log_path(&r.path, ns);
+    tracing::debug!(run = r.id, file = %path.display(), "recording");
+    Ok(Open { id: r.id, channels, journal, mcap, flushed_ns: ns, _ctx: ctx })
+}
+
+fn finish(o: Open, ns: u64, state: RunState, reason: Option<String>) {
+    if ns > 0 {
+        o.journal.end(state, reason.as_deref(), ns);
+    }
+    if let Err(e) = o.mcap.close() {
+        tracing::warn!(run = o.id, error = %e, "recording not finished");
+    }
+}
+
+/// JSON for attachments, without a generic parameter in the closure.
+mod erased {
+    pub trait Json {
+        fn to_json(&self) -> Vec<u8>;
+    }
+    impl<T: serde::Serialize> Json for T {
+        fn to_json(&self) -> Vec<u8> {
+            serde_json::to_vec_pretty(self).unwrap_or_default()
+        }
+    }
+}
+
+/// Why a recording could not be recovered.
+#[derive(Debug, thiserror::Error)]
+pub enum RecoverError {
+    /// Reading or writing the file.
+    #[error("{0}")]
+    Io(#[from] std::io::Error),
+    /// Writing the new file.
+    #[error("{0}")]
+    Mcap(#[from] mcap::McapError),
+}
+
+/// Rewrites a recording cut short by a crash (no footer) into a complete
+/// file holding every message, attachment and metadata record that was
+/// written before it. Returns the number of messages kept, or `None` if
+/// the file was complete.
+pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
+    let bytes = std::fs::read(path)?;
+    if bytes.len() >= 8 && bytes.ends_with(mcap::MAGIC) && bytes.len() > 2 * mcap::MAGIC.len() {
+        return Ok(None);
+    }
+    let tmp = path.with_extension("mcap.recovering");
+    let mut w = mcap::Writer::with_options(
+        BufWriter::new(File::create(&tmp)?),
+        mcap::WriteOptions::new().compression(None),
+    )?;
+    // Attachments and metadata are top-level records before the first chunk.
+    for rec in mcap::read::LinearReader::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?
+        .map_while(Result::ok)
+    {
+        match rec {
+            mcap::records::Record::Attachment { header, data, .. } => w.attach(&mcap::Attachment {
+                log_time: header.log_time,
+                create_time: header.create_time,
+                name: header.name,
+                media_type: header.media_type,
+                data,
+            })?,
+            mcap::records::Record::Metadata(m) => w.write_metadata(&m)?,
+            _ => {}
+        }
+    }
+    let mut kept = 0;
+    for m in mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?
+        .map_while(Result::ok)
+    {
+        w.write(&m)?;
+        kept += 1;
+    }
+    w.finish()?;
+    drop(w);
+    std::fs::rename(&tmp, path)?;
+    Ok(Some(kept))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::supervisor::status::{PoseJson, WheelsJson};
+
+    fn tick(i: u32) -> TickTelemetry {
+        TickTelemetry {
+            t_s: i as f64 * 0.015,
+            run_id: Some(1),
+            pose: PoseJson { x_mm: i as f64, y_mm: 0.0, heading_deg: 0.0 },
+            reference: None,
+            error_mm: Some(0.5),
+            wheels: WheelsJson { v_mm_s: [0.0; 4], pwm: [0; 4] },
+            link_state: crate::supervisor::LinkPhase::Ready,
+            rotating: false,
+            estop: false,
+            degraded: false,
+        }
+    }
+
+    #[test]
+    fn a_file_cut_short_is_recovered_up_to_its_last_flush() {
+        let dir = std::env::temp_dir().join(format!("mwr-recover-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("cut.mcap");
+        let ctx = Context::new();
+        let opts = McapWriteOptions::new().compression(None).chunk_size(None);
+        let mcap = ctx.mcap_writer_with_options(opts).create_new_buffered_file(&path).unwrap();
+        let mut ch = Channels::new(&ctx).unwrap();
+        for i in 0..100 {
+            ch.tick(&tick(i), 1_000_000_000 + i as u64 * 15_000_000);
+            if i == 59 {
+                mcap.flush().unwrap();
+            }
+        }
+        // A crash now: what is on disk ends with the first chunk; the
+        // second is still in memory.
+        let on_disk = std::fs::read(&path).unwrap();
+        drop(mcap);
+        std::fs::write(&path, &on_disk).unwrap();
+        let kept = recover(&path).unwrap().expect("it was cut short");
+        assert!(kept >= 60 * 4, "the first flushed chunk survives: {kept} messages");
+        let bytes = std::fs::read(&path).unwrap();
+        let poses = mcap::MessageStream::new(&bytes)
+            .unwrap()
+            .filter(|m| m.as_ref().unwrap().channel.topic == "/mwr/pose")
+            .count();
+        assert_eq!(poses, 60);
+        assert_eq!(recover(&path).unwrap(), None, "a complete file is left alone");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+}

@@ -1,0 +1,227 @@
+//! `mwr replay`: a recorded run through the code again.
+//!
+//! The recorded raw samples are framed again and fed to the same
+//! [`Session`] the daemon runs (differencing, wrap and loss handling,
+//! localization), starting from the localizer's recorded state; each
+//! recorded tick's pose is compared with the replayed one after the same
+//! sample. Each sample is also judged by the supervisor's own
+//! [`sample_fault`] and the localizer's mice-disagree flag, so a fault the
+//! daemon stopped for is found again, and one it did not (another robot
+//! description, say) would show.
+//!
+//! With another robot description (`--robot`), localization runs with its
+//! mouse spacing and mountings instead: the difference to the recorded
+//! poses is what the correction changes.
+
+use std::collections::BTreeMap;
+
+use firmware_proto::{McuMsg, Sample};
+use serde::Serialize;
+
+use super::journal::{RunEnd, RunStart, TickRow, topic};
+use crate::control::localization::{Localizer, LocalizerConfig};
+use crate::robot::RobotDescription;
+use crate::session::{Event, Session, encode_into};
+use crate::supervisor::sample_fault;
+
+/// Why a recording cannot be replayed.
+#[derive(Debug, thiserror::Error)]
+pub enum ReplayError {
+    /// Not an MCAP file, or damaged before its first message.
+    #[error("not a readable MCAP file: {0}")]
+    Mcap(#[from] mcap::McapError),
+    /// A message on a replay topic is not what mwr writes.
+    #[error("message {index} on {topic} is not valid: {error}")]
+    Message {
+        /// Topic.
+        topic: String,
+        /// Its index on the topic.
+        index: usize,
+        /// What is wrong.
+        error: serde_json::Error,
+    },
+    /// No `/mwr/replay/start`: not an mwr run recording.
+    #[error("no {} message: this is not a recording of an mwr run", topic::START)]
+    NoStart,
+}
+
+/// A run recording, read.
+#[derive(Debug, Clone)]
+pub struct Recording {
+    /// Where localization started.
+    pub start: RunStart,
+    /// The raw samples with their log time, ns.
+    pub samples: Vec<(u64, Sample)>,
+    /// The recorded ticks with their log time, ns.
+    pub ticks: Vec<(u64, TickRow)>,
+    /// How it ended, if the file says.
+    pub end: Option<RunEnd>,
+    /// The robot description attached.
+    pub robot: Option<RobotDescription>,
+    /// The path attached.
+    pub path: Option<std::sync::Arc<crate::control::path::Path>>,
+    /// Messages per topic.
+    pub counts: BTreeMap<String, usize>,
+}
+
+/// Reads a recording from its bytes.
+pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
+    let mut start = None;
+    let mut samples = Vec::new();
+    let mut ticks = Vec::new();
+    let mut end = None;
+    let mut counts = BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(bytes)? {
+        let m = m?;
+        let topic = m.channel.topic.clone();
+        let n = counts.entry(topic.clone()).or_default();
+        let index = *n;
+        *n += 1;
+        let bad = |error| ReplayError::Message { topic: topic.clone(), index, error };
+        match topic.as_str() {
+            topic::START => start = Some(serde_json::from_slice(&m.data).map_err(bad)?),
+            topic::SAMPLE => samples.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
+            topic::TICK => ticks.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
+            topic::END => end = Some(serde_json::from_slice(&m.data).map_err(bad)?),
+            _ => {}
+        }
+    }
+    let (mut robot, mut path) = (None, None);
+    for rec in mcap::read::LinearReader::new(bytes)?.map_while(Result::ok) {
+        if let mcap::records::Record::Attachment { header, data, .. } = rec {
+            match header.name.as_str() {
+                "robot.json" => robot = serde_json::from_slice(&data).ok(),
+                "path.json" => {
+                    let points: Option<Vec<crate::geometry::Vec2>> = serde_json::from_slice(&data).ok();
+                    path =
+                        points.and_then(|p| crate::control::path::Path::new(p).ok()).map(std::sync::Arc::new);
+                }
+                _ => {}
+            }
+        }
+    }
+    Ok(Recording { start: start.ok_or(ReplayError::NoStart)?, samples, ticks, end, robot, path, counts })
+}
+
+/// One replayed tick.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReplayedTick {
+    /// Log time, ns.
+    pub at_ns: u64,
+    /// Run time, s.
+    pub t_s: f64,
+    /// Recorded pose `[x_mm, y_mm, heading_deg]`.
+    pub recorded: [f64; 3],
+    /// Replayed pose `[x_mm, y_mm, heading_deg]`.
+    pub replayed: [f64; 3],
+}
+
+/// A fault found in the samples.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct FoundFault {
+    /// The sample's sequence number.
+    pub sample_seq: u32,
+    /// Seconds after the first recorded sample.
+    pub after_s: f64,
+    /// The supervisor's words for it.
+    pub reason: String,
+}
+
+/// What a replay found.
+#[derive(Debug, Clone, Serialize)]
+pub struct ReplayReport {
+    /// Samples fed.
+    pub samples: usize,
+    /// Ticks compared.
+    pub ticks: usize,
+    /// Largest position difference recorded vs replayed, mm.
+    pub max_position_diff_mm: f64,
+    /// Largest heading difference, degrees.
+    pub max_heading_diff_deg: f64,
+    /// The first fault the supervisor's judgement finds in the samples.
+    pub fault: Option<FoundFault>,
+    /// How the recorded run ended.
+    pub recorded_end: Option<RunEnd>,
+    /// Every tick.
+    #[serde(skip)]
+    pub poses: Vec<ReplayedTick>,
+}
+
+/// Replays `rec`, with its own localizer configuration or with `robot`'s
+/// geometry (mouse spacing and mountings; the MCU's resolution is kept).
+pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport {
+    let cfg = match robot {
+        Some(r) => LocalizerConfig {
+            mouse_spacing_mm: r.mouse_spacing_mm,
+            mounts: r.mice.both(),
+            ..rec.start.localizer
+        },
+        None => rec.start.localizer,
+    };
+    let mut session = Session::new(cfg);
+    let mut events = Vec::new();
+    let mut frame = Vec::new();
+    let mut feed = |session: &mut Session, s: &Sample, events: &mut Vec<Event>| {
+        frame.clear();
+        encode_into(&McuMsg::Sample(*s), &mut frame);
+        events.clear();
+        session.on_bytes(&frame, 0.0, events);
+    };
+    if let Some(prev) = &rec.start.prev_sample {
+        feed(&mut session, prev, &mut events);
+    }
+    *session.localizer_mut() = Localizer::restored(cfg, &rec.start.state);
+
+    let t0 = rec.samples.first().map_or(0, |s| s.0);
+    let mut fault = None;
+    let mut next = 0;
+    let mut poses = Vec::with_capacity(rec.ticks.len());
+    let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
+    for &(at_ns, ref tick) in &rec.ticks {
+        // Feed samples up to the one this tick's pose was computed after.
+        if let Some(seq) = tick.sample_seq {
+            while next < rec.samples.len() && session.last_sample().is_none_or(|s| s.seq != seq) {
+                let (ns, s) = &rec.samples[next];
+                feed(&mut session, s, &mut events);
+                next += 1;
+                if fault.is_none() {
+                    let judged = sample_fault(
+                        s,
+                        session.last_gap(),
+                        rec.start.max_gap_samples,
+                        rec.start.first_seq,
+                        true,
+                    )
+                    .map(|r| r.to_string())
+                    .or_else(|| {
+                        session
+                            .localizer()
+                            .mouse_fault()
+                            .then(|| crate::supervisor::StopReason::MiceDisagree.to_string())
+                    });
+                    fault = judged.map(|reason| FoundFault {
+                        sample_seq: s.seq,
+                        after_s: ns.saturating_sub(t0) as f64 * 1e-9,
+                        reason,
+                    });
+                }
+            }
+        }
+        let p = session.pose();
+        let replayed = [p.pos.x, p.pos.y, p.heading_deg()];
+        let r = &tick.row;
+        let recorded = [r.x_mm, r.y_mm, r.heading_deg];
+        max_pos = max_pos.max((replayed[0] - recorded[0]).hypot(replayed[1] - recorded[1]));
+        max_head = max_head.max((replayed[2] - recorded[2]).abs());
+        poses.push(ReplayedTick { at_ns, t_s: r.t_s, recorded, replayed });
+    }
+    ReplayReport {
+        samples: next,
+        ticks: poses.len(),
+        max_position_diff_mm: max_pos,
+        max_heading_diff_deg: max_head,
+        fault,
+        recorded_end: rec.end.clone(),
+        poses,
+    }
+}

@@ -1,0 +1,104 @@
+//! Every run is recorded as MCAP: read back with the `mcap` crate's own
+//! reader, replayed through the code exactly, and replayed with another
+//! mouse spacing, which changes the heading the way the geometry says.
+
+mod support;
+
+use std::time::Duration;
+
+use mwr::dash::replay::{read, replay};
+use mwr::robot::RobotDescription;
+use support::{Daemon, temp_dir};
+
+/// Runs an 8 on the twin and returns its recording and its duration.
+fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64) {
+    let (code, p) =
+        d.send("POST", "/api/paths", r#"{"name":"eight","preset":{"kind":"eight","size_mm":100}}"#);
+    assert_eq!(code, 201, "{p}");
+    let body = format!(r#"{{"path_id":{},"speed_mm_s":30}}"#, p["id"]);
+    let (code, v) = d.send("POST", "/api/runs", &body);
+    assert_eq!(code, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let (code, early) = d.get(&format!("/api/runs/{id}/recording.mcap"));
+    assert_eq!(code, 409, "a running run's recording is not ready: {early}");
+    let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(90), |r| r["state"] != "running");
+    assert_eq!(r["state"], "completed", "{r}");
+    let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
+    assert_eq!(code, 200);
+    (bytes, r["metrics"]["duration_s"].as_f64().unwrap())
+}
+
+#[test]
+fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_heading() {
+    let d = Daemon::start(&temp_dir("recording"), &["--stale-ms", "250"]);
+    let (bytes, duration_s) = recorded_eight(&d);
+
+    // The mcap crate's reader: every topic, with its schema, counted.
+    let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
+    let stats = summary.stats.as_ref().expect("statistics");
+    let count = |topic: &str| {
+        let (id, ch) =
+            summary.channels.iter().find(|(_, c)| c.topic == topic).unwrap_or_else(|| panic!("{topic}"));
+        (
+            stats.channel_message_counts.get(id).copied().unwrap_or(0),
+            ch.schema.as_ref().map(|s| s.name.clone()),
+        )
+    };
+    for (topic, schema) in [
+        ("/mwr/pose", "foxglove.PoseInFrame"),
+        ("/tf", "foxglove.FrameTransform"),
+        ("/mwr/scene/robot", "foxglove.SceneUpdate"),
+        ("/mwr/scene/path", "foxglove.SceneUpdate"),
+        ("/mwr/scene/trail", "foxglove.SceneUpdate"),
+        ("/mwr/scene/reference", "foxglove.SceneUpdate"),
+        ("/mwr/error", "mwr.Error"),
+        ("/mwr/wheels", "mwr.Wheels"),
+        ("/mwr/mice", "mwr.Mice"),
+        ("/mwr/link", "mwr.Link"),
+        ("/mwr/loop", "mwr.Loop"),
+        ("/mwr/run", "mwr.RunState"),
+        ("/mcu/sample", "mwr.Sample"),
+        ("/mcu/command", "mwr.HostMsg"),
+        ("/mwr/replay/start", "mwr.RunStart"),
+        ("/mwr/replay/tick", "mwr.TickRow"),
+        ("/mwr/replay/end", "mwr.RunEnd"),
+    ] {
+        let (n, s) = count(topic);
+        assert!(n > 0, "{topic} is empty");
+        assert_eq!(s.as_deref(), Some(schema), "{topic}");
+    }
+    // One pose per 15 ms tick and one sample per 5 ms, over the run.
+    let near = |n: u64, period_s: f64| (n as f64 / (duration_s / period_s) - 1.0).abs() <= 0.02;
+    let (poses, _) = count("/mwr/pose");
+    let (samples, _) = count("/mcu/sample");
+    assert!(near(poses, 0.015), "{poses} poses over {duration_s} s");
+    assert!(near(samples, 0.005), "{samples} samples over {duration_s} s");
+    let names: Vec<_> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
+    for a in ["robot.json", "calibration.json", "path.json"] {
+        assert!(names.iter().any(|n| n == a), "{a} attached: {names:?}");
+    }
+    assert!(summary.metadata_indexes.iter().any(|m| m.name == "mwr.run"));
+
+    // Replayed through the same code: every pose reproduced.
+    let rec = read(&bytes).unwrap();
+    let exact = replay(&rec, None);
+    assert_eq!(exact.ticks as u64, poses);
+    assert!(exact.max_position_diff_mm <= 1e-9, "{} mm", exact.max_position_diff_mm);
+    assert!(exact.max_heading_diff_deg <= 1e-9);
+    assert!(exact.fault.is_none(), "{:?}", exact.fault);
+    assert_eq!(exact.recorded_end.as_ref().unwrap().state.name(), "completed");
+
+    // Twice the mouse spacing: every heading change dφ = (Δx₁ − Δx₂)/D
+    // halves, so the heading's excursion from the start does too.
+    let robot = rec.robot.clone().expect("the robot is attached");
+    let wide = RobotDescription { mouse_spacing_mm: 2.0 * robot.mouse_spacing_mm, ..robot };
+    let other = replay(&rec, Some(&wide));
+    let h0 = rec.start.state.pose.heading_deg();
+    let swing = exact.poses.iter().map(|p| (p.recorded[2] - h0).abs()).fold(0.0, f64::max);
+    assert!(swing > 0.05, "the run must turn a little for the test to mean something: {swing}°");
+    for p in &other.poses {
+        let want = h0 + 0.5 * (p.recorded[2] - h0);
+        assert!((p.replayed[2] - want).abs() < 1e-6, "at {} s: {} vs {want}", p.t_s, p.replayed[2]);
+    }
+    assert!(other.max_position_diff_mm > 0.0);
+}
