@@ -102,3 +102,21 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
     }
     assert!(other.max_position_diff_mm > 0.0);
 }
+
+#[test]
+fn foxglove_stays_on_loopback_and_can_be_turned_off() {
+    // The protocol has no way to carry the token: a non-loopback address is
+    // refused, with or without one, naming the way out.
+    for extra in [
+        &["--foxglove", "0.0.0.0:0"][..],
+        &["--bind", "0.0.0.0:0", "--token", "t0k", "--foxglove", "0.0.0.0:0"],
+    ] {
+        let err = Daemon::try_start(&temp_dir("fx-refused"), extra).err().expect("must refuse to start");
+        assert!(err.contains("cannot carry") && err.contains("--no-foxglove"), "{err}");
+    }
+    let d = Daemon::start(&temp_dir("fx-off"), &["--no-foxglove"]);
+    assert!(d.get("/api/status").1["foxglove_url"].is_null());
+    let d = Daemon::start(&temp_dir("fx-on"), &[]);
+    let url = d.get("/api/status").1["foxglove_url"].as_str().unwrap().to_string();
+    assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
+}

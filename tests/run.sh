@@ -33,3 +33,9 @@ sh tests/api_contract.sh
 
 # The scripting example against a daemon on the twin (standard library only).
 sh tests/python_client.sh
+
+# The Foxglove server against Foxglove's own client (@foxglove/ws-protocol from npm).
+sh tests/foxglove_client.sh
+
+# A run's MCAP file read by the Python mcap package, then replayed by `mwr replay`.
+sh tests/mcap_reader.sh

@@ -150,6 +150,10 @@ pub struct LoadCounters {
     pub ws_messages: AtomicU64,
     /// WebSocket clients that failed or were cut off.
     pub ws_failures: AtomicU64,
+    /// Foxglove messages received, all clients.
+    pub fx_messages: AtomicU64,
+    /// Foxglove clients that failed or were cut off.
+    pub fx_failures: AtomicU64,
     /// REST requests answered.
     pub rest_ok: AtomicU64,
     /// REST requests that failed.
@@ -169,6 +173,10 @@ pub struct LoadReport {
     pub ws_rate: f64,
     /// WebSocket failures.
     pub ws_failures: u64,
+    /// Foxglove messages per client per second (all topics).
+    pub fx_rate: f64,
+    /// Foxglove failures.
+    pub fx_failures: u64,
     /// REST requests per second.
     pub rest_rate: f64,
     /// REST latency p50 / p99, ms.
@@ -211,11 +219,13 @@ pub fn post_json(
     if code >= 400 { Err(format!("{code}: {v}")) } else { Ok(v) }
 }
 
-/// Drives `clients` WebSocket clients and `rest_workers` REST clients
-/// against the daemon at `addr` for `duration`, keeping a run active.
+/// Drives `clients` WebSocket clients, `fx_clients` Foxglove clients
+/// (subscribed to every topic) and `rest_workers` REST clients against the
+/// daemon at `addr` for `duration`, keeping a run active (and recorded).
 pub async fn load(
     addr: &str,
     clients: usize,
+    fx_clients: usize,
     rest_workers: usize,
     duration: Duration,
 ) -> Result<LoadReport, String> {
@@ -230,6 +240,13 @@ pub async fn load(
     for _ in 0..clients {
         let (c, url) = (counters.clone(), format!("ws://{addr}/api/ws"));
         tasks.push(tokio::spawn(async move { ws_client(&url, deadline, &c).await }));
+    }
+    if fx_clients > 0 {
+        let url = status["foxglove_url"].as_str().ok_or("the daemon runs no Foxglove server")?.to_string();
+        for _ in 0..fx_clients {
+            let (c, url) = (counters.clone(), url.clone());
+            tasks.push(tokio::spawn(async move { fx_client(&url, deadline, &c).await }));
+        }
     }
     let latencies = Arc::new(std::sync::Mutex::new(Vec::<f64>::new()));
     let mut workers = Vec::new();
@@ -266,6 +283,8 @@ pub async fn load(
         ticks: status["loop"]["ticks"].as_u64().unwrap_or(0) - ticks0,
         ws_rate: counters.ws_messages.load(Ordering::Relaxed) as f64 / clients.max(1) as f64 / secs,
         ws_failures: counters.ws_failures.load(Ordering::Relaxed),
+        fx_rate: counters.fx_messages.load(Ordering::Relaxed) as f64 / fx_clients.max(1) as f64 / secs,
+        fx_failures: counters.fx_failures.load(Ordering::Relaxed),
         rest_rate: counters.rest_ok.load(Ordering::Relaxed) as f64 / secs,
         rest_latency_ms: (q(&lat, 0.5), q(&lat, 0.99)),
         rest_failed: counters.rest_failed.load(Ordering::Relaxed),
@@ -286,6 +305,52 @@ async fn ws_client(url: &str, deadline: Instant, c: &LoadCounters) {
             }
             Ok(_) => {
                 c.ws_failures.fetch_add(1, Ordering::Relaxed);
+                return;
+            }
+            Err(_) => return,
+        }
+    }
+}
+
+/// A Foxglove client that subscribes to every advertised topic and counts
+/// the messages (the SDK server's subprotocol, `foxglove.sdk.v1`).
+async fn fx_client(url: &str, deadline: Instant, c: &LoadCounters) {
+    use futures_util::{SinkExt, StreamExt};
+    use tokio_tungstenite::tungstenite::{Message, client::IntoClientRequest};
+    let Ok(mut req) = url.into_client_request() else { return };
+    req.headers_mut().insert("Sec-WebSocket-Protocol", "foxglove.sdk.v1".parse().expect("literal"));
+    let Ok((mut ws, _)) = tokio_tungstenite::connect_async(req).await else {
+        c.fx_failures.fetch_add(1, Ordering::Relaxed);
+        return;
+    };
+    let mut next_sub = 1u64;
+    while Instant::now() < deadline {
+        match tokio::time::timeout_at(deadline.into(), ws.next()).await {
+            Ok(Some(Ok(Message::Binary(_)))) => {
+                c.fx_messages.fetch_add(1, Ordering::Relaxed);
+            }
+            Ok(Some(Ok(Message::Text(t)))) => {
+                let Ok(v) = serde_json::from_str::<serde_json::Value>(&t) else { continue };
+                if v["op"] == "advertise" {
+                    let subs: Vec<_> = v["channels"]
+                        .as_array()
+                        .into_iter()
+                        .flatten()
+                        .map(|ch| {
+                            next_sub += 1;
+                            serde_json::json!({ "id": next_sub, "channelId": ch["id"] })
+                        })
+                        .collect();
+                    let msg = serde_json::json!({ "op": "subscribe", "subscriptions": subs }).to_string();
+                    if ws.send(Message::text(msg)).await.is_err() {
+                        c.fx_failures.fetch_add(1, Ordering::Relaxed);
+                        return;
+                    }
+                }
+            }
+            Ok(Some(Ok(_))) => {}
+            Ok(_) => {
+                c.fx_failures.fetch_add(1, Ordering::Relaxed);
                 return;
             }
             Err(_) => return,

@@ -77,6 +77,9 @@ pub struct PerfArgs {
     /// WebSocket clients.
     #[arg(long, default_value_t = 100)]
     clients: usize,
+    /// Foxglove clients, each subscribed to every topic.
+    #[arg(long, default_value_t = 5)]
+    foxglove_clients: usize,
     /// REST clients (each ~50 requests/s).
     #[arg(long, default_value_t = 4)]
     rest: usize,
@@ -213,7 +216,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
 }
 
 fn row(name: &str, s: &PeriodSummary, extra: &str) {
-    println!("{name:<34} {:>8.3} {:>8.3} {:>8.3} {:>9.3}  {extra}", s.p50, s.p99, s.max, s.p99_jitter);
+    println!("{name:<56} {:>8.3} {:>8.3} {:>8.3} {:>9.3}  {extra}", s.p50, s.p99, s.max, s.p99_jitter);
 }
 
 fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
@@ -226,7 +229,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with session + supervisor + run\n");
 
     let period = Duration::from_millis(15);
-    println!("{:<34} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
+    println!("{:<56} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
     let (base, base_over) = perf::timer_baseline(period, Duration::from_secs_f64(a.baseline_s));
     let expected = (a.baseline_s / period.as_secs_f64()) as u64;
     row(
@@ -241,7 +244,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         None => {
             let data = std::env::temp_dir().join(format!("mwr-bench-{}", std::process::id()));
             let mut c = Command::new(std::env::current_exe()?)
-                .args(["serve", "--bind", "127.0.0.1:0", "--data"])
+                .args(["serve", "--bind", "127.0.0.1:0", "--foxglove", "127.0.0.1:0", "--data"])
                 .arg(&data)
                 .stdout(Stdio::piped())
                 .stderr(Stdio::null())
@@ -265,7 +268,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
             }
             tokio::time::sleep(Duration::from_millis(100)).await;
         }
-        perf::load(&addr, a.clients, a.rest, Duration::from_secs_f64(a.duration_s)).await
+        perf::load(&addr, a.clients, a.foxglove_clients, a.rest, Duration::from_secs_f64(a.duration_s)).await
     });
     if let Some((mut c, data)) = child {
         let _ = Command::new("kill").arg("-TERM").arg(c.id().to_string()).status();
@@ -274,14 +277,19 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     }
     let r = report.map_err(|e| anyhow::anyhow!("load test against {addr}: {e}"))?;
     row(
-        &format!("daemon, {} WS + {} REST, {:.0} s", a.clients, a.rest, a.duration_s),
+        &format!(
+            "daemon, {} WS + {} Foxglove + {} REST, recording, {:.0} s",
+            a.clients, a.foxglove_clients, a.rest, a.duration_s
+        ),
         &r.loop_periods,
         &format!("{} ticks, {} overruns", r.ticks, r.overruns),
     );
     println!(
-        "\nWebSocket: {:.1} messages/s per client ({} failures); REST: {:.0} requests/s, latency p50 {:.2} ms, p99 {:.2} ms ({} failed); {} runs driven",
+        "\nWebSocket: {:.1} messages/s per client ({} failures); Foxglove: {:.0} messages/s per client ({} failures); REST: {:.0} requests/s, latency p50 {:.2} ms, p99 {:.2} ms ({} failed); {} runs driven",
         r.ws_rate,
         r.ws_failures,
+        r.fx_rate,
+        r.fx_failures,
         r.rest_rate,
         r.rest_latency_ms.0,
         r.rest_latency_ms.1,

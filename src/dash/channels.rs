@@ -481,3 +481,84 @@ const LOOP_SCHEMA: &str = r#"{"type":"object","title":"mwr.Loop","properties":{
 const RUN_SCHEMA: &str = r#"{"type":"object","title":"mwr.RunState","properties":{
 "state":{"type":"string","enum":["idle","running","completed","aborted","failed","interrupted"]},
 "run_id":{"type":["integer","null"]},"reason":{"type":["string","null"]}}}"#;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const ALL: [&str; 12] = [
+        topic::POSE,
+        topic::TF,
+        topic::ROBOT,
+        topic::PATH,
+        topic::TRAIL,
+        topic::REFERENCE,
+        topic::ERROR,
+        topic::WHEELS,
+        topic::MICE,
+        topic::LINK,
+        topic::LOOP,
+        topic::RUN,
+    ];
+
+    /// The shipped layout names only topics (and fields) that exist: a
+    /// renamed topic would leave a panel empty.
+    #[test]
+    fn the_layout_shows_topics_that_exist() {
+        let layout: serde_json::Value =
+            serde_json::from_str(include_str!("../../dashboards/mwr.foxglove-layout.json")).unwrap();
+        let mut used = Vec::new();
+        for (id, cfg) in layout["configById"].as_object().unwrap() {
+            for p in cfg["paths"].as_array().into_iter().flatten() {
+                used.push((id.clone(), p["value"].as_str().unwrap().to_string()));
+            }
+            for t in cfg["topics"].as_object().into_iter().flatten().map(|(t, _)| t) {
+                used.push((id.clone(), t.clone()));
+            }
+            if let Some(t) = cfg["topicPath"].as_str() {
+                used.push((id.clone(), t.to_string()));
+            }
+        }
+        assert!(used.len() >= 10, "{used:?}");
+        let fields: [(&str, &[&str]); 4] = [
+            (topic::ERROR, &["error_mm"]),
+            (topic::WHEELS, &["pwm", "v_mm_s"]),
+            (topic::RUN, &["state"]),
+            (topic::LINK, &["state"]),
+        ];
+        for (panel, path) in used {
+            let (t, field) = path.split_once('.').unwrap_or((&path, ""));
+            assert!(ALL.contains(&t), "{panel} shows {t}, which is not published");
+            let field = field.split('[').next().unwrap();
+            if let Some((_, known)) = fields.iter().find(|(ft, _)| *ft == t).filter(|_| !field.is_empty()) {
+                assert!(known.contains(&field), "{panel}: {t} has no field {field}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_tick_lands_on_every_tick_topic_in_metres() {
+        let ctx = Context::new();
+        let mut ch = Channels::new(&ctx).unwrap();
+        let t = TickTelemetry {
+            t_s: 1.0,
+            run_id: Some(3),
+            pose: crate::supervisor::status::PoseJson { x_mm: 120.0, y_mm: -40.0, heading_deg: 90.0 },
+            reference: Some(crate::supervisor::status::PointJson { x_mm: 121.0, y_mm: -40.0 }),
+            error_mm: Some(1.0),
+            wheels: crate::supervisor::status::WheelsJson { v_mm_s: [1.0; 4], pwm: [60; 4] },
+            link_state: crate::supervisor::LinkPhase::Ready,
+            rotating: false,
+            estop: false,
+            degraded: false,
+        };
+        let pose = pose_at(t.pose.x_mm * 1e-3, t.pose.y_mm * 1e-3, t.pose.heading_deg.to_radians());
+        let p = pose.position.unwrap();
+        assert_eq!((p.x, p.y), (0.12, -0.04));
+        let q = pose.orientation.unwrap();
+        // 90° counter-clockwise about +z.
+        assert!((q.z - (0.5f64).sqrt()).abs() < 1e-12 && (q.w - (0.5f64).sqrt()).abs() < 1e-12);
+        ch.tick(&t, 1);
+        assert_eq!(ch.trail_run, Some(3));
+    }
+}

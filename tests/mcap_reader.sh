@@ -1,0 +1,33 @@
+#!/bin/sh
+# A run's recording read by a reader we did not write: the Python `mcap`
+# package (installed into target/venv-mcap) checks the channels, schemas,
+# counts and attachments of a recorded run; then `mwr replay` reproduces
+# its poses. Needs target/release/mwr (tests/run.sh builds it).
+set -eu
+cd "$(dirname "$0")/.."
+venv=target/venv-mcap
+if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import mcap' 2>/dev/null; then
+    echo "tests/mcap_reader.sh: installing the mcap package into $venv"
+    python3 -m venv "$venv"
+    "$venv/bin/pip" install -q mcap
+fi
+
+. tests/start_daemon.sh
+start_daemon
+J="Content-Type: application/json"
+path=$(curl -sf -H "$J" "http://$addr/api/paths" -d '{"name":"eight","preset":{"kind":"eight","size_mm":100}}' \
+    | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+run=$(curl -sf -H "$J" "http://$addr/api/runs" -d "{\"path_id\":$path,\"speed_mm_s\":30}" \
+    | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+state=running
+for _ in $(seq 1 300); do
+    state=$(curl -sf "http://$addr/api/runs/$run" | python3 -c 'import json, sys; print(json.load(sys.stdin)["state"])')
+    [ "$state" = running ] || break
+    sleep 0.2
+done
+[ "$state" = completed ] || { echo "mcap reader: run $run $state"; exit 1; }
+duration=$(curl -sf "http://$addr/api/runs/$run" | python3 -c 'import json, sys; print(json.load(sys.stdin)["metrics"]["duration_s"])')
+curl -sf -o "$data/run.mcap" "http://$addr/api/runs/$run/recording.mcap"
+"$venv/bin/python" tests/mcap_reader.py "$data/run.mcap" "$duration"
+./target/release/mwr replay "$data/run.mcap" | tee "$data/replay.log"
+grep -q "(reproduced)" "$data/replay.log" || { echo "mcap reader: mwr replay did not reproduce the poses"; exit 1; }
