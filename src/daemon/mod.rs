@@ -198,7 +198,11 @@ pub async fn serve(
         period: cfg.period,
         serial_path: serial,
         baud: cfg.baud,
-        supervisor: SupervisorConfig { period_s: cfg.period.as_secs_f64(), ..cfg.supervisor.clone() },
+        supervisor: SupervisorConfig {
+            period_s: cfg.period.as_secs_f64(),
+            record_samples: true,
+            ..cfg.supervisor.clone()
+        },
         linearizer,
     };
     let (recorder, recorder_thread) = crate::dash::recorder::spawn(recordings_dir(&cfg.data_dir))

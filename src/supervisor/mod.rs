@@ -78,6 +78,9 @@ pub struct SupervisorConfig {
     /// Localization counts as *degraded* above this fraction of samples
     /// lost over the last second.
     pub degraded_loss: f64,
+    /// Hand every sample of a run over as [`Record::Sample`] (for the
+    /// daemon's recorder); the lockstep harness has no use for them.
+    pub record_samples: bool,
 }
 
 impl Default for SupervisorConfig {
@@ -91,6 +94,7 @@ impl Default for SupervisorConfig {
             max_pwm_step: DEFAULT_MAX_PWM_STEP,
             max_gap_samples: 20,
             degraded_loss: 0.10,
+            record_samples: false,
         }
     }
 }
@@ -574,7 +578,9 @@ impl Supervisor {
     }
 
     fn on_sample(&mut self, now_s: f64, s: &Sample, out: &mut Actions) {
-        if let Some(Job::Run { id, .. }) = &self.job {
+        if let Some(Job::Run { id, .. }) = &self.job
+            && self.cfg.record_samples
+        {
             out.store.push(Record::Sample { run_id: *id, sample: *s });
         }
         if self.shutting_down && s.flags.contains(Flags::MOTORS_IDLE) {

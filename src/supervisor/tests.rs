@@ -493,3 +493,50 @@ fn the_bring_up_drives_one_wheel_at_a_time_and_stops_with_the_estop() {
     assert!(matches!(r.sup.doctor_job(), Some(DoctorJob::Failed { reason }) if reason.contains("e-stop")));
     assert!(!r.sup.busy());
 }
+
+#[test]
+fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_tick() {
+    let mut r = Rig::ready();
+    r.sup = Supervisor::new(
+        SupervisorConfig { record_samples: true, ..SupervisorConfig::default() },
+        ("paper".into(), Linearizer::paper()),
+    );
+    r.event(Event::PortOpened);
+    r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
+    r.counts = [[0, 3], [0, 3]];
+    r.period();
+    let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
+    let (res, a) = r.command(Command::StartRun(Box::new(RunStart {
+        id: 9,
+        path_id: 1,
+        path,
+        cfg: RunConfig::default(),
+    })));
+    assert_eq!(res, Ok(()));
+    let Some(Record::RunStarted(start)) = a.store.first() else { panic!("no RunStarted: {:?}", a.store) };
+    assert_eq!(
+        (start.id, start.prev_sample.map(|s| s.seq)),
+        (9, Some(r.seq)),
+        "the sample the next is differenced against"
+    );
+    assert_eq!(start.start.pose, r.sup.status().pose);
+    let a = r.period();
+    let samples: Vec<u32> = a
+        .store
+        .iter()
+        .filter_map(|x| match x {
+            Record::Sample { run_id: 9, sample } => Some(sample.seq),
+            _ => None,
+        })
+        .collect();
+    assert_eq!(samples, vec![r.seq - 2, r.seq - 1, r.seq]);
+    let seq = a.store.iter().find_map(|x| match x {
+        Record::Telemetry { sample_seq, .. } => Some(*sample_seq),
+        _ => None,
+    });
+    assert_eq!(seq, Some(Some(r.seq)), "the tick's pose includes the last sample");
+    // Without `record_samples` (the lockstep harness) no samples are handed over.
+    let mut plain = Rig::ready();
+    plain.running();
+    assert!(!plain.period().store.iter().any(|x| matches!(x, Record::Sample { .. })));
+}
