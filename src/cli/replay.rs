@@ -41,6 +41,9 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     let rec = read(&bytes).with_context(|| format!("{}", a.file.display()))?;
     let robot = a.robot.as_ref().map(|p| super::robot::read(p)).transpose()?;
+    if rec.truncated {
+        eprintln!("mwr: {} ends early (cut short by a crash?): replaying what it holds", a.file.display());
+    }
     let report = replay(&rec, robot.as_ref());
     if a.json {
         let poses: Vec<_> =

@@ -62,6 +62,8 @@ pub struct Recording {
     pub path: Option<std::sync::Arc<crate::control::path::Path>>,
     /// Messages per topic.
     pub counts: BTreeMap<String, usize>,
+    /// The file ends in the middle of a record (cut short by a crash).
+    pub truncated: bool,
 }
 
 /// Reads a recording from its bytes.
@@ -71,8 +73,14 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
     let mut ticks = Vec::new();
     let mut end = None;
     let mut counts = BTreeMap::<String, usize>::new();
-    for m in mcap::MessageStream::new(bytes)? {
-        let m = m?;
+    // A file cut short (a crash before the daemon recovered it) is read up
+    // to where it ends.
+    let mut truncated = false;
+    for m in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())? {
+        let Ok(m) = m else {
+            truncated = true;
+            break;
+        };
         let topic = m.channel.topic.clone();
         let n = counts.entry(topic.clone()).or_default();
         let index = *n;
@@ -87,7 +95,9 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
         }
     }
     let (mut robot, mut path) = (None, None);
-    for rec in mcap::read::LinearReader::new(bytes)?.map_while(Result::ok) {
+    for rec in mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
+        .map_while(Result::ok)
+    {
         if let mcap::records::Record::Attachment { header, data, .. } = rec {
             match header.name.as_str() {
                 "robot.json" => robot = serde_json::from_slice(&data).ok(),
@@ -100,7 +110,16 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
             }
         }
     }
-    Ok(Recording { start: start.ok_or(ReplayError::NoStart)?, samples, ticks, end, robot, path, counts })
+    Ok(Recording {
+        start: start.ok_or(ReplayError::NoStart)?,
+        samples,
+        ticks,
+        end,
+        robot,
+        path,
+        counts,
+        truncated,
+    })
 }
 
 /// One replayed tick.
