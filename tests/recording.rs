@@ -82,7 +82,8 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
     // Replayed through the same code: every pose reproduced.
     let rec = read(&bytes).unwrap();
     let exact = replay(&rec, None);
-    assert_eq!(exact.ticks as u64, poses);
+    // Every tick that drove has a row; the tick that ended the run has a pose only.
+    assert!((poses - 1..=poses).contains(&(exact.ticks as u64)), "{} rows, {poses} poses", exact.ticks);
     assert!(exact.max_position_diff_mm <= 1e-9, "{} mm", exact.max_position_diff_mm);
     assert!(exact.max_heading_diff_deg <= 1e-9);
     assert!(exact.fault.is_none(), "{:?}", exact.fault);
@@ -119,4 +120,39 @@ fn foxglove_stays_on_loopback_and_can_be_turned_off() {
     let d = Daemon::start(&temp_dir("fx-on"), &[]);
     let url = d.get("/api/status").1["foxglove_url"].as_str().unwrap().to_string();
     assert!(url.starts_with("ws://127.0.0.1:"), "{url}");
+}
+
+/// A run the daemon stopped for a fault: the replay's own judgement of the
+/// recorded samples (and their host times) finds the same fault.
+#[test]
+fn the_replay_finds_the_fault_the_daemon_stopped_for() {
+    let d = Daemon::start(&temp_dir("recording-faults"), &["--stale-ms", "250"]);
+    for (fault, words) in [
+        (r#"{"kind":"mouse_lifted","mouse":1,"duration_s":1}"#, "disagree"),
+        (r#"{"kind":"link_cut","duration_s":2}"#, "stale"),
+    ] {
+        d.wait_for("/api/status", Duration::from_secs(10), |s| {
+            s["link"]["state"] == "ready" && s["faults"].as_array().is_some_and(|f| f.is_empty())
+        });
+        // Forward (toward +y): a lifted mouse shows along the mice's common axis.
+        let path = d.line(270.0, 300.0);
+        let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+        assert_eq!(code, 201, "{v}");
+        let id = v["id"].as_i64().unwrap();
+        std::thread::sleep(Duration::from_millis(1500));
+        let (code, v) = d.send("POST", "/api/sim/faults", fault);
+        assert_eq!(code, 200, "{v}");
+        let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(20), |r| r["state"] != "running");
+        assert_eq!(r["state"], "aborted", "{r}");
+        assert!(r["reason"].as_str().unwrap().contains(words), "{r}");
+        let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
+        assert_eq!(code, 200);
+        let report = replay(&read(&bytes).unwrap(), None);
+        let found = report.fault.unwrap_or_else(|| panic!("no fault found replaying run {id} ({words})"));
+        assert!(found.reason.contains(words), "{found:?} vs {r}");
+        assert!(report.max_position_diff_mm <= 1e-9);
+        assert_eq!(report.recorded_end.unwrap().reason.as_deref(), r["reason"].as_str());
+        // Let the injected fault pass before the next run.
+        std::thread::sleep(Duration::from_millis(2500));
+    }
 }

@@ -345,6 +345,11 @@ impl Adapter {
             }
             self.record(ns, || Rec::Sent(*m));
         }
+        // Before the records: the tick at which a run stops is still in its
+        // recording (a replay judges the link's staleness at every tick).
+        if let Some(t) = &a.telemetry {
+            self.record(ns, || Rec::Tick(Box::new(*t)));
+        }
         for r in a.store {
             match r {
                 Record::RunStarted(r) => {
@@ -367,9 +372,6 @@ impl Adapter {
                     self.fit(records, stopped_because, activate)
                 }
             }
-        }
-        if let Some(t) = &a.telemetry {
-            self.record(ns, || Rec::Tick(Box::new(*t)));
         }
         if let Some(t) = a.telemetry
             && self.telemetry.receiver_count() > 0

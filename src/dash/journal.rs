@@ -44,6 +44,20 @@ pub struct RunStart {
     pub first_seq: u32,
     /// The localization-gap limit in effect, samples.
     pub max_gap_samples: u32,
+    /// The control period, s.
+    #[serde(default = "default_period_s")]
+    pub period_s: f64,
+    /// No sample for this long was a stale link, s.
+    #[serde(default = "default_stale_after_s")]
+    pub stale_after_s: f64,
+}
+
+fn default_period_s() -> f64 {
+    0.015
+}
+
+fn default_stale_after_s() -> f64 {
+    0.05
 }
 
 /// One tick of a run as stored, and the last sample integrated into it.

@@ -212,6 +212,8 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::Foxg
             prev_sample: r.prev_sample,
             first_seq: r.first_seq,
             max_gap_samples: r.max_gap_samples,
+            period_s: r.period_s,
+            stale_after_s: r.stale_after_s,
         },
         ns,
     );

@@ -5,9 +5,10 @@
 //! localization), starting from the localizer's recorded state; each
 //! recorded tick's pose is compared with the replayed one after the same
 //! sample. Each sample is also judged by the supervisor's own
-//! [`sample_fault`] and the localizer's mice-disagree flag, so a fault the
-//! daemon stopped for is found again, and one it did not (another robot
-//! description, say) would show.
+//! [`sample_fault`] and the localizer's mice-disagree flag, and each tick's
+//! sample age by its [`LinkWatch`] (on the recorded host times), so a fault
+//! the daemon stopped for is found again, and one it did not (another
+//! robot description, say) would show.
 //!
 //! With another robot description (`--robot`), localization runs with its
 //! mouse spacing and mountings instead: the difference to the recorded
@@ -22,7 +23,8 @@ use super::journal::{RunEnd, RunStart, TickRow, topic};
 use crate::control::localization::{Localizer, LocalizerConfig};
 use crate::robot::RobotDescription;
 use crate::session::{Event, Session, encode_into};
-use crate::supervisor::sample_fault;
+use crate::supervisor::link::LinkWatch;
+use crate::supervisor::{StopReason, sample_fault};
 
 /// Why a recording cannot be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -54,6 +56,9 @@ pub struct Recording {
     pub samples: Vec<(u64, Sample)>,
     /// The recorded ticks with their log time, ns.
     pub ticks: Vec<(u64, TickRow)>,
+    /// Every control tick's log time while recording (the live pose's), ns:
+    /// also the ticks at which the run had already stopped driving.
+    pub tick_times: Vec<u64>,
     /// How it ended, if the file says.
     pub end: Option<RunEnd>,
     /// The robot description attached.
@@ -72,6 +77,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
     let mut samples = Vec::new();
     let mut ticks = Vec::new();
     let mut end = None;
+    let mut tick_times = Vec::new();
     let mut counts = BTreeMap::<String, usize>::new();
     // A file cut short (a crash before the daemon recovered it) is read up
     // to where it ends.
@@ -91,6 +97,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
             topic::SAMPLE => samples.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
             topic::TICK => ticks.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
             topic::END => end = Some(serde_json::from_slice(&m.data).map_err(bad)?),
+            super::channels::topic::POSE => tick_times.push(m.log_time),
             _ => {}
         }
     }
@@ -114,6 +121,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
         start: start.ok_or(ReplayError::NoStart)?,
         samples,
         ticks,
+        tick_times,
         end,
         robot,
         path,
@@ -192,38 +200,34 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
     *session.localizer_mut() = Localizer::restored(cfg, &rec.start.state);
 
     let t0 = rec.samples.first().map_or(0, |s| s.0);
-    let mut fault = None;
+    let mut fault: Option<FoundFault> = None;
     let mut next = 0;
     let mut poses = Vec::with_capacity(rec.ticks.len());
     let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
+    // Feeds the next sample and judges it as the supervisor does.
+    let mut advance = |session: &mut Session, next: &mut usize, fault: &mut Option<FoundFault>| {
+        let (ns, s) = &rec.samples[*next];
+        feed(session, s, &mut events);
+        *next += 1;
+        if fault.is_none() {
+            let judged =
+                sample_fault(s, session.last_gap(), rec.start.max_gap_samples, rec.start.first_seq, true)
+                    .map(|r| r.to_string())
+                    .or_else(|| {
+                        session.localizer().mouse_fault().then(|| StopReason::MiceDisagree.to_string())
+                    });
+            *fault = judged.map(|reason| FoundFault {
+                sample_seq: s.seq,
+                after_s: ns.saturating_sub(t0) as f64 * 1e-9,
+                reason,
+            });
+        }
+    };
     for &(at_ns, ref tick) in &rec.ticks {
         // Feed samples up to the one this tick's pose was computed after.
         if let Some(seq) = tick.sample_seq {
             while next < rec.samples.len() && session.last_sample().is_none_or(|s| s.seq != seq) {
-                let (ns, s) = &rec.samples[next];
-                feed(&mut session, s, &mut events);
-                next += 1;
-                if fault.is_none() {
-                    let judged = sample_fault(
-                        s,
-                        session.last_gap(),
-                        rec.start.max_gap_samples,
-                        rec.start.first_seq,
-                        true,
-                    )
-                    .map(|r| r.to_string())
-                    .or_else(|| {
-                        session
-                            .localizer()
-                            .mouse_fault()
-                            .then(|| crate::supervisor::StopReason::MiceDisagree.to_string())
-                    });
-                    fault = judged.map(|reason| FoundFault {
-                        sample_seq: s.seq,
-                        after_s: ns.saturating_sub(t0) as f64 * 1e-9,
-                        reason,
-                    });
-                }
+                advance(&mut session, &mut next, &mut fault);
             }
         }
         let p = session.pose();
@@ -234,6 +238,19 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
         max_head = max_head.max((replayed[2] - recorded[2]).abs());
         poses.push(ReplayedTick { at_ns, t_s: r.t_s, recorded, replayed });
     }
+    // Samples after the last tick: the one that ended the run may be among them.
+    while next < rec.samples.len() {
+        advance(&mut session, &mut next, &mut fault);
+    }
+    // The link's staleness, judged as the supervisor judges it: at every
+    // control tick (the live pose's log times), on the host's clock, on
+    // on-time ticks only. The earlier of the two faults is the one.
+    let stale = stale_fault(rec, t0);
+    if let Some(st) = stale
+        && fault.as_ref().is_none_or(|f| st.after_s < f.after_s)
+    {
+        fault = Some(st);
+    }
     ReplayReport {
         samples: next,
         ticks: poses.len(),
@@ -243,4 +260,28 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
         recorded_end: rec.end.clone(),
         poses,
     }
+}
+
+/// The first tick at which the supervisor's link watch would have called
+/// the link stale, from the recorded tick and sample times.
+fn stale_fault(rec: &Recording, t0: u64) -> Option<FoundFault> {
+    let mut link = LinkWatch::default();
+    let mut i = 0;
+    let mut last: Option<&(u64, Sample)> = None;
+    for &at_ns in &rec.tick_times {
+        while i < rec.samples.len() && rec.samples[i].0 <= at_ns {
+            last = Some(&rec.samples[i]);
+            i += 1;
+        }
+        let on_time = link.tick(at_ns as f64 * 1e-9, rec.start.period_s);
+        let age_s = last.map_or(f64::INFINITY, |(ns, _)| at_ns.saturating_sub(*ns) as f64 * 1e-9);
+        if link.judge_stale(age_s, rec.start.stale_after_s, on_time) {
+            return Some(FoundFault {
+                sample_seq: last.map_or(0, |(_, s)| s.seq),
+                after_s: at_ns.saturating_sub(t0) as f64 * 1e-9,
+                reason: StopReason::LinkStale(Some(age_s * 1e3)).to_string(),
+            });
+        }
+    }
+    None
 }

@@ -39,6 +39,8 @@ impl Supervisor {
                     prev_sample: self.session.last_sample().copied(),
                     first_seq,
                     max_gap_samples: self.cfg.max_gap_samples,
+                    period_s: self.cfg.period_s,
+                    stale_after_s: self.cfg.stale_after_s,
                     calibration: self.linearizer.0.clone(),
                     curves: Actuation::ALL.map(|a| *lin.curve(a)),
                     v_max_mm_s: lin.v_max_mm_s(),

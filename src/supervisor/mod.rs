@@ -271,6 +271,10 @@ pub struct RunRecording {
     pub first_seq: u32,
     /// [`SupervisorConfig::max_gap_samples`] in effect.
     pub max_gap_samples: u32,
+    /// [`SupervisorConfig::period_s`] in effect.
+    pub period_s: f64,
+    /// [`SupervisorConfig::stale_after_s`] in effect.
+    pub stale_after_s: f64,
     /// The active calibration's name.
     pub calibration: String,
     /// Its curves, as the run uses them.
