@@ -93,7 +93,7 @@ fn every_controller_ends_completed_on_a_robot_unlike_its_calibration() {
     for scale in [0.9, 1.1] {
         for p in paths() {
             for c in [ControllerKind::Lag, ControllerKind::Ik] {
-                check(p.clone(), c, scale);
+                check(p, c, scale);
             }
         }
     }
@@ -103,7 +103,7 @@ fn every_controller_ends_completed_on_a_robot_unlike_its_calibration() {
 fn lag_plus_reaches_the_end_in_tolerance_despite_the_dead_zones() {
     for scale in [0.9, 1.1] {
         for p in paths() {
-            let (settled, final_mm) = check(p.clone(), ControllerKind::LagPlus, scale);
+            let (settled, final_mm) = check(p, ControllerKind::LagPlus, scale);
             assert_eq!(settled, Settled::InTolerance, "lag_plus on {p:?} ×{scale}: {final_mm:.2} mm");
         }
     }

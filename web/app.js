@@ -125,6 +125,12 @@ async function poll() {
     $('estop').classList.toggle('latched', s.estop);
     const faults = s.faults.filter(f => !f.startsWith('the robot link') && !f.startsWith('the e-stop'));
     if (s.link.degraded) faults.push(`link degraded: ${(s.link.loss_fraction * 100).toFixed(0)} % of samples lost`);
+    const fx = $('foxglove');
+    if (s.foxglove_app_url && fx.href !== s.foxglove_app_url) {
+      fx.href = s.foxglove_app_url;
+      fx.title = `open the live robot in Foxglove (${s.foxglove_url}; layout: dashboards/mwr.foxglove-layout.json)`;
+    }
+    fx.classList.toggle('hidden', !s.foxglove_app_url);
     $('faults').textContent = faults.join(' · ');
     $('faults').classList.toggle('hidden', faults.length === 0);
     $('estop-clear').classList.toggle('hidden', !s.estop);

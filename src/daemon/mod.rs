@@ -216,7 +216,7 @@ pub async fn serve(
             let server = crate::dash::live::LiveServer::start(addr, "mwr").await?;
             let url = format!("ws://{}:{}", addr.ip(), server.port());
             tracing::info!("Foxglove: open {url} in Foxglove or Lichtblick");
-            foxglove_url = Some(url);
+            foxglove_url = Some((url, server.app_url()));
             let control = control.clone();
             Some(tokio::spawn(async move {
                 let stopped = async move {

@@ -74,6 +74,11 @@ impl LiveServer {
         self.handle.port()
     }
 
+    /// A link that opens Foxglove connected to this server.
+    pub fn app_url(&self) -> String {
+        self.handle.app_url().to_string()
+    }
+
     /// Clients connected now.
     pub fn clients(&self) -> usize {
         self.handle.client_count()

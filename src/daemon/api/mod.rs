@@ -63,8 +63,9 @@ pub struct AppState {
     pub robot_file: Option<std::path::PathBuf>,
     /// Where the run recordings are.
     pub recordings: std::path::PathBuf,
-    /// The Foxglove server's address for clients, if it runs.
-    pub foxglove_url: Option<String>,
+    /// The Foxglove server's address for clients, and a link opening
+    /// Foxglove on it, if it runs.
+    pub foxglove_url: Option<(String, String)>,
 }
 
 /// Shared state as handlers receive it.

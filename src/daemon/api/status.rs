@@ -172,6 +172,8 @@ pub struct StatusResponse {
     /// The Foxglove WebSocket server to open in Foxglove or Lichtblick
     /// (`ws://127.0.0.1:8765`), if it runs.
     pub foxglove_url: Option<String>,
+    /// A link that opens the Foxglove app connected to it.
+    pub foxglove_app_url: Option<String>,
 }
 
 /// The loop's state, or 503 once it has stopped.
@@ -250,7 +252,8 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
         faults: sup.faults.clone(),
         ws_clients: state.control.telemetry.receiver_count(),
         sim: state.twin.is_some(),
-        foxglove_url: state.foxglove_url.clone(),
+        foxglove_url: state.foxglove_url.as_ref().map(|u| u.0.clone()),
+        foxglove_app_url: state.foxglove_url.as_ref().map(|u| u.1.clone()),
     }))
 }
 
