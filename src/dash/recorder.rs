@@ -172,7 +172,6 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::Foxg
     // the periodic flush rather than by size.
     let opts = McapWriteOptions::new().compression(None).chunk_size(None);
     let mcap = ctx.mcap_writer_with_options(opts).create_new_buffered_file(&path)?;
-    let json = |v: &dyn erased::Json| v.to_json();
     let attach = |name: &str, data: Vec<u8>| {
         mcap.attach(&McapAttachment {
             log_time: ns,
@@ -189,7 +188,7 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::Foxg
         "v_max_mm_s": r.v_max_mm_s,
         "actuations": r.curves,
     });
-    attach("calibration.json", serde_json::to_vec_pretty(&calibration).unwrap_or_default())?;
+    attach("calibration.json", json(&calibration))?;
     let mut meta = BTreeMap::new();
     meta.insert("run_id".to_string(), r.id.to_string());
     meta.insert("path_id".to_string(), r.path_id.to_string());
@@ -231,16 +230,9 @@ fn finish(o: Open, ns: u64, state: RunState, reason: Option<String>) {
     }
 }
 
-/// JSON for attachments, without a generic parameter in the closure.
-mod erased {
-    pub trait Json {
-        fn to_json(&self) -> Vec<u8>;
-    }
-    impl<T: serde::Serialize> Json for T {
-        fn to_json(&self) -> Vec<u8> {
-            serde_json::to_vec_pretty(self).unwrap_or_default()
-        }
-    }
+/// An attachment's JSON.
+fn json<T: serde::Serialize + ?Sized>(v: &T) -> Vec<u8> {
+    serde_json::to_vec_pretty(v).unwrap_or_default()
 }
 
 /// Why a recording could not be recovered.
