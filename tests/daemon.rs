@@ -313,6 +313,7 @@ fn every_documented_operation_exists_and_metrics_are_exported() {
     for name in [
         "mwr_loop_jitter_seconds_bucket",
         "mwr_loop_overruns_total",
+        "mwr_loop_missed_ticks_total",
         "mwr_link_frames_ok_total",
         "mwr_link_reconnects_total",
     ] {

@@ -1,9 +1,10 @@
 """A run's MCAP file as the independent Python `mcap` package reads it.
 
-Usage: python mcap_reader.py FILE DURATION_S
+Usage: python mcap_reader.py FILE DURATION_S MISSED_TICKS
 Checks the channel list and schemas, message counts against the run's
-duration (one pose per 15 ms tick, one sample per 5 ms, within 2 %), and
-the attachments; prints the figures.
+duration (one pose per 15 ms tick, less the control periods the loop
+missed; one sample per 5 ms; within 2 %), and the attachments; prints the
+figures.
 """
 import json
 import sys
@@ -37,7 +38,7 @@ def fail(why):
     sys.exit(1)
 
 
-def main(path, duration_s):
+def main(path, duration_s, missed):
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -65,7 +66,7 @@ def main(path, duration_s):
                     fail(f"samples out of order: {s['seq']} after {last_sample}")
                 last_sample = s["seq"]
         for topic, period in PERIODS.items():
-            expected = duration_s / period
+            expected = duration_s / period - (missed if period == 0.015 else 0)
             if abs(counts.get(topic, 0) / expected - 1) > 0.02:
                 fail(f"{topic}: {counts.get(topic, 0)} messages, expected {expected:.0f} ± 2 %")
         attachments = sorted(a.name for a in reader.iter_attachments())
@@ -75,11 +76,11 @@ def main(path, duration_s):
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         if "mwr.run" not in metadata:
             fail("no mwr.run metadata")
-    print(f"mcap reader: {len(topics)} channels with schemas; over {duration_s:.2f} s: "
+    print(f"mcap reader: {len(topics)} channels with schemas; over {duration_s:.2f} s ({missed} periods missed): "
           + ", ".join(f"{t} {counts[t]}" for t in PERIODS)
           + f"; attachments {', '.join(attachments)} (robot {robot['name']!r}); "
           + f"controller {metadata['mwr.run'].get('controller')}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]))
+    main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]))

@@ -15,6 +15,8 @@ fi
 . tests/start_daemon.sh
 start_daemon
 J="Content-Type: application/json"
+missed() { curl -sf "http://$addr/api/status" | python3 -c 'import json, sys; print(json.load(sys.stdin)["loop"]["missed_ticks"])'; }
+missed_before=$(missed)
 path=$(curl -sf -H "$J" "http://$addr/api/paths" -d '{"name":"eight","preset":{"kind":"eight","size_mm":100}}' \
     | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
 run=$(curl -sf -H "$J" "http://$addr/api/runs" -d "{\"path_id\":$path,\"speed_mm_s\":30}" \
@@ -28,6 +30,6 @@ done
 [ "$state" = completed ] || { echo "mcap reader: run $run $state"; exit 1; }
 duration=$(curl -sf "http://$addr/api/runs/$run" | python3 -c 'import json, sys; print(json.load(sys.stdin)["metrics"]["duration_s"])')
 curl -sf -o "$data/run.mcap" "http://$addr/api/runs/$run/recording.mcap"
-"$venv/bin/python" tests/mcap_reader.py "$data/run.mcap" "$duration"
+"$venv/bin/python" tests/mcap_reader.py "$data/run.mcap" "$duration" $(($(missed) - missed_before))
 ./target/release/mwr replay "$data/run.mcap" | tee "$data/replay.log"
 grep -q "(reproduced)" "$data/replay.log" || { echo "mcap reader: mwr replay did not reproduce the poses"; exit 1; }

@@ -10,8 +10,12 @@ use mwr::dash::replay::{read, replay};
 use mwr::robot::RobotDescription;
 use support::{Daemon, temp_dir};
 
-/// Runs an 8 on the twin and returns its recording and its duration.
-fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64) {
+/// Runs an 8 on the twin and returns its recording, its duration and the
+/// control periods the loop missed meanwhile (a host that pauses the VM
+/// takes ticks away; they are counted, not hidden).
+fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64, u64) {
+    let missed = || d.get("/api/status").1["loop"]["missed_ticks"].as_u64().unwrap();
+    let missed_before = missed();
     let (code, p) =
         d.send("POST", "/api/paths", r#"{"name":"eight","preset":{"kind":"eight","size_mm":100}}"#);
     assert_eq!(code, 201, "{p}");
@@ -25,13 +29,13 @@ fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64) {
     assert_eq!(r["state"], "completed", "{r}");
     let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
     assert_eq!(code, 200);
-    (bytes, r["metrics"]["duration_s"].as_f64().unwrap())
+    (bytes, r["metrics"]["duration_s"].as_f64().unwrap(), missed() - missed_before)
 }
 
 #[test]
 fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_heading() {
     let d = Daemon::start(&temp_dir("recording"), &["--stale-ms", "250"]);
-    let (bytes, duration_s) = recorded_eight(&d);
+    let (bytes, duration_s, missed) = recorded_eight(&d);
 
     // The mcap crate's reader: every topic, with its schema, counted.
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
@@ -67,12 +71,16 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
         assert!(n > 0, "{topic} is empty");
         assert_eq!(s.as_deref(), Some(schema), "{topic}");
     }
-    // One pose per 15 ms tick and one sample per 5 ms, over the run.
-    let near = |n: u64, period_s: f64| (n as f64 / (duration_s / period_s) - 1.0).abs() <= 0.02;
+    // One pose per 15 ms tick (but none for a period the loop missed) and
+    // one sample per 5 ms, over the run.
+    let near = |n: u64, expected: f64| (n as f64 / expected - 1.0).abs() <= 0.02;
     let (poses, _) = count("/mwr/pose");
     let (samples, _) = count("/mcu/sample");
-    assert!(near(poses, 0.015), "{poses} poses over {duration_s} s");
-    assert!(near(samples, 0.005), "{samples} samples over {duration_s} s");
+    assert!(
+        near(poses, duration_s / 0.015 - missed as f64),
+        "{poses} poses over {duration_s} s, {missed} missed"
+    );
+    assert!(near(samples, duration_s / 0.005), "{samples} samples over {duration_s} s");
     let names: Vec<_> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
     for a in ["robot.json", "calibration.json", "path.json"] {
         assert!(names.iter().any(|n| n == a), "{a} attached: {names:?}");

@@ -16,6 +16,9 @@ pub struct PeriodStats {
     pub ticks: u64,
     /// Ticks that ran late (missed expiries, or took longer than a period).
     pub overruns: u64,
+    /// Timer expiries that found the loop still busy (or paused) and were
+    /// folded into the next tick: periods with no tick at all.
+    pub missed: u64,
     /// Histogram of |period − nominal| for Prometheus, by [`JITTER_BUCKETS_MS`].
     pub jitter_buckets: [u64; JITTER_BUCKETS_MS.len()],
 }
@@ -30,6 +33,7 @@ impl Default for PeriodStats {
             next: 0,
             ticks: 0,
             overruns: 0,
+            missed: 0,
             jitter_buckets: [0; JITTER_BUCKETS_MS.len()],
         }
     }

@@ -57,6 +57,8 @@ pub struct LoopFigures {
     pub ticks: u64,
     /// Ticks that ran late.
     pub overruns: u64,
+    /// Periods that had no tick (the timer expired while the loop was late).
+    pub missed: u64,
     /// Nominal period, ms.
     pub period_nominal_ms: f64,
     /// Real-time scheduling granted.
@@ -313,6 +315,7 @@ impl Adapter {
         }
         if missed > 1 {
             self.stats.overruns += 1;
+            self.stats.missed += missed - 1;
         }
         self.last_tick = Some(now);
         if !self.link.is_open() && self.link.try_open(now) {
@@ -392,6 +395,7 @@ impl Adapter {
             figures: LoopFigures {
                 ticks: self.stats.ticks,
                 overruns: self.stats.overruns,
+                missed: self.stats.missed,
                 period_nominal_ms: self.cfg.period.as_secs_f64() * 1e3,
                 realtime: self.realtime,
                 periods_ms: self.window.clone(),

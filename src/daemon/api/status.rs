@@ -93,6 +93,9 @@ pub struct LoopJson {
     pub ticks: u64,
     /// Ticks that ran late.
     pub overruns: u64,
+    /// Periods that had no tick at all (the timer expired while the loop
+    /// was late, or the host paused it).
+    pub missed_ticks: u64,
     /// Periods in the window.
     pub window: usize,
     /// Periods.
@@ -217,6 +220,7 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
         control_loop: LoopJson {
             ticks: f.ticks,
             overruns: f.overruns,
+            missed_ticks: f.missed,
             window: f.periods_ms.len(),
             period_ms: PeriodJson {
                 nominal: f.period_nominal_ms,
@@ -270,6 +274,7 @@ pub async fn metrics(State(state): State<Shared>) -> ApiResult<impl IntoResponse
     };
     counter("mwr_loop_ticks_total", "Control ticks handled.", f.ticks);
     counter("mwr_loop_overruns_total", "Ticks that ran late.", f.overruns);
+    counter("mwr_loop_missed_ticks_total", "Periods that had no tick.", f.missed);
     counter("mwr_link_frames_ok_total", "Frames decoded from the robot.", sup.frames_ok);
     counter("mwr_link_frames_bad_total", "Frames rejected (CRC, COBS, oversize, unknown).", sup.frames_bad);
     counter("mwr_link_bytes_in_total", "Bytes read from the serial port.", s.link.bytes_in);
