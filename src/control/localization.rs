@@ -16,6 +16,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Pose, Vec2};
+use crate::robot::RobotDescription;
 use crate::robot::description::MouseMount;
 
 /// How body displacements are integrated into the world pose.
@@ -53,6 +54,13 @@ pub struct LocalizerConfig {
     /// How each mouse's sensor sits on the robot (from the robot
     /// description). Default: axes aligned with the robot's.
     pub mounts: [MouseMount; 2],
+}
+
+impl LocalizerConfig {
+    /// This tuning with `robot`'s mouse spacing and mountings.
+    pub fn with_robot(self, robot: &RobotDescription) -> Self {
+        Self { mouse_spacing_mm: robot.mouse_spacing_mm, mounts: robot.mice.both(), ..self }
+    }
 }
 
 impl Default for LocalizerConfig {

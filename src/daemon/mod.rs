@@ -219,9 +219,7 @@ pub async fn serve(
             foxglove_url = Some((url, server.app_url()));
             let control = control.clone();
             Some(tokio::spawn(async move {
-                let stopped = async move {
-                    let _ = foxglove_stopped.await;
-                };
+                let stopped = async { drop(foxglove_stopped.await) };
                 if let Err(e) = crate::dash::live::publish(server, control, stopped).await {
                     tracing::warn!(error = %e, "the Foxglove publisher stopped");
                 }

@@ -13,7 +13,6 @@
 //! the robot frame, x right, y forward, origin at mouse 1 (the robot's
 //! centre), rotated by the heading about +z (counter-clockwise).
 
-use std::collections::BTreeMap;
 use std::sync::Arc;
 
 use foxglove::messages::{
@@ -441,16 +440,11 @@ fn robot_entity(r: &RobotDescription, ts: Timestamp) -> SceneEntity {
         size: Some(Vector3 { x: 0.012, y: 0.012, z: 0.012 }),
         color: Some(rgba(0.8, 0.2, 0.2, 1.0)),
     };
-    let mut meta = BTreeMap::new();
-    meta.insert("name", r.name.clone());
     SceneEntity {
         lines: vec![outline],
         cubes: wheels,
         spheres: vec![mouse(0.0), mouse(r.mouse_spacing_mm * 1e-3)],
-        metadata: meta
-            .into_iter()
-            .map(|(k, v)| foxglove::messages::KeyValuePair { key: k.into(), value: v })
-            .collect(),
+        metadata: vec![foxglove::messages::KeyValuePair { key: "name".into(), value: r.name.clone() }],
         ..entity(ts, BASE_LINK, "robot")
     }
 }
@@ -537,7 +531,7 @@ mod tests {
     }
 
     #[test]
-    fn a_tick_lands_on_every_tick_topic_in_metres() {
+    fn poses_go_out_in_metres_turned_counter_clockwise_and_a_run_starts_its_trail() {
         let ctx = Context::new();
         let mut ch = Channels::new(&ctx).unwrap();
         let t = TickTelemetry {

@@ -11,13 +11,13 @@ use foxglove::{Context, RawChannel};
 use serde::{Deserialize, Serialize};
 
 use super::channels::{json_channel, log_json};
-use crate::control::localization::{LocalizerConfig, LocalizerState};
 use crate::control::run::RunState;
+use crate::supervisor::ReplayStart;
 use crate::telemetry::TelemetryRow;
 
 /// The replay topics.
 pub mod topic {
-    /// The localizer at the start ([`RunStart`](super::RunStart)).
+    /// The localizer at the start ([`ReplayStart`]).
     pub const START: &str = "/mwr/replay/start";
     /// Each raw sample, as the MCU sent it.
     pub const SAMPLE: &str = "/mcu/sample";
@@ -27,37 +27,6 @@ pub mod topic {
     pub const TICK: &str = "/mwr/replay/tick";
     /// How the run ended ([`RunEnd`](super::RunEnd)).
     pub const END: &str = "/mwr/replay/end";
-}
-
-/// What localization starts a run from.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct RunStart {
-    /// Run id.
-    pub run_id: i64,
-    /// The localizer's configuration, with the MCU's resolution.
-    pub localizer: LocalizerConfig,
-    /// Its state when the run started.
-    pub state: LocalizerState,
-    /// The sample before the run: the first of the run is differenced against it.
-    pub prev_sample: Option<Sample>,
-    /// The run's first `SetPwm` sequence number (for the watchdog judgement).
-    pub first_seq: u32,
-    /// The localization-gap limit in effect, samples.
-    pub max_gap_samples: u32,
-    /// The control period, s.
-    #[serde(default = "default_period_s")]
-    pub period_s: f64,
-    /// No sample for this long was a stale link, s.
-    #[serde(default = "default_stale_after_s")]
-    pub stale_after_s: f64,
-}
-
-fn default_period_s() -> f64 {
-    0.015
-}
-
-fn default_stale_after_s() -> f64 {
-    0.05
 }
 
 /// One tick of a run as stored, and the last sample integrated into it.
@@ -100,7 +69,7 @@ impl Journal {
     }
 
     /// The run's start.
-    pub fn start(&mut self, s: &RunStart, ns: u64) {
+    pub fn start(&mut self, s: &ReplayStart, ns: u64) {
         log_json(&self.start, s, ns);
     }
 

@@ -3,8 +3,8 @@
 //! The control loop hands the recorder what it already has — the run's
 //! start, each raw sample, each command it wrote, each tick's telemetry
 //! and its status about ten times a second — through a bounded queue it
-//! never waits on: if the recorder falls behind, messages are dropped and
-//! counted, the loop keeps its period. The file holds the live topics
+//! never waits on: if the recorder falls behind, messages are dropped (and
+//! their number logged when the file closes); the loop keeps its period. The file holds the live topics
 //! ([`super::channels`]) plus the replay topics ([`super::journal`]),
 //! and the robot description and the calibration as attachments.
 //!
@@ -24,7 +24,7 @@ use firmware_proto::{HostMsg, Sample};
 use foxglove::{Context, McapAttachment, McapWriteOptions, McapWriterHandle};
 
 use super::channels::{Channels, StatusFrame};
-use super::journal::{Journal, RunStart};
+use super::journal::Journal;
 use crate::control::run::RunState;
 use crate::supervisor::{RunRecording, TickTelemetry};
 use crate::telemetry::TelemetryRow;
@@ -72,11 +72,6 @@ impl RecorderHandle {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
     }
-
-    /// Messages dropped because the recorder fell behind.
-    pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
-    }
 }
 
 /// Where run `id`'s recording is kept.
@@ -89,8 +84,10 @@ pub fn path_for(dir: &FsPath, id: i64) -> PathBuf {
 pub fn spawn(dir: PathBuf) -> std::io::Result<(RecorderHandle, std::thread::JoinHandle<()>)> {
     std::fs::create_dir_all(&dir)?;
     let (tx, rx) = sync_channel(QUEUE);
-    let thread = std::thread::Builder::new().name("recorder".into()).spawn(move || run(dir, rx))?;
-    Ok((RecorderHandle { tx, dropped: Arc::new(AtomicU64::new(0)) }, thread))
+    let dropped = Arc::new(AtomicU64::new(0));
+    let counted = dropped.clone();
+    let thread = std::thread::Builder::new().name("recorder".into()).spawn(move || run(dir, rx, &counted))?;
+    Ok((RecorderHandle { tx, dropped }, thread))
 }
 
 /// Recovers every recording in `dir` that a crash left without a footer.
@@ -114,30 +111,43 @@ pub fn recover_all(dir: &FsPath) {
 
 struct Open {
     id: i64,
-    // Dropped after the handle: the channels belong to the context.
     channels: Channels,
     journal: Journal,
     mcap: McapWriterHandle<BufWriter<File>>,
     flushed_ns: u64,
+    /// The loop's drop count when the run started.
+    dropped_at_start: u64,
+    /// The context the channels and the writer are on.
     _ctx: Arc<Context>,
 }
 
-fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>) {
+fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>, dropped: &AtomicU64) {
     let mut open: Option<Open> = None;
+    let close = |o: Open, ns: u64, state: RunState, reason: Option<String>| {
+        let lost = dropped.load(Ordering::Relaxed) - o.dropped_at_start;
+        if lost > 0 {
+            tracing::warn!(
+                run = o.id,
+                messages = lost,
+                "the recorder fell behind: messages left out of the recording"
+            );
+        }
+        finish(o, ns, state, reason);
+    };
     while let Ok((ns, rec)) = rx.recv() {
         match rec {
             Rec::Start(r) => {
                 if let Some(o) = open.take() {
-                    finish(o, ns, RunState::Interrupted, Some("a new run started".into()));
+                    close(o, ns, RunState::Interrupted, Some("a new run started".into()));
                 }
-                match start(&dir, &r, ns) {
+                match start(&dir, &r, ns, dropped.load(Ordering::Relaxed)) {
                     Ok(o) => open = Some(o),
                     Err(e) => tracing::warn!(run = r.id, error = %e, "cannot record this run"),
                 }
             }
             Rec::End { state, reason } => {
                 if let Some(o) = open.take() {
-                    finish(o, ns, state, reason);
+                    close(o, ns, state, reason);
                 }
             }
             other => {
@@ -160,11 +170,11 @@ fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>) {
         }
     }
     if let Some(o) = open.take() {
-        finish(o, 0, RunState::Interrupted, Some("the daemon stopped".into()));
+        close(o, 0, RunState::Interrupted, Some("the daemon stopped".into()));
     }
 }
 
-fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::FoxgloveError> {
+fn start(dir: &FsPath, r: &RunRecording, ns: u64, dropped: u64) -> Result<Open, foxglove::FoxgloveError> {
     let ctx = Context::new();
     let path = path_for(dir, r.id);
     let _ = std::fs::remove_file(&path);
@@ -203,22 +213,10 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64) -> Result<Open, foxglove::Foxg
     mcap.write_metadata("mwr.run", meta)?;
     let mut channels = Channels::new(&ctx)?;
     let mut journal = Journal::new(&ctx)?;
-    journal.start(
-        &RunStart {
-            run_id: r.id,
-            localizer: r.localizer,
-            state: r.start.clone(),
-            prev_sample: r.prev_sample,
-            first_seq: r.first_seq,
-            max_gap_samples: r.max_gap_samples,
-            period_s: r.period_s,
-            stale_after_s: r.stale_after_s,
-        },
-        ns,
-    );
+    journal.start(&r.replay, ns);
     channels.log_path(&r.path, ns);
     tracing::debug!(run = r.id, file = %path.display(), "recording");
-    Ok(Open { id: r.id, channels, journal, mcap, flushed_ns: ns, _ctx: ctx })
+    Ok(Open { id: r.id, channels, journal, mcap, flushed_ns: ns, dropped_at_start: dropped, _ctx: ctx })
 }
 
 fn finish(o: Open, ns: u64, state: RunState, reason: Option<String>) {
@@ -233,6 +231,12 @@ fn finish(o: Open, ns: u64, state: RunState, reason: Option<String>) {
 /// An attachment's JSON.
 fn json<T: serde::Serialize + ?Sized>(v: &T) -> Vec<u8> {
     serde_json::to_vec_pretty(v).unwrap_or_default()
+}
+
+/// Whether an MCAP file's bytes end with its closing magic: finished, not
+/// cut short (nor still being written).
+pub fn is_complete(bytes: &[u8]) -> bool {
+    bytes.len() > 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC)
 }
 
 /// Why a recording could not be recovered.
@@ -252,7 +256,7 @@ pub enum RecoverError {
 /// the file was complete.
 pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
     let bytes = std::fs::read(path)?;
-    if bytes.len() >= 8 && bytes.ends_with(mcap::MAGIC) && bytes.len() > 2 * mcap::MAGIC.len() {
+    if is_complete(&bytes) {
         return Ok(None);
     }
     let tmp = path.with_extension("mcap.recovering");

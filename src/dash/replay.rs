@@ -19,12 +19,12 @@ use std::collections::BTreeMap;
 use firmware_proto::{McuMsg, Sample};
 use serde::Serialize;
 
-use super::journal::{RunEnd, RunStart, TickRow, topic};
-use crate::control::localization::{Localizer, LocalizerConfig};
+use super::journal::{RunEnd, TickRow, topic};
+use crate::control::localization::Localizer;
 use crate::robot::RobotDescription;
-use crate::session::{Event, Session, encode_into};
+use crate::session::{Session, encode_into};
 use crate::supervisor::link::LinkWatch;
-use crate::supervisor::{StopReason, sample_fault};
+use crate::supervisor::{ReplayStart, StopReason, sample_fault};
 
 /// Why a recording cannot be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -51,7 +51,7 @@ pub enum ReplayError {
 #[derive(Debug, Clone)]
 pub struct Recording {
     /// Where localization started.
-    pub start: RunStart,
+    pub start: ReplayStart,
     /// The raw samples with their log time, ns.
     pub samples: Vec<(u64, Sample)>,
     /// The recorded ticks with their log time, ns.
@@ -177,25 +177,17 @@ pub struct ReplayReport {
 /// Replays `rec`, with its own localizer configuration or with `robot`'s
 /// geometry (mouse spacing and mountings; the MCU's resolution is kept).
 pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport {
-    let cfg = match robot {
-        Some(r) => LocalizerConfig {
-            mouse_spacing_mm: r.mouse_spacing_mm,
-            mounts: r.mice.both(),
-            ..rec.start.localizer
-        },
-        None => rec.start.localizer,
-    };
+    let cfg = robot.map_or(rec.start.localizer, |r| rec.start.localizer.with_robot(r));
     let mut session = Session::new(cfg);
-    let mut events = Vec::new();
-    let mut frame = Vec::new();
-    let mut feed = |session: &mut Session, s: &Sample, events: &mut Vec<Event>| {
+    let (mut frame, mut events) = (Vec::new(), Vec::new());
+    let mut feed = |session: &mut Session, s: &Sample| {
         frame.clear();
         encode_into(&McuMsg::Sample(*s), &mut frame);
         events.clear();
-        session.on_bytes(&frame, 0.0, events);
+        session.on_bytes(&frame, 0.0, &mut events);
     };
     if let Some(prev) = &rec.start.prev_sample {
-        feed(&mut session, prev, &mut events);
+        feed(&mut session, prev);
     }
     *session.localizer_mut() = Localizer::restored(cfg, &rec.start.state);
 
@@ -207,7 +199,7 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
     // Feeds the next sample and judges it as the supervisor does.
     let mut advance = |session: &mut Session, next: &mut usize, fault: &mut Option<FoundFault>| {
         let (ns, s) = &rec.samples[*next];
-        feed(session, s, &mut events);
+        feed(session, s);
         *next += 1;
         if fault.is_none() {
             let judged =

@@ -3,8 +3,8 @@
 
 use super::status::{PointJson, PoseJson, WheelsJson};
 use super::{
-    Actions, CalJob, Command, DoctorJob, EndedRun, Job, LinkPhase, LiveRun, Record, Refused, RunRecording,
-    StopReason, Supervisor, TickTelemetry, Tuning,
+    Actions, CalJob, Command, DoctorJob, EndedRun, Job, LinkPhase, LiveRun, Record, Refused, ReplayStart,
+    RunRecording, StopReason, Supervisor, TickTelemetry, Tuning,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
 use crate::control::run::{Outcome, Run, RunTick};
@@ -27,24 +27,29 @@ impl Supervisor {
                 );
                 let first_seq = self.session.next_seq();
                 let lost_at_start = self.session.stats().samples_lost;
-                let lin = &self.linearizer.1;
-                out.store.push(Record::RunStarted(Box::new(RunRecording {
-                    id: r.id,
-                    path_id: r.path_id,
-                    path: r.path.clone(),
-                    cfg: r.cfg,
-                    robot: self.cfg.robot.clone(),
-                    localizer: *self.session.localizer().config(),
-                    start: self.session.localizer().state(),
-                    prev_sample: self.session.last_sample().copied(),
-                    first_seq,
-                    max_gap_samples: self.cfg.max_gap_samples,
-                    period_s: self.cfg.period_s,
-                    stale_after_s: self.cfg.stale_after_s,
-                    calibration: self.linearizer.0.clone(),
-                    curves: Actuation::ALL.map(|a| *lin.curve(a)),
-                    v_max_mm_s: lin.v_max_mm_s(),
-                })));
+                if self.cfg.record_samples {
+                    let lin = &self.linearizer.1;
+                    out.store.push(Record::RunStarted(Box::new(RunRecording {
+                        id: r.id,
+                        path_id: r.path_id,
+                        path: r.path.clone(),
+                        cfg: r.cfg,
+                        robot: self.cfg.robot.clone(),
+                        replay: ReplayStart {
+                            run_id: r.id,
+                            localizer: *self.session.localizer().config(),
+                            state: self.session.localizer().state(),
+                            prev_sample: self.session.last_sample().copied(),
+                            first_seq,
+                            max_gap_samples: self.cfg.max_gap_samples,
+                            period_s: self.cfg.period_s,
+                            stale_after_s: self.cfg.stale_after_s,
+                        },
+                        calibration: self.linearizer.0.clone(),
+                        curves: Actuation::ALL.map(|a| *lin.curve(a)),
+                        v_max_mm_s: lin.v_max_mm_s(),
+                    })));
+                }
                 self.job = Some(Job::Run {
                     id: r.id,
                     path_id: r.path_id,

@@ -22,6 +22,7 @@
 pub mod link;
 pub mod motion;
 pub mod reason;
+pub mod recording;
 pub mod status;
 
 mod jobs;
@@ -34,8 +35,8 @@ use firmware_proto::{FaultCode, Flags, HostMsg, PROTOCOL_VERSION, Sample};
 
 use crate::calibrate::procedure::{CalibrationConfig, Calibrator};
 use crate::calibrate::step::StepRecord;
-use crate::control::linearizer::{ActuationCurve, Linearizer};
-use crate::control::localization::{LocalizerConfig, LocalizerState};
+use crate::control::linearizer::Linearizer;
+use crate::control::localization::LocalizerConfig;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
 use crate::control::run::{Run, RunConfig, RunState, RunTick};
@@ -47,6 +48,7 @@ use crate::telemetry::TelemetryRow;
 pub use link::LinkPhase;
 use link::LinkWatch;
 pub use reason::StopReason;
+pub use recording::{ReplayStart, RunRecording};
 pub use status::{CalJob, DoctorJob, EndedRun, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
 
 /// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a row.
@@ -78,8 +80,9 @@ pub struct SupervisorConfig {
     /// Localization counts as *degraded* above this fraction of samples
     /// lost over the last second.
     pub degraded_loss: f64,
-    /// Hand every sample of a run over as [`Record::Sample`] (for the
-    /// daemon's recorder); the lockstep harness has no use for them.
+    /// Hand each run's start and every sample over as
+    /// [`Record::RunStarted`] and [`Record::Sample`] (for the daemon's
+    /// recorder); the lockstep harness has no use for them.
     pub record_samples: bool,
 }
 
@@ -246,43 +249,6 @@ pub enum Record {
     },
 }
 
-/// The start of a run, as a recording keeps it: with the localizer's
-/// state and the sample its next one is differenced against, localization
-/// can be re-run over the recorded samples and land on the same poses.
-#[derive(Debug, Clone)]
-pub struct RunRecording {
-    /// Run id.
-    pub id: i64,
-    /// Path id.
-    pub path_id: i64,
-    /// The path.
-    pub path: Arc<Path>,
-    /// How it is driven.
-    pub cfg: RunConfig,
-    /// The robot description in use.
-    pub robot: RobotDescription,
-    /// The localizer's configuration (the description's, with the MCU's resolution).
-    pub localizer: LocalizerConfig,
-    /// The localizer's state when the run started.
-    pub start: LocalizerState,
-    /// The last sample before the run (the next is differenced against it).
-    pub prev_sample: Option<Sample>,
-    /// The sequence number of the run's first `SetPwm`.
-    pub first_seq: u32,
-    /// [`SupervisorConfig::max_gap_samples`] in effect.
-    pub max_gap_samples: u32,
-    /// [`SupervisorConfig::period_s`] in effect.
-    pub period_s: f64,
-    /// [`SupervisorConfig::stale_after_s`] in effect.
-    pub stale_after_s: f64,
-    /// The active calibration's name.
-    pub calibration: String,
-    /// Its curves, as the run uses them.
-    pub curves: [ActuationCurve; 4],
-    /// Its velocity limit, mm/s.
-    pub v_max_mm_s: f64,
-}
-
 /// A fitted calibration, stored.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CalibrationSaved {
@@ -413,11 +379,7 @@ impl Supervisor {
     }
 
     fn localizer_for(cfg: &SupervisorConfig) -> LocalizerConfig {
-        LocalizerConfig {
-            mouse_spacing_mm: cfg.robot.mouse_spacing_mm,
-            mounts: cfg.robot.mice.both(),
-            ..cfg.localizer
-        }
+        cfg.localizer.with_robot(&cfg.robot)
     }
 
     pub(crate) fn localizer_config(&self) -> LocalizerConfig {

@@ -515,11 +515,11 @@ fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_t
     assert_eq!(res, Ok(()));
     let Some(Record::RunStarted(start)) = a.store.first() else { panic!("no RunStarted: {:?}", a.store) };
     assert_eq!(
-        (start.id, start.prev_sample.map(|s| s.seq)),
+        (start.id, start.replay.prev_sample.map(|s| s.seq)),
         (9, Some(r.seq)),
         "the sample the next is differenced against"
     );
-    assert_eq!(start.start.pose, r.sup.status().pose);
+    assert_eq!(start.replay.state.pose, r.sup.status().pose);
     let a = r.period();
     let samples: Vec<u32> = a
         .store

@@ -325,7 +325,7 @@ pub async fn recording(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -
     let mut bytes = None;
     for _ in 0..20 {
         match tokio::fs::read(&path).await {
-            Ok(b) if b.ends_with(mcap::MAGIC) && b.len() > 2 * mcap::MAGIC.len() => {
+            Ok(b) if crate::dash::recorder::is_complete(&b) => {
                 bytes = Some(b);
                 break;
             }

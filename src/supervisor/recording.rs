@@ -1,0 +1,69 @@
+//! What a run's recording needs from the supervisor to be replayed.
+
+use std::sync::Arc;
+
+use firmware_proto::Sample;
+use serde::{Deserialize, Serialize};
+
+use crate::control::linearizer::ActuationCurve;
+use crate::control::localization::{LocalizerConfig, LocalizerState};
+use crate::control::path::Path;
+use crate::control::run::RunConfig;
+use crate::robot::RobotDescription;
+
+/// The start of a run, as a recording keeps it.
+#[derive(Debug, Clone)]
+pub struct RunRecording {
+    /// Run id.
+    pub id: i64,
+    /// Path id.
+    pub path_id: i64,
+    /// The path.
+    pub path: Arc<Path>,
+    /// How it is driven.
+    pub cfg: RunConfig,
+    /// The robot description in use.
+    pub robot: RobotDescription,
+    /// Where localization and the fault judgement start from.
+    pub replay: ReplayStart,
+    /// The active calibration's name.
+    pub calibration: String,
+    /// Its curves, as the run uses them.
+    pub curves: [ActuationCurve; 4],
+    /// Its velocity limit, mm/s.
+    pub v_max_mm_s: f64,
+}
+
+/// What localization and the supervisor's fault judgement start a run
+/// from: with the localizer's state and the sample its next one is
+/// differenced against, localization can be re-run over the recorded
+/// samples and land on the same poses (`mwr replay`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ReplayStart {
+    /// Run id.
+    pub run_id: i64,
+    /// The localizer's configuration, with the MCU's resolution.
+    pub localizer: LocalizerConfig,
+    /// Its state when the run started.
+    pub state: LocalizerState,
+    /// The sample before the run: the first of the run is differenced against it.
+    pub prev_sample: Option<Sample>,
+    /// The run's first `SetPwm` sequence number (for the watchdog judgement).
+    pub first_seq: u32,
+    /// [`SupervisorConfig::max_gap_samples`](super::SupervisorConfig::max_gap_samples) in effect.
+    pub max_gap_samples: u32,
+    /// The control period, s.
+    #[serde(default = "default_period_s")]
+    pub period_s: f64,
+    /// No sample for this long was a stale link, s.
+    #[serde(default = "default_stale_after_s")]
+    pub stale_after_s: f64,
+}
+
+fn default_period_s() -> f64 {
+    0.015
+}
+
+fn default_stale_after_s() -> f64 {
+    0.05
+}
