@@ -2,16 +2,21 @@
 
 mod cli;
 
-use clap::Parser;
+use clap::{CommandFactory, FromArgMatches};
 
+/// Exit codes (README, "Exit codes"): 0 done and nothing wrong; 1 the
+/// command ran and found a fault (`mwr doctor`'s FAULT findings); 2 it
+/// could not run (bad arguments, an unreadable file, no robot, a taken
+/// port) — clap's own code for a usage error.
 fn main() -> std::process::ExitCode {
-    let args = cli::Cli::parse();
-    cli::init_tracing(args.verbose);
-    match cli::run(args) {
-        Ok(()) => std::process::ExitCode::SUCCESS,
+    let matches = cli::Cli::command().get_matches();
+    let args = cli::Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    cli::init_tracing(args.verbose, args.quiet());
+    match cli::run(args, &matches) {
+        Ok(code) => code,
         Err(e) => {
             eprintln!("mwr: {e:#}");
-            std::process::ExitCode::FAILURE
+            std::process::ExitCode::from(cli::COULD_NOT_RUN)
         }
     }
 }

@@ -92,6 +92,7 @@ pub struct Session {
     samples: u64,
     robot_time_us: u64,
     last_gap: u32,
+    continued: bool,
     loss: LossWindow,
     mouse_counts: [[i64; 2]; 2],
 }
@@ -110,6 +111,7 @@ impl Session {
             samples: 0,
             robot_time_us: 0,
             last_gap: 0,
+            continued: false,
             loss: LossWindow::new(),
             mouse_counts: [[0; 2]; 2],
         }
@@ -158,12 +160,14 @@ impl Session {
                 // on the first sample, after a reboot (counters restart; the
                 // `RESET` flag rises, or the sequence goes backwards).
                 self.last_gap = 0;
+                self.continued = false;
                 if let Some(prev) = self.last_sample {
                     let step = s.seq.wrapping_sub(prev.seq);
                     let rebooted = step == 0
                         || step >= u32::MAX / 2
                         || (s.flags.contains(Flags::RESET) && !prev.flags.contains(Flags::RESET));
                     if !rebooted {
+                        self.continued = true;
                         self.last_gap = step - 1;
                         self.samples_lost += (step - 1) as u64;
                         for _ in 0..(step - 1).min(LOSS_WINDOW as u32) {
@@ -201,6 +205,12 @@ impl Session {
     /// the bring-up reads to judge the mounting.
     pub fn mouse_counts(&self) -> [[i64; 2]; 2] {
         self.mouse_counts
+    }
+
+    /// Whether the latest sample continued the previous one's session (not
+    /// the first, not after a reboot).
+    pub fn continued(&self) -> bool {
+        self.continued
     }
 
     /// Samples missing just before the latest one (bridged by its counters).

@@ -215,7 +215,8 @@ fn a_bad_description_is_refused_at_start_naming_the_field() {
 }
 
 /// `mwr doctor` from the terminal, on a twin with two wheels swapped and
-/// one of them wired backwards: the faults in words, the diff, the file.
+/// one of them wired backwards: the faults in words, the diff, the file,
+/// and exit code 1 (it ran and found faults).
 #[test]
 fn mwr_doctor_names_the_faults_and_writes_the_fix() {
     let data = temp_dir("cli-doctor");
@@ -229,7 +230,7 @@ fn mwr_doctor_names_the_faults_and_writes_the_fix() {
         .output()
         .unwrap();
     let stdout = String::from_utf8_lossy(&run.stdout);
-    assert!(run.status.success(), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
+    assert_eq!(run.status.code(), Some(1), "{stdout}\n{}", String::from_utf8_lossy(&run.stderr));
     assert!(stdout.contains("FAULT wheels 2 (front-left) and 3 (rear-right) are swapped"), "{stdout}");
     assert!(stdout.contains("FAULT wheel 3 (rear-right) turns the wrong way"), "{stdout}");
     assert!(
@@ -241,6 +242,16 @@ fn mwr_doctor_names_the_faults_and_writes_the_fix() {
         written.motors,
         RobotDescription::from_toml(&std::fs::read_to_string(&truth).unwrap()).unwrap().motors
     );
+    // With the fix written, the same robot checks clean: exit 0.
+    let again = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["doctor", "--no-hand-turn", "--robot", out.to_str().unwrap(), "--twin-robot"])
+        .arg(&truth)
+        .current_dir(&data)
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&again.stdout);
+    assert_eq!(again.status.code(), Some(0), "{stdout}\n{}", String::from_utf8_lossy(&again.stderr));
+    assert!(!stdout.contains("FAULT"), "{stdout}");
 }
 
 /// A fake board behind a pty that sends `bytes` every 20 ms (nothing if empty).
@@ -293,7 +304,7 @@ fn mwr_doctor_explains_a_link_that_does_not_come_up() {
             .unwrap();
         stop.store(true, std::sync::atomic::Ordering::Relaxed);
         let stderr = String::from_utf8_lossy(&run.stderr);
-        assert!(!run.status.success());
+        assert_eq!(run.status.code(), Some(2), "could not run: {stderr}");
         assert!(stderr.contains(words), "{words:?} not in {stderr}");
     }
     let run = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))

@@ -2,8 +2,10 @@
 // (over the `ws` package), decoding with protobufjs from the schemas the
 // server advertises. Run by tests/foxglove_client.sh:
 //   node foxglove_client.cjs ws://127.0.0.1:PORT http://127.0.0.1:PORT
-// Checks: the advertised topics and schemas; during a run, >= 60 pose
-// messages a second, each matching a pose /api/ws sent within 0.01 mm.
+// Checks: the advertised topics and schemas; during a run, one /mwr/error
+// message per tick of the run (counted against the run's own telemetry
+// rows, not against the clock) and poses that each match a pose /api/ws
+// sent within 0.01 mm.
 'use strict';
 const { FoxgloveClient } = require('@foxglove/ws-protocol');
 const WebSocket = require('ws');
@@ -55,6 +57,8 @@ async function main() {
   const channels = new Map();
   let poseType = null;
   let poseSub = null;
+  let errorSub = null;
+  const errorRuns = new Map(); // run_id -> /mwr/error messages
   const fxPoses = []; // [receivedAtMs, x_mm, y_mm]
   client.on('error', e => fail(`client error: ${e}`));
   client.on('advertise', list => {
@@ -65,8 +69,15 @@ async function main() {
       poseType = protobuf.Root.fromDescriptor(set).lookupType(pose.schemaName);
       poseSub = client.subscribe(pose.id);
     }
+    const error = channels.get('/mwr/error');
+    if (error && errorSub === null) errorSub = client.subscribe(error.id);
   });
   client.on('message', ({ subscriptionId, data }) => {
+    if (subscriptionId === errorSub) {
+      const e = JSON.parse(Buffer.from(data.buffer, data.byteOffset, data.byteLength).toString());
+      if (e.run_id != null) errorRuns.set(e.run_id, (errorRuns.get(e.run_id) || 0) + 1);
+      return;
+    }
     if (subscriptionId !== poseSub) return;
     const m = poseType.decode(new Uint8Array(data.buffer, data.byteOffset, data.byteLength));
     const frame = m.frame_id ?? m.frameId;
@@ -82,7 +93,7 @@ async function main() {
   });
   await new Promise((ok, bad) => { ws.on('open', ok); ws.on('error', bad); });
 
-  for (let i = 0; i < 100 && (channels.size < Object.keys(EXPECTED).length || poseSub === null); i++) await sleep(50);
+  for (let i = 0; i < 100 && (channels.size < Object.keys(EXPECTED).length || poseSub === null || errorSub === null); i++) await sleep(50);
   for (const [topic, [schema, encoding]] of Object.entries(EXPECTED)) {
     const ch = channels.get(topic);
     if (!ch) fail(`${topic} not advertised (got ${[...channels.keys()].join(', ')})`);
@@ -102,15 +113,16 @@ async function main() {
       break;
     }
   }
-  await sleep(300);
+  await sleep(500);
   client.close();
   ws.close();
+  const telemetry = await (await fetch(`${httpUrl}/api/runs/${run.id}/telemetry?format=ndjson`)).text();
+  const rows = telemetry.split('\n').filter(Boolean).length;
 
   const during = wsPoses.filter(p => p[1] === run.id);
-  if (during.length < 100) fail(`only ${during.length} /api/ws messages during the run`);
+  if (during.length === 0) fail('no /api/ws message carried the run');
   const [t0, t1] = [during[0][0], during[during.length - 1][0]];
   const fx = fxPoses.filter(p => p[0] >= t0 && p[0] <= t1);
-  const rate = fx.length / ((t1 - t0) / 1000);
   // Each Foxglove pose is one of the poses /api/ws sent (same tick).
   let worst = 0;
   for (const [, x, y] of fx) {
@@ -118,9 +130,13 @@ async function main() {
     for (const [, , wx, wy] of wsPoses) best = Math.min(best, Math.hypot(x - wx, y - wy));
     worst = Math.max(worst, best);
   }
-  console.log(`foxglove client: ${fx.length} poses in ${((t1 - t0) / 1000).toFixed(2)} s of run = ${rate.toFixed(1)}/s; ` +
-    `largest distance to an /api/ws pose ${worst.toExponential(2)} mm`);
-  if (rate < 60) fail(`${rate.toFixed(1)} pose messages per second`);
+  // Every tick of the run reached this client: the run's telemetry rows,
+  // and the tick that ended it.
+  const ticks = errorRuns.get(run.id) || 0;
+  console.log(`foxglove client: ${ticks} /mwr/error messages of run ${run.id} for its ${rows} telemetry rows; ` +
+    `${fx.length} poses while it ran, largest distance to an /api/ws pose ${worst.toExponential(2)} mm`);
+  if (ticks < rows || ticks > rows + 1) fail(`${ticks} ticks of run ${run.id} received, ${rows} recorded`);
+  if (fx.length === 0) fail('no Foxglove pose while the run ran');
   if (worst > 0.01) fail(`a Foxglove pose is ${worst} mm from every /api/ws pose`);
   console.log('foxglove client: OK');
   process.exit(0);

@@ -1,10 +1,11 @@
 """A run's MCAP file as the independent Python `mcap` package reads it.
 
-Usage: python mcap_reader.py FILE DURATION_S MISSED_TICKS
-Checks the channel list and schemas, message counts against the run's
-duration (one pose per 15 ms tick, less the control periods the loop
-missed; one sample per 5 ms; within 2 %), and the attachments; prints the
-figures.
+Usage: python mcap_reader.py FILE RUN_JSON TELEMETRY_NDJSON
+Checks the channel list and schemas, the message counts against what the
+run itself recorded — one pose, transform, wheels and tick row per
+telemetry row of the run (the tick that ends it adds one pose), every
+sample of the run's sequence except those it lost — and the attachments;
+prints the figures. Nothing here depends on how fast the host ran.
 """
 import json
 import sys
@@ -30,7 +31,7 @@ EXPECTED = {
     "/mwr/replay/tick": ("mwr.TickRow", "jsonschema"),
     "/mwr/replay/end": ("mwr.RunEnd", "jsonschema"),
 }
-PERIODS = {"/mwr/pose": 0.015, "/tf": 0.015, "/mwr/wheels": 0.015, "/mwr/replay/tick": 0.015, "/mcu/sample": 0.005}
+PER_TICK = ["/mwr/pose", "/tf", "/mwr/wheels", "/mwr/error"]
 
 
 def fail(why):
@@ -38,7 +39,11 @@ def fail(why):
     sys.exit(1)
 
 
-def main(path, duration_s, missed):
+def main(path, run_json, rows_ndjson):
+    with open(run_json) as f:
+        run = json.load(f)
+    with open(rows_ndjson) as f:
+        rows = [json.loads(line) for line in f if line.strip()]
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -57,18 +62,28 @@ def main(path, duration_s, missed):
                 fail(f"{topic}: schema {topics[topic][:2]}, expected {(name, encoding)}")
         # Count by reading every message, not from the summary's statistics.
         counts = {}
-        last_sample = None
+        seqs = []
+        tick_times = []
         for _schema, channel, message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/mcu/sample":
-                s = json.loads(message.data)
-                if last_sample is not None and s["seq"] <= last_sample:
-                    fail(f"samples out of order: {s['seq']} after {last_sample}")
-                last_sample = s["seq"]
-        for topic, period in PERIODS.items():
-            expected = duration_s / period - (missed if period == 0.015 else 0)
-            if abs(counts.get(topic, 0) / expected - 1) > 0.02:
-                fail(f"{topic}: {counts.get(topic, 0)} messages, expected {expected:.0f} ± 2 %")
+                seqs.append(json.loads(message.data)["seq"])
+            if channel.topic == "/mwr/replay/tick":
+                tick_times.append(json.loads(message.data)["row"]["t_s"])
+        n = len(rows)
+        if counts.get("/mwr/replay/tick", 0) != n:
+            fail(f"/mwr/replay/tick: {counts.get('/mwr/replay/tick', 0)} messages for the run's {n} telemetry rows")
+        if tick_times != [r["t_s"] for r in rows]:
+            fail("the recorded ticks are not the run's telemetry rows, in order")
+        for topic in PER_TICK:
+            if not n <= counts.get(topic, 0) <= n + 1:
+                fail(f"{topic}: {counts.get(topic, 0)} messages for the run's {n} ticks (expected {n} or {n + 1})")
+        if any(b <= a for a, b in zip(seqs, seqs[1:])):
+            fail("samples out of order")
+        span = seqs[-1] - seqs[0] + 1 if seqs else 0
+        lost = run["samples_lost"]
+        if len(seqs) + lost != span:
+            fail(f"/mcu/sample: {len(seqs)} samples + {lost} lost for a sequence of {span}")
         attachments = sorted(a.name for a in reader.iter_attachments())
         if attachments != ["calibration.json", "path.json", "robot.json"]:
             fail(f"attachments {attachments}")
@@ -76,11 +91,12 @@ def main(path, duration_s, missed):
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         if "mwr.run" not in metadata:
             fail("no mwr.run metadata")
-    print(f"mcap reader: {len(topics)} channels with schemas; over {duration_s:.2f} s ({missed} periods missed): "
-          + ", ".join(f"{t} {counts[t]}" for t in PERIODS)
+    print(f"mcap reader: {len(topics)} channels with schemas; run {run['id']}: {n} telemetry rows, "
+          + ", ".join(f"{t} {counts[t]}" for t in PER_TICK + ["/mwr/replay/tick", "/mcu/sample"])
+          + f" ({lost} samples lost)"
           + f"; attachments {', '.join(attachments)} (robot {robot['name']!r}); "
           + f"controller {metadata['mwr.run'].get('controller')}")
 
 
 if __name__ == "__main__":
-    main(sys.argv[1], float(sys.argv[2]), int(sys.argv[3]))
+    main(sys.argv[1], sys.argv[2], sys.argv[3])

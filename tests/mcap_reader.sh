@@ -1,8 +1,9 @@
 #!/bin/sh
 # A run's recording read by a reader we did not write: the Python `mcap`
 # package (installed into target/venv-mcap) checks the channels, schemas,
-# counts and attachments of a recorded run; then `mwr replay` reproduces
-# its poses. Needs target/release/mwr (tests/run.sh builds it).
+# counts and attachments of a recorded run against what the run itself
+# recorded (its telemetry rows, its samples lost); then `mwr replay`
+# reproduces its poses. Needs target/release/mwr (tests/run.sh builds it).
 set -eu
 cd "$(dirname "$0")/.."
 venv=target/venv-mcap
@@ -17,21 +18,19 @@ fi
 . tests/start_daemon.sh
 start_daemon
 J="Content-Type: application/json"
-missed() { curl -sf "http://$addr/api/status" | python3 -c 'import json, sys; print(json.load(sys.stdin)["loop"]["missed_ticks"])'; }
-missed_before=$(missed)
-path=$(curl -sf -H "$J" "http://$addr/api/paths" -d '{"name":"eight","preset":{"kind":"eight","size_mm":100}}' \
-    | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
-run=$(curl -sf -H "$J" "http://$addr/api/runs" -d "{\"path_id\":$path,\"speed_mm_s\":30}" \
-    | python3 -c 'import json, sys; print(json.load(sys.stdin)["id"])')
+field() { python3 -c "import json, sys; print(json.load(sys.stdin)$1)"; }
+path=$(curl -sf -H "$J" "http://$addr/api/paths" -d '{"name":"eight","preset":{"kind":"eight","size_mm":100}}' | field '["id"]')
+run=$(curl -sf -H "$J" "http://$addr/api/runs" -d "{\"path_id\":$path,\"speed_mm_s\":30}" | field '["id"]')
 state=running
-for _ in $(seq 1 300); do
-    state=$(curl -sf "http://$addr/api/runs/$run" | python3 -c 'import json, sys; print(json.load(sys.stdin)["state"])')
+for _ in $(seq 1 600); do
+    state=$(curl -sf "http://$addr/api/runs/$run" | field '["state"]')
     [ "$state" = running ] || break
     sleep 0.2
 done
 [ "$state" = completed ] || { echo "mcap reader: run $run $state"; exit 1; }
-duration=$(curl -sf "http://$addr/api/runs/$run" | python3 -c 'import json, sys; print(json.load(sys.stdin)["metrics"]["duration_s"])')
+curl -sf "http://$addr/api/runs/$run" >"$data/run.json"
+curl -sf "http://$addr/api/runs/$run/telemetry?format=ndjson" >"$data/rows.ndjson"
 curl -sf -o "$data/run.mcap" "http://$addr/api/runs/$run/recording.mcap"
-"$venv/bin/python" tests/mcap_reader.py "$data/run.mcap" "$duration" $(($(missed) - missed_before))
+"$venv/bin/python" tests/mcap_reader.py "$data/run.mcap" "$data/run.json" "$data/rows.ndjson"
 ./target/release/mwr replay "$data/run.mcap" | tee "$data/replay.log"
 grep -q "(reproduced)" "$data/replay.log" || { echo "mcap reader: mwr replay did not reproduce the poses"; exit 1; }

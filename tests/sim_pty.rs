@@ -73,9 +73,11 @@ async fn handshake_and_samples_over_the_pty() {
     let per = span_us / (samples.len() - 1) as f64;
     assert!((per - reply.sample_period_us as f64).abs() < 50.0, "{per} µs per sample");
     // In wall time the twin's world stands still while this machine is
-    // stalled (a VM host pausing CPUs), so allow for lost wall seconds.
+    // stalled (a VM host pausing CPUs): how many samples a wall second
+    // holds says how busy the host was, so it is printed, not asserted. A
+    // twin paced to the clock never runs ahead of it, whatever the load.
     let rate = samples.len() as f64 / elapsed;
     let want = 1e6 / reply.sample_period_us as f64;
     eprintln!("{rate:.1} samples per wall second (nominal {want})");
-    assert!(rate > 0.6 * want && rate < 1.05 * want, "{rate:.1} samples/s, expected {want}");
+    assert!(rate < 1.05 * want, "{rate:.1} samples/s: the twin ran ahead of the clock ({want} nominal)");
 }

@@ -8,6 +8,8 @@ Standard library only (Python 3.9+). Against the twin:
     python3 examples/python/mwr_client.py --preset eight --controller lag_plus
 
 With a token (a daemon bound beyond loopback), pass --token or set MWR_TOKEN.
+Writes run-N.csv (the telemetry), run-N-live.csv (the live poses as they
+arrived) and run-N.svg (path and trail) into --out (default ./mwr-run).
 Exits 0 when the run completed, 1 when it did not, 2 on a usage or HTTP error.
 """
 
@@ -23,6 +25,12 @@ import time
 import urllib.error
 import urllib.parse
 import urllib.request
+
+
+def fail(why):
+    """A usage, connection or HTTP error: exit 2 (the docstring's contract)."""
+    print(f"mwr_client: {why}", file=sys.stderr)
+    sys.exit(2)
 
 
 class Daemon:
@@ -49,7 +57,9 @@ class Daemon:
                 why = json.loads(e.read()).get("error", "")
             except ValueError:
                 why = ""
-            raise SystemExit(f"{method} {path}: HTTP {e.code} {why}") from None
+            fail(f"{method} {path}: HTTP {e.code} {why}")
+        except OSError as e:
+            fail(f"{method} {self.url}{path}: {e}")
 
     def get(self, path):
         return json.loads(self._request("GET", path))
@@ -81,11 +91,11 @@ class WebSocket:
         while b"\r\n\r\n" not in head:
             chunk = self.sock.recv(4096)
             if not chunk:
-                raise SystemExit("WebSocket: the daemon closed the connection during the handshake")
+                fail("WebSocket: the daemon closed the connection during the handshake")
             head += chunk
         status, _, self.buf = head.partition(b"\r\n\r\n")
         if b" 101 " not in status.split(b"\r\n", 1)[0]:
-            raise SystemExit("WebSocket: " + status.split(b"\r\n", 1)[0].decode(errors="replace"))
+            fail("WebSocket: " + status.split(b"\r\n", 1)[0].decode(errors="replace"))
 
     def _read(self, n):
         while len(self.buf) < n:
@@ -227,8 +237,16 @@ def main():
     with open(svg_path, "w") as f:
         f.write(svg_plot(pts, trail or pts[:1], title))
 
-    span = live[-1][0] - live[0][0] if len(live) > 1 else 0.0
-    rate = (len(live) - 1) / span if span > 0 else 0.0
+    live_path = os.path.join(a.out, f"run-{run_id}-live.csv")
+    with open(live_path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["t_s", "x_mm", "y_mm", "error_mm"])
+        w.writerows(live)
+    # The daemon drops live messages for a client that falls behind (it
+    # never slows the robot), so the live poses are some of the run's
+    # ticks — each one exactly the pose of a row of its telemetry.
+    ticks = {(float(r["x_mm"]), float(r["y_mm"])) for r in rows}
+    matched = sum(1 for t in live if (t[1], t[2]) in ticks)
     final = m.get("final_error_mm")
     print(
         f"run {run_id}: {record['state']}"
@@ -237,7 +255,7 @@ def main():
         + (f", ended {final:.2f} mm from the end" if final is not None else "")
         + f", {m['duration_s']:.1f} s"
     )
-    print(f"live: {len(live)} pose messages, {rate:.1f} per second")
+    print(f"live: {len(live)} pose messages, {matched} of them ticks of the run's {len(rows)}")
     print(f"telemetry: {csv_path} ({len(rows)} rows)")
     print(f"plot: {svg_path}")
     return 0 if record["state"] == "completed" else 1

@@ -31,5 +31,9 @@ pub use stream::StreamDecoder;
 /// Protocol version spoken by this crate; both ends must agree.
 pub const PROTOCOL_VERSION: u16 = 2;
 
+/// The UART speed of the link, baud (8N1): what every mwr firmware and the
+/// twin speak unless told otherwise.
+pub const BAUD: u32 = 115_200;
+
 /// Version of the firmware core, `[major, minor, patch]`.
 pub const FIRMWARE_VERSION: [u8; 3] = [0, 2, 0];

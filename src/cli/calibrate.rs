@@ -26,7 +26,7 @@ pub struct CalibrateArgs {
     #[arg(long)]
     pty: bool,
     /// Baud rate for --serial.
-    #[arg(long, default_value_t = 115_200)]
+    #[arg(long, default_value_t = firmware_proto::BAUD)]
     baud: u32,
     /// Do not ask before moving a real robot.
     #[arg(long)]

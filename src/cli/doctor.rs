@@ -24,7 +24,7 @@ pub struct DoctorArgs {
     #[arg(long)]
     serial: Option<PathBuf>,
     /// Baud rate for --serial.
-    #[arg(long, default_value_t = 115_200)]
+    #[arg(long, default_value_t = firmware_proto::BAUD)]
     baud: u32,
     /// The description to check (robot.toml); default ./robot.toml, else the paper's robot.
     #[arg(long)]
@@ -49,8 +49,10 @@ pub struct DoctorArgs {
     pwm: u8,
 }
 
-/// Runs `mwr doctor`.
-pub fn run(args: DoctorArgs) -> anyhow::Result<()> {
+/// Runs `mwr doctor`: exit 0 when every finding is ok or a warning,
+/// [`super::FOUND_FAULTS`] when one is a FAULT, an error when the bring-up
+/// could not run.
+pub fn run(args: DoctorArgs) -> anyhow::Result<std::process::ExitCode> {
     let cfg = DoctorConfig { pwm: args.pwm, hand_turn: !args.no_hand_turn, ..DoctorConfig::default() };
     cfg.validate().map_err(|e| anyhow::anyhow!("--pwm: {e}"))?;
     let (robot, source, _) = super::robot::resolve(args.robot.as_ref(), None)?;
@@ -69,7 +71,11 @@ pub fn run(args: DoctorArgs) -> anyhow::Result<()> {
     } else if diagnosis.changed {
         println!("to save it: add --write robot.toml (or apply it from the web UI's Robot tab)");
     }
-    Ok(())
+    Ok(if diagnosis.findings.iter().any(|f| f.severity == Severity::Fault) {
+        std::process::ExitCode::from(super::FOUND_FAULTS)
+    } else {
+        std::process::ExitCode::SUCCESS
+    })
 }
 
 async fn drive(

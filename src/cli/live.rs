@@ -99,8 +99,9 @@ impl Live {
             ),
             _ if s.sup.frames_ok == 0 => format!(
                 "{p}: {} bytes arrived but none decodes as an mwr frame: the wrong baud rate (the \
-                 firmware speaks 115200; --baud) or another program on the board",
-                s.link.bytes_in
+                 firmware speaks {}; --baud) or another program on the board",
+                s.link.bytes_in,
+                firmware_proto::BAUD
             ),
             _ => format!("{p}: no handshake in {secs:.0} s ({} frames decoded)", s.sup.frames_ok),
         })

@@ -10,6 +10,8 @@ mod robot;
 mod serve;
 mod sim;
 
+use std::process::ExitCode;
+
 use clap::{Parser, Subcommand};
 
 /// Host daemon for a Mecanum-wheeled robot: ball-mouse localization,
@@ -27,13 +29,13 @@ pub struct Cli {
     command: Option<Command>,
     /// `mwr serve`'s options, when no subcommand is given.
     #[command(flatten)]
-    serve: serve::ServeArgs,
+    serve: serve::ServeOptions,
 }
 
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the daemon: the robot (or the embedded twin), the API and the web UI.
-    Serve(serve::ServeArgs),
+    Serve(serve::ServeOptions),
     /// Run the simulated robot behind a pseudo-terminal; prints its device path.
     Sim(sim::SimArgs),
     /// Build the linearizer from open-loop step responses (`docs/method.md` §3).
@@ -51,28 +53,69 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
-/// Logs to stderr; `RUST_LOG` wins over `-v`.
-pub fn init_tracing(verbose: u8) {
-    let default = match verbose {
-        0 => "info",
-        1 => "debug",
-        _ => "trace",
+/// Logs to stderr; `RUST_LOG` (`target=level` directives, e.g.
+/// `mwr=debug,info`) wins over `-v`. Colour only when stderr is a terminal
+/// and `NO_COLOR` is unset: a log file, a pipe or the journal gets plain
+/// text.
+///
+/// `quiet` commands (the benchmarks, whose output is their report) log
+/// warnings only unless `-v` asks for more.
+pub fn init_tracing(verbose: u8, quiet: bool) {
+    use std::io::IsTerminal;
+    use tracing_subscriber::filter::{LevelFilter, Targets};
+    use tracing_subscriber::prelude::*;
+
+    let default = match (verbose, quiet) {
+        (0, true) => LevelFilter::WARN,
+        (0, false) => LevelFilter::INFO,
+        (1, _) => LevelFilter::DEBUG,
+        _ => LevelFilter::TRACE,
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
-    tracing_subscriber::fmt().with_env_filter(filter).with_writer(std::io::stderr).init();
+    let filter = std::env::var("RUST_LOG")
+        .ok()
+        .filter(|v| !v.trim().is_empty())
+        .and_then(|v| match v.parse::<Targets>() {
+            Ok(t) => Some(t),
+            Err(e) => {
+                eprintln!("mwr: ignoring RUST_LOG={v:?}: {e}");
+                None
+            }
+        })
+        .unwrap_or_else(|| Targets::new().with_default(default));
+    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
+    let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(colour);
+    tracing_subscriber::registry().with(fmt.with_filter(filter)).init();
 }
 
-/// Runs the chosen subcommand.
-pub fn run(cli: Cli) -> anyhow::Result<()> {
+impl Cli {
+    /// Whether the chosen command's output is a report that INFO lines would bury.
+    pub fn quiet(&self) -> bool {
+        matches!(self.command, Some(Command::Bench(_)))
+    }
+}
+
+/// The exit code of a command that ran and found a fault.
+pub const FOUND_FAULTS: u8 = 1;
+/// The exit code of a command that could not run.
+pub const COULD_NOT_RUN: u8 = 2;
+
+/// Runs the chosen subcommand: `Ok` with the exit code of a command that
+/// ran (0, or [`FOUND_FAULTS`]); `Err` when it could not run. `matches`
+/// tell which of `serve`'s options were given, to lay them over its
+/// `--config` file.
+pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<ExitCode> {
+    let done = |r: anyhow::Result<()>| r.map(|()| ExitCode::SUCCESS);
     match cli.command {
-        None => serve::run(cli.serve),
-        Some(Command::Serve(a)) => serve::run(a),
-        Some(Command::Sim(a)) => sim::run(a),
-        Some(Command::Calibrate(a)) => calibrate::run(a),
+        None => done(serve::ServeOptions::layered(matches).and_then(serve::run)),
+        Some(Command::Serve(_)) => {
+            let sub = matches.subcommand_matches("serve").expect("the serve subcommand was parsed");
+            done(serve::ServeOptions::layered(sub).and_then(serve::run))
+        }
+        Some(Command::Sim(a)) => done(sim::run(a)),
+        Some(Command::Calibrate(a)) => done(calibrate::run(a)),
         Some(Command::Doctor(a)) => doctor::run(a),
-        Some(Command::Ports) => ports::run(),
-        Some(Command::Replay(a)) => replay::run(a),
-        Some(Command::Bench(c)) => bench::run(c),
+        Some(Command::Ports) => done(ports::run()),
+        Some(Command::Replay(a)) => done(replay::run(a)),
+        Some(Command::Bench(c)) => done(bench::run(c)),
     }
 }

@@ -1,139 +1,205 @@
 //! `mwr serve`: the daemon.
+//!
+//! Its options are declared once, in [`ServeOptions`]: the flags (with
+//! their defaults, shown by `--help`), the keys of a `--config` TOML file
+//! (the same names, with underscores) and the defaults are the same
+//! fields. A flag given on the command line (or `MWR_TOKEN`) wins over the
+//! file, the file over the defaults.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
+use clap::parser::ValueSource;
+use clap::{ArgMatches, Args, FromArgMatches};
 use mwr::daemon::{ServeConfig, prepare, serve};
 use mwr::robot::RobotDescription;
-use mwr::supervisor::SupervisorConfig;
-use serde::Deserialize;
+use mwr::supervisor::{CONTROL_PERIOD_MS, STALE_AFTER_MS, SupervisorConfig};
+use serde::{Deserialize, Serialize};
 
 use super::sim::load_twin;
 use mwr::sim::{TwinConfig, TwinPreset};
 
-/// Arguments of `mwr serve`; any of them may also come from `--config FILE` (TOML).
-#[derive(Debug, clap::Args)]
-pub struct ServeArgs {
-    /// Serial device of the robot (e.g. /dev/ttyUSB0); without it the embedded twin is started.
+/// Where the HTTP API and the web UI listen unless told otherwise.
+const DEFAULT_BIND: &str = "127.0.0.1:8080";
+/// Where the Foxglove server listens unless told otherwise (Foxglove's own default port).
+const DEFAULT_FOXGLOVE: &str = "127.0.0.1:8765";
+
+/// Options of `mwr serve`. Every field is a flag (`--period-ms`) and a key
+/// of the `--config` file (`period_ms`); the file may also give the robot
+/// description inline, as a `[robot]` table.
+#[derive(Debug, Clone, Args, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ServeOptions {
+    /// Serial device of the robot (e.g. /dev/ttyUSB0; `mwr ports` lists
+    /// them); without it the embedded twin is started.
     #[arg(long)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     serial: Option<PathBuf>,
-    /// Baud rate.
-    #[arg(long)]
-    baud: Option<u32>,
-    /// Listen address.
-    #[arg(long)]
-    bind: Option<SocketAddr>,
-    /// Bearer token for mutating requests (required for a non-loopback bind).
+    /// Baud rate of the serial link.
+    #[arg(long, default_value_t = firmware_proto::BAUD)]
+    baud: u32,
+    /// Where the HTTP API and the web UI listen (port 0: a free one, printed).
+    #[arg(long, default_value = DEFAULT_BIND)]
+    bind: SocketAddr,
+    /// Bearer token every /api request must carry (reads too; required for
+    /// a non-loopback --bind).
     #[arg(long, env = "MWR_TOKEN", hide_env_values = true)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     token: Option<String>,
-    /// Data directory (SQLite database).
-    #[arg(long)]
-    data: Option<PathBuf>,
+    /// Data directory: the SQLite database and the run recordings.
+    #[arg(long, default_value = "data")]
+    data: PathBuf,
     /// Calibration file to load and make active.
     #[arg(long)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     calibration: Option<PathBuf>,
-    /// Control period, ms.
-    #[arg(long)]
-    period_ms: Option<f64>,
-    /// No sample for this long is a fault, ms.
-    #[arg(long)]
-    stale_ms: Option<f64>,
-    /// The robot's description (robot.toml); default: a `[robot]` table of
-    /// --config, else ./robot.toml, else the paper's robot.
-    #[arg(long)]
-    robot: Option<PathBuf>,
+    /// Control period, ms (1..1000).
+    #[arg(long, default_value_t = CONTROL_PERIOD_MS)]
+    period_ms: f64,
+    /// No sample from the robot for this long is a fault, ms (10..10000).
+    #[arg(long, default_value_t = STALE_AFTER_MS)]
+    stale_ms: f64,
+    /// The robot's description (robot.toml); default ./robot.toml if there
+    /// is one, else the paper's robot. In the --config file: a path, or the
+    /// description itself as a `[robot]` table.
+    #[arg(long, value_name = "FILE", value_parser = RobotSource::parse)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    robot: Option<RobotSource>,
     /// The embedded twin's plant (JSON: motors, mice, battery, faults).
-    #[arg(long)]
+    #[arg(long, value_name = "FILE", conflicts_with = "twin_from")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     twin_config: Option<PathBuf>,
     /// Simulate *your* robot: a twin fitted from this calibration file's
     /// steps (curves, motor lag, dead time, pair imbalance), so gains can
     /// be tried on the twin before the floor.
-    #[arg(long, conflicts_with_all = ["twin_config", "twin_preset"])]
+    #[arg(long, value_name = "CALIBRATION", conflicts_with = "twin_preset")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     twin_from: Option<PathBuf>,
-    /// The embedded twin's base: `realistic` (default: motors that differ
-    /// from their curves as real ones do) or `ideal` (exactly the paper's
-    /// curves); --twin-config's fields are laid over it.
+    /// The embedded twin's base: `realistic` (motors that differ from their
+    /// curves as real ones do) or `ideal` (exactly the paper's curves);
+    /// --twin-config's fields are laid over it. [default: realistic]
     #[arg(long, value_enum)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     twin_preset: Option<TwinPreset>,
     /// How the embedded twin is really built, if not as --robot says (a
     /// robot.toml): to try a miswired robot.
-    #[arg(long)]
+    #[arg(long, value_name = "FILE")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     twin_robot: Option<PathBuf>,
     /// Another name this daemon may be reached by (the Host header), e.g.
     /// `robot.local`; repeatable. Its address and localhost always work.
     #[arg(long = "allow-host", value_name = "NAME")]
+    #[serde(default)]
     allow_hosts: Vec<String>,
     /// Another web origin whose pages may use the API, e.g.
     /// `http://dashboard.lan:3000`; repeatable.
     #[arg(long = "allow-origin", value_name = "ORIGIN")]
+    #[serde(default)]
     allow_origins: Vec<String>,
     /// The Foxglove WebSocket server (loopback only: the protocol cannot
     /// carry the token); port 0 picks a free one, shown in /api/status.
-    #[arg(long, value_name = "ADDR")]
-    foxglove: Option<SocketAddr>,
+    #[arg(long, value_name = "ADDR", default_value = DEFAULT_FOXGLOVE)]
+    foxglove: SocketAddr,
     /// No Foxglove server.
-    #[arg(long, conflicts_with = "foxglove")]
-    no_foxglove: bool,
-    /// TOML file with any of the options above (command-line flags win).
     #[arg(long)]
+    #[serde(default)]
+    no_foxglove: bool,
+    /// TOML file with any of the options above (flags given here win).
+    #[arg(long, value_name = "FILE")]
+    #[serde(skip)]
     config: Option<PathBuf>,
 }
 
-/// The TOML file: the same names as the flags, with underscores.
-#[derive(Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
-struct FileConfig {
-    serial: Option<PathBuf>,
-    baud: Option<u32>,
-    bind: Option<SocketAddr>,
-    token: Option<String>,
-    data: Option<PathBuf>,
-    calibration: Option<PathBuf>,
-    period_ms: Option<f64>,
-    stale_ms: Option<f64>,
-    twin_config: Option<PathBuf>,
-    twin_preset: Option<TwinPreset>,
-    twin_robot: Option<PathBuf>,
-    robot: Option<RobotDescription>,
-    #[serde(default)]
-    allow_hosts: Vec<String>,
-    #[serde(default)]
-    allow_origins: Vec<String>,
-    foxglove: Option<SocketAddr>,
-    #[serde(default)]
-    no_foxglove: bool,
+/// The robot description: a file, or (in a `--config` file) inline.
+#[derive(Debug, Clone, Serialize)]
+#[serde(untagged)]
+pub enum RobotSource {
+    /// A robot.toml.
+    File(PathBuf),
+    /// The `[robot]` table of the config file.
+    Inline(Box<RobotDescription>),
 }
 
-/// Where the Foxglove server listens unless told otherwise (Foxglove's own default port).
-const FOXGLOVE_DEFAULT: &str = "127.0.0.1:8765";
+impl RobotSource {
+    fn parse(s: &str) -> Result<Self, std::convert::Infallible> {
+        Ok(RobotSource::File(PathBuf::from(s)))
+    }
+}
 
-fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
-    let f: FileConfig = match &a.config {
-        Some(p) => {
-            let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
-            toml::from_str(&text).with_context(|| format!("parsing {}", p.display()))?
+/// A string is a file; a table is the description, whose own errors (an
+/// unknown key, a bad value) are reported as they are.
+impl<'de> Deserialize<'de> for RobotSource {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error;
+        match serde_json::Value::deserialize(d)? {
+            serde_json::Value::String(p) => Ok(RobotSource::File(PathBuf::from(p))),
+            v @ serde_json::Value::Object(_) => {
+                serde_json::from_value(v).map(|r| RobotSource::Inline(Box::new(r))).map_err(D::Error::custom)
+            }
+            other => Err(D::Error::custom(format!("`robot` is a file name or a [robot] table, not {other}"))),
         }
-        None => FileConfig::default(),
+    }
+}
+
+impl ServeOptions {
+    /// The options as given: `matches` are the command line's (for which
+    /// flags were given), laid over the `--config` file, laid over the
+    /// defaults.
+    pub fn layered(matches: &ArgMatches) -> anyhow::Result<Self> {
+        let flags = ServeOptions::from_arg_matches(matches)?;
+        let Some(path) = flags.config.clone() else { return Ok(flags) };
+        let text = std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+        let file: toml::Table =
+            toml::from_str(&text).with_context(|| format!("parsing {}", path.display()))?;
+        let mut merged = match serde_json::to_value(&flags)? {
+            serde_json::Value::Object(m) => m,
+            _ => unreachable!("a struct serializes to an object"),
+        };
+        let given = |id: &str| {
+            matches!(matches.value_source(id), Some(ValueSource::CommandLine | ValueSource::EnvVariable))
+        };
+        for (key, value) in file {
+            if !given(&key) {
+                merged.insert(key, serde_json::to_value(value)?);
+            }
+        }
+        let mut options: ServeOptions = serde_json::from_value(serde_json::Value::Object(merged))
+            .with_context(|| format!("{}", path.display()))?;
+        options.config = Some(path);
+        Ok(options)
+    }
+
+    /// The keys a `--config` file may hold (the README lists them).
+    #[cfg(test)]
+    fn keys() -> Vec<String> {
+        let cmd = ServeOptions::augment_args(clap::Command::new("serve"));
+        cmd.get_arguments().map(|a| a.get_id().to_string()).filter(|id| id != "config").collect()
+    }
+}
+
+fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
+    anyhow::ensure!(
+        a.period_ms.is_finite() && (1.0..=1000.0).contains(&a.period_ms),
+        "--period-ms must be in 1..1000, got {}",
+        a.period_ms
+    );
+    anyhow::ensure!(
+        a.stale_ms.is_finite() && (10.0..=10_000.0).contains(&a.stale_ms),
+        "--stale-ms must be in 10..10000, got {}",
+        a.stale_ms
+    );
+    anyhow::ensure!(a.baud >= 1200, "--baud must be at least 1200, got {}", a.baud);
+    let (flag, inline) = match a.robot {
+        Some(RobotSource::File(p)) => (Some(p), None),
+        Some(RobotSource::Inline(d)) => (None, Some(*d)),
+        None => (None, None),
     };
-    let period_ms = a.period_ms.or(f.period_ms).unwrap_or(15.0);
-    anyhow::ensure!(
-        period_ms.is_finite() && (1.0..=1000.0).contains(&period_ms),
-        "--period-ms must be in 1..1000"
-    );
-    let stale_ms = a.stale_ms.or(f.stale_ms).unwrap_or(50.0);
-    anyhow::ensure!(
-        stale_ms.is_finite() && (10.0..=10_000.0).contains(&stale_ms),
-        "--stale-ms must be in 10..10000"
-    );
-    let baud = a.baud.or(f.baud).unwrap_or(115_200);
-    anyhow::ensure!(baud >= 1200, "--baud must be at least 1200");
-    let (robot, source, robot_file) = super::robot::resolve(a.robot.as_ref(), f.robot)?;
+    let (robot, source, robot_file) = super::robot::resolve(flag.as_ref(), inline)?;
     tracing::info!(robot = %robot.name, from = %source, "robot description");
-    let mut twin =
-        load_twin(a.twin_config.as_ref().or(f.twin_config.as_ref()), a.twin_preset.or(f.twin_preset))?;
-    twin.robot = match a.twin_robot.as_ref().or(f.twin_robot.as_ref()) {
+    let mut twin = load_twin(a.twin_config.as_ref(), a.twin_preset)?;
+    twin.robot = match a.twin_robot.as_ref() {
         Some(p) => super::robot::read(p)?,
         None => robot.clone(),
     };
@@ -147,31 +213,23 @@ fn resolve(a: ServeArgs) -> anyhow::Result<ServeConfig> {
         twin = TwinConfig { seed: twin.seed, ..fit.twin };
     }
     Ok(ServeConfig {
-        bind: a.bind.or(f.bind).unwrap_or_else(|| "127.0.0.1:8080".parse().expect("literal")),
-        token: a.token.or(f.token).filter(|t| !t.is_empty()),
-        data_dir: a.data.or(f.data).unwrap_or_else(|| PathBuf::from("data")),
-        serial: a.serial.or(f.serial),
-        baud,
-        period: Duration::from_secs_f64(period_ms / 1e3),
-        calibration: a.calibration.or(f.calibration),
+        bind: a.bind,
+        token: a.token.filter(|t| !t.is_empty()),
+        data_dir: a.data,
+        serial: a.serial,
+        baud: a.baud,
+        period: Duration::from_secs_f64(a.period_ms / 1e3),
+        calibration: a.calibration,
         supervisor: SupervisorConfig {
-            period_s: period_ms / 1e3,
-            stale_after_s: stale_ms / 1e3,
+            period_s: a.period_ms / 1e3,
+            stale_after_s: a.stale_ms / 1e3,
             robot,
             ..SupervisorConfig::default()
         },
         twin,
         robot_file,
-        foxglove: match (a.no_foxglove || (f.no_foxglove && a.foxglove.is_none()), a.foxglove.or(f.foxglove))
-        {
-            (true, _) => None,
-            (false, Some(addr)) => Some(addr),
-            (false, None) => Some(FOXGLOVE_DEFAULT.parse().expect("literal")),
-        },
-        allowed: mwr::daemon::api::guard::Allowed {
-            hosts: a.allow_hosts.into_iter().chain(f.allow_hosts).collect(),
-            origins: a.allow_origins.into_iter().chain(f.allow_origins).collect(),
-        },
+        foxglove: (!a.no_foxglove).then_some(a.foxglove),
+        allowed: mwr::daemon::api::guard::Allowed { hosts: a.allow_hosts, origins: a.allow_origins },
     })
 }
 
@@ -188,16 +246,21 @@ fn raise_file_limit() {
 }
 
 /// Runs the daemon until SIGINT or SIGTERM.
-pub fn run(args: ServeArgs) -> anyhow::Result<()> {
+pub fn run(args: ServeOptions) -> anyhow::Result<()> {
     let cfg = resolve(args)?;
     raise_file_limit();
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     rt.block_on(async move {
-        // Everything that can refuse to start does so before "listening".
+        // Everything that can refuse to start does so before "listening":
+        // the data directory, the calibration, the Foxglove port, this port.
         let bind = cfg.bind;
         let prepared = prepare(cfg).await?;
-        let listener =
-            tokio::net::TcpListener::bind(bind).await.with_context(|| format!("binding {bind}"))?;
+        let listener = tokio::net::TcpListener::bind(bind).await.map_err(|e| {
+            anyhow::anyhow!(
+                "binding {bind}: {e}; is another mwr running? Pass --bind with another port \
+                 (--bind 127.0.0.1:0 takes a free one)"
+            )
+        })?;
         println!("mwr listening on http://{}/", listener.local_addr()?);
         serve(prepared, listener, shutdown_signal()).await?;
         anyhow::Ok(())
@@ -210,5 +273,82 @@ async fn shutdown_signal() {
     tokio::select! {
         _ = tokio::signal::ctrl_c() => {}
         _ = term.recv() => {}
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    fn layered(args: &[&str]) -> anyhow::Result<ServeOptions> {
+        let m = super::super::Cli::command().try_get_matches_from(args)?;
+        let (_, sub) = m.subcommand().expect("serve");
+        ServeOptions::layered(sub)
+    }
+
+    /// A config file under the system's temporary directory, removed on drop.
+    struct TempToml(PathBuf);
+
+    impl TempToml {
+        fn new(text: &str) -> Self {
+            let n = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos();
+            let p = std::env::temp_dir().join(format!("mwr-serve-{}-{n}.toml", std::process::id()));
+            std::fs::write(&p, text).unwrap();
+            TempToml(p)
+        }
+
+        fn arg(&self) -> &str {
+            self.0.to_str().unwrap()
+        }
+    }
+
+    impl Drop for TempToml {
+        fn drop(&mut self) {
+            let _ = std::fs::remove_file(&self.0);
+        }
+    }
+
+    #[test]
+    fn flags_win_over_the_file_and_the_file_over_the_defaults() {
+        let f = TempToml::new(
+            "baud = 57600\nperiod_ms = 10.0\ntwin_from = \"cal.json\"\n[robot]\nname = \"mine\"\n",
+        );
+        let o = layered(&["mwr", "serve", "--config", f.arg(), "--baud", "9600"]).unwrap();
+        assert_eq!(o.baud, 9600, "the flag wins");
+        assert_eq!(o.period_ms, 10.0, "the file wins over the default");
+        assert_eq!(o.stale_ms, STALE_AFTER_MS, "the default where neither says");
+        assert_eq!(o.twin_from, Some(PathBuf::from("cal.json")));
+        assert!(matches!(&o.robot, Some(RobotSource::Inline(d)) if d.name == "mine"), "{:?}", o.robot);
+        let o = layered(&["mwr", "serve", "--config", f.arg(), "--robot", "r.toml"]).unwrap();
+        assert!(matches!(&o.robot, Some(RobotSource::File(p)) if p == &PathBuf::from("r.toml")));
+    }
+
+    #[test]
+    fn an_unknown_key_is_refused_by_name() {
+        let f = TempToml::new("baudrate = 57600\n");
+        let e = layered(&["mwr", "serve", "--config", f.arg()]).unwrap_err();
+        assert!(format!("{e:#}").contains("unknown field `baudrate`"), "{e:#}");
+    }
+
+    #[test]
+    fn help_shows_the_defaults() {
+        let help = super::super::Cli::command().find_subcommand_mut("serve").unwrap().render_long_help();
+        let help = help.to_string();
+        for d in ["[default: 115200]", "[default: 127.0.0.1:8080]", "[default: data]", "[default: 15]"] {
+            assert!(help.contains(d), "{d} missing from:\n{help}");
+        }
+    }
+
+    /// The README's list of `--config` keys is every key, and only those.
+    #[test]
+    fn the_readme_lists_every_config_key() {
+        let readme = include_str!("../../README.md");
+        let line = readme.lines().find(|l| l.starts_with("Config keys:")).expect("a `Config keys:` line");
+        let mut listed: Vec<String> = line.split('`').skip(1).step_by(2).map(str::to_string).collect();
+        let mut keys = ServeOptions::keys();
+        listed.sort();
+        keys.sort();
+        assert_eq!(listed, keys);
     }
 }

@@ -94,9 +94,8 @@ impl Link {
 
     /// Closes the port after an error; the next open waits for the backoff.
     pub fn close(&mut self, why: String, now: Instant) {
-        if self.port.take().is_some() {
-            tracing::warn!(port = %self.path.display(), reason = %why, "serial link lost");
-        }
+        // The supervisor logs the loss (once, with its cause).
+        self.port = None;
         self.last_error = Some(why);
         self.next_attempt = now + self.backoff;
         self.backoff = (self.backoff * 2).min(BACKOFF_MAX);

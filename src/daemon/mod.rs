@@ -153,6 +153,7 @@ pub struct Prepared {
     db: Db,
     linearizer: (String, Linearizer),
     defaults: RunDefaults,
+    foxglove: Option<crate::dash::live::LiveServer>,
 }
 
 /// Checks the configuration, takes the data directory and loads what the
@@ -170,7 +171,13 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
         Some(json) => serde_json::from_str(&json).unwrap_or_default(),
         None => RunDefaults::default(),
     };
-    Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults })
+    // Bound here, not in `serve`: a taken port refuses the start before
+    // `mwr listening …` is printed.
+    let foxglove = match cfg.foxglove {
+        Some(addr) => Some(crate::dash::live::LiveServer::start(addr, "mwr").await?),
+        None => None,
+    };
+    Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults, foxglove })
 }
 
 /// Runs the daemon on `listener` until `shutdown` resolves; then stops the
@@ -181,7 +188,7 @@ pub async fn serve(
     listener: TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let Prepared { cfg, _lock, db, linearizer, defaults } = prepared;
+    let Prepared { cfg, _lock, db, linearizer, defaults, foxglove } = prepared;
     let cfg = ServeConfig { bind: listener.local_addr().map_err(|e| ServeError::Io("listener", e))?, ..cfg };
 
     let (serial, twin, driver) = match &cfg.serial {
@@ -211,10 +218,9 @@ pub async fn serve(
         .map_err(|e| ServeError::Io("control thread", e))?;
     let (foxglove_stop, foxglove_stopped) = tokio::sync::oneshot::channel::<()>();
     let mut foxglove_url = None;
-    let foxglove = match cfg.foxglove {
-        Some(addr) => {
-            let server = crate::dash::live::LiveServer::start(addr, "mwr").await?;
-            let url = format!("ws://{}:{}", addr.ip(), server.port());
+    let foxglove = match foxglove {
+        Some(server) => {
+            let url = format!("ws://{}:{}", server.ip(), server.port());
             tracing::info!("Foxglove: open {url} in Foxglove or Lichtblick");
             foxglove_url = Some((url, server.app_url()));
             let control = control.clone();

@@ -112,7 +112,7 @@ pub struct LoopHandle {
     cmd: mpsc::Sender<Request>,
     estop: mpsc::Sender<oneshot::Sender<()>>,
     /// Telemetry stream (one message per tick); a reader that falls more
-    /// than 64 behind skips ahead.
+    /// than [`TELEMETRY_BACKLOG`] behind skips ahead.
     pub telemetry: broadcast::Sender<Arc<Published>>,
     status: watch::Receiver<Arc<LoopStatus>>,
 }
@@ -159,7 +159,7 @@ pub fn spawn(
 ) -> std::io::Result<(LoopHandle, std::thread::JoinHandle<()>)> {
     let (cmd_tx, cmd_rx) = mpsc::channel(256);
     let (estop_tx, estop_rx) = mpsc::channel(16);
-    let (telemetry, _) = broadcast::channel(64);
+    let (telemetry, _) = broadcast::channel(TELEMETRY_BACKLOG);
     let sup = Supervisor::new(cfg.supervisor.clone(), cfg.linearizer.clone());
     let first = LoopStatus {
         sup: sup.status(),
@@ -222,6 +222,12 @@ struct Adapter {
     status_recorded: Instant,
     epoch_unix_ns: u64,
 }
+
+/// Ticks the telemetry stream holds for a reader that falls behind (about
+/// 7.7 s at 15 ms): the Foxglove publisher on a host stalled for seconds
+/// catches up instead of skipping ticks. `/api/ws` skips what is older than
+/// a second anyway.
+pub const TELEMETRY_BACKLOG: usize = 512;
 
 /// How often the status topics are recorded during a run.
 const STATUS_RECORD_EVERY: Duration = Duration::from_millis(100);
@@ -319,7 +325,10 @@ impl Adapter {
         }
         self.last_tick = Some(now);
         if !self.link.is_open() && self.link.try_open(now) {
-            tracing::info!(port = %self.link.path().display(), "serial port open");
+            match self.link.reopens {
+                0 => tracing::info!("serial port {} open", self.link.path().display()),
+                n => tracing::info!("serial port {} open again (reconnect {n})", self.link.path().display()),
+            }
             let a = self.event(Event::PortOpened);
             self.apply(a);
         }

@@ -16,6 +16,10 @@ use tokio::sync::broadcast::error::RecvError;
 use super::channels::{Channels, StatusFrame};
 use crate::daemon::robot_loop::LoopHandle;
 
+/// Messages queued per Foxglove client before the oldest are dropped: about
+/// ten seconds of every topic, so a client on a stalled host loses nothing.
+const CLIENT_BACKLOG: usize = 4096;
+
 /// Status topics are published at most this often.
 const STATUS_EVERY: Duration = Duration::from_millis(100);
 
@@ -30,7 +34,10 @@ pub enum LiveError {
     )]
     NotLoopback(SocketAddr),
     /// The server did not start (port taken, …).
-    #[error("the Foxglove server on {0} did not start: {1}")]
+    #[error(
+        "the Foxglove server on {0} did not start: {1}; pass --foxglove 127.0.0.1:0 to let it take a free \
+         port (shown in /api/status as foxglove_url), or --no-foxglove to run without it"
+    )]
     Start(SocketAddr, foxglove::FoxgloveError),
 }
 
@@ -52,6 +59,7 @@ pub struct LiveServer {
     /// The context: channels built on it reach the server's clients.
     pub ctx: Arc<Context>,
     handle: WebSocketServerHandle,
+    ip: std::net::IpAddr,
 }
 
 impl LiveServer {
@@ -62,11 +70,17 @@ impl LiveServer {
         let handle = ctx
             .websocket_server()
             .name(name)
+            .message_backlog_size(CLIENT_BACKLOG)
             .bind(addr.ip().to_string(), addr.port())
             .start()
             .await
             .map_err(|e| LiveError::Start(addr, e))?;
-        Ok(Self { ctx, handle })
+        Ok(Self { ctx, handle, ip: addr.ip() })
+    }
+
+    /// The address it listens on.
+    pub fn ip(&self) -> std::net::IpAddr {
+        self.ip
     }
 
     /// The port it listens on.

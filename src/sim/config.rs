@@ -41,7 +41,7 @@ pub struct TwinConfig {
     pub mice: MiceConfig,
     /// The battery.
     pub battery: BatteryConfig,
-    /// UART speed, baud. Default 115200.
+    /// UART speed, baud. Default [`firmware_proto::BAUD`].
     pub baud: u32,
     /// The base a twin file's fields are laid over: `realistic` (the
     /// default) or `ideal`. Only read by [`TwinConfig::from_json`].
@@ -60,7 +60,7 @@ impl Default for TwinConfig {
             actuators: ActuatorConfig::default(),
             mice: MiceConfig::default(),
             battery: BatteryConfig::default(),
-            baud: 115_200,
+            baud: firmware_proto::BAUD,
             preset: TwinPreset::Realistic,
             faults: FaultConfig::default(),
         }

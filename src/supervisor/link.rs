@@ -52,6 +52,11 @@ pub struct LinkWatch {
     pub robot_version: Option<u16>,
     /// Completed handshakes.
     pub handshakes: u64,
+    /// Times the link went stale and came back in the same session (the
+    /// robot kept running; its bytes were late).
+    pub late_deliveries: u64,
+    /// When the last sample before the link went stale arrived, s.
+    pub stale_since_s: Option<f64>,
     last_tick_s: Option<f64>,
     stale_ticks: u32,
 }
@@ -63,6 +68,8 @@ impl Default for LinkWatch {
             last_hello_s: None,
             robot_version: None,
             handshakes: 0,
+            late_deliveries: 0,
+            stale_since_s: None,
             last_tick_s: None,
             stale_ticks: 0,
         }

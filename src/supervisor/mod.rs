@@ -51,10 +51,19 @@ pub use reason::StopReason;
 pub use recording::{ReplayStart, RunRecording};
 pub use status::{CalJob, DoctorJob, EndedRun, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
 
-/// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a row.
-pub const WATCHDOG_MS: u16 = 100;
-/// The sample period it asks for (the paper's 5 ms mice).
-pub const SAMPLE_PERIOD_US: u32 = 5_000;
+/// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a
+/// row (the firmware's own boot default).
+pub const WATCHDOG_MS: u16 = firmware_proto::mcu::DEFAULT_WATCHDOG_MS;
+/// The sample period it asks for (the paper's 5 ms mice; the firmware's boot default).
+pub const SAMPLE_PERIOD_US: u32 = firmware_proto::mcu::DEFAULT_SAMPLE_PERIOD_US;
+/// The control period, ms (the paper's 15 ms).
+pub const CONTROL_PERIOD_MS: f64 = 15.0;
+/// No sample for this long while the link is ready is a fault, ms: as long
+/// as the MCU's own watchdog waits for a command before it stops the
+/// motors, so the host calls the link stale no later than the robot acts,
+/// and a host that delivers bytes late under load (tens of ms, measured)
+/// does not lose the link for it.
+pub const STALE_AFTER_MS: f64 = WATCHDOG_MS as f64;
 
 /// Static configuration.
 #[derive(Debug, Clone)]
@@ -89,8 +98,8 @@ pub struct SupervisorConfig {
 impl Default for SupervisorConfig {
     fn default() -> Self {
         Self {
-            period_s: 0.015,
-            stale_after_s: 0.05,
+            period_s: CONTROL_PERIOD_MS / 1e3,
+            stale_after_s: STALE_AFTER_MS / 1e3,
             robot: RobotDescription::default(),
             localizer: LocalizerConfig::default(),
             abort_error_mm: 50.0,
@@ -442,6 +451,9 @@ impl Supervisor {
             Event::PortClosed(why) => {
                 self.session.forget_link();
                 // Nothing can be sent any more: the stop below is for the record.
+                if self.link.phase != LinkPhase::Disconnected {
+                    tracing::warn!("robot link lost: {why}; reopening the port");
+                }
                 self.link.enter(LinkPhase::Disconnected);
                 self.halt(StopReason::LinkLost(why), &mut out);
             }
@@ -466,7 +478,13 @@ impl Supervisor {
             let age = self.session.sample_age_s(now_s).unwrap_or(f64::INFINITY);
             if self.link.judge_stale(age, self.cfg.stale_after_s, on_time) {
                 self.link.enter(LinkPhase::Stale);
+                self.link.stale_since_s = Some(now_s - age.min(now_s));
                 let ms = age.is_finite().then_some(age * 1e3);
+                tracing::warn!(
+                    "robot link stale: no sample for {} (limit {:.0} ms); waiting for samples",
+                    ms.map_or("ever".into(), |ms| format!("{ms:.0} ms")),
+                    self.cfg.stale_after_s * 1e3
+                );
                 self.halt(StopReason::LinkStale(ms), &mut out);
             }
         }
@@ -534,7 +552,12 @@ impl Supervisor {
         self.link.enter(LinkPhase::Ready);
         self.link.handshakes += 1;
         self.session.localizer_mut().set_um_per_count(r.um_per_count as f64);
-        tracing::info!(firmware = ?r.firmware_version, um_per_count = r.um_per_count, "robot ready");
+        let [a, b, c] = r.firmware_version;
+        tracing::info!(
+            "robot ready: firmware {a}.{b}.{c}, {} µm per count (handshake {})",
+            r.um_per_count,
+            self.link.handshakes
+        );
         // Whatever the firmware booted with, run with the settings the stale
         // check and the tests assume.
         if (r.watchdog_ms, r.sample_period_us) != (WATCHDOG_MS, SAMPLE_PERIOD_US) {
@@ -553,12 +576,9 @@ impl Supervisor {
             self.idle_confirmed = true;
         }
         match self.link.phase {
-            LinkPhase::Stale => {
-                // Samples are back: start a fresh session.
-                self.link.enter(LinkPhase::Handshaking);
-                self.hello(now_s, out);
-            }
+            LinkPhase::Stale => self.resume(now_s, s, out),
             LinkPhase::Ready if s.flags.contains(Flags::RESET) => {
+                tracing::warn!("the robot's MCU reset (it boots with the motors off); handshaking again");
                 self.link.enter(LinkPhase::Handshaking);
                 self.halt(StopReason::McuReset, out);
                 self.hello(now_s, out);
@@ -585,6 +605,33 @@ impl Supervisor {
         let gap = self.session.last_gap();
         if let Some(reason) = sample_fault(s, gap, self.cfg.max_gap_samples, first_seq, mice_matter) {
             self.halt(reason, out);
+        }
+    }
+
+    /// Samples arrived again after the link was called stale.
+    ///
+    /// If they continue the sequence (no reboot), the robot never stopped:
+    /// its bytes were late. That is what a loaded host does — the kernel
+    /// moves serial bytes to the reader in a worker thread (a pty's and a
+    /// USB adapter's alike) and, with every core busy, that worker can wait
+    /// tens of milliseconds (measured: 66 ms with two busy loops on two
+    /// cores). The session is intact, so the link is ready again at once,
+    /// without a new handshake. A reboot or an unrelated sequence means
+    /// another session: handshake.
+    fn resume(&mut self, now_s: f64, s: &Sample, out: &mut Actions) {
+        let silent_ms = self.link.stale_since_s.take().map_or(0.0, |t| (now_s - t) * 1e3);
+        if self.session.continued() && !s.flags.contains(Flags::RESET) {
+            tracing::info!(
+                "robot link back after {silent_ms:.0} ms without samples; {} lost in between, the robot kept \
+                 running (bytes delivered late: a busy host?)",
+                self.session.last_gap()
+            );
+            self.link.enter(LinkPhase::Ready);
+            self.link.late_deliveries += 1;
+        } else {
+            tracing::info!("robot link back after {silent_ms:.0} ms, in a new session; handshaking again");
+            self.link.enter(LinkPhase::Handshaking);
+            self.hello(now_s, out);
         }
     }
 
@@ -615,6 +662,7 @@ impl Supervisor {
             robot_protocol: self.link.robot_version,
             firmware: self.session.hello_reply().map(|h| h.firmware_version),
             handshakes: self.link.handshakes,
+            late_deliveries: self.link.late_deliveries,
             frames_ok: stats.decoder.frames_ok,
             frames_bad: stats.decoder.frames_bad(),
             samples: stats.samples,

@@ -60,10 +60,13 @@ pub struct ReplayStart {
     pub stale_after_s: f64,
 }
 
+/// Recordings older than the `period_s` field ran at the default period.
 fn default_period_s() -> f64 {
-    0.015
+    super::CONTROL_PERIOD_MS / 1e3
 }
 
+/// Recordings older than the `stale_after_s` field were made with the stale
+/// limit of that time, 50 ms.
 fn default_stale_after_s() -> f64 {
     0.05
 }

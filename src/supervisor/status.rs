@@ -163,6 +163,8 @@ pub struct SupervisorStatus {
     pub firmware: Option<[u8; 3]>,
     /// Handshakes completed.
     pub handshakes: u64,
+    /// Times the link went stale and came back in the same session.
+    pub late_deliveries: u64,
     /// Frames decoded.
     pub frames_ok: u64,
     /// Frames rejected.

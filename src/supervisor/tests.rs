@@ -205,28 +205,50 @@ fn a_lost_port_ends_the_run_and_the_published_pwm_is_zero() {
     assert_eq!(t.run_id, None);
 }
 
-#[test]
-fn a_stale_link_stops_the_motors_and_a_returning_sample_starts_a_new_handshake() {
-    let mut r = Rig::ready();
-    r.running();
-    // 50 ms without samples, then two on-time ticks.
-    let mut stopped = None;
-    for k in 0..10 {
+/// Silent on-time ticks until the link is called stale; panics if it never is.
+fn until_stale(r: &mut Rig) -> (usize, Actions) {
+    for k in 0..40 {
         let a = r.silent_tick();
         if a.stops() {
-            stopped = Some((k, a));
-            break;
+            return (k + 1, a);
         }
     }
-    let (k, a) = stopped.expect("the stale link was never detected");
-    assert!((3..=5).contains(&k), "detected after {} silent ticks", k + 1);
+    panic!("the stale link was never detected");
+}
+
+#[test]
+fn a_stale_link_stops_the_motors_and_samples_that_continue_the_sequence_resume_it() {
+    let mut r = Rig::ready();
+    r.running();
+    let (ticks, a) = until_stale(&mut r);
+    // The limit, then STALE_TICKS on-time ticks that see it exceeded.
+    let first_over = (STALE_AFTER_MS / 1e3 / PERIOD).floor() as usize + 1;
+    assert_eq!(ticks, first_over + link::STALE_TICKS as usize - 1, "detected after {ticks} silent ticks");
     ended(&a, RunState::Aborted, "link stale: no sample from the robot for");
     assert_eq!(r.sup.phase(), LinkPhase::Stale);
+    // The next sample continues the sequence: the robot kept running and
+    // its bytes were late. Ready again, without a handshake.
+    let a = r.sample();
+    assert!(a.send.is_empty(), "no new handshake for late bytes: {:?}", a.send);
+    assert_eq!(r.sup.phase(), LinkPhase::Ready);
+    assert_eq!(r.sup.status().late_deliveries, 1);
+    assert_eq!(r.sup.status().handshakes, 1);
+}
+
+#[test]
+fn a_stale_link_that_returns_in_a_new_session_is_handshaken_again() {
+    let mut r = Rig::ready();
+    r.period();
+    until_stale(&mut r);
+    // The MCU restarted its sequence (another board, or a reboot whose
+    // RESET flag was lost with the silence).
+    r.seq = 0;
     let a = r.sample();
     assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })), "{:?}", a.send);
     assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
     r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
     assert_eq!(r.sup.phase(), LinkPhase::Ready);
+    assert_eq!(r.sup.status().handshakes, 2);
 }
 
 #[test]

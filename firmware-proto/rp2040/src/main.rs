@@ -80,7 +80,7 @@ fn main() -> ! {
         pac.UART0,
         pins.gpio0,
         pins.gpio1,
-        115_200.Hz(),
+        firmware_proto::BAUD.Hz(),
         clocks.peripheral_clock.freq(),
         &mut pac.RESETS,
     );

@@ -42,6 +42,9 @@ pub struct LinkJson {
     pub frames_bad: u64,
     /// Sessions re-established after the first (handshakes or port reopens).
     pub reconnects: u64,
+    /// Times the link went stale and came back in the same session: the
+    /// robot kept running but its bytes arrived late (a busy host).
+    pub late_deliveries: u64,
     /// Bytes read.
     pub bytes_in: u64,
     /// Bytes written.
@@ -206,6 +209,7 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
             frames_ok: sup.frames_ok,
             frames_bad: sup.frames_bad,
             reconnects: sup.handshakes.saturating_sub(1).max(s.link.reopens),
+            late_deliveries: sup.late_deliveries,
             bytes_in: s.link.bytes_in,
             bytes_out: s.link.bytes_out,
             samples_lost: sup.samples_lost,
