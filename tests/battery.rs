@@ -54,7 +54,7 @@ fn compensation_holds_the_tracking_while_the_battery_sags() {
     for r in [&fresh, &with, &without] {
         assert!(r.completed(), "{:?}", r.end);
     }
-    let (f, w, n) = (fresh.truth.iae, with.truth.iae, without.truth.iae);
+    let (f, w, n) = (fresh.truth.iae_mm_s, with.truth.iae_mm_s, without.truth.iae_mm_s);
     eprintln!(
         "lag_plus on the 8, IAE: fresh {f:.2}, sagging 12.6→11.4 V with compensation {w:.2} (×{:.2}), \
          without {n:.2} (×{:.2}) mm·s; max error {:.2} / {:.2} / {:.2} mm",
@@ -65,7 +65,7 @@ fn compensation_holds_the_tracking_while_the_battery_sags() {
         without.truth.max_error_mm
     );
     // The paper's P-only `lag` leans on the linearizer more (reported, not required).
-    let lag = |drain, comp| eight_with(ControllerKind::Lag, twin(drain), &lin, comp).truth.iae;
+    let lag = |drain, comp| eight_with(ControllerKind::Lag, twin(drain), &lin, comp).truth.iae_mm_s;
     let (lf, lw, ln) = (lag(0.0, true), lag(drain, true), lag(drain, false));
     eprintln!("lag on the 8, IAE: fresh {lf:.2}, sagging with compensation {lw:.2}, without {ln:.2} mm·s");
     assert!(w <= 1.2 * f, "with compensation ×{:.2} the fresh IAE", w / f);

@@ -32,7 +32,7 @@ fn the_suite_writes_what_the_paper_reports() {
             assert!(!r[k].is_null(), "{k} missing in {r}");
         }
         for side in ["true", "est"] {
-            for k in ["iae", "ise", "max_error_mm", "rms_error_mm"] {
+            for k in ["iae_mm_s", "ise_mm2_s", "max_error_mm", "rms_error_mm"] {
                 assert!(r[side][k].is_number(), "{side}.{k} missing in {r}");
             }
         }
@@ -46,8 +46,8 @@ fn the_suite_writes_what_the_paper_reports() {
         assert!(find("lag", p)["true"]["max_error_mm"].as_f64().unwrap() <= 10.0);
     }
     for p in ["eight", "infinity"].into_iter().chain(NEAR_90_270) {
-        let ratio = find("lag_plus", p)["true"]["iae"].as_f64().unwrap()
-            / find("lag", p)["true"]["iae"].as_f64().unwrap();
+        let ratio = find("lag_plus", p)["true"]["iae_mm_s"].as_f64().unwrap()
+            / find("lag", p)["true"]["iae_mm_s"].as_f64().unwrap();
         assert!(ratio <= 0.5, "{p}: lag_plus/lag IAE {ratio:.2}");
     }
     let md = tables_md(&runs, &found);

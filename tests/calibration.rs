@@ -72,12 +72,12 @@ fn calibration_pays_off_on_a_perturbed_twin() {
     let paper = run_trial(&trial, &Linearizer::paper()).unwrap();
     let ours = run_trial(&trial, &calibrated).unwrap();
     assert!(ours.completed(), "{:?}", ours.end);
-    let ratio = ours.truth.iae / paper.truth.iae;
+    let ratio = ours.truth.iae_mm_s / paper.truth.iae_mm_s;
     assert!(
         ratio <= 0.6,
         "IAE calibrated {:.1} vs paper {:.1} (×{ratio:.2})",
-        ours.truth.iae,
-        paper.truth.iae
+        ours.truth.iae_mm_s,
+        paper.truth.iae_mm_s
     );
 }
 
@@ -181,12 +181,12 @@ fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
             run_trial(&trial, &lin).unwrap()
         };
         let (real, pred) = (on(truth.clone()), on(TwinConfig { seed: truth.seed, ..fit.twin.clone() }));
-        let ratio = pred.truth.iae / real.truth.iae;
+        let ratio = pred.truth.iae_mm_s / real.truth.iae_mm_s;
         eprintln!(
             "{}: IAE on the robot {:.2}, on its fitted twin {:.2} (×{ratio:.2})",
             controller.name(),
-            real.truth.iae,
-            pred.truth.iae
+            real.truth.iae_mm_s,
+            pred.truth.iae_mm_s
         );
         assert!(real.completed() && pred.completed(), "{:?} / {:?}", real.end, pred.end);
         if controller == ControllerKind::Lag {

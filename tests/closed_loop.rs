@@ -77,12 +77,12 @@ fn lag_plus_halves_lag_iae_where_the_paper_struggles() {
         let lag = trial(&p, ControllerKind::Lag, vec![], false);
         let plus = trial(&p, ControllerKind::LagPlus, vec![], false);
         assert!(plus.completed(), "{p:?}: lag_plus {:?}", plus.end);
-        let ratio = plus.truth.iae / lag.truth.iae;
+        let ratio = plus.truth.iae_mm_s / lag.truth.iae_mm_s;
         assert!(
             ratio <= 0.5,
             "{p:?}: lag_plus IAE {:.2} vs lag {:.2} (×{ratio:.2})",
-            plus.truth.iae,
-            lag.truth.iae
+            plus.truth.iae_mm_s,
+            lag.truth.iae_mm_s
         );
     }
 }

@@ -68,7 +68,7 @@ fn upload_run_stream_complete_and_download() {
     let done = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(30), |r| r["state"] != "running");
     assert_eq!(done["state"], "completed", "{done}");
     let m = &done["metrics"];
-    for k in ["iae", "ise", "max_error_mm", "rms_error_mm", "duration_s"] {
+    for k in ["iae_mm_s", "ise_mm2_s", "iae", "ise", "max_error_mm", "rms_error_mm", "duration_s"] {
         assert!(m[k].is_number(), "metric {k} missing: {m}");
     }
     assert!(m["duration_s"].as_f64().unwrap() > 2.0 && m["max_error_mm"].as_f64().unwrap() < 10.0, "{m}");
@@ -259,6 +259,7 @@ fn validation_names_the_problem() {
             422,
             "head_kp",
         ),
+        ("/api/config", r#"{"gains":{"pos_kp":2}}"#, 422, "gains"),
         ("/api/sim/faults", r#"{"kind":"mouse_lifted","mouse":5,"duration_s":1}"#, 422, "mouse"),
         ("/api/calibration/run", r#"{"settle_s":-1}"#, 422, "settle_s"),
         ("/api/calibration/run", r#"{"pwm_from":200,"pwm_to":100}"#, 422, "pwm_from"),
@@ -321,22 +322,45 @@ fn every_documented_operation_exists_and_metrics_are_exported() {
     }
 }
 
+/// A run is retuned live through its own endpoint; the defaults for new
+/// runs are a separate thing, changed only by `PUT /api/config`, and have
+/// the shape of a run's `config`.
 #[test]
 fn gains_speed_and_controller_tune_the_active_run_live() {
     let d = Daemon::start(&temp_dir("tune"), &STALE);
     let path = d.line(0.0, 300.0);
-    let (code, _) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
     assert_eq!(code, 201);
-    let body = r#"{"controller":"lag_plus","reference":"ramp","speed_mm_s":12,"pos_kp":3.5,"head_kp":0.5}"#;
-    let (code, v) = d.send("PUT", "/api/config", body);
+    let id = v["id"].as_i64().unwrap();
+    let before = d.get("/api/config").1;
+    let body = r#"{"controller":"lag_plus","speed_mm_s":12,"pos_kp":3.5,"head_kp":0.5}"#;
+    let (code, v) = d.send("PUT", &format!("/api/runs/{id}/tuning"), body);
     assert_eq!(code, 200, "{v}");
-    let s =
-        d.wait_for("/api/status", Duration::from_secs(3), |s| s["run"]["tuning"]["gains"]["pos_kp"] == 3.5);
+    let s = d.wait_for("/api/status", Duration::from_secs(3), |s| s["run"]["tuning"]["pos_kp"] == 3.5);
     let t = &s["run"]["tuning"];
     assert_eq!(t["controller"], "lag_plus");
     assert_eq!(t["speed_mm_s"], 12.0);
-    assert_eq!(t["gains"]["head_kp"], 0.5);
-    assert_eq!(d.get("/api/config").1["pos_kp"], 3.5, "and they are the new defaults");
+    assert_eq!(t["head_kp"], 0.5);
+    assert_eq!(d.get("/api/config").1, before, "retuning a run leaves the defaults alone");
+    // A part left out keeps its value.
+    let (code, v) = d.send("PUT", &format!("/api/runs/{id}/tuning"), r#"{"head_kp":0.8}"#);
+    assert_eq!(code, 200, "{v}");
+    assert_eq!((v["pos_kp"].as_f64(), v["head_kp"].as_f64()), (Some(3.5), Some(0.8)));
+    // A run that is not running is not retuned.
+    let (code, v) = d.send("PUT", "/api/runs/9999/tuning", r#"{"pos_kp":1}"#);
+    assert_eq!(code, 404, "{v}");
+    // The defaults: the shape of a run's config, gains at the top level.
+    let (code, v) = d.send("PUT", "/api/config", r#"{"controller":"ik","pos_kp":2.5}"#);
+    assert_eq!(code, 200, "{v}");
+    let config = d.get("/api/config").1;
+    assert_eq!((config["controller"].as_str(), config["pos_kp"].as_f64()), (Some("ik"), Some(2.5)));
+    let run = d.get(&format!("/api/runs/{id}")).1;
+    let keys = |v: &Value| {
+        let mut k: Vec<String> = v.as_object().unwrap().keys().cloned().collect();
+        k.sort();
+        k
+    };
+    assert_eq!(keys(&config), keys(&run["config"]), "one shape: {config} vs {}", run["config"]);
 }
 
 #[test]

@@ -221,7 +221,7 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
     // History: the run with its metrics; replay it.
     browser.click("[data-tab=history]");
     let table = browser.wait_text("#runs-body", Duration::from_secs(5), |s| s.contains("aborted"));
-    let iae = run["metrics"]["iae"].as_f64().unwrap();
+    let iae = run["metrics"]["iae_mm_s"].as_f64().unwrap();
     assert!(iae > 0.0 && table.contains(&format!("{iae:.2}")), "history shows {table:?}, IAE {iae}");
     browser.click("#runs-body tr:first-child button");
     browser.wait_text("#replay-label", Duration::from_secs(5), |s| s.contains("replay run"));

@@ -82,7 +82,7 @@ export class RunPanel {
     if (run && this.referenceOf !== run.id) this.showReference(run.id);
     if (run) {
       const m = run.metrics;
-      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae, 2)} · max ${fmt(m.max_error_mm, 2)} mm`;
+      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae_mm_s, 2)} · max ${fmt(m.max_error_mm, 2)} mm`;
     } else if (was) {
       this.finished(was);
     }
@@ -101,7 +101,7 @@ export class RunPanel {
     if (!r) return;
     this.lastState = { id, state: r.state };
     const end = r.metrics.final_error_mm == null ? '' : ` · ended ${fmt(r.metrics.final_error_mm, 2)} mm from the end`;
-    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason.replace('_', ' ')})` : ''} · IAE ${fmt(r.metrics.iae, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm${end} · ${fmt(r.metrics.duration_s)} s`;
+    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason.replace('_', ' ')})` : ''} · IAE ${fmt(r.metrics.iae_mm_s, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm${end} · ${fmt(r.metrics.duration_s)} s`;
     if (r.state !== 'completed') alertUser(`run #${id} ${r.state}: ${r.reason || ''}`, r.state === 'aborted' ? 'info' : 'error');
     this.history();
   }
@@ -119,7 +119,7 @@ export class RunPanel {
       return row([
         run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
         { text: m.settled === 'stalled' ? 'completed (stalled)' : run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
-        num(fmt(m.iae, 2)), num(sig(m.ise)), num(sig(m.max_error_mm)),
+        num(fmt(m.iae_mm_s, 2)), num(sig(m.ise_mm2_s)), num(sig(m.max_error_mm)),
         num(fmt(m.final_error_mm, 2)), num(fmt(m.duration_s)),
         { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv, ' ', mcap] },
       ]);

@@ -230,7 +230,7 @@ def main():
     pts = [tuple(p) for p in d.get(f"/api/paths/{path['id']}")["points"]]
     m = record["metrics"]
     title = (
-        f"run {run_id} {a.controller} {record['state']}: IAE {m['iae']:.2f} mm·s, "
+        f"run {run_id} {a.controller} {record['state']}: IAE {m['iae_mm_s']:.2f} mm·s, "
         f"max {m['max_error_mm']:.2f} mm"
     )
     svg_path = os.path.join(a.out, f"run-{run_id}.svg")
@@ -251,7 +251,7 @@ def main():
     print(
         f"run {run_id}: {record['state']}"
         + (f" ({record['reason']})" if record.get("reason") else "")
-        + f", IAE {m['iae']:.2f} mm·s, max {m['max_error_mm']:.2f} mm"
+        + f", IAE {m['iae_mm_s']:.2f} mm·s, max {m['max_error_mm']:.2f} mm"
         + (f", ended {final:.2f} mm from the end" if final is not None else "")
         + f", {m['duration_s']:.1f} s"
     )

@@ -51,8 +51,9 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
     if lag.is_empty() {
         return Vec::new();
     }
-    let iae_of =
-        |path: &str| -> Vec<f64> { lag.iter().filter(|r| r.path == path).map(|r| r.truth.iae).collect() };
+    let iae_of = |path: &str| -> Vec<f64> {
+        lag.iter().filter(|r| r.path == path).map(|r| r.truth.iae_mm_s).collect()
+    };
     let lines: Vec<SuitePath> = suite().into_iter().filter(|p| p.alpha0_deg.is_some()).collect();
     let mut out = Vec::new();
 
@@ -74,8 +75,8 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
     let normal: Vec<&BenchRun> = lag.iter().copied().filter(|r| r.path == "infinity").collect();
     let max = |v: &[&BenchRun]| v.iter().map(|r| r.truth.max_error_mm).fold(0.0, f64::max);
     let (m0, m1) = (max(&normal), max(&widened.iter().collect::<Vec<_>>()));
-    let iae0 = stat(&normal.iter().map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
-    let iae1 = stat(&widened.iter().map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
+    let iae0 = stat(&normal.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
+    let iae1 = stat(&widened.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
     out.push(Finding {
         paper: "a W2W3_B dead zone causes a visible deviation on the ∞",
         twin: format!(

@@ -58,9 +58,9 @@ pub fn suite() -> Vec<SuitePath> {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct Scores {
     /// Integral of absolute cross-track error, mm·s.
-    pub iae: f64,
+    pub iae_mm_s: f64,
     /// Integral of squared cross-track error, mm²·s.
-    pub ise: f64,
+    pub ise_mm2_s: f64,
     /// Largest cross-track error, mm.
     pub max_error_mm: f64,
     /// RMS cross-track error, mm.
@@ -69,7 +69,12 @@ pub struct Scores {
 
 impl From<TrackingMetrics> for Scores {
     fn from(m: TrackingMetrics) -> Self {
-        Self { iae: m.iae, ise: m.ise, max_error_mm: m.max_error_mm, rms_error_mm: m.rms_error_mm }
+        Self {
+            iae_mm_s: m.iae_mm_s,
+            ise_mm2_s: m.ise_mm2_s,
+            max_error_mm: m.max_error_mm,
+            rms_error_mm: m.rms_error_mm,
+        }
     }
 }
 

@@ -79,8 +79,8 @@ pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
          as in the paper's Tables 1 and 2. Straight paths: 300 mm, step reference; α0 as the paper measures it.\n"
     );
     for (title, unit, pick) in [
-        ("Table 1 — IAE", "mm·s", (|r: &BenchRun| r.truth.iae) as fn(&BenchRun) -> f64),
-        ("Table 2 — ISE", "mm²·s", |r: &BenchRun| r.truth.ise),
+        ("Table 1 — IAE", "mm·s", (|r: &BenchRun| r.truth.iae_mm_s) as fn(&BenchRun) -> f64),
+        ("Table 2 — ISE", "mm²·s", |r: &BenchRun| r.truth.ise_mm2_s),
     ] {
         let _ = writeln!(md, "## {title} [{unit}]\n");
         let mut head = "| α0 [°] |".to_string();
@@ -110,8 +110,8 @@ pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
     for path in ["eight", "infinity"] {
         for k in &ctrls {
             let rs: Vec<&BenchRun> = of(runs, k.name(), path).collect();
-            let iae = stat(&rs.iter().map(|r| r.truth.iae).collect::<Vec<_>>());
-            let ise = stat(&rs.iter().map(|r| r.truth.ise).collect::<Vec<_>>());
+            let iae = stat(&rs.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>());
+            let ise = stat(&rs.iter().map(|r| r.truth.ise_mm2_s).collect::<Vec<_>>());
             let max = rs.iter().map(|r| r.truth.max_error_mm).fold(0.0, f64::max);
             let rms = stat(&rs.iter().map(|r| r.truth.rms_error_mm).collect::<Vec<_>>());
             let ok = rs.iter().filter(|r| r.completed).count();
@@ -132,7 +132,7 @@ pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
     let _ = writeln!(md, "| path | lag IAE | ik / lag | lag_plus / lag |");
     let _ = writeln!(md, "|---|---:|---:|---:|");
     for path in ["eight", "infinity"].into_iter().chain(NEAR_90_270) {
-        let mean = |k: &str| stat(&of(runs, k, path).map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
+        let mean = |k: &str| stat(&of(runs, k, path).map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
         let lag = mean("lag");
         let _ =
             writeln!(md, "| {path} | {lag:.2} | {:.2} | {:.2} |", mean("ik") / lag, mean("lag_plus") / lag);
@@ -146,7 +146,8 @@ pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
     for k in &ctrls {
         let rs: Vec<&BenchRun> = runs.iter().filter(|r| r.controller == k.name()).collect();
         let ok = rs.iter().filter(|r| r.completed).count();
-        let d = rs.iter().map(|r| (r.est.iae - r.truth.iae).abs()).sum::<f64>() / rs.len().max(1) as f64;
+        let d = rs.iter().map(|r| (r.est.iae_mm_s - r.truth.iae_mm_s).abs()).sum::<f64>()
+            / rs.len().max(1) as f64;
         let _ = writeln!(md, "| {} | {ok}/{} | {d:.2} |", k.name(), rs.len());
     }
     md
@@ -221,7 +222,7 @@ pub fn figures(runs: &[BenchRun]) -> Vec<(String, String)> {
         let pts = lines
             .iter()
             .map(|(a, name)| {
-                (*a, stat(&of(runs, k.name(), name).map(|r| r.truth.iae).collect::<Vec<_>>()).mean)
+                (*a, stat(&of(runs, k.name(), name).map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean)
             })
             .collect();
         iae.series.push(Series::new(k.name(), pts, Style::Markers, COLORS[i]));

@@ -177,13 +177,20 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         let mine: Vec<_> = runs.iter().filter(|r| r.controller == k.name()).collect();
         let ok = mine.iter().filter(|r| r.completed).count();
         let lines = stat(
-            &mine.iter().filter(|r| r.path.starts_with("line_")).map(|r| r.truth.iae).collect::<Vec<_>>(),
+            &mine
+                .iter()
+                .filter(|r| r.path.starts_with("line_"))
+                .map(|r| r.truth.iae_mm_s)
+                .collect::<Vec<_>>(),
         );
-        let near: Vec<f64> =
-            mine.iter().filter(|r| NEAR_90_270.contains(&r.path.as_str())).map(|r| r.truth.iae).collect();
+        let near: Vec<f64> = mine
+            .iter()
+            .filter(|r| NEAR_90_270.contains(&r.path.as_str()))
+            .map(|r| r.truth.iae_mm_s)
+            .collect();
         let shape = |p: &str| {
             let v: Vec<_> = mine.iter().filter(|r| r.path == p).collect();
-            let iae = stat(&v.iter().map(|r| r.truth.iae).collect::<Vec<_>>()).mean;
+            let iae = stat(&v.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
             let max = v.iter().map(|r| r.truth.max_error_mm).fold(0.0, f64::max);
             format!("{iae:.1} ({max:.1})")
         };

@@ -36,9 +36,11 @@ impl Settled {
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 pub struct TrackingMetrics {
     /// Integral of absolute error, mm·s: Σ|e|·Δt.
-    pub iae: f64,
+    #[serde(alias = "iae")]
+    pub iae_mm_s: f64,
     /// Integral of squared error, mm²·s: Σe²·Δt.
-    pub ise: f64,
+    #[serde(alias = "ise")]
+    pub ise_mm2_s: f64,
     /// Largest error, mm.
     pub max_error_mm: f64,
     /// Root mean square error over time, mm: √(ISE / duration).
@@ -61,11 +63,34 @@ impl TrackingMetrics {
             return;
         }
         let e = e_mm.abs();
-        self.iae += e * dt_s;
-        self.ise += e * e * dt_s;
+        self.iae_mm_s += e * dt_s;
+        self.ise_mm2_s += e * e * dt_s;
         self.max_error_mm = self.max_error_mm.max(e);
         self.duration_s += dt_s;
-        self.rms_error_mm = if self.duration_s > 0.0 { (self.ise / self.duration_s).sqrt() } else { 0.0 };
+        self.rms_error_mm =
+            if self.duration_s > 0.0 { (self.ise_mm2_s / self.duration_s).sqrt() } else { 0.0 };
+    }
+}
+
+/// A run's metrics as the API reports them: [`TrackingMetrics`], and for
+/// one release (until mwr 0.3) the old names of the two integrals, which
+/// carried no unit.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, utoipa::ToSchema)]
+pub struct MetricsJson {
+    /// The metrics.
+    #[serde(flatten)]
+    pub metrics: TrackingMetrics,
+    /// Deprecated: the same as `iae_mm_s` (removed in mwr 0.3).
+    #[schema(deprecated)]
+    pub iae: f64,
+    /// Deprecated: the same as `ise_mm2_s` (removed in mwr 0.3).
+    #[schema(deprecated)]
+    pub ise: f64,
+}
+
+impl From<TrackingMetrics> for MetricsJson {
+    fn from(metrics: TrackingMetrics) -> Self {
+        MetricsJson { metrics, iae: metrics.iae_mm_s, ise: metrics.ise_mm2_s }
     }
 }
 
@@ -78,7 +103,7 @@ mod tests {
         let mut m = TrackingMetrics::default();
         m.add(2.0, 0.5);
         m.add(-4.0, 0.5);
-        assert_eq!((m.iae, m.ise, m.max_error_mm, m.duration_s), (3.0, 10.0, 4.0, 1.0));
+        assert_eq!((m.iae_mm_s, m.ise_mm2_s, m.max_error_mm, m.duration_s), (3.0, 10.0, 4.0, 1.0));
         assert!((m.rms_error_mm - 10f64.sqrt()).abs() < 1e-12);
         m.add(f64::NAN, 1.0);
         assert_eq!(m.duration_s, 1.0, "non-finite samples are ignored");

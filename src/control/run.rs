@@ -20,7 +20,9 @@ use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
 use crate::geometry::{Pose, Vec2};
 use crate::robot::WheelGeometry;
 
-/// How a run is driven.
+/// How a run is driven: `POST /api/runs` takes these fields (each
+/// optional, the rest from `/api/config`), `/api/config` is this shape, and
+/// a run's record carries the configuration it ran with.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RunConfig {
@@ -28,24 +30,42 @@ pub struct RunConfig {
     pub controller: ControllerKind,
     /// Reference. Default `ramp`.
     pub reference: ReferenceKind,
-    /// Ramp speed, mm/s. Default 20.
+    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s`
+    /// (409 above it). Default 20.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub speed_mm_s: f64,
-    /// Gains. Default the paper's (2.0, 1.0).
-    pub gains: Gains,
+    /// Position P gain, 1/s (mm/s of command per mm of error). Default the paper's 2.0.
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
+    pub pos_kp: f64,
+    /// Heading P gain, mm/s of wheel command per degree of error. Default the paper's 1.0.
+    #[schema(minimum = 0.0, maximum = 20.0)]
+    pub head_kp: f64,
     /// Arrival tolerance at the end point, mm. Default 3.
+    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub tolerance_mm: f64,
     /// How long the robot must stay arrived and stopped, s. Default 0.3.
+    #[schema(exclusive_minimum = 0.0, maximum = 60.0)]
     pub settle_s: f64,
     /// After the reference ends, no motion beyond noise for this long (while
     /// the commands stop growing) ends the run as stalled, s. Default 2.
+    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub stall_s: f64,
-    /// Give up after this long, s; `None` = derived from the path. Default `None`.
+    /// Give up after this long, s; `null` = derived from the path's length. Default `null`.
+    #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
     /// Leash of the ramp target, mm. Default 25.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
     pub max_lead_mm: f64,
     /// Scale the commands by the calibration's battery voltage over the
     /// voltage now (when the calibration recorded one). Default true.
     pub battery_compensation: bool,
+}
+
+impl RunConfig {
+    /// The two gains, as the controllers take them.
+    pub fn gains(&self) -> Gains {
+        Gains { pos_kp: self.pos_kp, head_kp: self.head_kp }
+    }
 }
 
 impl Default for RunConfig {
@@ -54,7 +74,8 @@ impl Default for RunConfig {
             controller: ControllerKind::Lag,
             reference: ReferenceKind::Ramp,
             speed_mm_s: 20.0,
-            gains: Gains::default(),
+            pos_kp: Gains::default().pos_kp,
+            head_kp: Gains::default().head_kp,
             tolerance_mm: 3.0,
             settle_s: 0.3,
             stall_s: 2.0,
@@ -210,7 +231,8 @@ impl Run {
 
     /// Live tuning: gains.
     pub fn set_gains(&mut self, gains: Gains) {
-        self.cfg.gains = gains;
+        self.cfg.pos_kp = gains.pos_kp;
+        self.cfg.head_kp = gains.head_kp;
     }
 
     /// Live tuning: switch controller (a fresh one; no-op if unchanged).
@@ -283,7 +305,7 @@ impl Run {
                     progress,
                     heading_setpoint_rad: self.heading_setpoint_rad,
                     linearizer,
-                    gains: self.cfg.gains,
+                    gains: self.cfg.gains(),
                 };
                 out = self.controller.update(&input);
             }

@@ -24,51 +24,16 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Duration;
 
-use serde::{Deserialize, Serialize};
 use tokio::net::TcpListener;
 use tokio::sync::RwLock;
-use utoipa::ToSchema;
 
 use crate::calibrate::file::CalibrationFile;
-use crate::control::controller::{ControllerKind, Gains};
 use crate::control::linearizer::Linearizer;
-use crate::control::reference::ReferenceKind;
+use crate::control::run::RunConfig;
 use crate::sim::{PtyTwin, TwinConfig};
 use crate::supervisor::{Command, SupervisorConfig};
 use robot_loop::LoopConfig;
 use storage::{Db, StorageMsg};
-
-/// Defaults for new runs, tunable live through `/api/config`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct RunDefaults {
-    /// Controller.
-    pub controller: ControllerKind,
-    /// Reference.
-    pub reference: ReferenceKind,
-    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub speed_mm_s: f64,
-    /// Position gain, 1/s.
-    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
-    pub pos_kp: f64,
-    /// Heading gain, mm/s of wheel command per degree.
-    #[schema(minimum = 0.0, maximum = 20.0)]
-    pub head_kp: f64,
-}
-
-impl Default for RunDefaults {
-    fn default() -> Self {
-        let g = Gains::default();
-        Self {
-            controller: ControllerKind::Lag,
-            reference: ReferenceKind::Ramp,
-            speed_mm_s: 20.0,
-            pos_kp: g.pos_kp,
-            head_kp: g.head_kp,
-        }
-    }
-}
 
 /// Everything `mwr serve` is configured with.
 #[derive(Debug, Clone)]
@@ -152,7 +117,7 @@ pub struct Prepared {
     _lock: storage::lock::DataLock,
     db: Db,
     linearizer: (String, Linearizer),
-    defaults: RunDefaults,
+    defaults: RunConfig,
     foxglove: Option<crate::dash::live::LiveServer>,
 }
 
@@ -168,8 +133,11 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     crate::dash::recorder::recover_all(&recordings_dir(&cfg.data_dir));
     let linearizer = initial_linearizer(&cfg, &db).await?;
     let defaults = match db.read(|c| storage::setting(c, "defaults")).await? {
-        Some(json) => serde_json::from_str(&json).unwrap_or_default(),
-        None => RunDefaults::default(),
+        Some(json) => serde_json::from_str(&json).unwrap_or_else(|e| {
+            tracing::warn!("the stored run defaults are unreadable ({e}); using the built-in defaults");
+            RunConfig::default()
+        }),
+        None => RunConfig::default(),
     };
     // Bound here, not in `serve`: a taken port refuses the start before
     // `mwr listening …` is printed.
@@ -218,6 +186,7 @@ pub async fn serve(
         .map_err(|e| ServeError::Io("control thread", e))?;
     let (foxglove_stop, foxglove_stopped) = tokio::sync::oneshot::channel::<()>();
     let mut foxglove_url = None;
+    let foxglove_clients = foxglove.as_ref().map_or_else(Default::default, |s| s.clients.clone());
     let foxglove = match foxglove {
         Some(server) => {
             let url = format!("ws://{}:{}", server.ip(), server.port());
@@ -243,6 +212,8 @@ pub async fn serve(
         robot_file: cfg.robot_file.clone(),
         recordings: recordings_dir(&cfg.data_dir),
         foxglove_url,
+        ws_clients: Default::default(),
+        foxglove_clients,
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);

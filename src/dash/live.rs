@@ -8,6 +8,7 @@
 
 use std::net::SocketAddr;
 use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
 use foxglove::{Context, WebSocketServerHandle};
@@ -60,6 +61,21 @@ pub struct LiveServer {
     pub ctx: Arc<Context>,
     handle: WebSocketServerHandle,
     ip: std::net::IpAddr,
+    /// Clients connected now.
+    pub clients: Arc<AtomicUsize>,
+}
+
+/// Counts the server's clients as they come and go.
+struct ClientCount(Arc<AtomicUsize>);
+
+impl foxglove::websocket::ServerListener for ClientCount {
+    fn on_client_connect(&self) {
+        self.0.fetch_add(1, Ordering::Relaxed);
+    }
+
+    fn on_client_disconnect(&self) {
+        self.0.fetch_sub(1, Ordering::Relaxed);
+    }
 }
 
 impl LiveServer {
@@ -67,15 +83,17 @@ impl LiveServer {
     pub async fn start(addr: SocketAddr, name: &str) -> Result<Self, LiveError> {
         check(addr)?;
         let ctx = Context::new();
+        let clients = Arc::new(AtomicUsize::new(0));
         let handle = ctx
             .websocket_server()
             .name(name)
+            .listener(Arc::new(ClientCount(clients.clone())))
             .message_backlog_size(CLIENT_BACKLOG)
             .bind(addr.ip().to_string(), addr.port())
             .start()
             .await
             .map_err(|e| LiveError::Start(addr, e))?;
-        Ok(Self { ctx, handle, ip: addr.ip() })
+        Ok(Self { ctx, handle, ip: addr.ip(), clients })
     }
 
     /// The address it listens on.
@@ -91,11 +109,6 @@ impl LiveServer {
     /// A link that opens Foxglove connected to this server.
     pub fn app_url(&self) -> String {
         self.handle.app_url().to_string()
-    }
-
-    /// Clients connected now.
-    pub fn clients(&self) -> usize {
-        self.handle.client_count()
     }
 
     /// Stops it, closing every client.

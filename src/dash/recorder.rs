@@ -205,8 +205,8 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64, dropped: u64) -> Result<Open, 
     meta.insert("controller".to_string(), r.cfg.controller.name().to_string());
     meta.insert("reference".to_string(), format!("{:?}", r.cfg.reference).to_lowercase());
     meta.insert("speed_mm_s".to_string(), r.cfg.speed_mm_s.to_string());
-    meta.insert("pos_kp".to_string(), r.cfg.gains.pos_kp.to_string());
-    meta.insert("head_kp".to_string(), r.cfg.gains.head_kp.to_string());
+    meta.insert("pos_kp".to_string(), r.cfg.pos_kp.to_string());
+    meta.insert("head_kp".to_string(), r.cfg.head_kp.to_string());
     meta.insert("robot".to_string(), r.robot.name.clone());
     meta.insert("calibration".to_string(), r.calibration.clone());
     meta.insert("mwr_version".to_string(), env!("CARGO_PKG_VERSION").to_string());

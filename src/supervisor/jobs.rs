@@ -84,14 +84,15 @@ impl Supervisor {
                 self.estop = false;
                 Ok(())
             }
-            Command::Tune(t) => {
-                if let Some(Job::Run { run, .. }) = &mut self.job {
-                    run.set_gains(t.gains);
+            Command::Tune(id, t) => match &mut self.job {
+                Some(Job::Run { id: active, run, .. }) if *active == id => {
+                    run.set_gains(t.gains());
                     run.set_speed(t.speed_mm_s);
                     run.set_controller(t.controller, self.cfg.robot.geometry());
+                    Ok(())
                 }
-                Ok(())
-            }
+                _ => Err(Refused::NotRunning(id)),
+            },
             Command::SetLinearizer(name, lin) => {
                 tracing::info!(calibration = %name, "linearizer changed");
                 self.linearizer = (name, lin.capped(self.cfg.robot.v_max_mm_s));
@@ -310,7 +311,7 @@ impl Supervisor {
                     run = id,
                     state = state.name(),
                     reason = why.unwrap_or(""),
-                    iae = run.metrics().iae,
+                    iae_mm_s = run.metrics().iae_mm_s,
                     "run ended"
                 );
                 self.last_run = Some(EndedRun { id, state, reason: why.map(str::to_string) });
@@ -352,11 +353,7 @@ impl Supervisor {
                 path_id: *path_id,
                 t_s: run.metrics().duration_s,
                 metrics: *run.metrics(),
-                tuning: Tuning {
-                    controller: run.config().controller,
-                    gains: run.config().gains,
-                    speed_mm_s: run.config().speed_mm_s,
-                },
+                tuning: Tuning::of(run.config()),
             }),
             _ => None,
         }

@@ -157,8 +157,9 @@ pub enum Command {
     EStop,
     /// Allow jobs again.
     EStopClear,
-    /// Change the active run's controller, gains or speed.
-    Tune(Tuning),
+    /// Change the controller, gains or speed of the run with this id (refused
+    /// unless it is the active one).
+    Tune(i64, Tuning),
     /// Use another linearizer from now on.
     SetLinearizer(String, Box<Linearizer>),
     /// Use another robot description from now on (refused while a job runs).
@@ -610,26 +611,32 @@ impl Supervisor {
 
     /// Samples arrived again after the link was called stale.
     ///
-    /// If they continue the sequence (no reboot), the robot never stopped:
-    /// its bytes were late. That is what a loaded host does — the kernel
-    /// moves serial bytes to the reader in a worker thread (a pty's and a
-    /// USB adapter's alike) and, with every core busy, that worker can wait
-    /// tens of milliseconds (measured: 66 ms with two busy loops on two
-    /// cores). The session is intact, so the link is ready again at once,
-    /// without a new handshake. A reboot or an unrelated sequence means
-    /// another session: handshake.
+    /// If the next one continues the sequence with none missing, the robot
+    /// never stopped and nothing was lost: its bytes were late. That is
+    /// what a loaded host does — the kernel moves serial bytes to the
+    /// reader in a worker thread (a pty's and a USB adapter's alike) and,
+    /// with every core busy, that worker can wait tens of milliseconds
+    /// (measured: 66 ms with two busy loops on two cores). The session is
+    /// intact, so the link is ready again at once, without a new
+    /// handshake. Samples missing (a cut line) or a new sequence (a reboot)
+    /// mean an outage: handshake again.
     fn resume(&mut self, now_s: f64, s: &Sample, out: &mut Actions) {
         let silent_ms = self.link.stale_since_s.take().map_or(0.0, |t| (now_s - t) * 1e3);
-        if self.session.continued() && !s.flags.contains(Flags::RESET) {
+        let lost = self.session.last_gap();
+        if self.session.continued() && lost == 0 && !s.flags.contains(Flags::RESET) {
             tracing::info!(
-                "robot link back after {silent_ms:.0} ms without samples; {} lost in between, the robot kept \
-                 running (bytes delivered late: a busy host?)",
-                self.session.last_gap()
+                "robot link back after {silent_ms:.0} ms without samples, none lost: the robot kept running \
+                 and its bytes arrived late (a busy host?)"
             );
             self.link.enter(LinkPhase::Ready);
             self.link.late_deliveries += 1;
         } else {
-            tracing::info!("robot link back after {silent_ms:.0} ms, in a new session; handshaking again");
+            let why = if self.session.continued() {
+                format!("{lost} samples lost")
+            } else {
+                "a new session".into()
+            };
+            tracing::info!("robot link back after {silent_ms:.0} ms ({why}); handshaking again");
             self.link.enter(LinkPhase::Handshaking);
             self.hello(now_s, out);
         }

@@ -1,7 +1,7 @@
 //! What the supervisor publishes: its state for `/api/status`, and one
 //! telemetry message per tick for the WebSocket and the dashboards.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::link::LinkPhase;
@@ -78,15 +78,36 @@ pub struct TickTelemetry {
     pub degraded: bool,
 }
 
-/// Live tuning of the active run.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+/// Live tuning of the active run: the part of its configuration that can
+/// change while it drives (the same names as in its `config`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
 pub struct Tuning {
     /// Controller.
     pub controller: ControllerKind,
-    /// Gains.
-    pub gains: Gains,
     /// Ramp speed, mm/s.
     pub speed_mm_s: f64,
+    /// Position P gain, 1/s.
+    pub pos_kp: f64,
+    /// Heading P gain, mm/s per degree.
+    pub head_kp: f64,
+}
+
+impl Tuning {
+    /// The tuning part of a run's configuration.
+    pub fn of(cfg: &crate::control::run::RunConfig) -> Self {
+        Tuning {
+            controller: cfg.controller,
+            speed_mm_s: cfg.speed_mm_s,
+            pos_kp: cfg.pos_kp,
+            head_kp: cfg.head_kp,
+        }
+    }
+
+    /// The two gains, as the controllers take them.
+    pub fn gains(&self) -> Gains {
+        Gains { pos_kp: self.pos_kp, head_kp: self.head_kp }
+    }
 }
 
 /// The active run as the API sees it.

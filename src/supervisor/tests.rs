@@ -236,19 +236,24 @@ fn a_stale_link_stops_the_motors_and_samples_that_continue_the_sequence_resume_i
 }
 
 #[test]
-fn a_stale_link_that_returns_in_a_new_session_is_handshaken_again() {
-    let mut r = Rig::ready();
-    r.period();
-    until_stale(&mut r);
-    // The MCU restarted its sequence (another board, or a reboot whose
-    // RESET flag was lost with the silence).
-    r.seq = 0;
-    let a = r.sample();
-    assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })), "{:?}", a.send);
-    assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
-    r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
-    assert_eq!(r.sup.phase(), LinkPhase::Ready);
-    assert_eq!(r.sup.status().handshakes, 2);
+fn a_stale_link_that_returns_with_samples_lost_or_in_a_new_session_is_handshaken_again() {
+    // Samples missing: the line was cut. A new sequence: the MCU restarted
+    // (another board, or a reboot whose RESET flag was lost with the silence).
+    let lost: fn(u32) -> u32 = |s| s + 40;
+    let restarted: fn(u32) -> u32 = |_| 0;
+    for (what, seq) in [("lost", lost), ("restarted", restarted)] {
+        let mut r = Rig::ready();
+        r.period();
+        until_stale(&mut r);
+        r.seq = seq(r.seq);
+        let a = r.sample();
+        assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })), "{what}: {:?}", a.send);
+        assert_eq!(r.sup.phase(), LinkPhase::Handshaking, "{what}");
+        r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
+        assert_eq!(r.sup.phase(), LinkPhase::Ready, "{what}");
+        assert_eq!(r.sup.status().handshakes, 2, "{what}");
+        assert_eq!(r.sup.status().late_deliveries, 0, "{what}");
+    }
 }
 
 #[test]

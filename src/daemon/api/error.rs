@@ -27,6 +27,11 @@ pub struct ErrorBody {
 pub struct ApiError(pub StatusCode, pub String);
 
 impl ApiError {
+    /// 500: something that should not happen did (the text says what).
+    pub fn internal(msg: impl Into<String>) -> Self {
+        ApiError(StatusCode::INTERNAL_SERVER_ERROR, msg.into())
+    }
+
     /// 400: the request is malformed.
     pub fn bad(msg: impl Into<String>) -> Self {
         Self(StatusCode::BAD_REQUEST, msg.into())

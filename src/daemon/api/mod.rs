@@ -35,7 +35,6 @@ use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::RunDefaults;
 use super::robot_loop::LoopHandle;
 use super::storage::Db;
 use crate::sim::PtyTwin;
@@ -56,7 +55,7 @@ pub struct AppState {
     /// Bearer token required for mutating requests, if set.
     pub token: Option<String>,
     /// Defaults for new runs (`/api/config`).
-    pub defaults: RwLock<RunDefaults>,
+    pub defaults: RwLock<crate::control::run::RunConfig>,
     /// Host, Origin and Content-Type checks.
     pub guard: guard::Guard,
     /// Where a changed robot description is written, if anywhere.
@@ -66,6 +65,10 @@ pub struct AppState {
     /// The Foxglove server's address for clients, and a link opening
     /// Foxglove on it, if it runs.
     pub foxglove_url: Option<(String, String)>,
+    /// `/api/ws` clients connected now.
+    pub ws_clients: Arc<std::sync::atomic::AtomicUsize>,
+    /// Foxglove clients connected now.
+    pub foxglove_clients: Arc<std::sync::atomic::AtomicUsize>,
 }
 
 /// Shared state as handlers receive it.
@@ -82,6 +85,7 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(runs::list, runs::create))
         .routes(routes!(runs::get_one))
         .routes(routes!(runs::stop))
+        .routes(routes!(runs::tune))
         .routes(routes!(runs::telemetry))
         .routes(routes!(runs::recording))
         .routes(routes!(robot::estop))

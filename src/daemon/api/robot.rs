@@ -1,5 +1,5 @@
-//! Robot-wide controls: e-stop, run defaults and live tuning, the choices
-//! the UI offers, and pose reset.
+//! Robot-wide controls: e-stop, run defaults, the choices the UI offers,
+//! and pose reset.
 
 use axum::Json;
 use axum::extract::State;
@@ -10,14 +10,14 @@ use super::extract::{JsonBody, check_range};
 use super::runs::check_tuning;
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
-use crate::control::controller::{ControllerKind, Gains};
+use crate::control::controller::ControllerKind;
 use crate::control::reference::ReferenceKind;
-use crate::daemon::RunDefaults;
+use crate::control::run::RunConfig;
 use crate::daemon::storage::StorageMsg;
 use crate::geometry::{Pose, Vec2};
 use crate::robot::RobotDescription;
+use crate::supervisor::Command;
 use crate::supervisor::status::PoseJson;
-use crate::supervisor::{Command, Tuning};
 use axum::http::StatusCode;
 
 /// An empty request body (`{}`), for actions that take no parameters.
@@ -57,31 +57,42 @@ pub async fn estop_clear(
     Ok(Json(EStopState { estop: false }))
 }
 
-/// Defaults for new runs.
+/// Defaults for new runs: the shape of a run's `config`.
 #[utoipa::path(get, path = "/api/config", tag = "robot", operation_id = "get_config",
-    responses((status = 200, description = "the defaults", body = RunDefaults)))]
-pub async fn get_config(State(state): State<Shared>) -> Json<RunDefaults> {
+    responses((status = 200, description = "the defaults", body = RunConfig)))]
+pub async fn get_config(State(state): State<Shared>) -> Json<RunConfig> {
     Json(*state.defaults.read().await)
 }
 
-/// New defaults; they also retune the active run live.
-#[utoipa::path(put, path = "/api/config", tag = "robot", operation_id = "put_config", request_body = RunDefaults,
-    responses((status = 200, description = "stored and applied", body = RunDefaults),
+/// New defaults for new runs (fields left out take the built-in defaults).
+/// A running run keeps its own settings: retune it with `PUT
+/// /api/runs/{id}/tuning`.
+#[utoipa::path(put, path = "/api/config", tag = "robot", operation_id = "put_config", request_body = RunConfig,
+    responses((status = 200, description = "stored", body = RunConfig),
               (status = 409, description = "the speed exceeds the active calibration's limit", body = ErrorBody)))]
 pub async fn put_config(
     State(state): State<Shared>,
-    JsonBody(d): JsonBody<RunDefaults>,
-) -> ApiResult<Json<RunDefaults>> {
+    JsonBody(d): JsonBody<RunConfig>,
+) -> ApiResult<Json<RunConfig>> {
     let v_max = loop_status(&state)?.sup.v_max_mm_s;
     check_tuning(d.speed_mm_s, d.pos_kp, d.head_kp, v_max)?;
-    let gains = Gains { pos_kp: d.pos_kp, head_kp: d.head_kp };
-    state
-        .control
-        .command(Command::Tune(Tuning { controller: d.controller, gains, speed_mm_s: d.speed_mm_s }))
-        .await??;
+    check_run_limits(&d)?;
     *state.defaults.write().await = d;
-    state.db.send(StorageMsg::SetSetting("defaults".into(), serde_json::to_string(&d).unwrap_or_default()));
+    let json = serde_json::to_string(&d).map_err(|e| ApiError::internal(e.to_string()))?;
+    state.db.send(StorageMsg::SetSetting("defaults".into(), json));
     Ok(Json(d))
+}
+
+/// The bounds of a run's settings beyond the tuning (shared with `POST /api/runs`).
+pub(super) fn check_run_limits(c: &RunConfig) -> ApiResult<()> {
+    check_range("tolerance_mm", c.tolerance_mm, 0.0, 100.0, false)?;
+    check_range("settle_s", c.settle_s, 0.0, 60.0, false)?;
+    check_range("stall_s", c.stall_s, 0.0, 600.0, false)?;
+    check_range("max_lead_mm", c.max_lead_mm, 0.0, 1000.0, false)?;
+    if let Some(t) = c.timeout_s {
+        check_range("timeout_s", t, 0.0, 86_400.0, false)?;
+    }
+    Ok(())
 }
 
 /// One choice the UI offers.

@@ -10,22 +10,23 @@ use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
 use super::extract::{ApiPath, ApiQuery, JsonBody, check_range};
-use super::robot::Empty;
+use super::robot::{Empty, check_run_limits};
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
-use crate::control::controller::{ControllerKind, Gains};
+use crate::control::controller::ControllerKind;
 use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::daemon::storage::{self, RunRecord, StorageMsg};
 use crate::geometry::Vec2;
-use crate::supervisor::{Command, RunStart};
+use crate::supervisor::{Command, RunStart, Tuning};
 use crate::telemetry::TelemetryRow;
 
 /// Largest speed any calibration may allow, mm/s (the active one's limit is lower).
 pub const SPEED_LIMIT_MM_S: f64 = 1000.0;
 
-/// `POST /api/runs`: what to run and how; unset fields take the defaults of `/api/config`.
+/// `POST /api/runs`: what to run and how; unset fields take the defaults of
+/// `/api/config` (the same names as a run's `config`).
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct NewRun {
@@ -48,16 +49,60 @@ pub struct NewRun {
     /// Arrival tolerance at the end point, mm.
     #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
     pub tolerance_mm: Option<f64>,
+    /// How long the robot must stay arrived and stopped, s.
+    #[schema(exclusive_minimum = 0.0, maximum = 60.0)]
+    pub settle_s: Option<f64>,
     /// After the reference ends, this long without motion (commands not
     /// growing) ends the run `completed` with `settled: stalled`, s. Default 2.
     #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub stall_s: Option<f64>,
-    /// Scale the commands by the calibration's battery voltage over the
-    /// voltage now (if the calibration recorded one). Default true.
-    pub battery_compensation: Option<bool>,
     /// Give up after this long, s (default: from the path's length).
     #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
+    /// Leash of the ramp target, mm.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub max_lead_mm: Option<f64>,
+    /// Scale the commands by the calibration's battery voltage over the
+    /// voltage now (if the calibration recorded one). Default true.
+    pub battery_compensation: Option<bool>,
+}
+
+impl NewRun {
+    /// `defaults` with the fields this request sets.
+    fn config(&self, defaults: RunConfig) -> RunConfig {
+        let d = defaults;
+        RunConfig {
+            controller: self.controller.unwrap_or(d.controller),
+            reference: self.reference.unwrap_or(d.reference),
+            speed_mm_s: self.speed_mm_s.unwrap_or(d.speed_mm_s),
+            pos_kp: self.pos_kp.unwrap_or(d.pos_kp),
+            head_kp: self.head_kp.unwrap_or(d.head_kp),
+            tolerance_mm: self.tolerance_mm.unwrap_or(d.tolerance_mm),
+            settle_s: self.settle_s.unwrap_or(d.settle_s),
+            stall_s: self.stall_s.unwrap_or(d.stall_s),
+            timeout_s: self.timeout_s.or(d.timeout_s),
+            max_lead_mm: self.max_lead_mm.unwrap_or(d.max_lead_mm),
+            battery_compensation: self.battery_compensation.unwrap_or(d.battery_compensation),
+        }
+    }
+}
+
+/// `PUT /api/runs/{id}/tuning`: what to change while the run drives; unset
+/// fields keep their value.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TuningChange {
+    /// Controller (a fresh one of this kind takes over).
+    pub controller: Option<ControllerKind>,
+    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub speed_mm_s: Option<f64>,
+    /// Position gain, 1/s.
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
+    pub pos_kp: Option<f64>,
+    /// Heading gain, mm/s per degree.
+    #[schema(minimum = 0.0, maximum = 20.0)]
+    pub head_kp: Option<f64>,
 }
 
 /// `201` of `POST /api/runs`.
@@ -114,26 +159,12 @@ pub async fn create(
     let d = *state.defaults.read().await;
     let status = loop_status(&state)?;
     let v_max = status.sup.v_max_mm_s;
-    let mut cfg = RunConfig {
-        controller: req.controller.unwrap_or(d.controller),
-        reference: req.reference.unwrap_or(d.reference),
-        speed_mm_s: req.speed_mm_s.unwrap_or(d.speed_mm_s.min(v_max)),
-        gains: Gains { pos_kp: req.pos_kp.unwrap_or(d.pos_kp), head_kp: req.head_kp.unwrap_or(d.head_kp) },
-        ..RunConfig::default()
-    };
-    check_tuning(cfg.speed_mm_s, cfg.gains.pos_kp, cfg.gains.head_kp, v_max)?;
-    if let Some(t) = req.tolerance_mm {
-        cfg.tolerance_mm = check_range("tolerance_mm", t, 0.0, 100.0, false)?;
-    }
-    if let Some(b) = req.battery_compensation {
-        cfg.battery_compensation = b;
-    }
-    if let Some(t) = req.stall_s {
-        cfg.stall_s = check_range("stall_s", t, 0.0, 600.0, false)?;
-    }
-    if let Some(t) = req.timeout_s {
-        cfg.timeout_s = Some(check_range("timeout_s", t, 0.0, 86_400.0, false)?);
-    }
+    // A default speed above a new calibration's limit is lowered to it; a
+    // speed asked for is checked against it.
+    let defaults = RunConfig { speed_mm_s: d.speed_mm_s.min(v_max), ..d };
+    let cfg = req.config(defaults);
+    check_tuning(cfg.speed_mm_s, cfg.pos_kp, cfg.head_kp, v_max)?;
+    check_run_limits(&cfg)?;
     let path_id = req.path_id;
     let record = state
         .db
@@ -190,7 +221,7 @@ pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>)
     if let Some(l) = live
         && let Some(r) = runs.iter_mut().find(|r| r.id == l.id)
     {
-        r.metrics = l.metrics;
+        r.metrics = l.metrics.into();
     }
     Ok(Json(RunList { runs }))
 }
@@ -212,7 +243,7 @@ pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> 
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no run {id}")))?;
     if let Some(l) = live {
-        r.metrics = l.metrics;
+        r.metrics = l.metrics.into();
         r.state = RunState::Running;
     }
     Ok(Json(r))
@@ -240,6 +271,39 @@ pub async fn stop(
             None => Err(ApiError::not_found(format!("no run {id}"))),
         },
     }
+}
+
+/// Retune the run while it drives: controller, speed, gains. The defaults
+/// for new runs (`/api/config`) stay as they are.
+#[utoipa::path(put, path = "/api/runs/{id}/tuning", tag = "runs", operation_id = "tune_run",
+    params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
+    request_body = TuningChange,
+    responses((status = 200, description = "the run's tuning now", body = Tuning),
+              (status = 404, description = "no such run", body = ErrorBody),
+              (status = 409, description = "the run is not running, or the speed exceeds the calibration's limit",
+               body = ErrorBody)))]
+pub async fn tune(
+    State(state): State<Shared>,
+    ApiPath(id): ApiPath<i64>,
+    JsonBody(req): JsonBody<TuningChange>,
+) -> ApiResult<Json<Tuning>> {
+    let status = loop_status(&state)?;
+    let Some(live) = status.sup.run.as_ref().filter(|r| r.id == id) else {
+        return match state.db.read(move |c| storage::get_run(c, id)).await? {
+            Some(r) => Err(ApiError::conflict(format!("run {id} is not running (it is {})", r.state.name()))),
+            None => Err(ApiError::not_found(format!("no run {id}"))),
+        };
+    };
+    let was = live.tuning;
+    let t = Tuning {
+        controller: req.controller.unwrap_or(was.controller),
+        speed_mm_s: req.speed_mm_s.unwrap_or(was.speed_mm_s),
+        pos_kp: req.pos_kp.unwrap_or(was.pos_kp),
+        head_kp: req.head_kp.unwrap_or(was.head_kp),
+    };
+    check_tuning(t.speed_mm_s, t.pos_kp, t.head_kp, status.sup.v_max_mm_s)?;
+    state.control.command(Command::Tune(id, t)).await??;
+    Ok(Json(t))
 }
 
 /// Telemetry download formats.

@@ -12,7 +12,7 @@ use serde::Serialize;
 use utoipa::ToSchema;
 
 use super::{ApiError, ApiResult, Shared};
-use crate::control::metrics::TrackingMetrics;
+use crate::control::metrics::MetricsJson;
 use crate::control::run::RunState;
 use crate::daemon::loop_stats::{JITTER_BUCKETS_MS, summarize};
 use crate::daemon::robot_loop::LoopStatus;
@@ -135,7 +135,7 @@ pub struct LiveRunJson {
     /// Seconds since it started.
     pub t_s: f64,
     /// Metrics so far.
-    pub metrics: TrackingMetrics,
+    pub metrics: MetricsJson,
     /// Live configuration.
     pub tuning: Tuning,
 }
@@ -171,8 +171,10 @@ pub struct StatusResponse {
     pub estop: bool,
     /// Every active fault that keeps runs and calibrations from starting.
     pub faults: Vec<String>,
-    /// WebSocket subscribers.
+    /// Clients of `/api/ws` connected now (web UIs, scripts).
     pub ws_clients: usize,
+    /// Foxglove clients connected to the Foxglove server now.
+    pub foxglove_clients: usize,
     /// Whether the robot is the embedded twin.
     pub sim: bool,
     /// The Foxglove WebSocket server to open in Foxglove or Lichtblick
@@ -248,7 +250,7 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
             id: r.id,
             state: RunState::Running,
             t_s: r.t_s,
-            metrics: r.metrics,
+            metrics: r.metrics.into(),
             tuning: r.tuning,
         }),
         calibration: CalibrationStatus {
@@ -258,7 +260,8 @@ pub async fn status(State(state): State<Shared>) -> ApiResult<Json<StatusRespons
         },
         estop: sup.estop,
         faults: sup.faults.clone(),
-        ws_clients: state.control.telemetry.receiver_count(),
+        ws_clients: state.ws_clients.load(std::sync::atomic::Ordering::Relaxed),
+        foxglove_clients: state.foxglove_clients.load(std::sync::atomic::Ordering::Relaxed),
         sim: state.twin.is_some(),
         foxglove_url: state.foxglove_url.as_ref().map(|u| u.0.clone()),
         foxglove_app_url: state.foxglove_url.as_ref().map(|u| u.1.clone()),
@@ -321,8 +324,14 @@ pub async fn metrics(State(state): State<Shared>) -> ApiResult<impl IntoResponse
     gauge(
         &mut out,
         "mwr_ws_clients",
-        "WebSocket subscribers.",
-        state.control.telemetry.receiver_count() as u64,
+        "Clients of /api/ws connected now.",
+        state.ws_clients.load(std::sync::atomic::Ordering::Relaxed) as u64,
+    );
+    gauge(
+        &mut out,
+        "mwr_foxglove_clients",
+        "Foxglove clients connected now.",
+        state.foxglove_clients.load(std::sync::atomic::Ordering::Relaxed) as u64,
     );
     gauge(&mut out, "mwr_estop", "1 while the e-stop is latched.", sup.estop as u64);
     let _ = writeln!(out, "# HELP mwr_runs Runs stored, by state.\n# TYPE mwr_runs gauge");

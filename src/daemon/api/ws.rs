@@ -46,7 +46,11 @@ pub async fn upgrade(
         Ok(ws) => {
             let rx = state.control.telemetry.subscribe();
             let fd = socket.map(|Extension(s)| s);
-            ws.on_upgrade(move |ws| stream(ws, rx, fd))
+            let counted = Connected::new(state.ws_clients.clone());
+            ws.on_upgrade(move |ws| async move {
+                stream(ws, rx, fd).await;
+                drop(counted);
+            })
         }
         // Whatever is missing, the answer is the same: upgrade (RFC 9110 §15.5.22).
         Err(e) => ApiError(
@@ -54,6 +58,22 @@ pub async fn upgrade(
             format!("GET /api/ws is a WebSocket; upgrade the connection ({})", e.body_text()),
         )
         .into_response(),
+    }
+}
+
+/// One `/api/ws` client, counted in `/api/status.ws_clients` while it lives.
+struct Connected(Arc<std::sync::atomic::AtomicUsize>);
+
+impl Connected {
+    fn new(n: Arc<std::sync::atomic::AtomicUsize>) -> Self {
+        n.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        Connected(n)
+    }
+}
+
+impl Drop for Connected {
+    fn drop(&mut self) {
+        self.0.fetch_sub(1, std::sync::atomic::Ordering::Relaxed);
     }
 }
 

@@ -70,7 +70,7 @@ pub struct RunRecord {
     /// End, Unix seconds.
     pub ended_at_unix_s: Option<f64>,
     /// Metrics (live while it runs, final after).
-    pub metrics: TrackingMetrics,
+    pub metrics: crate::control::metrics::MetricsJson,
     /// Calibration active during the run.
     pub calibration: String,
     /// The full run configuration.
@@ -284,8 +284,9 @@ fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
             m.add(w[1].error_mm, w[1].t_s - w[0].t_s);
         }
         conn.execute(
-            "UPDATE runs SET iae = ?2, ise = ?3, max_error_mm = ?4, rms_error_mm = ?5, duration_s = ?6 WHERE id = ?1",
-            params![id, m.iae, m.ise, m.max_error_mm, m.rms_error_mm, m.duration_s],
+            "UPDATE runs SET iae_mm_s = ?2, ise_mm2_s = ?3, max_error_mm = ?4, rms_error_mm = ?5, duration_s = ?6
+             WHERE id = ?1",
+            params![id, m.iae_mm_s, m.ise_mm2_s, m.max_error_mm, m.rms_error_mm, m.duration_s],
         )?;
     }
     Ok(())
@@ -377,7 +378,7 @@ fn handle(conn: &Connection, msg: StorageMsg) {
         }
         StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
         StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } => log(conn.execute(
-            "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae = ?5, ise = ?6,
+            "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
                max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
                final_error_mm = ?12, settled = ?13
              WHERE id = ?1",
@@ -386,8 +387,8 @@ fn handle(conn: &Connection, msg: StorageMsg) {
                 state,
                 reason,
                 now,
-                m.iae,
-                m.ise,
+                m.iae_mm_s,
+                m.ise_mm2_s,
                 m.max_error_mm,
                 m.rms_error_mm,
                 m.duration_s,

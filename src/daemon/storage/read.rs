@@ -26,36 +26,38 @@ pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>
 }
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
-    iae, ise, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
+    iae_mm_s, ise_mm2_s, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
     final_error_mm, settled FROM runs";
 
 fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
-    let config: String = r.get(14)?;
+    let config: String = r.get("config")?;
     let config = serde_json::from_str(&config).map_err(|e| {
-        rusqlite::Error::FromSqlConversionFailure(14, rusqlite::types::Type::Text, Box::new(e))
+        let i = r.as_ref().column_index("config").unwrap_or_default();
+        rusqlite::Error::FromSqlConversionFailure(i, rusqlite::types::Type::Text, Box::new(e))
     })?;
     Ok(RunRecord {
-        id: r.get(0)?,
-        path_id: r.get(1)?,
-        controller: r.get(2)?,
-        reference: r.get(3)?,
-        state: r.get(4)?,
-        reason: r.get(5)?,
-        started_at_unix_s: r.get(6)?,
-        ended_at_unix_s: r.get(7)?,
+        id: r.get("id")?,
+        path_id: r.get("path_id")?,
+        controller: r.get("controller")?,
+        reference: r.get("reference")?,
+        state: r.get("state")?,
+        reason: r.get("reason")?,
+        started_at_unix_s: r.get("started_at")?,
+        ended_at_unix_s: r.get("ended_at")?,
         metrics: TrackingMetrics {
-            iae: r.get(8)?,
-            ise: r.get(9)?,
-            max_error_mm: r.get(10)?,
-            rms_error_mm: r.get(11)?,
-            duration_s: r.get(12)?,
-            final_error_mm: r.get(17)?,
-            settled: r.get(18)?,
-        },
-        calibration: r.get(13)?,
+            iae_mm_s: r.get("iae_mm_s")?,
+            ise_mm2_s: r.get("ise_mm2_s")?,
+            max_error_mm: r.get("max_error_mm")?,
+            rms_error_mm: r.get("rms_error_mm")?,
+            duration_s: r.get("duration_s")?,
+            final_error_mm: r.get("final_error_mm")?,
+            settled: r.get("settled")?,
+        }
+        .into(),
+        calibration: r.get("calibration")?,
         config,
-        samples_lost: r.get::<_, i64>(15)? as u64,
-        degraded: r.get(16)?,
+        samples_lost: r.get::<_, i64>("samples_lost")? as u64,
+        degraded: r.get("degraded")?,
     })
 }
 
@@ -181,7 +183,10 @@ mod tests {
         let first = runs.iter().find(|r| r.id == 1).unwrap();
         assert_eq!(first.state, RunState::Completed);
         assert_eq!(first.controller, crate::control::controller::ControllerKind::LagPlus);
-        assert!(first.metrics.duration_s > 3.0, "{:?}", first.metrics);
+        assert!(first.metrics.metrics.duration_s > 3.0, "{:?}", first.metrics);
+        assert!(first.metrics.metrics.iae_mm_s > 0.0, "the renamed integral kept its value");
+        assert_eq!(first.metrics.iae, first.metrics.metrics.iae_mm_s, "and its old name says the same");
+        assert!(first.config.pos_kp > 0.0, "the nested gains moved to the top: {:?}", first.config);
         let rows = telemetry(&conn, 1).unwrap();
         assert!(rows.len() > 200, "{} rows", rows.len());
         assert!(rows.iter().all(|r| r.v1_mm_s.is_finite()), "renamed velocity columns kept their data");

@@ -65,6 +65,17 @@ const MIGRATIONS: &[M<'static>] = &[
         "ALTER TABLE runs ADD COLUMN final_error_mm REAL;
          ALTER TABLE runs ADD COLUMN settled TEXT;",
     ),
+    // 5: the error integrals carry their units in their names; a run's
+    // configuration has the shape of `/api/config` (gains at the top level).
+    M::up(
+        "ALTER TABLE runs RENAME COLUMN iae TO iae_mm_s;
+         ALTER TABLE runs RENAME COLUMN ise TO ise_mm2_s;
+         UPDATE runs SET config = json_remove(
+             json_set(config, '$.pos_kp', json_extract(config, '$.gains.pos_kp'),
+                              '$.head_kp', json_extract(config, '$.gains.head_kp')),
+             '$.gains')
+           WHERE json_type(config, '$.gains') = 'object';",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.
