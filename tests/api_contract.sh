@@ -5,17 +5,15 @@
 # Usage: sh tests/api_contract.sh [extra schemathesis options]
 # Needs target/release/mwr (tests/run.sh builds it). schemathesis is
 # installed into target/venv on first use; if PyPI cannot be reached the
-# check is SKIPPED with a message saying so.
+# check is SKIPPED with a message saying so (tests/tools.sh installs it).
 set -eu
 cd "$(dirname "$0")/.."
 
 venv=target/venv
+[ -x "$venv/bin/st" ] || sh tests/tools.sh
 if [ ! -x "$venv/bin/st" ]; then
-    echo "tests/api_contract.sh: installing schemathesis into $venv"
-    if ! { python3 -m venv "$venv" && "$venv/bin/pip" install -q schemathesis; }; then
-        echo "tests/api_contract.sh: SKIPPED the API contract check: schemathesis could not be installed"
-        exit 0
-    fi
+    echo "tests/api_contract.sh: SKIPPED the API contract check: schemathesis could not be installed"
+    exit 0
 fi
 
 . tests/start_daemon.sh

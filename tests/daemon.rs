@@ -484,3 +484,57 @@ fn a_twin_fitted_from_a_calibration_serves_and_drives() {
     let err = Daemon::try_start(&data2, &["--twin-from", empty.to_str().unwrap()]).err().unwrap();
     assert!(err.contains("moving steps"), "{err}");
 }
+
+/// Every address is bound before `mwr listening …` is printed: with the
+/// Foxglove port taken, the daemon exits non-zero without printing it,
+/// and says which flags avoid the clash.
+#[test]
+fn a_taken_foxglove_port_refuses_the_start_before_listening() {
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let port = taken.local_addr().unwrap().port();
+    let data = temp_dir("taken");
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--foxglove", &format!("127.0.0.1:{port}")])
+        .arg("--data")
+        .arg(&data)
+        .current_dir(&data)
+        .output()
+        .unwrap();
+    let (stdout, stderr) = (String::from_utf8_lossy(&out.stdout), String::from_utf8_lossy(&out.stderr));
+    assert!(!out.status.success(), "started with its Foxglove port taken: {stdout}");
+    assert!(!stdout.contains("mwr listening"), "printed `listening` before failing: {stdout}");
+    for flag in ["--foxglove 127.0.0.1:0", "--no-foxglove"] {
+        assert!(stderr.contains(flag), "the refusal does not name {flag}: {stderr}");
+    }
+    drop(taken);
+}
+
+/// A daemon whose output goes to a file (a service, `> serve.log 2>&1`)
+/// writes plain text: no ANSI colour codes.
+#[test]
+fn a_log_written_to_a_file_has_no_colour_codes() {
+    let data = temp_dir("log");
+    let log = data.join("serve.log");
+    let file = std::fs::File::create(&log).unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--foxglove", "127.0.0.1:0"])
+        .arg("--data")
+        .arg(&data)
+        .current_dir(&data)
+        .stdout(file.try_clone().unwrap())
+        .stderr(file)
+        .spawn()
+        .unwrap();
+    let t = Instant::now();
+    let text = loop {
+        let text = std::fs::read_to_string(&log).unwrap_or_default();
+        if text.contains("robot ready") || t.elapsed() > Duration::from_secs(20) {
+            break text;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    };
+    let _ = child.kill();
+    let _ = child.wait();
+    assert!(text.contains("robot ready") && text.contains("mwr listening"), "{text}");
+    assert!(!text.contains('\x1b'), "ESC in a log written to a file:\n{text}");
+}

@@ -7,12 +7,11 @@
 set -eu
 cd "$(dirname "$0")/.."
 venv=target/venv-mcap
-if [ ! -x "$venv/bin/python" ] || ! "$venv/bin/python" -c 'import mcap' 2>/dev/null; then
-    echo "tests/mcap_reader.sh: installing the mcap package into $venv"
-    if ! { python3 -m venv "$venv" && "$venv/bin/pip" install -q mcap; }; then
-        echo "tests/mcap_reader.sh: SKIPPED the Python mcap reader check: the mcap package could not be installed"
-        exit 0
-    fi
+has_mcap() { [ -x "$venv/bin/python" ] && "$venv/bin/python" -c 'import mcap' 2>/dev/null; }
+has_mcap || sh tests/tools.sh
+if ! has_mcap; then
+    echo "tests/mcap_reader.sh: SKIPPED the Python mcap reader check: the mcap package could not be installed"
+    exit 0
 fi
 
 . tests/start_daemon.sh

@@ -1,41 +1,84 @@
 #!/bin/sh
 # The one command that runs every test: `sh tests/run.sh`.
-# It installs what the tests need when it is missing, then builds once (release).
+#
+# It installs what the tests need when it is missing (Debian's chromium,
+# chromium-driver, nodejs and npm; Rust's thumbv6m-none-eabi target; the npm
+# and PyPI tools the checks run), builds everything once in release — the
+# same feature set `cargo build --release` uses, so nothing it built is
+# built again — and runs the tests. Downloads and the firmware build run
+# beside the host build; each step prints how long it took.
 set -eu
 cd "$(dirname "$0")/.."
+mkdir -p target
+t0=$(date +%s)
+step() { printf 'tests/run.sh: %-44s %4d s\n' "$1" $(($(date +%s) - $2)); }
 
-# Headless browser for the web UI end-to-end test (Debian packages).
-if ! command -v chromium >/dev/null 2>&1 || ! command -v chromedriver >/dev/null 2>&1; then
-    echo "tests/run.sh: installing chromium and chromium-driver"
+# Debian packages: the headless browser for the web UI test, node and npm
+# for the Foxglove client.
+missing=""
+for p in chromium:chromium chromedriver:chromium-driver node:nodejs npm:npm; do
+    command -v "${p%%:*}" >/dev/null 2>&1 || missing="$missing ${p#*:}"
+done
+if [ -n "$missing" ]; then
+    s=$(date +%s)
+    echo "tests/run.sh: installing$missing"
     SUDO=""; [ "$(id -u)" -eq 0 ] || SUDO="sudo"
     $SUDO apt-get update -qq
-    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq chromium chromium-driver >/dev/null
+    # shellcheck disable=SC2086
+    DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq $missing >/dev/null
+    step "apt-get install$missing" "$s"
 fi
 
-# The firmware core must build for the paper's MCU class (Cortex-M0), and
-# the board firmware for the Raspberry Pi Pico (its own workspace).
-if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
-    || rustup target add thumbv6m-none-eabi >/dev/null 2>&1; then
-    cargo build -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release
-    (cd firmware-proto/rp2040 && cargo build --release)
-    elf=firmware-proto/rp2040/target/thumbv6m-none-eabi/release/mwr-firmware-rp2040
-    if command -v size >/dev/null 2>&1; then
-        size "$elf" | awk 'NR == 2 { printf "RP2040 firmware: %d bytes of flash, %d bytes of static RAM\n", $1 + $2, $2 + $3 }'
+# In the background while the host builds: the firmware for Cortex-M0 (the
+# paper's MCU class) and for the Raspberry Pi Pico (its own workspace), and
+# the npm and PyPI tools. Each writes a log; its result is read below.
+fs=$(date +%s)
+(
+    if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
+        || rustup target add thumbv6m-none-eabi >/dev/null 2>&1; then
+        cargo build -q -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release \
+            && (cd firmware-proto/rp2040 && cargo build -q --release) && echo built
+    else
+        echo "rustup could not add the target"
     fi
-else
-    echo "tests/run.sh: SKIPPED the thumbv6m-none-eabi builds (firmware core, RP2040 firmware): rustup could not add the target"
-fi
+) >target/firmware-build.log 2>&1 &
+firmware=$!
+sh tests/tools.sh >target/tools.log 2>&1 &
+tools=$!
 
+s=$(date +%s)
+cargo test --workspace --release --no-run
+step "cargo test --no-run (host build)" "$s"
+
+wait $firmware || true
+case "$(tail -n 1 target/firmware-build.log)" in
+    built)
+        elf=firmware-proto/rp2040/target/thumbv6m-none-eabi/release/mwr-firmware-rp2040
+        if command -v size >/dev/null 2>&1; then
+            size "$elf" | awk 'NR == 2 { printf "RP2040 firmware: %d bytes of flash, %d bytes of static RAM\n", $1 + $2, $2 + $3 }'
+        fi
+        ;;
+    "rustup could not add the target")
+        echo "tests/run.sh: SKIPPED the thumbv6m-none-eabi builds (firmware core, RP2040 firmware): rustup could not add the target"
+        ;;
+    *)
+        cat target/firmware-build.log
+        echo "tests/run.sh: the firmware build failed"
+        exit 1
+        ;;
+esac
+step "firmware builds (beside the host build)" "$fs"
+wait $tools || true
+cat target/tools.log
+step "npm and PyPI tools (beside the host build)" "$fs"
+
+s=$(date +%s)
 cargo test --workspace --release
+step "cargo test" "$s"
 
-# The API contract against a daemon on the twin (schemathesis, in a venv).
-sh tests/api_contract.sh
-
-# The scripting example against a daemon on the twin (standard library only).
-sh tests/python_client.sh
-
-# The Foxglove server against Foxglove's own client (@foxglove/ws-protocol from npm).
-sh tests/foxglove_client.sh
-
-# A run's MCAP file read by the Python mcap package, then replayed by `mwr replay`.
-sh tests/mcap_reader.sh
+for check in api_contract python_client readme_curl foxglove_client mcap_reader; do
+    s=$(date +%s)
+    sh "tests/$check.sh"
+    step "$check" "$s"
+done
+step "all" "$t0"

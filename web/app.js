@@ -16,9 +16,10 @@ const runs = new RunPanel(field, editor);
 const cal = new CalibrationView();
 const robot = new RobotView(field);
 let robotTab = false;
-const errChart = new Chart($('chart-error'), { series: [{ name: 'error', color: '#d62728' }] });
+const errChart = new Chart($('chart-error'), { series: [{ name: 'cross-track error', color: '#d62728' }], unit: 'mm' });
 const pwmChart = new Chart($('chart-pwm'), {
-  series: ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd'].map((color, i) => ({ name: `w${i + 1}`, color })),
+  series: ['#1f77b4', '#ff7f0e', '#2ca02c', '#9467bd'].map((color, i) => ({ name: `wheel ${i + 1}`, color })),
+  unit: 'PWM',
 });
 
 // ---- tabs ----
@@ -27,6 +28,8 @@ for (const b of document.querySelectorAll('.tabs button')) {
     for (const o of document.querySelectorAll('.tabs button')) o.setAttribute('aria-selected', String(o === b));
     for (const t of document.querySelectorAll('.tab')) t.classList.toggle('hidden', t.id !== `tab-${b.dataset.tab}`);
     field.editing = b.dataset.tab === 'path';
+    // The history's table needs a wider panel than the forms.
+    document.querySelector('aside').classList.toggle('wide', b.dataset.tab === 'history');
     if (b.dataset.tab === 'history') runs.history();
     if (b.dataset.tab === 'calibration') cal.refresh();
     robotTab = b.dataset.tab === 'robot';
@@ -55,7 +58,7 @@ document.addEventListener('keydown', e => {
 });
 
 // ---- live telemetry ----
-let messages = 0, frames = 0;
+let messages = 0, frames = 0, received = 0;
 let lastMsg = null;
 let ws = null, wsBackoff = 250, wsDownSince = null;
 
@@ -68,6 +71,7 @@ function connect() {
   };
   ws.onmessage = e => {
     messages++;
+    received++;
     let m;
     try { m = JSON.parse(e.data); } catch { return; }
     lastMsg = m;
@@ -95,9 +99,12 @@ function frame() {
   field.draw();
   errChart.draw();
   pwmChart.draw();
-  if (lastMsg) {
-    const p = lastMsg.pose;
-    $('pose').textContent = `${p.x_mm.toFixed(1)}, ${p.y_mm.toFixed(1)} mm, ${p.heading_deg.toFixed(1)}°`;
+  // During a replay the header shows the replayed pose, marked as such.
+  const shown = runs.replayPose
+    ? { x_mm: runs.replayPose.x_mm, y_mm: runs.replayPose.y_mm, heading_deg: runs.replayPose.heading_deg }
+    : lastMsg?.pose;
+  if (shown) {
+    $('pose').textContent = `${shown.x_mm.toFixed(1)}, ${shown.y_mm.toFixed(1)} mm, ${shown.heading_deg.toFixed(1)}°${runs.replayPose ? ' (replay)' : ''}`;
   }
   requestAnimationFrame(frame);
 }
@@ -106,6 +113,7 @@ setInterval(() => {
   $('perf').textContent = `${frames} fps · ${messages} msg/s`;
   $('perf').dataset.fps = frames;
   $('perf').dataset.msgs = messages;
+  $('perf').dataset.total = received;
   frames = 0; messages = 0;
 }, 1000);
 

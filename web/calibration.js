@@ -40,7 +40,16 @@ export class CalibrationView {
     this.lastState = state;
   }
 
+  /// What the default sweep will take, shown before it is started.
+  async plan() {
+    const r = await attempt('reading the calibration plan', () => api('GET', '/api/calibration/run'));
+    if (!r) return;
+    const p = r.default_plan;
+    $('cal-plan').textContent = `The default sweep: ${p.steps} steps, about ${Math.round(p.estimated_s / 60)} min on a real robot; keep ${p.area_mm[0].toFixed(0)} × ${p.area_mm[1].toFixed(0)} mm clear around it.`;
+  }
+
   async refresh() {
+    this.plan();
     const r = await attempt('listing calibrations', () => api('GET', '/api/calibrations'));
     if (!r) return;
     $('cals-body').replaceChildren(...r.calibrations.slice().reverse().map(c => {

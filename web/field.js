@@ -157,21 +157,27 @@ export class Field {
     this._grid(g, w, h);
     if (L.reference) this._poly(g, L.reference, '#9aa3b5', 2, [6, 4]);
     if (L.editor.length) {
-      this._poly(g, L.editor, '#1f6feb', 2);
+      // Behind a trail the path is drawn lighter, so the trail reads over it.
+      const behind = L.trail.length > 1 || L.replay;
+      this._poly(g, L.editor, behind ? '#1f6feb55' : '#1f6feb', 2);
+      // Handles for waypoints a user places; a generated path of hundreds
+      // of vertices shows only its start (and the vertex under the mouse).
+      const handles = L.editor.length <= 60;
       L.editor.forEach((p, i) => {
+        if (!handles && i !== 0 && i !== L.hover) return;
         const s = this.worldToScreen(p);
         g.fillStyle = i === L.hover ? '#ff7f0e' : (i === 0 ? '#2e7d32' : '#1f6feb');
         g.beginPath(); g.arc(s.x, s.y, i === L.hover ? 6 : 4, 0, 7); g.fill();
-        if (L.editor.length < 60) { g.fillStyle = '#335'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x + 6, s.y - 6); }
+        if (handles) { g.fillStyle = '#335'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x + 6, s.y - 6); }
       });
     }
     // The robot under its trail, so the trail stays readable at any zoom.
     const robot = L.replay?.robot || L.robot;
     if (robot && this.#shape) this._robot(g, robot);
-    if (L.trail.length > 1 && !L.replay) this._poly(g, L.trail, '#d62728', 1.5);
+    if (L.trail.length > 1 && !L.replay) this._trail(g, L.trail);
     if (L.replay) {
       if (L.replay.reference) this._poly(g, L.replay.reference, '#9aa3b5', 2, [6, 4]);
-      this._poly(g, L.replay.path, '#d62728', 1.5);
+      this._trail(g, L.replay.path);
     }
     if (L.target) {
       const s = this.worldToScreen(L.target);
@@ -192,9 +198,17 @@ export class Field {
     }
     const o = this.worldToScreen({ x: 0, y: 0 });
     g.strokeStyle = '#9aa'; g.beginPath(); g.moveTo(o.x, 0); g.lineTo(o.x, h); g.moveTo(0, o.y); g.lineTo(w, o.y); g.stroke();
+    // Top right: the replay bar and the tools take the bottom and top left.
     g.fillStyle = '#889'; g.font = '11px sans-serif';
-    g.fillText(`grid ${major} mm`, w - 90, h - 8);
+    const label = `grid ${major} mm`;
+    g.fillText(label, w - 8 - g.measureText(label).width, 16);
     g.fillText('+x', w - 22, o.y - 4); g.fillText('+y', o.x + 4, 12);
+  }
+
+  /// The robot's trail: red on a white halo, readable over any path.
+  _trail(g, pts) {
+    this._poly(g, pts, '#ffffffcc', 4.5);
+    this._poly(g, pts, '#d62728', 2);
   }
 
   _poly(g, pts, color, width, dash) {
@@ -221,8 +235,12 @@ export class Field {
     wheels.forEach(([x, y], i) => {
       const hw = wheel.w / 2, r = wheel.r;
       shape([[x - hw, y - r], [x + hw, y - r], [x + hw, y + r], [x - hw, y + r]], '#3338', null);
-      const s = this.worldToScreen(toWorld(x, y));
-      if (this.scale > 0.5) { g.fillStyle = '#fff'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x - 3, s.y + 3); }
+      // The number on the wheel when it is big enough, else beside it, outside the body.
+      const big = 2 * r * this.scale >= 14;
+      const at = big ? toWorld(x, y) : toWorld(x + Math.sign(x || 1) * (hw + 8 / this.scale), y);
+      const s = this.worldToScreen(at);
+      g.font = 'bold 10px sans-serif'; g.fillStyle = big ? '#fff' : '#1d2330';
+      g.fillText(String(i + 1), s.x - 3, s.y + 4);
     });
     shape([[0, l / 2 + 40], [-18, l / 2 + 5], [18, l / 2 + 5]], '#1f6feb', null); // heading arrow
     for (const [x, y] of mice) {

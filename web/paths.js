@@ -40,9 +40,13 @@ export class PathEditor {
     const len = this.points.reduce((s, p, i) => i ? s + Math.hypot(p.x - this.points[i - 1].x, p.y - this.points[i - 1].y) : 0, 0);
     const saved = this.savedId ? ` · saved as #${this.savedId}` : (this.points.length ? ' · not saved' : '');
     $('path-info').textContent = `${this.points.length} points · ${len.toFixed(0)} mm${saved}`;
+    // A path on the server (drawn and saved, or generated there) is not saved again.
+    $('path-save').disabled = Boolean(this.savedId) || this.points.length < 2;
+    $('path-save').textContent = this.savedId ? `saved as #${this.savedId}` : 'save to server';
   }
 
   async save() {
+    if (this.savedId) return this.savedId;
     if (this.points.length < 2) { alertUser('a path needs at least two points: click the field to add some'); return null; }
     const name = $('path-name').value.trim() || 'path';
     const r = await attempt('saving the path', () => api('POST', '/api/paths', { name, points: this.points.map(p => [p.x, p.y]) }));
@@ -130,6 +134,7 @@ export class PathEditor {
 
   _bind() {
     $('path-save').onclick = () => this.save();
+    $('path-name').oninput = () => { if (this.savedId) { this.savedId = null; this.sync(); } };
     $('path-clear').onclick = () => this.edit(() => { this.points = []; });
     $('path-undo').onclick = () => { if (this.undoStack.length) { this.points = this.undoStack.pop(); this.savedId = null; this.sync(); } };
     $('preset-make').onclick = () => this.preset();

@@ -1,5 +1,7 @@
-// The run panel (controller, reference, speed, gains — live), start and
-// stop, the run history with metrics, and replay of a stored run.
+// The run panel: the settings of the next run (loaded from the defaults,
+// saved as defaults only on request), live retuning of the run that
+// drives, start and stop, the run history with metrics, and replay of a
+// stored run.
 
 import { api, apiText, attempt, alertUser, download } from './api.js';
 import { $, button, fmt, options, row, sig } from './dom.js';
@@ -21,6 +23,10 @@ export class RunPanel {
       options($('cfg-controller'), o.controllers);
       options($('cfg-reference'), o.references);
     }
+    await this.loadDefaults();
+  }
+
+  async loadDefaults() {
     const c = await attempt('reading the run defaults', () => api('GET', '/api/config'));
     if (!c) return;
     $('cfg-controller').value = c.controller;
@@ -40,9 +46,20 @@ export class RunPanel {
     };
   }
 
-  async pushConfig() {
-    const r = await attempt('changing the settings', () => api('PUT', '/api/config', this.config()));
-    if (r) $('cfg-note').textContent = this.activeRun ? `applied to run #${this.activeRun}` : 'saved as defaults for new runs';
+  /// A change of the form: the run that drives takes it at once (its
+  /// reference cannot change while it drives); otherwise it is for the next run.
+  async changed(id) {
+    if (!this.activeRun) { $('cfg-note').textContent = 'settings of the next run (not saved as defaults)'; return; }
+    if (id === 'cfg-reference') { $('cfg-note').textContent = 'the reference applies to the next run'; return; }
+    const { controller, speed_mm_s, pos_kp, head_kp } = this.config();
+    const run = this.activeRun;
+    const r = await attempt('retuning the run', () => api('PUT', `/api/runs/${run}/tuning`, { controller, speed_mm_s, pos_kp, head_kp }));
+    if (r) $('cfg-note').textContent = `applied to run #${run}`;
+  }
+
+  async saveDefaults() {
+    const r = await attempt('saving the defaults', () => api('PUT', '/api/config', this.config()));
+    if (r) alertUser('saved as the defaults for new runs', 'info', 2500);
   }
 
   async start() {
@@ -82,7 +99,7 @@ export class RunPanel {
     if (run && this.referenceOf !== run.id) this.showReference(run.id);
     if (run) {
       const m = run.metrics;
-      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae_mm_s, 2)} · max ${fmt(m.max_error_mm, 2)} mm`;
+      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae_mm_s, 2)} mm·s · max ${fmt(m.max_error_mm, 2)} mm`;
     } else if (was) {
       this.finished(was);
     }
@@ -101,7 +118,7 @@ export class RunPanel {
     if (!r) return;
     this.lastState = { id, state: r.state };
     const end = r.metrics.final_error_mm == null ? '' : ` · ended ${fmt(r.metrics.final_error_mm, 2)} mm from the end`;
-    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason.replace('_', ' ')})` : ''} · IAE ${fmt(r.metrics.iae_mm_s, 2)} · max ${fmt(r.metrics.max_error_mm, 2)} mm${end} · ${fmt(r.metrics.duration_s)} s`;
+    $('run-live').textContent = `run #${id} ${r.state}${r.reason ? ` (${r.reason.replace('_', ' ')})` : ''} · IAE ${fmt(r.metrics.iae_mm_s, 2)} mm·s · max ${fmt(r.metrics.max_error_mm, 2)} mm${end} · ${fmt(r.metrics.duration_s)} s`;
     if (r.state !== 'completed') alertUser(`run #${id} ${r.state}: ${r.reason || ''}`, r.state === 'aborted' ? 'info' : 'error');
     this.history();
   }
@@ -113,15 +130,23 @@ export class RunPanel {
     $('runs-body').replaceChildren(...r.runs.map(run => {
       const m = run.metrics;
       const csv = button('csv', () => attempt('downloading the CSV', () => download(`/api/runs/${run.id}/telemetry?format=csv`, `run-${run.id}.csv`)));
+      csv.title = 'the telemetry, one row per control tick';
       const mcap = button('mcap', () => attempt('downloading the recording', () => download(`/api/runs/${run.id}/recording.mcap`, `run-${run.id}.mcap`)));
       mcap.title = 'the run as MCAP: open it in Foxglove or Lichtblick, or replay it with `mwr replay`';
+      const replay = button('replay', () => this.openReplay(run));
+      replay.title = 'show the run on the field, with a time slider';
       const num = text => ({ text, class: 'num' });
+      const started = new Date(run.started_at_unix_s * 1000);
+      const two = n => String(n).padStart(2, '0');
+      const when = `${two(started.getMonth() + 1)}-${two(started.getDate())} ${two(started.getHours())}:${two(started.getMinutes())}`;
       return row([
-        run.id, names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
+        run.id,
+        { text: when, title: started.toString(), class: 'when' },
+        names.get(run.path_id) ?? `#${run.path_id}`, run.controller,
         { text: m.settled === 'stalled' ? 'completed (stalled)' : run.state, class: `state-${run.state}`, title: run.reason ?? undefined },
         num(fmt(m.iae_mm_s, 2)), num(sig(m.ise_mm2_s)), num(sig(m.max_error_mm)),
         num(fmt(m.final_error_mm, 2)), num(fmt(m.duration_s)),
-        { class: 'actions', children: [button('replay', () => this.openReplay(run)), ' ', csv, ' ', mcap] },
+        { class: 'actions', children: [replay, csv, mcap] },
       ]);
     }));
   }
@@ -156,10 +181,12 @@ export class RunPanel {
     });
     this.field.setTarget({ x: last.ref_x_mm, y: last.ref_y_mm });
     $('replay-time').textContent = `${last.t_s.toFixed(2)} s · e ${last.error_mm.toFixed(2)} mm`;
+    this.replayPose = last;
   }
 
   closeReplay() {
     this.replay = null;
+    this.replayPose = null;
     this.field.setReplay(null);
     this.field.setTarget(null);
     $('replay-bar').classList.add('hidden');
@@ -167,7 +194,9 @@ export class RunPanel {
   }
 
   _bind() {
-    for (const id of ['cfg-controller', 'cfg-reference', 'cfg-speed', 'cfg-poskp', 'cfg-headkp']) $(id).onchange = () => this.pushConfig();
+    for (const id of ['cfg-controller', 'cfg-reference', 'cfg-speed', 'cfg-poskp', 'cfg-headkp']) $(id).onchange = () => this.changed(id);
+    $('cfg-save').onclick = () => this.saveDefaults();
+    $('cfg-reset').onclick = () => this.loadDefaults();
     $('run-start').onclick = () => this.start();
     $('run-stop').onclick = () => this.stop();
     $('runs-refresh').onclick = () => this.history();

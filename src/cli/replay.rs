@@ -24,10 +24,15 @@ pub struct ReplayArgs {
     #[arg(long)]
     robot: Option<PathBuf>,
     /// Re-publish the replayed run to a Foxglove server on this address
-    /// (loopback), paced by the recorded times.
-    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:8765")]
+    /// (loopback), paced by the recorded times. Without an address, a free
+    /// port (printed), so it never clashes with a running daemon's 8765.
+    #[arg(long, value_name = "ADDR", num_args = 0..=1, default_missing_value = "127.0.0.1:0")]
     to_foxglove: Option<SocketAddr>,
-    /// Replay speed for --to-foxglove: 1 is real time, 10 ten times faster.
+    /// With --to-foxglove: wait for a Foxglove client to connect before
+    /// publishing, so it sees the run from its start.
+    #[arg(long, requires = "to_foxglove")]
+    wait: bool,
+    /// Replay speed for --to-foxglove: 1 is real time, 10 ten times faster (0.01..1000).
     #[arg(long, default_value_t = 1.0)]
     speed: f64,
     /// Print the report as JSON (with every tick's recorded and replayed pose).
@@ -37,7 +42,11 @@ pub struct ReplayArgs {
 
 /// Runs it.
 pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.speed.is_finite() && a.speed > 0.0, "--speed must be a positive number");
+    anyhow::ensure!(
+        a.speed.is_finite() && (0.01..=1000.0).contains(&a.speed),
+        "--speed must be from 0.01 to 1000, got {}",
+        a.speed
+    );
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     let rec = read(&bytes).with_context(|| format!("{}", a.file.display()))?;
     let robot = a.robot.as_ref().map(|p| super::robot::read(p)).transpose()?;
@@ -56,7 +65,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     }
     if let Some(addr) = a.to_foxglove {
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build()?;
-        rt.block_on(republish(addr, a.speed, &rec, &report))?;
+        rt.block_on(republish(addr, a.speed, a.wait, &rec, &report))?;
     }
     Ok(())
 }
@@ -103,11 +112,24 @@ fn print_report(r: &ReplayReport, corrected: bool) {
 async fn republish(
     addr: SocketAddr,
     speed: f64,
+    wait: bool,
     rec: &mwr::dash::replay::Recording,
     report: &ReplayReport,
 ) -> anyhow::Result<()> {
+    use std::sync::atomic::Ordering;
     let server = LiveServer::start(addr, "mwr replay").await?;
-    println!("Foxglove: open ws://{}:{} (replaying at {speed}×; Ctrl-C stops)", addr.ip(), server.port());
+    println!("Foxglove: open ws://{}:{} (replaying at {speed}×; Ctrl-C stops)", server.ip(), server.port());
+    if wait {
+        println!("waiting for a Foxglove client to connect");
+        while server.clients.load(Ordering::Relaxed) == 0 {
+            tokio::select! {
+                _ = tokio::signal::ctrl_c() => { server.stop(); return Ok(()) }
+                _ = tokio::time::sleep(Duration::from_millis(50)) => {}
+            }
+        }
+        // Let the client subscribe to the channels it was just offered.
+        tokio::time::sleep(Duration::from_millis(500)).await;
+    }
     let mut channels = Channels::new(&server.ctx)?;
     let robot = rec.robot.clone().unwrap_or_default();
     let Some(t0) = report.poses.first().map(|p| p.at_ns) else { return Ok(()) };
@@ -141,8 +163,15 @@ async fn republish(
             channels.status(&frame, ns);
         }
     }
-    println!("replay published; the server stays up for 2 s");
-    tokio::time::sleep(Duration::from_secs(2)).await;
+    // The clients keep what they were sent for as long as they stay
+    // connected; the server stays up while one does (or until Ctrl-C).
+    println!("replay published; serving until the last client disconnects (Ctrl-C stops)");
+    while server.clients.load(Ordering::Relaxed) > 0 {
+        tokio::select! {
+            _ = tokio::signal::ctrl_c() => break,
+            _ = tokio::time::sleep(Duration::from_millis(100)) => {}
+        }
+    }
     server.stop();
     Ok(())
 }

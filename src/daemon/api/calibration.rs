@@ -45,13 +45,28 @@ pub struct CalibrationList {
     pub calibrations: Vec<CalibrationRecord>,
 }
 
-/// `202` of `POST /api/calibration/run`.
+/// What a sweep will take: `202` of `POST /api/calibration/run`, and the
+/// default sweep's in `GET /api/calibration/run` (to show before starting).
 #[derive(Debug, Serialize, ToSchema)]
-pub struct CalibrationStarted {
+pub struct CalibrationPlan {
+    /// Steps: every PWM of the sweep on each of the four actuations, then
+    /// the dead-zone refinement.
+    pub steps: usize,
     /// Rough duration on a real robot, s.
     pub estimated_s: f64,
     /// The clear area the robot needs around its start, `[x_mm, y_mm]`.
     pub area_mm: [f64; 2],
+}
+
+impl CalibrationPlan {
+    fn of(cfg: &CalibrationConfig) -> Self {
+        let area = 2.0 * cfg.area_half_side_mm(40.0);
+        CalibrationPlan {
+            steps: cfg.planned_steps(),
+            estimated_s: cfg.estimated_duration_s(),
+            area_mm: [area, area],
+        }
+    }
 }
 
 /// The procedure's state.
@@ -59,6 +74,8 @@ pub struct CalibrationStarted {
 pub struct CalibrationJobState {
     /// `null` when none has run since the daemon started.
     pub job: Option<CalJob>,
+    /// What the default sweep (`POST /api/calibration/run` with `{}`) takes.
+    pub default_plan: CalibrationPlan,
 }
 
 /// `POST /api/calibration/stop`.
@@ -205,24 +222,26 @@ pub async fn plot(
 /// Start the calibration procedure.
 #[utoipa::path(post, path = "/api/calibration/run", tag = "calibration", operation_id = "start_calibration",
     request_body(content = CalibrationConfig, description = "the sweep; `{}` is the defaults"),
-    responses((status = 202, description = "started", body = CalibrationStarted),
+    responses((status = 202, description = "started", body = CalibrationPlan),
               (status = 409, description = "a run or calibration is active, the e-stop is latched, or the link is not ready", body = ErrorBody)))]
 pub async fn start(
     State(state): State<Shared>,
     JsonBody(cfg): JsonBody<CalibrationConfig>,
-) -> ApiResult<(StatusCode, Json<CalibrationStarted>)> {
+) -> ApiResult<(StatusCode, Json<CalibrationPlan>)> {
     cfg.validate().map_err(ApiError::invalid)?;
-    let estimated_s = cfg.estimated_duration_s();
-    let area = 2.0 * cfg.area_half_side_mm(40.0);
+    let plan = CalibrationPlan::of(&cfg);
     state.control.command(Command::StartCalibration(cfg)).await??;
-    Ok((StatusCode::ACCEPTED, Json(CalibrationStarted { estimated_s, area_mm: [area, area] })))
+    Ok((StatusCode::ACCEPTED, Json(plan)))
 }
 
 /// The procedure's state.
 #[utoipa::path(get, path = "/api/calibration/run", tag = "calibration", operation_id = "calibration_job",
     responses((status = 200, description = "the procedure's state", body = CalibrationJobState)))]
 pub async fn job(State(state): State<Shared>) -> ApiResult<Json<CalibrationJobState>> {
-    Ok(Json(CalibrationJobState { job: loop_status(&state)?.sup.calibration_job.clone() }))
+    Ok(Json(CalibrationJobState {
+        job: loop_status(&state)?.sup.calibration_job.clone(),
+        default_plan: CalibrationPlan::of(&CalibrationConfig::default()),
+    }))
 }
 
 /// Stop the procedure; what was measured is fitted and stored.
