@@ -113,24 +113,25 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
     let path = trial.path.clone();
     let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run };
     let end = h.run(start, TRIAL_LIMIT_S, |rec| {
-        let r = &rec.row;
+        let r = &rec.tick;
+        let t_s = r.run_t_s.unwrap_or_default();
         let true_err = path.nearest(rec.truth.pose.pos).distance_mm;
-        let dt = last_t.map_or(0.0, |t| r.t_s - t);
-        last_t = Some(r.t_s);
+        let dt = last_t.map_or(0.0, |t| t_s - t);
+        last_t = Some(t_s);
         truth_m.add(true_err, dt);
         distance += (rec.truth.pose.pos - last_pos).norm();
         last_pos = rec.truth.pose.pos;
         if trial.keep_trace {
             trace.push(TracePoint {
-                t_s: r.t_s,
+                t_s,
                 twin_t_s: rec.truth.t_s,
                 est: Vec2::new(r.x_mm, r.y_mm),
                 truth: rec.truth.pose.pos,
                 truth_at_sample: rec.truth_at_sample.map(|p| p.pos),
-                target: Vec2::new(r.ref_x_mm, r.ref_y_mm),
-                est_error_mm: r.error_mm,
+                target: r.reference_mm().map_or(Vec2::ZERO, |[x, y]| Vec2::new(x, y)),
+                est_error_mm: r.error_mm.unwrap_or_default(),
                 true_error_mm: true_err,
-                pwm: [r.pwm1, r.pwm2, r.pwm3, r.pwm4],
+                pwm: r.pwm(),
             });
         }
     })?;

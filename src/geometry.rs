@@ -13,7 +13,7 @@
 use serde::{Deserialize, Serialize};
 
 /// A point or vector in millimetres.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Vec2 {
     /// x in mm.
     pub x: f64,
@@ -101,7 +101,7 @@ impl std::ops::AddAssign for Vec2 {
 }
 
 /// The robot's pose in the world frame.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct Pose {
     /// Position of the robot's centre, mm.
     pub pos: Vec2,

@@ -21,7 +21,7 @@ use crate::sim::{FaultKind, Truth, Twin, TwinConfig};
 use crate::supervisor::{
     Actions, Command, DoctorJob, Event, LinkPhase, Record, Refused, RunStart, Supervisor, SupervisorConfig,
 };
-use crate::telemetry::TelemetryRow;
+use crate::telemetry::Tick;
 
 /// Control period of the daemon, µs (15 ms, the paper's).
 pub const CONTROL_PERIOD_US: u64 = 15_000;
@@ -29,8 +29,9 @@ pub const CONTROL_PERIOD_US: u64 = 15_000;
 /// One control tick of a run as the harness saw it.
 #[derive(Debug, Clone, Copy)]
 pub struct TickRecord {
-    /// What the supervisor stored for the tick (decided on the estimate).
-    pub row: TelemetryRow,
+    /// What the supervisor stored for the tick (decided on the estimate;
+    /// the run's fields are there).
+    pub tick: Tick,
     /// Ground truth at that instant.
     pub truth: Truth,
     /// The true pose when the MCU stamped the latest sample the estimate
@@ -199,10 +200,10 @@ impl Harness {
             let a = self.step();
             for r in a.store {
                 match r {
-                    Record::Telemetry { run_id, row, .. } if run_id == id => {
+                    Record::Telemetry(tick) if tick.run_id == Some(id) => {
                         let at = self.sup.session().last_sample().map(|s| s.t_us as u64);
                         let truth_at_sample = at.and_then(|t| self.twin.pose_at(t));
-                        observe(&TickRecord { row, truth: self.twin.truth(), truth_at_sample });
+                        observe(&TickRecord { tick, truth: self.twin.truth(), truth_at_sample });
                     }
                     Record::RunEnded { id: ended, state, reason, metrics, samples_lost, degraded }
                         if ended == id =>
@@ -264,7 +265,7 @@ impl Harness {
                     return Ok((records, stopped_because));
                 }
             }
-            if let Some(crate::supervisor::CalJob::Running { progress: p }) = self.sup.calibration_job()
+            if let Some(p) = self.sup.calibration_job().and_then(|j| j.progress.as_ref())
                 && p.steps_done != done
             {
                 done = p.steps_done;

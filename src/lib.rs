@@ -6,7 +6,9 @@
 //! - [`control`]: the method, sans-IO.
 //! - [`session`]: the host side of the wire protocol, sans-IO.
 //! - [`supervisor`]: every decision about faults, jobs and the link, sans-IO.
-//! - [`telemetry`]: the per-tick row of a run, defined once.
+//! - [`status`]: the daemon's published state, defined once (`/api/status`, Foxglove, MCAP).
+//! - [`telemetry`]: one control tick, defined once (`/api/ws`, a run's rows, Foxglove, MCAP).
+//! - [`wire`]: the protocol's messages as recordings hold them.
 //! - [`sim`]: the twin, a simulated robot running the real firmware core.
 //! - [`harness`]: the twin under the supervisor, in lockstep.
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
@@ -29,7 +31,9 @@ pub mod harness;
 pub mod robot;
 pub mod session;
 pub mod sim;
+pub mod status;
 pub mod supervisor;
 pub mod svg;
 pub mod tagged;
 pub mod telemetry;
+pub mod wire;

@@ -1,20 +1,31 @@
-//! The per-tick telemetry row of a run, defined once.
+//! One control tick, declared once: the `/api/ws` message, a run's
+//! telemetry row (SQLite, CSV, NDJSON), the Foxglove `/mwr/tick` message
+//! and the ticks of a recording are all this struct, with these names.
 //!
-//! Storage (its SQL columns and named inserts), the CSV and NDJSON downloads
-//! (serde, so the header is the field names) and the web UI's replay (which
-//! reads the NDJSON) all come from the one declaration below. Adding a
-//! column here and a migration in storage is the whole change.
+//! Storage (its SQL columns and named inserts), the downloads (serde, so
+//! the CSV header is the field names) and the web UI come from the one
+//! declaration below. Adding a field here and a migration in storage is the
+//! whole change. It is flat — scalars only, a value that has none now left
+//! out — so a CSV cell, a SQL column and a dashboard's plot path
+//! (`/mwr/tick.error_mm`) all name a field directly.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::supervisor::LinkPhase;
+
 /// A value of one telemetry column, as storage sees it.
-#[derive(Debug, Clone, Copy, PartialEq)]
+#[derive(Debug, Clone, PartialEq)]
 pub enum ColumnValue {
+    /// No value.
+    Null,
     /// A real number.
     Real(f64),
     /// An integer.
     Int(i64),
+    /// Text.
+    Text(String),
 }
 
 /// Conversion between a field and a [`ColumnValue`].
@@ -33,21 +44,29 @@ impl Column for f64 {
         match v {
             ColumnValue::Real(x) => Some(x),
             ColumnValue::Int(i) => Some(i as f64),
+            _ => None,
         }
     }
 }
 
-impl Column for i16 {
-    fn to_value(&self) -> ColumnValue {
-        ColumnValue::Int(*self as i64)
-    }
-    fn from_value(v: ColumnValue) -> Option<Self> {
-        match v {
-            ColumnValue::Int(i) => i16::try_from(i).ok(),
-            ColumnValue::Real(_) => None,
+/// Integers stored as SQL integers.
+macro_rules! int_column {
+    ($($t:ty),*) => {$(
+        impl Column for $t {
+            fn to_value(&self) -> ColumnValue {
+                ColumnValue::Int(*self as i64)
+            }
+            fn from_value(v: ColumnValue) -> Option<Self> {
+                match v {
+                    ColumnValue::Int(i) => <$t>::try_from(i).ok(),
+                    _ => None,
+                }
+            }
         }
-    }
+    )*};
 }
+
+int_column!(i16, i64, u32);
 
 impl Column for bool {
     fn to_value(&self) -> ColumnValue {
@@ -56,22 +75,47 @@ impl Column for bool {
     fn from_value(v: ColumnValue) -> Option<Self> {
         match v {
             ColumnValue::Int(i) => Some(i != 0),
-            ColumnValue::Real(_) => None,
+            _ => None,
         }
     }
 }
 
-macro_rules! telemetry_row {
+impl Column for LinkPhase {
+    fn to_value(&self) -> ColumnValue {
+        ColumnValue::Text(self.name().to_string())
+    }
+    fn from_value(v: ColumnValue) -> Option<Self> {
+        match v {
+            ColumnValue::Text(s) => LinkPhase::from_name(&s),
+            _ => None,
+        }
+    }
+}
+
+impl<T: Column> Column for Option<T> {
+    fn to_value(&self) -> ColumnValue {
+        self.as_ref().map_or(ColumnValue::Null, Column::to_value)
+    }
+    fn from_value(v: ColumnValue) -> Option<Self> {
+        match v {
+            ColumnValue::Null => Some(None),
+            v => T::from_value(v).map(Some),
+        }
+    }
+}
+
+macro_rules! tick {
     ($($(#[$doc:meta])* $name:ident : $ty:ty),* $(,)?) => {
-        /// One control tick of a run: what the robot believed, aimed at and commanded.
-        #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+        /// One control tick: what the robot believed, aimed at and commanded.
+        /// The run's fields are there while a run drives.
+        #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema, JsonSchema)]
         #[serde(deny_unknown_fields)]
-        pub struct TelemetryRow {
+        pub struct Tick {
             $($(#[$doc])* pub $name: $ty,)*
         }
 
-        impl TelemetryRow {
-            /// Column names, in declaration order (= the CSV header).
+        impl Tick {
+            /// Field names, in declaration order (= the CSV header, the SQL columns).
             pub const COLUMNS: &'static [&'static str] = &[$(stringify!($name)),*];
 
             /// The values, in [`COLUMNS`](Self::COLUMNS) order.
@@ -79,31 +123,40 @@ macro_rules! telemetry_row {
                 vec![$(Column::to_value(&self.$name)),*]
             }
 
-            /// A row from values in [`COLUMNS`](Self::COLUMNS) order; `None`
+            /// A tick from values in [`COLUMNS`](Self::COLUMNS) order; `None`
             /// if there are too few or one has the wrong type.
-            pub fn from_values(values: &[ColumnValue]) -> Option<Self> {
-                let mut it = values.iter().copied();
+            pub fn from_values(values: Vec<ColumnValue>) -> Option<Self> {
+                let mut it = values.into_iter();
                 Some(Self { $($name: <$ty as Column>::from_value(it.next()?)?,)* })
             }
         }
     };
 }
 
-telemetry_row! {
-    /// Seconds since the run started (robot clock).
+tick! {
+    /// The loop's clock: seconds since the daemon started.
     t_s: f64,
+    /// The run being driven.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    run_id: Option<i64>,
+    /// Seconds since that run started (the robot's clock).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    run_t_s: Option<f64>,
     /// Estimated position, world x, mm.
     x_mm: f64,
     /// Estimated position, world y, mm.
     y_mm: f64,
     /// Estimated heading, degrees, counter-clockwise, 0 = facing world +y.
     heading_deg: f64,
-    /// Reference point, world x, mm.
-    ref_x_mm: f64,
-    /// Reference point, world y, mm.
-    ref_y_mm: f64,
-    /// Cross-track error of the estimated pose, mm.
-    error_mm: f64,
+    /// The run's reference point, world x, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ref_x_mm: Option<f64>,
+    /// The run's reference point, world y, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ref_y_mm: Option<f64>,
+    /// Cross-track error of the estimated pose from the run's path, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    error_mm: Option<f64>,
     /// Velocity command of wheel 1 (45° pair velocity), mm/s.
     v1_mm_s: f64,
     /// Velocity command of wheel 2, mm/s.
@@ -112,7 +165,7 @@ telemetry_row! {
     v3_mm_s: f64,
     /// Velocity command of wheel 4, mm/s.
     v4_mm_s: f64,
-    /// PWM sent to wheel 1 (sign = direction).
+    /// PWM sent to wheel 1 (sign = direction; 0 after any stop).
     pwm1: i16,
     /// PWM sent to wheel 2.
     pwm2: i16,
@@ -120,23 +173,80 @@ telemetry_row! {
     pwm3: i16,
     /// PWM sent to wheel 4.
     pwm4: i16,
-    /// Localization was degraded (samples lost on the link).
+    /// Heading priority is active: the robot only rotates.
+    rotating: bool,
+    /// Localization is degraded (samples lost on the link).
     degraded: bool,
+    /// The e-stop is latched.
+    estop: bool,
+    /// The link's phase.
+    link_state: LinkPhase,
+    /// `seq` of the last MCU sample integrated into the pose.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    sample_seq: Option<u32>,
+}
+
+impl Tick {
+    /// A tick with no run at `t_s`: the robot at `pose`, nothing commanded,
+    /// the link ready.
+    pub fn idle(t_s: f64, pose: crate::geometry::Pose) -> Self {
+        Tick {
+            t_s,
+            run_id: None,
+            run_t_s: None,
+            x_mm: pose.pos.x,
+            y_mm: pose.pos.y,
+            heading_deg: pose.heading_deg(),
+            ref_x_mm: None,
+            ref_y_mm: None,
+            error_mm: None,
+            v1_mm_s: 0.0,
+            v2_mm_s: 0.0,
+            v3_mm_s: 0.0,
+            v4_mm_s: 0.0,
+            pwm1: 0,
+            pwm2: 0,
+            pwm3: 0,
+            pwm4: 0,
+            rotating: false,
+            degraded: false,
+            estop: false,
+            link_state: LinkPhase::Ready,
+            sample_seq: None,
+        }
+    }
+
+    /// The four PWM values, wheel 1 first.
+    pub fn pwm(&self) -> [i16; 4] {
+        [self.pwm1, self.pwm2, self.pwm3, self.pwm4]
+    }
+
+    /// The four velocity commands, wheel 1 first, mm/s.
+    pub fn v_mm_s(&self) -> [f64; 4] {
+        [self.v1_mm_s, self.v2_mm_s, self.v3_mm_s, self.v4_mm_s]
+    }
+
+    /// The reference point, mm, while a run drives.
+    pub fn reference_mm(&self) -> Option<[f64; 2]> {
+        Some([self.ref_x_mm?, self.ref_y_mm?])
+    }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
 
-    fn row() -> TelemetryRow {
-        TelemetryRow {
-            t_s: 1.5,
+    fn tick() -> Tick {
+        Tick {
+            t_s: 12.25,
+            run_id: Some(3),
+            run_t_s: Some(1.5),
             x_mm: -2.0,
             y_mm: 3.25,
             heading_deg: 0.5,
-            ref_x_mm: -2.5,
-            ref_y_mm: 3.0,
-            error_mm: 0.1,
+            ref_x_mm: Some(-2.5),
+            ref_y_mm: Some(3.0),
+            error_mm: Some(0.1),
             v1_mm_s: 10.0,
             v2_mm_s: -10.0,
             v3_mm_s: -10.0,
@@ -145,25 +255,34 @@ mod tests {
             pwm2: -80,
             pwm3: -81,
             pwm4: 71,
+            rotating: false,
             degraded: false,
+            estop: false,
+            link_state: LinkPhase::Ready,
+            sample_seq: Some(812),
         }
     }
 
     #[test]
     fn columns_are_the_serde_field_names_in_order() {
-        let json = serde_json::to_string(&row()).unwrap();
-        let keys: Vec<String> = json
-            .trim_matches(|c| c == '{' || c == '}')
-            .split(',')
-            .map(|kv| kv.split(':').next().unwrap().trim_matches('"').to_string())
-            .collect();
-        assert_eq!(keys, TelemetryRow::COLUMNS);
+        let json = serde_json::to_value(tick()).unwrap();
+        let keys: Vec<&str> = json.as_object().unwrap().keys().map(String::as_str).collect();
+        let mut columns = Tick::COLUMNS.to_vec();
+        let mut sorted = keys.clone();
+        sorted.sort_unstable();
+        columns.sort_unstable();
+        assert_eq!(sorted, columns, "every column is a JSON field and back");
     }
 
     #[test]
-    fn values_round_trip() {
-        let r = row();
-        assert_eq!(TelemetryRow::from_values(&r.values()), Some(r));
-        assert_eq!(TelemetryRow::from_values(&r.values()[1..]), None, "too few values");
+    fn values_round_trip_with_and_without_a_run() {
+        let t = tick();
+        assert_eq!(Tick::from_values(t.values()), Some(t));
+        let idle = Tick { run_id: None, run_t_s: None, ref_x_mm: None, ref_y_mm: None, error_mm: None, ..t };
+        assert_eq!(Tick::from_values(idle.values()), Some(idle));
+        assert_eq!(Tick::from_values(t.values()[1..].to_vec()), None, "too few values");
+        let json = serde_json::to_string(&idle).unwrap();
+        assert!(!json.contains("null") && !json.contains("run_id"), "absent, not null: {json}");
+        assert_eq!(serde_json::from_str::<Tick>(&json).unwrap(), idle);
     }
 }

@@ -2,10 +2,11 @@
 
 Usage: python mcap_reader.py FILE RUN_JSON TELEMETRY_NDJSON
 Checks the channel list and schemas, the message counts against what the
-run itself recorded — one pose, transform, wheels and tick row per
-telemetry row of the run (the tick that ends it adds one pose), every
-sample of the run's sequence except those it lost — and the attachments;
-prints the figures. Nothing here depends on how fast the host ran.
+run itself recorded — one /mwr/tick message carrying the run per telemetry
+row of the run, the very same values in the same order; one pose and one
+transform per recorded tick; every sample of the run's sequence except
+those it lost — and the attachments; prints the figures. Nothing here
+depends on how fast the host ran.
 """
 import json
 import sys
@@ -19,19 +20,14 @@ EXPECTED = {
     "/mwr/scene/path": ("foxglove.SceneUpdate", "protobuf"),
     "/mwr/scene/trail": ("foxglove.SceneUpdate", "protobuf"),
     "/mwr/scene/reference": ("foxglove.SceneUpdate", "protobuf"),
-    "/mwr/error": ("mwr.Error", "jsonschema"),
-    "/mwr/wheels": ("mwr.Wheels", "jsonschema"),
-    "/mwr/mice": ("mwr.Mice", "jsonschema"),
-    "/mwr/link": ("mwr.Link", "jsonschema"),
-    "/mwr/loop": ("mwr.Loop", "jsonschema"),
-    "/mwr/run": ("mwr.RunState", "jsonschema"),
-    "/mcu/sample": ("mwr.Sample", "jsonschema"),
-    "/mcu/command": ("mwr.HostMsg", "jsonschema"),
-    "/mwr/replay/start": ("mwr.RunStart", "jsonschema"),
-    "/mwr/replay/tick": ("mwr.TickRow", "jsonschema"),
+    "/mwr/tick": ("mwr.Tick", "jsonschema"),
+    "/mwr/status": ("mwr.Status", "jsonschema"),
+    "/mcu/sample": ("mwr.SampleJson", "jsonschema"),
+    "/mcu/command": ("mwr.CommandJson", "jsonschema"),
+    "/mwr/replay/start": ("mwr.ReplayStart", "jsonschema"),
     "/mwr/replay/end": ("mwr.RunEnd", "jsonschema"),
 }
-PER_TICK = ["/mwr/pose", "/tf", "/mwr/wheels", "/mwr/error"]
+PER_TICK = ["/mwr/pose", "/tf"]
 
 
 def fail(why):
@@ -63,21 +59,22 @@ def main(path, run_json, rows_ndjson):
         # Count by reading every message, not from the summary's statistics.
         counts = {}
         seqs = []
-        tick_times = []
+        run_ticks = []
         for _schema, channel, message in reader.iter_messages():
             counts[channel.topic] = counts.get(channel.topic, 0) + 1
             if channel.topic == "/mcu/sample":
                 seqs.append(json.loads(message.data)["seq"])
-            if channel.topic == "/mwr/replay/tick":
-                tick_times.append(json.loads(message.data)["row"]["t_s"])
+            if channel.topic == "/mwr/tick":
+                t = json.loads(message.data)
+                if t.get("run_id") == run["id"]:
+                    run_ticks.append(t)
         n = len(rows)
-        if counts.get("/mwr/replay/tick", 0) != n:
-            fail(f"/mwr/replay/tick: {counts.get('/mwr/replay/tick', 0)} messages for the run's {n} telemetry rows")
-        if tick_times != [r["t_s"] for r in rows]:
-            fail("the recorded ticks are not the run's telemetry rows, in order")
+        if run_ticks != rows:
+            fail(f"/mwr/tick holds {len(run_ticks)} ticks of run {run['id']}, not the run's {n} telemetry rows")
+        ticks = counts.get("/mwr/tick", 0)
         for topic in PER_TICK:
-            if not n <= counts.get(topic, 0) <= n + 1:
-                fail(f"{topic}: {counts.get(topic, 0)} messages for the run's {n} ticks (expected {n} or {n + 1})")
+            if counts.get(topic, 0) != ticks:
+                fail(f"{topic}: {counts.get(topic, 0)} messages for the {ticks} recorded ticks")
         if any(b <= a for a, b in zip(seqs, seqs[1:])):
             fail("samples out of order")
         span = seqs[-1] - seqs[0] + 1 if seqs else 0
@@ -91,8 +88,8 @@ def main(path, run_json, rows_ndjson):
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}
         if "mwr.run" not in metadata:
             fail("no mwr.run metadata")
-    print(f"mcap reader: {len(topics)} channels with schemas; run {run['id']}: {n} telemetry rows, "
-          + ", ".join(f"{t} {counts[t]}" for t in PER_TICK + ["/mwr/replay/tick", "/mcu/sample"])
+    print(f"mcap reader: {len(topics)} channels with schemas; run {run['id']}: {n} telemetry rows = its ticks "
+          + "on /mwr/tick; " + ", ".join(f"{t} {counts[t]}" for t in ["/mwr/tick"] + PER_TICK + ["/mcu/sample"])
           + f" ({lost} samples lost)"
           + f"; attachments {', '.join(attachments)} (robot {robot['name']!r}); "
           + f"controller {metadata['mwr.run'].get('controller')}")

@@ -76,7 +76,7 @@ s=$(date +%s)
 cargo test --workspace --release
 step "cargo test" "$s"
 
-for check in api_contract python_client readme_curl foxglove_client mcap_reader; do
+for check in api_contract python_client readme_curl foxglove_client mcap_reader lichtblick_parser; do
     s=$(date +%s)
     sh "tests/$check.sh"
     step "$check" "$s"

@@ -74,12 +74,13 @@ function connect() {
     received++;
     let m;
     try { m = JSON.parse(e.data); } catch { return; }
+    // One message per control tick: the fields of a telemetry row (`Tick`).
     lastMsg = m;
-    field.setPose(m.pose);
-    if (!runs.replay) field.setTarget(m.ref ? { x: m.ref.x_mm, y: m.ref.y_mm } : null);
-    field.pushTrail({ x: m.pose.x_mm, y: m.pose.y_mm });
-    if (m.error_mm != null) errChart.push(m.t_s, [m.error_mm]); else errChart.push(m.t_s, [NaN]);
-    pwmChart.push(m.t_s, m.wheels.pwm);
+    field.setPose(m);
+    if (!runs.replay) field.setTarget(m.ref_x_mm != null ? { x: m.ref_x_mm, y: m.ref_y_mm } : null);
+    field.pushTrail({ x: m.x_mm, y: m.y_mm });
+    errChart.push(m.t_s, [m.error_mm ?? NaN]);
+    pwmChart.push(m.t_s, [m.pwm1, m.pwm2, m.pwm3, m.pwm4]);
   };
   ws.onclose = () => {
     if (!wsDownSince) {
@@ -100,9 +101,7 @@ function frame() {
   errChart.draw();
   pwmChart.draw();
   // During a replay the header shows the replayed pose, marked as such.
-  const shown = runs.replayPose
-    ? { x_mm: runs.replayPose.x_mm, y_mm: runs.replayPose.y_mm, heading_deg: runs.replayPose.heading_deg }
-    : lastMsg?.pose;
+  const shown = runs.replayPose ?? lastMsg;
   if (shown) {
     $('pose').textContent = `${shown.x_mm.toFixed(1)}, ${shown.y_mm.toFixed(1)} mm, ${shown.heading_deg.toFixed(1)}°${runs.replayPose ? ' (replay)' : ''}`;
   }

@@ -77,10 +77,11 @@ export class RobotView {
     $('robot-firmware').textContent = s.link.firmware ?? '–';
     $('robot-battery').textContent = s.link.battery_mv != null ? `${(s.link.battery_mv / 1000).toFixed(2)} V` : '–';
     const mm = c => fmt(c * s.mice.um_per_count / 1000, 2);
-    const c = s.mice.counts;
+    const { mouse1: m1, mouse2: m2 } = s.mice;
+    const c = [[m1.counts_x, m1.counts_y], [m2.counts_x, m2.counts_y]];
     $('robot-counts').textContent =
-      `mouse 1: ${c[0][0]}, ${c[0][1]} (${mm(c[0][0])}, ${mm(c[0][1])} mm)${s.mice.timeout[0] ? ' — NOT REPORTING' : ''} · ` +
-      `mouse 2: ${c[1][0]}, ${c[1][1]} (${mm(c[1][0])}, ${mm(c[1][1])} mm)${s.mice.timeout[1] ? ' — NOT REPORTING' : ''}`;
+      `mouse 1: ${c[0][0]}, ${c[0][1]} (${mm(c[0][0])}, ${mm(c[0][1])} mm)${m1.timeout ? ' — NOT REPORTING' : ''} · ` +
+      `mouse 2: ${c[1][0]}, ${c[1][1]} (${mm(c[1][0])}, ${mm(c[1][1])} mm)${m2.timeout ? ' — NOT REPORTING' : ''}`;
   }
 
   /// The bring-up's state, polled while the tab is open.

@@ -92,8 +92,10 @@ export class RunPanel {
     return this.lastState ? `#${this.lastState.id} ${this.lastState.state}` : 'none';
   }
 
-  /// From the status poll: the daemon's view of the active run.
-  status(run) {
+  /// From the status poll: the daemon's view of the run (`state` is
+  /// `running` while one drives).
+  status(status) {
+    const run = status.state === 'running' ? status : null;
     const was = this.activeRun;
     this.activeRun = run ? run.id : null;
     if (run && this.referenceOf !== run.id) this.showReference(run.id);
@@ -180,7 +182,7 @@ export class RunPanel {
       robot: { x_mm: last.x_mm, y_mm: last.y_mm, heading_deg: last.heading_deg },
     });
     this.field.setTarget({ x: last.ref_x_mm, y: last.ref_y_mm });
-    $('replay-time').textContent = `${last.t_s.toFixed(2)} s · e ${last.error_mm.toFixed(2)} mm`;
+    $('replay-time').textContent = `${(last.run_t_s ?? 0).toFixed(2)} s · e ${(last.error_mm ?? 0).toFixed(2)} mm`;
     this.replayPose = last;
   }
 

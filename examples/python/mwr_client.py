@@ -206,12 +206,12 @@ def main():
             ws = WebSocket(a.url, a.token)  # a slow client is cut off; reconnect
             ws.sock.settimeout(1.0)
             continue
+        # One message per control tick: the fields of a telemetry row.
         if m and m.get("run_id") == run_id:
-            live.append((m["t_s"], m["pose"]["x_mm"], m["pose"]["y_mm"], m["error_mm"]))
-            if m["t_s"] - last_print >= 5.0:
-                last_print = m["t_s"]
-                p = m["pose"]
-                print(f"  t {m['t_s']:6.1f} s  x {p['x_mm']:8.1f}  y {p['y_mm']:8.1f} mm  error {m['error_mm']:.2f} mm")
+            live.append((m["run_t_s"], m["x_mm"], m["y_mm"], m["error_mm"]))
+            if m["run_t_s"] - last_print >= 5.0:
+                last_print = m["run_t_s"]
+                print(f"  t {m['run_t_s']:6.1f} s  x {m['x_mm']:8.1f}  y {m['y_mm']:8.1f} mm  error {m['error_mm']:.2f} mm")
         elif m is None or m.get("run_id") is None:
             record = d.get(f"/api/runs/{run_id}")
             if record["state"] != "running":
@@ -245,8 +245,8 @@ def main():
     # The daemon drops live messages for a client that falls behind (it
     # never slows the robot), so the live poses are some of the run's
     # ticks — each one exactly the pose of a row of its telemetry.
-    ticks = {(float(r["x_mm"]), float(r["y_mm"])) for r in rows}
-    matched = sum(1 for t in live if (t[1], t[2]) in ticks)
+    ticks = {float(r["run_t_s"]) for r in rows}
+    matched = sum(1 for t in live if t[0] in ticks)
     final = m.get("final_error_mm")
     print(
         f"run {run_id}: {record['state']}"

@@ -172,7 +172,9 @@ enum Phase {
 }
 
 /// One step of the sweep: an actuation at a PWM.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, utoipa::ToSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
+)]
 pub struct StepId {
     /// The actuation stepped.
     pub actuation: Actuation,
@@ -181,13 +183,14 @@ pub struct StepId {
 }
 
 /// Progress for a progress bar or the API.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, utoipa::ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema)]
 pub struct Progress {
     /// Steps finished.
     pub steps_done: usize,
     /// Steps planned: fixed when the job starts.
     pub steps_total: usize,
     /// What is being stepped now.
+    #[serde(skip_serializing_if = "Option::is_none")]
     pub current: Option<StepId>,
     /// Time since the procedure started, s.
     pub elapsed_s: f64,

@@ -158,7 +158,8 @@ mod live {
     use mwr::daemon::storage;
     use mwr::robot::RobotDescription;
     use mwr::sim::TwinConfig;
-    use mwr::supervisor::{CalJob, Command};
+    use mwr::status::JobState;
+    use mwr::supervisor::Command;
 
     use super::{CalibrateArgs, finish, progress_bar, show};
     use crate::cli::live::Live;
@@ -218,10 +219,16 @@ mod live {
             }
             let s = handle.status();
             anyhow::ensure!(s.alive, "control loop stopped");
-            match s.sup.calibration_job.clone() {
-                Some(CalJob::Running { progress }) => show(&bar, &progress),
-                Some(CalJob::Done { calibration_id, .. }) => break calibration_id,
-                Some(CalJob::Failed { reason }) => anyhow::bail!("calibration failed: {reason}"),
+            match s.status.calibration.job.clone() {
+                Some(j) if j.state == JobState::Running => {
+                    if let Some(p) = &j.progress {
+                        show(&bar, p)
+                    }
+                }
+                Some(j) if j.state == JobState::Done => break j.calibration_id.unwrap_or_default(),
+                Some(j) if j.state == JobState::Failed => {
+                    anyhow::bail!("calibration failed: {}", j.reason.unwrap_or_default())
+                }
                 _ => {}
             }
         };

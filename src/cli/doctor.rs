@@ -94,17 +94,17 @@ async fn drive(
         "robot on {}{}: firmware {}, battery {}, mice {} µm/count; description from {source}",
         live.port.display(),
         if live.twin.is_some() { " (the twin)" } else { "" },
-        s.sup.firmware.map_or("?".into(), |v| format!("{}.{}.{}", v[0], v[1], v[2])),
-        s.sup.battery_mv.map_or("?".into(), |mv| format!("{:.2} V", mv as f64 / 1000.0)),
-        s.sup.um_per_count,
+        s.status.link.firmware.as_deref().unwrap_or("?"),
+        s.status.link.battery_mv.map_or("?".into(), |mv| format!("{:.2} V", mv as f64 / 1000.0)),
+        s.status.mice.um_per_count,
     );
     anyhow::ensure!(
-        s.sup.samples > 0,
+        s.status.link.samples > 0,
         "the robot answered the handshake but sends no samples: check its firmware's sample timer"
     );
-    let c = s.sup.mouse_counts;
+    let c = s.status.mice.counts();
     println!("mouse counts (sensor axes): mouse 1 {:?}, mouse 2 {:?}", c[0], c[1]);
-    for (m, silent) in s.sup.mouse_timeout.iter().enumerate() {
+    for (m, silent) in s.status.mice.timeouts().iter().enumerate() {
         if *silent {
             println!("mouse {} is not reporting", m + 1);
         }
@@ -129,14 +129,9 @@ async fn drive(
         }
         let s = live.handle.status();
         anyhow::ensure!(s.alive, "control loop stopped");
-        match s.sup.doctor.clone() {
+        match s.doctor.clone() {
             Some(DoctorJob::Running { stage }) => {
-                let line = match &stage {
-                    Stage::Quiet => "standing still: measuring the mice".to_string(),
-                    Stage::Motion { test, of, label } => format!("test {test}/{of}: {label}"),
-                    Stage::HandTurn { .. } => "hand turn".to_string(),
-                    Stage::Done => "analysing".to_string(),
-                };
+                let line = stage.label();
                 if line != shown {
                     println!("{line}");
                     shown = line;

@@ -74,36 +74,38 @@ impl Live {
     /// protocol version.
     pub async fn wait_ready(&self, within: Duration) -> anyhow::Result<()> {
         let mut status = self.handle.watch();
-        let ready =
-            tokio::time::timeout(within, status.wait_for(|s| s.sup.link == LinkPhase::Ready || !s.alive))
-                .await
-                .is_ok_and(|s| s.is_ok_and(|s| s.alive));
+        let ready = tokio::time::timeout(
+            within,
+            status.wait_for(|s| s.status.link.state == LinkPhase::Ready || !s.alive),
+        )
+        .await
+        .is_ok_and(|s| s.is_ok_and(|s| s.alive));
         if ready {
             return Ok(());
         }
         let s = self.handle.status();
         let p = self.port.display();
         let secs = within.as_secs_f64();
-        anyhow::bail!(match (s.sup.link, s.sup.robot_protocol) {
+        let link = &s.status.link;
+        anyhow::bail!(match (link.state, link.robot_protocol) {
             (LinkPhase::Mismatch, Some(v)) => format!(
                 "{p}: protocol mismatch: the robot's firmware speaks version {v}, this mwr version {}: \
                  flash the firmware built from this release (firmware-proto/rp2040)",
                 firmware_proto::PROTOCOL_VERSION
             ),
-            _ if s.link.last_error.is_some() && s.link.bytes_in == 0 => {
-                s.link.last_error.clone().unwrap_or_default()
-            }
-            _ if s.link.bytes_in == 0 => format!(
+            _ if link.last_error.is_some() && link.bytes_in == 0 =>
+                link.last_error.clone().unwrap_or_default(),
+            _ if link.bytes_in == 0 => format!(
                 "{p}: nothing received in {secs:.0} s: is the board powered and flashed with the mwr \
                  firmware? On a USB-serial adapter, are TX and RX crossed and the grounds joined?"
             ),
-            _ if s.sup.frames_ok == 0 => format!(
+            _ if link.frames_ok == 0 => format!(
                 "{p}: {} bytes arrived but none decodes as an mwr frame: the wrong baud rate (the \
                  firmware speaks {}; --baud) or another program on the board",
-                s.link.bytes_in,
+                link.bytes_in,
                 firmware_proto::BAUD
             ),
-            _ => format!("{p}: no handshake in {secs:.0} s ({} frames decoded)", s.sup.frames_ok),
+            _ => format!("{p}: no handshake in {secs:.0} s ({} frames decoded)", link.frames_ok),
         })
     }
 

@@ -81,7 +81,13 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
                 None
             }
         })
-        .unwrap_or_else(|| Targets::new().with_default(default));
+        .unwrap_or_else(|| {
+            // The SDK's server sits behind the Foxglove front door on a
+            // private port; its INFO lines name that port, which nobody
+            // can use. Its warnings still show.
+            let sdk = if default == LevelFilter::INFO { LevelFilter::WARN } else { default };
+            Targets::new().with_default(default).with_target("foxglove", sdk)
+        });
     let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(colour);
     tracing_subscriber::registry().with(fmt.with_filter(filter)).init();

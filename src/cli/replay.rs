@@ -7,11 +7,9 @@ use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
-use mwr::dash::channels::{Channels, StatusFrame};
+use mwr::dash::channels::{Channels, StatusView};
 use mwr::dash::live::LiveServer;
 use mwr::dash::replay::{ReplayReport, read, replay};
-use mwr::supervisor::status::{PointJson, PoseJson, WheelsJson};
-use mwr::supervisor::{LinkPhase, TickTelemetry};
 
 /// Arguments of `mwr replay`.
 #[derive(Debug, clap::Args)]
@@ -135,33 +133,17 @@ async fn republish(
     let Some(t0) = report.poses.first().map(|p| p.at_ns) else { return Ok(()) };
     let started = tokio::time::Instant::now();
     let wall0 = mwr::dash::live::now_ns();
-    let mut status_at = 0u64;
+    let mut statuses = rec.statuses.iter().peekable();
     for (p, (_, tick)) in report.poses.iter().zip(&rec.ticks) {
         let offset = Duration::from_secs_f64((p.at_ns - t0) as f64 * 1e-9 / speed);
         tokio::time::sleep_until(started + offset).await;
         let ns = wall0 + offset.as_nanos() as u64;
-        let r = &tick.row;
-        let t = TickTelemetry {
-            t_s: r.t_s,
-            run_id: Some(rec.start.run_id),
-            pose: PoseJson { x_mm: p.replayed[0], y_mm: p.replayed[1], heading_deg: p.replayed[2] },
-            reference: Some(PointJson { x_mm: r.ref_x_mm, y_mm: r.ref_y_mm }),
-            error_mm: Some(r.error_mm),
-            wheels: WheelsJson {
-                v_mm_s: [r.v1_mm_s, r.v2_mm_s, r.v3_mm_s, r.v4_mm_s],
-                pwm: [r.pwm1, r.pwm2, r.pwm3, r.pwm4],
-            },
-            link_state: LinkPhase::Ready,
-            rotating: false,
-            estop: false,
-            degraded: r.degraded,
-        };
-        channels.tick(&t, ns);
-        if ns.saturating_sub(status_at) >= 500_000_000 {
-            status_at = ns;
-            let frame = StatusFrame::replayed(robot.clone(), rec.path.clone(), rec.start.run_id);
-            channels.status(&frame, ns);
+        // The recorded statuses up to this tick, then the tick with its replayed pose.
+        while let Some((_, s)) = statuses.next_if(|(at, _)| *at <= p.at_ns) {
+            channels.status(&StatusView { status: s, robot: &robot, path: rec.path.as_ref() }, ns);
         }
+        let [x_mm, y_mm, heading_deg] = p.replayed;
+        channels.tick(&mwr::telemetry::Tick { x_mm, y_mm, heading_deg, ..*tick }, ns);
     }
     // The clients keep what they were sent for as long as they stay
     // connected; the server stays up while one does (or until Ctrl-C).

@@ -20,7 +20,7 @@ use crate::robot::RobotDescription;
 use crate::robot::description::MouseMount;
 
 /// How body displacements are integrated into the world pose.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Integration {
     /// SE(2) exponential: exact for a constant twist over each sample.
@@ -35,7 +35,7 @@ pub enum Integration {
 }
 
 /// Localization parameters.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct LocalizerConfig {
     /// Mouse 1 → mouse 2 distance along the forward axis, mm. Default 100.
@@ -220,7 +220,7 @@ impl Localizer {
 /// Everything a [`Localizer`] integrates from, besides its configuration:
 /// taken when a run starts so a recording can be replayed from exactly
 /// the state the run started in (`mwr replay`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, schemars::JsonSchema)]
 pub struct LocalizerState {
     /// The pose.
     pub pose: Pose,

@@ -3,7 +3,9 @@
 use serde::{Deserialize, Serialize};
 
 /// How a completed run came to rest (`docs/method.md` §6, `control::ending`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(
+    Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Settled {
     /// Stopped within the arrival tolerance of the end point.
@@ -33,7 +35,9 @@ impl Settled {
 
 /// IAE, ISE, max, RMS and duration of a run's cross-track error, and where
 /// it ended.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
+)]
 pub struct TrackingMetrics {
     /// Integral of absolute error, mm·s: Σ|e|·Δt.
     #[serde(alias = "iae")]
@@ -48,11 +52,11 @@ pub struct TrackingMetrics {
     /// Time covered, s.
     pub duration_s: f64,
     /// Distance of the estimated position from the path's end point when the
-    /// run ended, mm; `null` while it runs.
-    #[serde(default)]
+    /// run ended, mm; absent while it runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub final_error_mm: Option<f64>,
-    /// How a completed run came to rest; `null` unless completed.
-    #[serde(default)]
+    /// How a completed run came to rest; absent unless completed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settled: Option<Settled>,
 }
 
@@ -72,14 +76,32 @@ impl TrackingMetrics {
     }
 }
 
-/// A run's metrics as the API reports them: [`TrackingMetrics`], and for
-/// one release (until mwr 0.3) the old names of the two integrals, which
-/// carried no unit.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, utoipa::ToSchema)]
+/// A run's metrics as the API reports them: the fields of
+/// [`TrackingMetrics`], and for one release (until mwr 0.3) the old names
+/// of the two integrals, which carried no unit. (Written out rather than
+/// flattened: an OpenAPI `allOf` of two closed objects would refuse either
+/// half's fields.)
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
+)]
 pub struct MetricsJson {
-    /// The metrics.
-    #[serde(flatten)]
-    pub metrics: TrackingMetrics,
+    /// Integral of absolute error, mm·s: Σ|e|·Δt.
+    pub iae_mm_s: f64,
+    /// Integral of squared error, mm²·s: Σe²·Δt.
+    pub ise_mm2_s: f64,
+    /// Largest error, mm.
+    pub max_error_mm: f64,
+    /// Root mean square error over time, mm: √(ISE / duration).
+    pub rms_error_mm: f64,
+    /// Time covered, s.
+    pub duration_s: f64,
+    /// Distance of the estimated position from the path's end point when
+    /// the run ended, mm; absent while it runs.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub final_error_mm: Option<f64>,
+    /// How a completed run came to rest; absent unless completed.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub settled: Option<Settled>,
     /// Deprecated: the same as `iae_mm_s` (removed in mwr 0.3).
     #[schema(deprecated)]
     pub iae: f64,
@@ -89,8 +111,18 @@ pub struct MetricsJson {
 }
 
 impl From<TrackingMetrics> for MetricsJson {
-    fn from(metrics: TrackingMetrics) -> Self {
-        MetricsJson { metrics, iae: metrics.iae_mm_s, ise: metrics.ise_mm2_s }
+    fn from(m: TrackingMetrics) -> Self {
+        MetricsJson {
+            iae_mm_s: m.iae_mm_s,
+            ise_mm2_s: m.ise_mm2_s,
+            max_error_mm: m.max_error_mm,
+            rms_error_mm: m.rms_error_mm,
+            duration_s: m.duration_s,
+            final_error_mm: m.final_error_mm,
+            settled: m.settled,
+            iae: m.iae_mm_s,
+            ise: m.ise_mm2_s,
+        }
     }
 }
 

@@ -8,10 +8,9 @@
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
+use crate::status::PortStatus;
 use tokio::io::AsyncReadExt;
 use tokio_serial::{SerialPort, SerialPortBuilderExt, SerialStream};
-use utoipa::ToSchema;
 
 const BACKOFF_MIN: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
@@ -144,8 +143,8 @@ impl Link {
     }
 
     /// The counters, for the status.
-    pub fn counters(&self) -> LinkCounters {
-        LinkCounters {
+    pub fn counters(&self) -> PortStatus {
+        PortStatus {
             port: self.path.display().to_string(),
             bytes_in: self.bytes_in,
             bytes_out: self.bytes_out,
@@ -154,23 +153,6 @@ impl Link {
             last_error: self.last_error.clone(),
         }
     }
-}
-
-/// The port's side of the link status.
-#[derive(Debug, Clone, Default, PartialEq, Serialize, ToSchema)]
-pub struct LinkCounters {
-    /// Device path.
-    pub port: String,
-    /// Bytes read.
-    pub bytes_in: u64,
-    /// Bytes written.
-    pub bytes_out: u64,
-    /// Reopens after the first open.
-    pub reopens: u64,
-    /// Commands dropped at a busy port.
-    pub writes_dropped: u64,
-    /// The last port error.
-    pub last_error: Option<String>,
 }
 
 /// Why a port would not open, in the words a user needs: what to do about

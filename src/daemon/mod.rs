@@ -190,12 +190,15 @@ pub async fn serve(
     let foxglove = match foxglove {
         Some(server) => {
             let url = format!("ws://{}:{}", server.ip(), server.port());
-            tracing::info!("Foxglove: open {url} in Foxglove or Lichtblick");
+            tracing::info!(
+                "Foxglove: open {url} in the Foxglove app or Lichtblick (1.21 or later; earlier ones connect under \
+                 the protocol's old name), layout dashboards/mwr.foxglove-layout.json"
+            );
             foxglove_url = Some((url, server.app_url()));
-            let control = control.clone();
+            let (telemetry, status) = (control.telemetry.subscribe(), control.watch());
             Some(tokio::spawn(async move {
                 let stopped = async { drop(foxglove_stopped.await) };
-                if let Err(e) = crate::dash::live::publish(server, control, stopped).await {
+                if let Err(e) = crate::dash::live::publish(server, telemetry, status, stopped).await {
                     tracing::warn!(error = %e, "the Foxglove publisher stopped");
                 }
             }))

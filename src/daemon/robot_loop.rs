@@ -17,22 +17,20 @@ use std::sync::atomic::AtomicBool;
 use std::time::{Duration, Instant};
 
 use bytes::Bytes;
-use serde::Serialize;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
-use super::link::{Link, LinkCounters};
-use super::loop_stats::PeriodStats;
+use super::link::Link;
+use super::loop_stats::{PeriodStats, PeriodSummary, summarize};
 use super::storage::{Db, StorageMsg};
 use super::ticker::{Ticker, try_realtime};
 use crate::calibrate::step::StepRecord;
-use crate::dash::channels::StatusFrame;
 use crate::dash::live::now_ns;
 use crate::dash::recorder::{Rec, RecorderHandle};
 use crate::session::encode_into;
 use crate::sim::TwinDriver;
+use crate::status::{Jitter, LoopStatus, LoopTiming, Periods, Published};
 use crate::supervisor::{
     Actions, CalibrationSaved, Command, Event, Record, Refused, Supervisor, SupervisorConfig,
-    SupervisorStatus,
 };
 
 /// Static configuration of the loop.
@@ -48,52 +46,6 @@ pub struct LoopConfig {
     pub supervisor: SupervisorConfig,
     /// Initial linearizer and its name.
     pub linearizer: (String, crate::control::linearizer::Linearizer),
-}
-
-/// The loop's own figures, beside the supervisor's state.
-#[derive(Debug, Clone, Default, Serialize)]
-pub struct LoopFigures {
-    /// Ticks handled.
-    pub ticks: u64,
-    /// Ticks that ran late.
-    pub overruns: u64,
-    /// Periods that had no tick (the timer expired while the loop was late).
-    pub missed: u64,
-    /// Nominal period, ms.
-    pub period_nominal_ms: f64,
-    /// Real-time scheduling granted.
-    pub realtime: bool,
-    /// The last periods, ms (refreshed about once a second).
-    #[serde(skip)]
-    pub periods_ms: Arc<Vec<f32>>,
-    /// Jitter histogram.
-    #[serde(skip)]
-    pub jitter_buckets: Vec<u64>,
-}
-
-/// Everything the loop publishes about itself.
-#[derive(Debug, Clone)]
-pub struct LoopStatus {
-    /// The supervisor's state.
-    pub sup: SupervisorStatus,
-    /// The port's counters.
-    pub link: LinkCounters,
-    /// Loop timing.
-    pub figures: LoopFigures,
-    /// Whether the loop is still running.
-    pub alive: bool,
-}
-
-/// One tick's telemetry as published: when, what, and the JSON the
-/// WebSocket sends (serialized once for every client).
-#[derive(Debug, Clone)]
-pub struct Published {
-    /// When the loop published it.
-    pub at: Instant,
-    /// The message.
-    pub telemetry: crate::supervisor::TickTelemetry,
-    /// `telemetry` as JSON.
-    pub json: Bytes,
 }
 
 /// The loop has stopped (the daemon is shutting down).
@@ -161,12 +113,9 @@ pub fn spawn(
     let (estop_tx, estop_rx) = mpsc::channel(16);
     let (telemetry, _) = broadcast::channel(TELEMETRY_BACKLOG);
     let sup = Supervisor::new(cfg.supervisor.clone(), cfg.linearizer.clone());
-    let first = LoopStatus {
-        sup: sup.status(),
-        link: LinkCounters { port: cfg.serial_path.display().to_string(), ..Default::default() },
-        figures: LoopFigures { period_nominal_ms: cfg.period.as_secs_f64() * 1e3, ..Default::default() },
-        alive: true,
-    };
+    let link = Link::new(&cfg.serial_path, cfg.baud);
+    let stats = PeriodStats::default();
+    let first = loop_status(&sup, &link, &stats, &cfg, false, &Window::default());
     let (status_tx, status_rx) = watch::channel(Arc::new(first));
     let handle =
         LoopHandle { cmd: cmd_tx.clone(), estop: estop_tx, telemetry: telemetry.clone(), status: status_rx };
@@ -178,19 +127,19 @@ pub fn spawn(
                 tokio::spawn(driver.run(stop));
             }
             let mut l = Adapter {
-                link: Link::new(&cfg.serial_path, cfg.baud),
+                link,
                 cfg,
                 sup,
                 db,
                 cmd_tx,
                 telemetry,
                 status_tx,
-                stats: PeriodStats::default(),
+                stats,
                 realtime,
                 epoch: Instant::now(),
                 last_tick: None,
                 tx_buf: Vec::with_capacity(64),
-                window: Arc::new(Vec::new()),
+                window: Window::default(),
                 recorder,
                 recording: None,
                 status_recorded: Instant::now(),
@@ -215,7 +164,7 @@ struct Adapter {
     epoch: Instant,
     last_tick: Option<Instant>,
     tx_buf: Vec<u8>,
-    window: Arc<Vec<f32>>,
+    window: Window,
     recorder: Option<RecorderHandle>,
     /// The run being recorded.
     recording: Option<i64>,
@@ -335,7 +284,7 @@ impl Adapter {
         let a = self.sup.tick(self.now_s());
         self.apply(a);
         if self.stats.ticks.is_multiple_of(64) {
-            self.window = Arc::new(self.stats.window());
+            self.window = Window::of(&self.stats, self.cfg.period);
         }
         if now.elapsed() > self.cfg.period {
             self.stats.overruns += 1;
@@ -371,11 +320,18 @@ impl Adapter {
                     }
                 }
                 Record::Sample { sample, .. } => self.record(ns, || Rec::Sample(sample)),
-                Record::Telemetry { run_id, row, sample_seq } => {
-                    self.record(ns, || Rec::Row(Box::new(row), sample_seq));
-                    self.db.send(StorageMsg::Telemetry { run_id, row })
-                }
+                Record::Telemetry(tick) => self.db.send(StorageMsg::Telemetry(tick)),
                 Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
+                    // The recording's last status is the run's outcome, as
+                    // /api/status shows it from now on.
+                    self.record_status(&loop_status(
+                        &self.sup,
+                        &self.link,
+                        &self.stats,
+                        &self.cfg,
+                        self.realtime,
+                        &self.window,
+                    ));
                     self.record(ns, || Rec::End { state, reason: reason.clone() });
                     self.recording = None;
                     self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
@@ -389,7 +345,7 @@ impl Adapter {
             && self.telemetry.receiver_count() > 0
             && let Ok(json) = serde_json::to_vec(&t)
         {
-            let p = Published { at: Instant::now(), telemetry: t, json: Bytes::from(json) };
+            let p = Published { at: Instant::now(), tick: t, json: Bytes::from(json) };
             let _ = self.telemetry.send(Arc::new(p));
         }
         if let Some(why) = failed {
@@ -398,26 +354,22 @@ impl Adapter {
     }
 
     fn publish_status(&mut self) {
-        let status = LoopStatus {
-            sup: self.sup.status(),
-            link: self.link.counters(),
-            figures: LoopFigures {
-                ticks: self.stats.ticks,
-                overruns: self.stats.overruns,
-                missed: self.stats.missed,
-                period_nominal_ms: self.cfg.period.as_secs_f64() * 1e3,
-                realtime: self.realtime,
-                periods_ms: self.window.clone(),
-                jitter_buckets: self.stats.jitter_buckets.to_vec(),
-            },
-            alive: true,
-        };
-        if self.recording.is_some() && self.status_recorded.elapsed() >= STATUS_RECORD_EVERY {
-            self.status_recorded = Instant::now();
-            let frame = StatusFrame::from_status(&status);
-            self.record(self.now_ns(), || Rec::Status(Box::new(frame)));
+        let status = loop_status(&self.sup, &self.link, &self.stats, &self.cfg, self.realtime, &self.window);
+        if self.status_recorded.elapsed() >= STATUS_RECORD_EVERY {
+            self.record_status(&status);
         }
         self.status_tx.send_replace(Arc::new(status));
+    }
+
+    /// Records a status in the run's recording, if a run is being recorded.
+    fn record_status(&mut self, status: &LoopStatus) {
+        if self.recording.is_none() {
+            return;
+        }
+        self.status_recorded = Instant::now();
+        let (robot, path) = (status.robot.clone(), status.run_path.clone());
+        let s = Box::new(status.status.clone());
+        self.record(self.now_ns(), || Rec::Status { status: s, robot, path });
     }
 
     /// Unix nanoseconds now, on the loop's clock.
@@ -490,5 +442,58 @@ impl Adapter {
             tracing::warn!("no confirmation of idle motors from the robot before shutdown");
         }
         self.publish_status();
+    }
+}
+
+/// The last periods and their summary, refreshed every 64 ticks (sorting
+/// 4000 periods is not for every event).
+#[derive(Default)]
+struct Window {
+    periods_ms: Arc<Vec<f32>>,
+    summary: PeriodSummary,
+}
+
+impl Window {
+    fn of(stats: &PeriodStats, period: Duration) -> Self {
+        let periods_ms = Arc::new(stats.window());
+        let summary = summarize(&periods_ms, period.as_secs_f64() * 1e3);
+        Window { periods_ms, summary }
+    }
+}
+
+/// What the loop publishes: the supervisor's status with the port's
+/// counters and the loop's timing, and the parts only the daemon needs.
+fn loop_status(
+    sup: &Supervisor,
+    link: &Link,
+    stats: &PeriodStats,
+    cfg: &LoopConfig,
+    realtime: bool,
+    window: &Window,
+) -> LoopStatus {
+    let p = &window.summary;
+    let timing = LoopTiming {
+        ticks: stats.ticks,
+        overruns: stats.overruns,
+        missed_ticks: stats.missed,
+        window: window.periods_ms.len() as u64,
+        period_ms: Periods {
+            nominal: cfg.period.as_secs_f64() * 1e3,
+            p50: p.p50,
+            p99: p.p99,
+            max: p.max,
+            min: p.min,
+        },
+        jitter_ms: Jitter { p99: p.p99_jitter },
+        realtime,
+    };
+    LoopStatus {
+        status: sup.status(&link.counters(), timing),
+        robot: sup.robot().clone(),
+        run_path: sup.run_path().cloned(),
+        doctor: sup.doctor_job().cloned(),
+        periods_ms: window.periods_ms.clone(),
+        jitter_buckets: stats.jitter_buckets.to_vec(),
+        alive: true,
     }
 }

@@ -4,40 +4,46 @@
 //!
 //! Geometry uses Foxglove's well-known schemas (protobuf): the pose, the
 //! `world → base_link` transform, and scene primitives for the robot, its
-//! path, its trail and the reference point. Scalars (error, wheels, mice,
-//! link, loop, run state) are JSON with a JSON Schema, which Foxglove's
-//! plot and state-transition panels read directly.
+//! path, its trail and the reference point. The rest is two JSON channels
+//! whose messages are mwr's own types and whose JSON Schemas are derived
+//! from them ([`json_schema`]): `/mwr/tick`, every control tick (the
+//! [`Tick`] `/api/ws` sends and a run's telemetry rows hold), and
+//! `/mwr/status`, the [`Status`] `/api/status` serves, ten times a second.
+//! Foxglove's plot and state-transition panels read their fields directly
+//! (`/mwr/tick.error_mm`, `/mwr/status.run.state`).
 //!
-//! Units are Foxglove's: metres and radians. Frames are mwr's own
-//! (`docs/conventions.md`): `world` x right, y forward; `base_link` is
-//! the robot frame, x right, y forward, origin at mouse 1 (the robot's
-//! centre), rotated by the heading about +z (counter-clockwise).
+//! Units are Foxglove's: metres and radians. Frames are mwr's own (the
+//! README's Conventions): `world` x right, y forward; `base_link` is the
+//! robot frame, x right, y forward, origin at mouse 1 (the robot's centre),
+//! rotated by the heading about +z (counter-clockwise).
 
 use std::sync::Arc;
 
 use foxglove::messages::{
     Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion, SceneEntity,
-    SceneUpdate, SpherePrimitive, Timestamp, Vector3, line_primitive,
+    SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3, line_primitive,
 };
 use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
+use schemars::JsonSchema;
 use serde::Serialize;
 
 use crate::control::path::Path;
 use crate::robot::RobotDescription;
-use crate::supervisor::TickTelemetry;
+use crate::status::Status;
+use crate::telemetry::Tick;
 
 /// The world frame.
 pub const WORLD: &str = "world";
 /// The robot's frame.
 pub const BASE_LINK: &str = "base_link";
 
-/// Every topic, for the docs, the layout and the tests.
+/// Every live topic, for the docs, the layout and the tests.
 pub mod topic {
     /// `foxglove.PoseInFrame`: the estimated pose.
     pub const POSE: &str = "/mwr/pose";
     /// `foxglove.FrameTransform`: `world → base_link`.
     pub const TF: &str = "/tf";
-    /// `foxglove.SceneUpdate`: the robot's outline, wheels and mice (in `base_link`).
+    /// `foxglove.SceneUpdate`: the robot's outline, wheels (numbered) and mice (in `base_link`).
     pub const ROBOT: &str = "/mwr/scene/robot";
     /// `foxglove.SceneUpdate`: the path being driven.
     pub const PATH: &str = "/mwr/scene/path";
@@ -45,162 +51,25 @@ pub mod topic {
     pub const TRAIL: &str = "/mwr/scene/trail";
     /// `foxglove.SceneUpdate`: the reference point.
     pub const REFERENCE: &str = "/mwr/scene/reference";
-    /// JSON: cross-track error.
-    pub const ERROR: &str = "/mwr/error";
-    /// JSON: wheel PWM and velocity commands.
-    pub const WHEELS: &str = "/mwr/wheels";
-    /// JSON: raw mouse counts, residual, timeouts.
-    pub const MICE: &str = "/mwr/mice";
-    /// JSON: the link to the robot.
-    pub const LINK: &str = "/mwr/link";
-    /// JSON: the control loop.
-    pub const LOOP: &str = "/mwr/loop";
-    /// JSON: the run state (for a state-transitions panel).
-    pub const RUN: &str = "/mwr/run";
+    /// JSON `mwr.Tick`: every control tick.
+    pub const TICK: &str = "/mwr/tick";
+    /// JSON `mwr.Status`: the daemon's status, ten times a second.
+    pub const STATUS: &str = "/mwr/status";
+
+    /// Every one of them.
+    pub const ALL: [&str; 8] = [POSE, TF, ROBOT, PATH, TRAIL, REFERENCE, TICK, STATUS];
 }
 
-/// The live state the status topics publish, taken from what the control
-/// loop publishes (`/api/status`'s source) about ten times a second.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct StatusFrame {
-    /// The link topic.
-    pub link: LinkFrame,
-    /// The loop topic.
-    pub control_loop: LoopFrame,
-    /// The mice topic.
-    pub mice: MiceFrame,
-    /// The run topic.
-    pub run: RunFrame,
+/// What the status topic and the scene's slow parts are made from: the
+/// published status, and the robot and path it is about.
+#[derive(Debug, Clone)]
+pub struct StatusView<'a> {
+    /// The status.
+    pub status: &'a Status,
     /// The robot being driven (for its outline).
-    #[serde(skip)]
-    pub robot: RobotDescription,
-    /// The active run's path.
-    #[serde(skip)]
-    pub path: Option<Arc<Path>>,
-}
-
-/// `/mwr/link`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct LinkFrame {
-    /// `disconnected`, `handshaking`, `ready`, `stale` or `mismatch`.
-    pub state: &'static str,
-    /// Handshakes since the daemon started.
-    pub handshakes: u64,
-    /// Frames decoded.
-    pub frames_ok: u64,
-    /// Frames rejected.
-    pub frames_bad: u64,
-    /// Samples received.
-    pub samples: u64,
-    /// Samples lost (bridged by the counters).
-    pub samples_lost: u64,
-    /// Fraction of the last second's samples lost.
-    pub loss_fraction: f64,
-    /// Battery, mV.
-    pub battery_mv: Option<u16>,
-    /// The e-stop is latched.
-    pub estop: bool,
-}
-
-/// `/mwr/loop`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct LoopFrame {
-    /// Ticks handled.
-    pub ticks: u64,
-    /// Ticks that ran late.
-    pub overruns: u64,
-    /// Nominal period, ms.
-    pub period_ms: f64,
-    /// Real-time scheduling granted.
-    pub realtime: bool,
-}
-
-/// `/mwr/mice`.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct MiceFrame {
-    /// Raw counts since the link came up, sensor axes `[[x1, y1], [x2, y2]]`.
-    pub counts: [[i64; 2]; 2],
-    /// Along-axis disagreement over the fault window, mm.
-    pub residual_mm: f64,
-    /// The mice disagree (one lifted or slipping).
-    pub disagree: bool,
-    /// A mouse stopped reporting.
-    pub timeout: [bool; 2],
-}
-
-/// `/mwr/run`.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct RunFrame {
-    /// `idle`, `running`, or how the last run ended (`completed`, …).
-    pub state: String,
-    /// The run this is about.
-    pub run_id: Option<i64>,
-    /// Why it ended, if it did.
-    pub reason: Option<String>,
-}
-
-impl StatusFrame {
-    /// The status of a replayed run: a ready link, the run running.
-    pub fn replayed(robot: RobotDescription, path: Option<Arc<Path>>, run_id: i64) -> Self {
-        StatusFrame {
-            link: LinkFrame {
-                state: "ready",
-                handshakes: 0,
-                frames_ok: 0,
-                frames_bad: 0,
-                samples: 0,
-                samples_lost: 0,
-                loss_fraction: 0.0,
-                battery_mv: None,
-                estop: false,
-            },
-            control_loop: LoopFrame { ticks: 0, overruns: 0, period_ms: 15.0, realtime: false },
-            mice: MiceFrame { counts: [[0; 2]; 2], residual_mm: 0.0, disagree: false, timeout: [false; 2] },
-            run: RunFrame { state: "running".into(), run_id: Some(run_id), reason: None },
-            robot,
-            path,
-        }
-    }
-
-    /// From the loop's published state.
-    pub fn from_status(s: &crate::daemon::robot_loop::LoopStatus) -> Self {
-        let sup = &s.sup;
-        let run = match (&sup.run, &sup.last_run) {
-            (Some(r), _) => RunFrame { state: "running".into(), run_id: Some(r.id), reason: None },
-            (None, Some(e)) => {
-                RunFrame { state: e.state.name().into(), run_id: Some(e.id), reason: e.reason.clone() }
-            }
-            (None, None) => RunFrame { state: "idle".into(), run_id: None, reason: None },
-        };
-        StatusFrame {
-            link: LinkFrame {
-                state: sup.link.name(),
-                handshakes: sup.handshakes,
-                frames_ok: sup.frames_ok,
-                frames_bad: sup.frames_bad,
-                samples: sup.samples,
-                samples_lost: sup.samples_lost,
-                loss_fraction: sup.loss_fraction,
-                battery_mv: sup.battery_mv,
-                estop: sup.estop,
-            },
-            control_loop: LoopFrame {
-                ticks: s.figures.ticks,
-                overruns: s.figures.overruns,
-                period_ms: s.figures.period_nominal_ms,
-                realtime: s.figures.realtime,
-            },
-            mice: MiceFrame {
-                counts: sup.mouse_counts,
-                residual_mm: sup.mouse_residual_mm,
-                disagree: sup.mice_disagree,
-                timeout: sup.mouse_timeout,
-            },
-            run,
-            robot: sup.robot.clone(),
-            path: sup.run_path.clone(),
-        }
-    }
+    pub robot: &'a RobotDescription,
+    /// The running run's path.
+    pub path: Option<&'a Arc<Path>>,
 }
 
 /// How often the scene's slow parts (robot outline, path) are sent again,
@@ -222,12 +91,8 @@ pub struct Channels {
     path: Channel<SceneUpdate>,
     trail: Channel<SceneUpdate>,
     reference: Channel<SceneUpdate>,
-    error: Arc<RawChannel>,
-    wheels: Arc<RawChannel>,
-    mice: Arc<RawChannel>,
-    link: Arc<RawChannel>,
-    control_loop: Arc<RawChannel>,
-    run: Arc<RawChannel>,
+    tick: Arc<RawChannel>,
+    status: Arc<RawChannel>,
     trail_points: Vec<Point3>,
     trail_run: Option<i64>,
     trail_sent_ns: u64,
@@ -245,12 +110,8 @@ impl Channels {
             path: ctx.channel_builder(topic::PATH).build(),
             trail: ctx.channel_builder(topic::TRAIL).build(),
             reference: ctx.channel_builder(topic::REFERENCE).build(),
-            error: json_channel(ctx, topic::ERROR, "mwr.Error", ERROR_SCHEMA)?,
-            wheels: json_channel(ctx, topic::WHEELS, "mwr.Wheels", WHEELS_SCHEMA)?,
-            mice: json_channel(ctx, topic::MICE, "mwr.Mice", MICE_SCHEMA)?,
-            link: json_channel(ctx, topic::LINK, "mwr.Link", LINK_SCHEMA)?,
-            control_loop: json_channel(ctx, topic::LOOP, "mwr.Loop", LOOP_SCHEMA)?,
-            run: json_channel(ctx, topic::RUN, "mwr.RunState", RUN_SCHEMA)?,
+            tick: json_channel::<Tick>(ctx, topic::TICK)?,
+            status: json_channel::<Status>(ctx, topic::STATUS)?,
             trail_points: Vec::new(),
             trail_run: None,
             trail_sent_ns: 0,
@@ -260,11 +121,11 @@ impl Channels {
     }
 
     /// One control tick, logged at `ns` (Unix nanoseconds).
-    pub fn tick(&mut self, t: &TickTelemetry, ns: u64) {
+    pub fn tick(&mut self, t: &Tick, ns: u64) {
         let ts = timestamp(ns);
         let meta = PartialMetadata::with_log_time(ns);
-        let (x, y) = (t.pose.x_mm * 1e-3, t.pose.y_mm * 1e-3);
-        let pose = pose_at(x, y, t.pose.heading_deg.to_radians());
+        let (x, y) = (t.x_mm * 1e-3, t.y_mm * 1e-3);
+        let pose = pose_at(x, y, t.heading_deg.to_radians());
         self.pose.log_with_meta(
             &PoseInFrame { timestamp: Some(ts), frame_id: WORLD.into(), pose: Some(pose) },
             meta,
@@ -279,35 +140,31 @@ impl Channels {
             },
             meta,
         );
-        if let Some(r) = t.reference {
+        if let Some([rx, ry]) = t.reference_mm() {
             let dot = SpherePrimitive {
-                pose: Some(pose_at(r.x_mm * 1e-3, r.y_mm * 1e-3, 0.0)),
+                pose: Some(pose_at(rx * 1e-3, ry * 1e-3, 0.0)),
                 size: Some(Vector3 { x: 0.008, y: 0.008, z: 0.008 }),
                 color: Some(rgba(0.95, 0.55, 0.1, 1.0)),
             };
             let e = SceneEntity { spheres: vec![dot], ..entity(ts, WORLD, "reference") };
             self.reference.log_with_meta(&scene(e), meta);
         }
-        log_json(&self.error, &ErrorMsg { t_s: t.t_s, run_id: t.run_id, error_mm: t.error_mm }, ns);
-        log_json(&self.wheels, &t.wheels, ns);
+        log_json(&self.tick, t, ns);
         self.extend_trail(t.run_id, x, y, ns);
     }
 
-    /// The status topics and the slow parts of the scene, logged at `ns`.
-    pub fn status(&mut self, s: &StatusFrame, ns: u64) {
-        log_json(&self.link, &s.link, ns);
-        log_json(&self.control_loop, &s.control_loop, ns);
-        log_json(&self.mice, &s.mice, ns);
-        log_json(&self.run, &s.run, ns);
+    /// The status topic and the slow parts of the scene, logged at `ns`.
+    pub fn status(&mut self, s: &StatusView<'_>, ns: u64) {
+        log_json(&self.status, s.status, ns);
         let due = |sent: u64| ns.saturating_sub(sent) >= SCENE_REPEAT_NS;
-        if self.robot_sent.as_ref().is_none_or(|(at, r)| due(*at) || *r != s.robot) {
+        if self.robot_sent.as_ref().is_none_or(|(at, r)| due(*at) || r != s.robot) {
             self.robot.log_with_meta(
-                &scene(robot_entity(&s.robot, timestamp(ns))),
+                &scene(robot_entity(s.robot, timestamp(ns))),
                 PartialMetadata::with_log_time(ns),
             );
             self.robot_sent = Some((ns, s.robot.clone()));
         }
-        if let Some(p) = &s.path
+        if let Some(p) = s.path
             && self.path_sent.as_ref().is_none_or(|(at, q)| due(*at) || !Arc::ptr_eq(p, q))
         {
             self.log_path(p, ns);
@@ -342,17 +199,76 @@ impl Channels {
     }
 }
 
-/// A JSON channel with its JSON Schema.
-pub fn json_channel(
+/// A JSON channel carrying `T`, its JSON Schema derived from `T`.
+pub fn json_channel<T: JsonSchema>(
     ctx: &Arc<Context>,
     topic: &str,
-    name: &str,
-    schema: &'static str,
 ) -> Result<Arc<RawChannel>, foxglove::FoxgloveError> {
     ctx.channel_builder(topic)
         .message_encoding("json")
-        .schema(Schema::new(name, "jsonschema", schema.as_bytes()))
+        .schema(Schema::new(format!("mwr.{}", T::schema_name()), "jsonschema", json_schema::<T>()))
         .build_raw()
+}
+
+/// `T`'s JSON Schema as the dashboard apps read it: draft-07, every
+/// definition inlined (the apps resolve no `$ref`), an `Option` field as
+/// its value's type without `null` (mwr leaves an absent value out), and
+/// an enum of strings as `enum` (never `oneOf`, which they read only for
+/// numbers).
+pub fn json_schema<T: JsonSchema>() -> Vec<u8> {
+    let settings = schemars::generate::SchemaSettings::draft07().with(|s| s.inline_subschemas = true);
+    let schema = settings.into_generator().into_root_schema_for::<T>();
+    let mut value = serde_json::to_value(&schema).unwrap_or_default();
+    for_the_apps(&mut value);
+    serde_json::to_vec(&value).unwrap_or_default()
+}
+
+/// Rewrites, everywhere in a schema, what schemars makes of an `Option`
+/// (`"type": [T, "null"]`, `anyOf: [S, {"type": "null"}]`, a `null` among
+/// an enum's values) into the value's own schema, and a `oneOf` of string
+/// constants (a documented enum) into `"type": "string"` with their `enum`.
+fn for_the_apps(v: &mut serde_json::Value) {
+    use serde_json::Value;
+    let is_null = |s: &Value| s.get("type").and_then(Value::as_str) == Some("null");
+    match v {
+        Value::Array(items) => items.iter_mut().for_each(for_the_apps),
+        Value::Object(map) => {
+            if let Some(Value::Array(types)) = map.get_mut("type") {
+                types.retain(|t| t != "null");
+                if types.len() == 1 {
+                    let t = types.remove(0);
+                    map.insert("type".into(), t);
+                }
+            }
+            if let Some(Value::Array(values)) = map.get_mut("enum") {
+                values.retain(|v| !v.is_null());
+            }
+            let any_of = map.get("anyOf").and_then(Value::as_array).cloned();
+            if let Some(alts) = any_of
+                && alts.iter().any(is_null)
+            {
+                let rest: Vec<Value> = alts.into_iter().filter(|a| !is_null(a)).collect();
+                map.remove("anyOf");
+                if let [Value::Object(only)] = &rest[..] {
+                    for (k, v) in only {
+                        map.entry(k.clone()).or_insert_with(|| v.clone());
+                    }
+                } else {
+                    map.insert("anyOf".into(), Value::Array(rest));
+                }
+            }
+            let consts: Option<Vec<Value>> = map.get("oneOf").and_then(Value::as_array).and_then(|alts| {
+                alts.iter().map(|a| a.get("const").filter(|c| c.is_string()).cloned()).collect()
+            });
+            if let Some(consts) = consts {
+                map.remove("oneOf");
+                map.insert("type".into(), Value::String("string".into()));
+                map.insert("enum".into(), Value::Array(consts));
+            }
+            map.values_mut().for_each(for_the_apps);
+        }
+        _ => {}
+    }
 }
 
 /// Logs `msg` as JSON at `ns`.
@@ -360,13 +276,6 @@ pub fn log_json<T: Serialize>(ch: &RawChannel, msg: &T, ns: u64) {
     if let Ok(bytes) = serde_json::to_vec(msg) {
         ch.log_with_meta(&bytes, PartialMetadata::with_log_time(ns));
     }
-}
-
-#[derive(Serialize)]
-struct ErrorMsg {
-    t_s: f64,
-    run_id: Option<i64>,
-    error_mm: Option<f64>,
 }
 
 /// A Foxglove timestamp from Unix nanoseconds.
@@ -426,15 +335,27 @@ fn robot_entity(r: &RobotDescription, ts: Timestamp) -> SceneEntity {
             0.003,
         )
     };
-    // Wheels 1..4 as the robot description numbers them: front left,
-    // front right, rear left, rear right.
-    let wheels = [(-hx, hy), (hx, hy), (-hx, -hy), (hx, -hy)]
+    // Wheels 1..4 as the conventions number them (1 front-right, 2
+    // front-left, 3 rear-right, 4 rear-left), each labelled.
+    let at = r.geometry().positions_mm().map(|[x, y]| (x * 1e-3, y * 1e-3));
+    let wheels = at
         .map(|(x, y)| CubePrimitive {
             pose: Some(pose_at(x, y, 0.0)),
             size: Some(Vector3 { x: 0.4 * d, y: d, z: 0.01 }),
             color: Some(rgba(0.25, 0.25, 0.25, 0.9)),
         })
         .to_vec();
+    let labels = (1..=4)
+        .zip(at)
+        .map(|(n, (x, y))| TextPrimitive {
+            pose: Some(Pose { position: Some(Vector3 { x, y, z: 0.02 }), ..pose_at(x, y, 0.0) }),
+            billboard: true,
+            font_size: 14.0,
+            scale_invariant: true,
+            color: Some(rgba(1.0, 1.0, 1.0, 1.0)),
+            text: n.to_string(),
+        })
+        .collect();
     let mouse = |y: f64| SpherePrimitive {
         pose: Some(pose_at(0.0, y, 0.0)),
         size: Some(Vector3 { x: 0.012, y: 0.012, z: 0.012 }),
@@ -443,110 +364,30 @@ fn robot_entity(r: &RobotDescription, ts: Timestamp) -> SceneEntity {
     SceneEntity {
         lines: vec![outline],
         cubes: wheels,
+        texts: labels,
         spheres: vec![mouse(0.0), mouse(r.mouse_spacing_mm * 1e-3)],
         metadata: vec![foxglove::messages::KeyValuePair { key: "name".into(), value: r.name.clone() }],
         ..entity(ts, BASE_LINK, "robot")
     }
 }
 
-const ERROR_SCHEMA: &str = r#"{"type":"object","title":"mwr.Error","properties":{
-"t_s":{"type":"number","description":"run time, s (robot clock)"},
-"run_id":{"type":["integer","null"]},
-"error_mm":{"type":["number","null"],"description":"cross-track error of the estimated pose, mm"}}}"#;
-
-const WHEELS_SCHEMA: &str = r#"{"type":"object","title":"mwr.Wheels","properties":{
-"v_mm_s":{"type":"array","items":{"type":"number"},"minItems":4,"maxItems":4,"description":"wheel velocity commands (45° pair velocity), mm/s, wheels 1-4"},
-"pwm":{"type":"array","items":{"type":"integer"},"minItems":4,"maxItems":4,"description":"signed duty sent, wheels 1-4"}}}"#;
-
-const MICE_SCHEMA: &str = r#"{"type":"object","title":"mwr.Mice","properties":{
-"counts":{"type":"array","items":{"type":"array","items":{"type":"integer"}},"description":"raw counts since the link came up, [[x1,y1],[x2,y2]], sensor axes"},
-"residual_mm":{"type":"number"},"disagree":{"type":"boolean"},
-"timeout":{"type":"array","items":{"type":"boolean"}}}}"#;
-
-const LINK_SCHEMA: &str = r#"{"type":"object","title":"mwr.Link","properties":{
-"state":{"type":"string","enum":["disconnected","handshaking","ready","stale","mismatch"]},
-"handshakes":{"type":"integer"},"frames_ok":{"type":"integer"},"frames_bad":{"type":"integer"},
-"samples":{"type":"integer"},"samples_lost":{"type":"integer"},"loss_fraction":{"type":"number"},
-"battery_mv":{"type":["integer","null"]},"estop":{"type":"boolean"}}}"#;
-
-const LOOP_SCHEMA: &str = r#"{"type":"object","title":"mwr.Loop","properties":{
-"ticks":{"type":"integer"},"overruns":{"type":"integer"},"period_ms":{"type":"number"},"realtime":{"type":"boolean"}}}"#;
-
-const RUN_SCHEMA: &str = r#"{"type":"object","title":"mwr.RunState","properties":{
-"state":{"type":"string","enum":["idle","running","completed","aborted","failed","interrupted"]},
-"run_id":{"type":["integer","null"]},"reason":{"type":["string","null"]}}}"#;
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const ALL: [&str; 12] = [
-        topic::POSE,
-        topic::TF,
-        topic::ROBOT,
-        topic::PATH,
-        topic::TRAIL,
-        topic::REFERENCE,
-        topic::ERROR,
-        topic::WHEELS,
-        topic::MICE,
-        topic::LINK,
-        topic::LOOP,
-        topic::RUN,
-    ];
-
-    /// The shipped layout names only topics (and fields) that exist: a
-    /// renamed topic would leave a panel empty.
-    #[test]
-    fn the_layout_shows_topics_that_exist() {
-        let layout: serde_json::Value =
-            serde_json::from_str(include_str!("../../dashboards/mwr.foxglove-layout.json")).unwrap();
-        let mut used = Vec::new();
-        for (id, cfg) in layout["configById"].as_object().unwrap() {
-            for p in cfg["paths"].as_array().into_iter().flatten() {
-                used.push((id.clone(), p["value"].as_str().unwrap().to_string()));
-            }
-            for t in cfg["topics"].as_object().into_iter().flatten().map(|(t, _)| t) {
-                used.push((id.clone(), t.clone()));
-            }
-            if let Some(t) = cfg["topicPath"].as_str() {
-                used.push((id.clone(), t.to_string()));
-            }
-        }
-        assert!(used.len() >= 10, "{used:?}");
-        let fields: [(&str, &[&str]); 4] = [
-            (topic::ERROR, &["error_mm"]),
-            (topic::WHEELS, &["pwm", "v_mm_s"]),
-            (topic::RUN, &["state"]),
-            (topic::LINK, &["state"]),
-        ];
-        for (panel, path) in used {
-            let (t, field) = path.split_once('.').unwrap_or((&path, ""));
-            assert!(ALL.contains(&t), "{panel} shows {t}, which is not published");
-            let field = field.split('[').next().unwrap();
-            if let Some((_, known)) = fields.iter().find(|(ft, _)| *ft == t).filter(|_| !field.is_empty()) {
-                assert!(known.contains(&field), "{panel}: {t} has no field {field}");
-            }
-        }
-    }
 
     #[test]
     fn poses_go_out_in_metres_turned_counter_clockwise_and_a_run_starts_its_trail() {
         let ctx = Context::new();
         let mut ch = Channels::new(&ctx).unwrap();
-        let t = TickTelemetry {
-            t_s: 1.0,
-            run_id: Some(3),
-            pose: crate::supervisor::status::PoseJson { x_mm: 120.0, y_mm: -40.0, heading_deg: 90.0 },
-            reference: Some(crate::supervisor::status::PointJson { x_mm: 121.0, y_mm: -40.0 }),
-            error_mm: Some(1.0),
-            wheels: crate::supervisor::status::WheelsJson { v_mm_s: [1.0; 4], pwm: [60; 4] },
-            link_state: crate::supervisor::LinkPhase::Ready,
-            rotating: false,
-            estop: false,
-            degraded: false,
-        };
-        let pose = pose_at(t.pose.x_mm * 1e-3, t.pose.y_mm * 1e-3, t.pose.heading_deg.to_radians());
+        let t: Tick = serde_json::from_value(serde_json::json!({
+            "t_s": 1.0, "run_id": 3, "x_mm": 120.0, "y_mm": -40.0, "heading_deg": 90.0,
+            "ref_x_mm": 121.0, "ref_y_mm": -40.0, "error_mm": 1.0,
+            "v1_mm_s": 1.0, "v2_mm_s": 1.0, "v3_mm_s": 1.0, "v4_mm_s": 1.0,
+            "pwm1": 60, "pwm2": 60, "pwm3": 60, "pwm4": 60,
+            "rotating": false, "degraded": false, "estop": false, "link_state": "ready"
+        }))
+        .unwrap();
+        let pose = pose_at(t.x_mm * 1e-3, t.y_mm * 1e-3, t.heading_deg.to_radians());
         let p = pose.position.unwrap();
         assert_eq!((p.x, p.y), (0.12, -0.04));
         let q = pose.orientation.unwrap();
@@ -554,5 +395,31 @@ mod tests {
         assert!((q.z - (0.5f64).sqrt()).abs() < 1e-12 && (q.w - (0.5f64).sqrt()).abs() < 1e-12);
         ch.tick(&t, 1);
         assert_eq!(ch.trail_run, Some(3));
+    }
+
+    /// The robot's wheels are drawn where the conventions put wheel 1..4,
+    /// each labelled with its number.
+    #[test]
+    fn the_robot_numbers_its_wheels_by_the_convention() {
+        let r = RobotDescription::default();
+        let e = robot_entity(&r, timestamp(0));
+        let labels: Vec<(String, f64, f64)> = e
+            .texts
+            .iter()
+            .map(|t| {
+                let p = t.pose.unwrap().position.unwrap();
+                (t.text.clone(), p.x, p.y)
+            })
+            .collect();
+        assert_eq!(labels.len(), 4);
+        let (x, y) = (r.wheels.half_track_mm * 1e-3, r.wheels.half_wheelbase_mm * 1e-3);
+        assert_eq!(labels[0], ("1".into(), x, y), "wheel 1 front-right");
+        assert_eq!(labels[1], ("2".into(), -x, y), "wheel 2 front-left");
+        assert_eq!(labels[2], ("3".into(), x, -y), "wheel 3 rear-right");
+        assert_eq!(labels[3], ("4".into(), -x, -y), "wheel 4 rear-left");
+        for (c, (_, lx, ly)) in e.cubes.iter().zip(&labels) {
+            let p = c.pose.unwrap().position.unwrap();
+            assert_eq!((p.x, p.y), (*lx, *ly), "each label on its wheel");
+        }
     }
 }

@@ -11,11 +11,12 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
-use foxglove::{Context, WebSocketServerHandle};
+use foxglove::{AppUrl, Context, WebSocketServerHandle};
 use tokio::sync::broadcast::error::RecvError;
+use tokio::sync::{broadcast, watch};
 
-use super::channels::{Channels, StatusFrame};
-use crate::daemon::robot_loop::LoopHandle;
+use super::channels::{Channels, StatusView};
+use crate::status::{LoopStatus, Published};
 
 /// Messages queued per Foxglove client before the oldest are dropped: about
 /// ten seconds of every topic, so a client on a stalled host loses nothing.
@@ -39,7 +40,7 @@ pub enum LiveError {
         "the Foxglove server on {0} did not start: {1}; pass --foxglove 127.0.0.1:0 to let it take a free \
          port (shown in /api/status as foxglove_url), or --no-foxglove to run without it"
     )]
-    Start(SocketAddr, foxglove::FoxgloveError),
+    Start(SocketAddr, String),
 }
 
 /// Checks the address before anything starts.
@@ -60,7 +61,9 @@ pub struct LiveServer {
     /// The context: channels built on it reach the server's clients.
     pub ctx: Arc<Context>,
     handle: WebSocketServerHandle,
-    ip: std::net::IpAddr,
+    /// The address clients connect to: the front door's (see [`super::front`]).
+    addr: SocketAddr,
+    door: tokio::task::JoinHandle<()>,
     /// Clients connected now.
     pub clients: Arc<AtomicUsize>,
 }
@@ -79,9 +82,13 @@ impl foxglove::websocket::ServerListener for ClientCount {
 }
 
 impl LiveServer {
-    /// Starts the server on `addr` (loopback only; see [`check`]).
+    /// Starts the server on `addr` (loopback only; see [`check`]): the
+    /// front door there, the SDK's server behind it on a free loopback port.
     pub async fn start(addr: SocketAddr, name: &str) -> Result<Self, LiveError> {
         check(addr)?;
+        let listener =
+            tokio::net::TcpListener::bind(addr).await.map_err(|e| LiveError::Start(addr, e.to_string()))?;
+        let bound = listener.local_addr().map_err(|e| LiveError::Start(addr, e.to_string()))?;
         let ctx = Context::new();
         let clients = Arc::new(AtomicUsize::new(0));
         let handle = ctx
@@ -89,50 +96,55 @@ impl LiveServer {
             .name(name)
             .listener(Arc::new(ClientCount(clients.clone())))
             .message_backlog_size(CLIENT_BACKLOG)
-            .bind(addr.ip().to_string(), addr.port())
+            .bind(std::net::Ipv4Addr::LOCALHOST.to_string(), 0)
             .start()
             .await
-            .map_err(|e| LiveError::Start(addr, e))?;
-        Ok(Self { ctx, handle, ip: addr.ip(), clients })
+            .map_err(|e| LiveError::Start(addr, e.to_string()))?;
+        let upstream = SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, handle.port()));
+        let door = tokio::spawn(super::front::serve(listener, upstream));
+        Ok(Self { ctx, handle, addr: bound, door, clients })
     }
 
     /// The address it listens on.
     pub fn ip(&self) -> std::net::IpAddr {
-        self.ip
+        self.addr.ip()
     }
 
     /// The port it listens on.
     pub fn port(&self) -> u16 {
-        self.handle.port()
+        self.addr.port()
     }
 
     /// A link that opens Foxglove connected to this server.
     pub fn app_url(&self) -> String {
-        self.handle.app_url().to_string()
+        AppUrl::new().with_websocket(format!("ws://{}", self.addr)).to_string()
     }
 
     /// Stops it, closing every client.
     pub fn stop(self) {
+        self.door.abort();
         let _ = self.handle.stop();
     }
 }
 
-/// Publishes the loop's telemetry and status until `shutdown` resolves.
+/// Publishes the loop's telemetry and status until `shutdown` resolves:
+/// every tick from `telemetry` (the broadcast `/api/ws` reads), the status
+/// from `status` (the `watch` `/api/status` reads) at most ten times a
+/// second.
 pub async fn publish(
     server: LiveServer,
-    control: LoopHandle,
+    mut telemetry: broadcast::Receiver<Arc<Published>>,
+    mut status: watch::Receiver<Arc<LoopStatus>>,
     shutdown: impl std::future::Future<Output = ()>,
 ) -> Result<(), foxglove::FoxgloveError> {
     let mut channels = Channels::new(&server.ctx)?;
-    let mut telemetry = control.telemetry.subscribe();
-    let mut status = control.watch();
     let mut status_at = tokio::time::Instant::now() - STATUS_EVERY;
     tokio::pin!(shutdown);
     loop {
         tokio::select! {
             _ = &mut shutdown => break,
             t = telemetry.recv() => match t {
-                Ok(p) => channels.tick(&p.telemetry, now_ns()),
+                Ok(p) => channels.tick(&p.tick, now_ns()),
                 Err(RecvError::Lagged(_)) => continue,
                 Err(RecvError::Closed) => break,
             },
@@ -142,8 +154,9 @@ pub async fn publish(
                 }
                 if status_at.elapsed() >= STATUS_EVERY {
                     status_at = tokio::time::Instant::now();
-                    let frame = StatusFrame::from_status(&status.borrow_and_update());
-                    channels.status(&frame, now_ns());
+                    let s = status.borrow_and_update().clone();
+                    let view = StatusView { status: &s.status, robot: &s.robot, path: s.run_path.as_ref() };
+                    channels.status(&view, now_ns());
                 }
             }
         }

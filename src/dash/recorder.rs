@@ -23,11 +23,14 @@ use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use firmware_proto::{HostMsg, Sample};
 use foxglove::{Context, McapAttachment, McapWriteOptions, McapWriterHandle};
 
-use super::channels::{Channels, StatusFrame};
+use super::channels::{Channels, StatusView};
 use super::journal::Journal;
+use crate::control::path::Path;
 use crate::control::run::RunState;
-use crate::supervisor::{RunRecording, TickTelemetry};
-use crate::telemetry::TelemetryRow;
+use crate::robot::RobotDescription;
+use crate::status::Status;
+use crate::supervisor::RunRecording;
+use crate::telemetry::Tick;
 
 /// Messages the queue holds before the loop's are dropped: ~2 s of a run.
 const QUEUE: usize = 4096;
@@ -43,12 +46,17 @@ pub enum Rec {
     Sample(Sample),
     /// A message was written to the robot.
     Sent(HostMsg),
-    /// The run's stored row for a tick, and the last sample in its pose.
-    Row(Box<TelemetryRow>, Option<u32>),
-    /// The tick's live telemetry.
-    Tick(Box<TickTelemetry>),
-    /// The loop's status.
-    Status(Box<StatusFrame>),
+    /// A control tick.
+    Tick(Box<Tick>),
+    /// The loop's status, and the robot and path it is about.
+    Status {
+        /// The status.
+        status: Box<Status>,
+        /// The robot being driven.
+        robot: RobotDescription,
+        /// The run's path.
+        path: Option<Arc<Path>>,
+    },
     /// The run ended.
     End {
         /// Final state.
@@ -155,9 +163,10 @@ fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>, dropped: &AtomicU64) {
                 match other {
                     Rec::Sample(s) => o.journal.sample(&s, ns),
                     Rec::Sent(m) => o.journal.sent(&m, ns),
-                    Rec::Row(row, seq) => o.journal.tick(&row, seq, ns),
                     Rec::Tick(t) => o.channels.tick(&t, ns),
-                    Rec::Status(s) => o.channels.status(&s, ns),
+                    Rec::Status { status, robot, path } => o
+                        .channels
+                        .status(&StatusView { status: &status, robot: &robot, path: path.as_ref() }, ns),
                     Rec::Start(_) | Rec::End { .. } => unreachable!("handled above"),
                 }
                 if ns.saturating_sub(o.flushed_ns) >= FLUSH_EVERY_NS {
@@ -296,21 +305,11 @@ pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::supervisor::status::{PoseJson, WheelsJson};
+    use crate::geometry::{Pose, Vec2};
 
-    fn tick(i: u32) -> TickTelemetry {
-        TickTelemetry {
-            t_s: i as f64 * 0.015,
-            run_id: Some(1),
-            pose: PoseJson { x_mm: i as f64, y_mm: 0.0, heading_deg: 0.0 },
-            reference: None,
-            error_mm: Some(0.5),
-            wheels: WheelsJson { v_mm_s: [0.0; 4], pwm: [0; 4] },
-            link_state: crate::supervisor::LinkPhase::Ready,
-            rotating: false,
-            estop: false,
-            degraded: false,
-        }
+    fn tick(i: u32) -> Tick {
+        let pose = Pose { pos: Vec2::new(i as f64, 0.0), heading_rad: 0.0 };
+        Tick { run_id: Some(1), error_mm: Some(0.5), ..Tick::idle(i as f64 * 0.015, pose) }
     }
 
     #[test]
@@ -334,7 +333,7 @@ mod tests {
         drop(mcap);
         std::fs::write(&path, &on_disk).unwrap();
         let kept = recover(&path).unwrap().expect("it was cut short");
-        assert!(kept >= 60 * 4, "the first flushed chunk survives: {kept} messages");
+        assert!(kept >= 60 * 3, "the first flushed chunk survives: {kept} messages");
         let bytes = std::fs::read(&path).unwrap();
         let poses = mcap::MessageStream::new(&bytes)
             .unwrap()

@@ -19,12 +19,14 @@ use std::collections::BTreeMap;
 use firmware_proto::{McuMsg, Sample};
 use serde::Serialize;
 
-use super::journal::{RunEnd, TickRow, topic};
+use super::journal::{RunEnd, topic};
 use crate::control::localization::Localizer;
 use crate::robot::RobotDescription;
 use crate::session::{Session, encode_into};
 use crate::supervisor::link::LinkWatch;
 use crate::supervisor::{ReplayStart, StopReason, sample_fault};
+use crate::telemetry::Tick;
+use crate::wire::SampleJson;
 
 /// Why a recording cannot be replayed.
 #[derive(Debug, thiserror::Error)]
@@ -54,11 +56,13 @@ pub struct Recording {
     pub start: ReplayStart,
     /// The raw samples with their log time, ns.
     pub samples: Vec<(u64, Sample)>,
-    /// The recorded ticks with their log time, ns.
-    pub ticks: Vec<(u64, TickRow)>,
-    /// Every control tick's log time while recording (the live pose's), ns:
-    /// also the ticks at which the run had already stopped driving.
+    /// The run's ticks (those that carry its id) with their log time, ns.
+    pub ticks: Vec<(u64, Tick)>,
+    /// Every control tick's log time while recording, ns: also the ticks
+    /// at which the run had already stopped driving.
     pub tick_times: Vec<u64>,
+    /// The daemon's status as recorded, with its log time, ns.
+    pub statuses: Vec<(u64, crate::status::Status)>,
     /// How it ended, if the file says.
     pub end: Option<RunEnd>,
     /// The robot description attached.
@@ -78,6 +82,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
     let mut ticks = Vec::new();
     let mut end = None;
     let mut tick_times = Vec::new();
+    let mut statuses = Vec::new();
     let mut counts = BTreeMap::<String, usize>::new();
     // A file cut short (a crash before the daemon recovered it) is read up
     // to where it ends.
@@ -93,11 +98,20 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
         *n += 1;
         let bad = |error| ReplayError::Message { topic: topic.clone(), index, error };
         match topic.as_str() {
-            topic::START => start = Some(serde_json::from_slice(&m.data).map_err(bad)?),
-            topic::SAMPLE => samples.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
-            topic::TICK => ticks.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?)),
+            topic::START => start = Some(serde_json::from_slice::<ReplayStart>(&m.data).map_err(bad)?),
+            topic::SAMPLE => {
+                let s: SampleJson = serde_json::from_slice(&m.data).map_err(bad)?;
+                samples.push((m.log_time, Sample::from(s)));
+            }
+            super::channels::topic::TICK => {
+                let t: Tick = serde_json::from_slice(&m.data).map_err(bad)?;
+                tick_times.push(m.log_time);
+                ticks.push((m.log_time, t));
+            }
+            super::channels::topic::STATUS => {
+                statuses.push((m.log_time, serde_json::from_slice(&m.data).map_err(bad)?));
+            }
             topic::END => end = Some(serde_json::from_slice(&m.data).map_err(bad)?),
-            super::channels::topic::POSE => tick_times.push(m.log_time),
             _ => {}
         }
     }
@@ -117,17 +131,9 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
             }
         }
     }
-    Ok(Recording {
-        start: start.ok_or(ReplayError::NoStart)?,
-        samples,
-        ticks,
-        tick_times,
-        end,
-        robot,
-        path,
-        counts,
-        truncated,
-    })
+    let start = start.ok_or(ReplayError::NoStart)?;
+    ticks.retain(|(_, t)| t.run_id == Some(start.run_id));
+    Ok(Recording { start, samples, ticks, tick_times, statuses, end, robot, path, counts, truncated })
 }
 
 /// One replayed tick.
@@ -186,8 +192,8 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
         events.clear();
         session.on_bytes(&frame, 0.0, &mut events);
     };
-    if let Some(prev) = &rec.start.prev_sample {
-        feed(&mut session, prev);
+    if let Some(prev) = rec.start.prev_sample {
+        feed(&mut session, &Sample::from(prev));
     }
     *session.localizer_mut() = Localizer::restored(cfg, &rec.start.state);
 
@@ -224,11 +230,10 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport
         }
         let p = session.pose();
         let replayed = [p.pos.x, p.pos.y, p.heading_deg()];
-        let r = &tick.row;
-        let recorded = [r.x_mm, r.y_mm, r.heading_deg];
+        let recorded = [tick.x_mm, tick.y_mm, tick.heading_deg];
         max_pos = max_pos.max((replayed[0] - recorded[0]).hypot(replayed[1] - recorded[1]));
         max_head = max_head.max((replayed[2] - recorded[2]).abs());
-        poses.push(ReplayedTick { at_ns, t_s: r.t_s, recorded, replayed });
+        poses.push(ReplayedTick { at_ns, t_s: tick.run_t_s.unwrap_or_default(), recorded, replayed });
     }
     // Samples after the last tick: the one that ended the run may be among them.
     while next < rec.samples.len() {

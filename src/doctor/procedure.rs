@@ -159,6 +159,18 @@ pub enum Stage {
     Done,
 }
 
+impl Stage {
+    /// The stage in words, as `mwr doctor` prints it and the status says it.
+    pub fn label(&self) -> String {
+        match self {
+            Stage::Quiet => "standing still: measuring the mice".to_string(),
+            Stage::Motion { test, of, label } => format!("test {test}/{of}: {label}"),
+            Stage::HandTurn { .. } => "hand turn".to_string(),
+            Stage::Done => "analysing".to_string(),
+        }
+    }
+}
+
 /// What the procedure asks for this tick.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Step {

@@ -33,7 +33,7 @@ use super::WheelGeometry;
 use crate::geometry::Vec2;
 
 /// How one mouse's sensor axes sit on the robot.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema, schemars::JsonSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct MouseMount {
     /// The sensor's x axis, degrees counter-clockwise from the robot's x

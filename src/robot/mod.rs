@@ -53,7 +53,18 @@ impl Pair {
 
 /// The four elementary actuations (paper Fig. 3): a pair, forward or backward.
 #[derive(
-    Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize, Deserialize, utoipa::ToSchema,
+    Debug,
+    Clone,
+    Copy,
+    PartialEq,
+    Eq,
+    Hash,
+    PartialOrd,
+    Ord,
+    Serialize,
+    Deserialize,
+    utoipa::ToSchema,
+    schemars::JsonSchema,
 )]
 pub enum Actuation {
     /// Wheels 1 and 4 forward.
@@ -163,6 +174,13 @@ impl Default for WheelGeometry {
 }
 
 impl WheelGeometry {
+    /// Each wheel's centre in the robot frame (x right, y forward), mm,
+    /// wheel 1 first: 1 front-right, 2 front-left, 3 rear-right, 4 rear-left.
+    pub fn positions_mm(&self) -> [[f64; 2]; 4] {
+        let (x, y) = (self.half_track_mm, self.half_wheelbase_mm);
+        [[x, y], [-x, y], [x, -y], [-x, -y]]
+    }
+
     /// `L` = half wheelbase + half track, the lever arm of rotation.
     pub fn lever_mm(&self) -> f64 {
         self.half_wheelbase_mm + self.half_track_mm

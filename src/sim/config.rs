@@ -93,8 +93,7 @@ impl TwinConfig {
     /// fitted curve (beyond the ±3 % pair imbalance), no static friction, no
     /// acceleration slip, a battery that never sags.
     pub fn ideal() -> Self {
-        let mut c = Self::default();
-        c.preset = TwinPreset::Ideal;
+        let mut c = Self { preset: TwinPreset::Ideal, ..Self::default() };
         let a = &mut c.actuators;
         a.curve_deviation = 0.0;
         a.motor_spread = 0.0;

@@ -1,17 +1,17 @@
 //! Jobs — a run or a calibration — from start to end, and the commands
 //! that steer them.
 
-use super::status::{PointJson, PoseJson, WheelsJson};
 use super::{
-    Actions, CalJob, Command, DoctorJob, EndedRun, Job, LinkPhase, LiveRun, Record, Refused, ReplayStart,
-    RunRecording, StopReason, Supervisor, TickTelemetry, Tuning,
+    Actions, Command, DoctorJob, Job, LinkPhase, Record, Refused, ReplayStart, RunRecording, StopReason,
+    Supervisor,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
 use crate::control::run::{Outcome, Run, RunTick};
 use crate::doctor::BringUp;
 use crate::doctor::procedure::Step;
 use crate::robot::Actuation;
-use crate::telemetry::TelemetryRow;
+use crate::status::{CalJob, RunPhase, RunStatus, Tuning};
+use crate::telemetry::Tick;
 
 impl Supervisor {
     pub(super) fn command(&mut self, _now_s: f64, c: Command, out: &mut Actions) -> Result<(), Refused> {
@@ -39,7 +39,7 @@ impl Supervisor {
                             run_id: r.id,
                             localizer: *self.session.localizer().config(),
                             state: self.session.localizer().state(),
-                            prev_sample: self.session.last_sample().copied(),
+                            prev_sample: self.session.last_sample().map(Into::into),
                             first_seq,
                             max_gap_samples: self.cfg.max_gap_samples,
                             period_s: self.cfg.period_s,
@@ -134,7 +134,7 @@ impl Supervisor {
             Command::StartCalibration(cfg) => {
                 self.can_start()?;
                 let cal = Calibrator::new(cfg, self.linearizer.1.clone());
-                self.cal_job = Some(CalJob::Running { progress: cal.progress() });
+                self.cal_job = Some(CalJob::running(cal.progress()));
                 let first_seq = self.session.next_seq();
                 self.job = Some(Job::Calibration { cal: Box::new(cal), first_seq });
                 Ok(())
@@ -147,8 +147,8 @@ impl Supervisor {
             }
             Command::CalibrationResult(r) => {
                 self.cal_job = Some(match r {
-                    Ok(s) => CalJob::Done { calibration_id: s.id, name: s.name, active: s.active },
-                    Err(reason) => CalJob::Failed { reason },
+                    Ok(s) => CalJob::done(s.id, s.name, s.active),
+                    Err(reason) => CalJob::failed(reason),
                 });
                 Ok(())
             }
@@ -212,7 +212,7 @@ impl Supervisor {
         let geometry = self.cfg.robot.geometry();
         let duty = match &mut self.job {
             None => return,
-            Some(Job::Run { id, run, motion, last_pose, closest_mm, stall, .. }) => {
+            Some(Job::Run { run, motion, last_pose, closest_mm, stall, .. }) => {
                 let battery_mv = self.session.last_sample().map(|s| s.battery_mv as f64);
                 let tick = run.tick(t, pose, &self.linearizer.1, battery_mv);
                 if run.outcome().is_some() {
@@ -247,9 +247,6 @@ impl Supervisor {
                 let duty = super::slew(self.pwm, want, self.cfg.max_pwm_step);
                 let tick = RunTick { pwm: duty, ..tick };
                 self.last_tick = Some(tick);
-                let degraded = self.session.loss_fraction() > self.cfg.degraded_loss;
-                let sample_seq = self.session.last_sample().map(|s| s.seq);
-                out.store.push(Record::Telemetry { run_id: *id, row: row(tick, pose, degraded), sample_seq });
                 duty
             }
             Some(Job::Doctor { bringup, start_pose, .. }) => {
@@ -274,22 +271,22 @@ impl Supervisor {
                     }
                 }
             }
-            Some(Job::Calibration { cal, .. }) => match {
+            Some(Job::Calibration { cal, .. }) => {
                 if let Some(s) = self.session.last_sample() {
                     cal.note_battery(s.battery_mv as f64);
                 }
-                cal.tick(t, pose)
-            } {
-                CalCommand::Pwm(d) => {
-                    self.cal_job = Some(CalJob::Running { progress: cal.progress() });
-                    d.map(|d| d.clamp(-lim, lim))
+                match cal.tick(t, pose) {
+                    CalCommand::Pwm(d) => {
+                        self.cal_job = Some(CalJob::running(cal.progress()));
+                        d.map(|d| d.clamp(-lim, lim))
+                    }
+                    CalCommand::Done => {
+                        self.stop_motors(out);
+                        self.end_job(None, out);
+                        return;
+                    }
                 }
-                CalCommand::Done => {
-                    self.stop_motors(out);
-                    self.end_job(None, out);
-                    return;
-                }
-            },
+            }
         };
         out.send.push(self.session.set_pwm(self.cfg.robot.to_channels(duty)));
         self.pwm = duty;
@@ -300,7 +297,7 @@ impl Supervisor {
     pub(super) fn end_job(&mut self, reason: Option<StopReason>, out: &mut Actions) {
         self.last_tick = None;
         match self.job.take() {
-            Some(Job::Run { id, mut run, lost_at_start, degraded, .. }) => {
+            Some(Job::Run { id, path_id, mut run, lost_at_start, degraded, .. }) => {
                 if let Some(r) = &reason {
                     run.abort(r.to_string());
                 }
@@ -314,7 +311,15 @@ impl Supervisor {
                     iae_mm_s = run.metrics().iae_mm_s,
                     "run ended"
                 );
-                self.last_run = Some(EndedRun { id, state, reason: why.map(str::to_string) });
+                self.last_run = Some(RunStatus {
+                    state: RunPhase::from(state),
+                    id: Some(id),
+                    path_id: Some(path_id),
+                    reason: why.map(str::to_string),
+                    t_s: Some(run.metrics().duration_s),
+                    metrics: Some((*run.metrics()).into()),
+                    tuning: None,
+                });
                 out.store.push(Record::RunEnded {
                     id,
                     state,
@@ -335,7 +340,7 @@ impl Supervisor {
                 if let Some(r) = &reason {
                     tracing::warn!(reason = %r, steps = records.len(), "calibration stopped; fitting what was measured");
                 }
-                self.cal_job = Some(CalJob::Fitting);
+                self.cal_job = Some(CalJob::fitting());
                 out.store.push(Record::CalibrationEnded {
                     records,
                     stopped_because: reason.map(|r| r.to_string()),
@@ -346,59 +351,64 @@ impl Supervisor {
         }
     }
 
-    pub(super) fn live_run(&self) -> Option<LiveRun> {
+    /// The running run with its figures so far, else how the last one
+    /// ended, else idle.
+    pub(super) fn run_status(&self) -> RunStatus {
         match &self.job {
-            Some(Job::Run { id, path_id, run, .. }) => Some(LiveRun {
-                id: *id,
-                path_id: *path_id,
-                t_s: run.metrics().duration_s,
-                metrics: *run.metrics(),
-                tuning: Tuning::of(run.config()),
+            Some(Job::Run { id, path_id, run, .. }) => RunStatus {
+                state: RunPhase::Running,
+                id: Some(*id),
+                path_id: Some(*path_id),
+                reason: None,
+                t_s: Some(run.metrics().duration_s),
+                metrics: Some((*run.metrics()).into()),
+                tuning: Some(Tuning::of(run.config())),
+            },
+            _ => self.last_run.clone().unwrap_or(RunStatus {
+                state: RunPhase::Idle,
+                id: None,
+                path_id: None,
+                reason: None,
+                t_s: None,
+                metrics: None,
+                tuning: None,
             }),
-            _ => None,
         }
     }
 
-    pub(super) fn telemetry(&self, now_s: f64) -> TickTelemetry {
-        let run_id = match &self.job {
-            Some(Job::Run { id, .. }) => Some(*id),
-            _ => None,
+    /// This tick as published: the pose and the commands, and while a run
+    /// drives its reference, error and time.
+    pub(super) fn tick_now(&self, now_s: f64) -> Tick {
+        let (run_id, k) = match (&self.job, self.last_tick) {
+            (Some(Job::Run { id, .. }), Some(k)) => (Some(*id), Some(k)),
+            _ => (None, None),
         };
-        let tick = self.last_tick;
-        TickTelemetry {
+        let pose = self.session.pose();
+        let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = k.map_or([0.0; 4], |k: RunTick| k.wheel_v_mm_s);
+        let [pwm1, pwm2, pwm3, pwm4] = self.pwm;
+        Tick {
             t_s: now_s,
             run_id,
-            pose: PoseJson::from(self.session.pose()),
-            reference: tick.map(|k| PointJson::from(k.target.pos)),
-            error_mm: tick.map(|k| k.error_mm),
-            wheels: WheelsJson { v_mm_s: tick.map_or([0.0; 4], |k| k.wheel_v_mm_s), pwm: self.pwm },
-            link_state: self.link.phase,
-            rotating: tick.is_some_and(|k| k.rotating),
-            estop: self.estop,
+            run_t_s: k.map(|k| k.t_s),
+            x_mm: pose.pos.x,
+            y_mm: pose.pos.y,
+            heading_deg: pose.heading_deg(),
+            ref_x_mm: k.map(|k| k.target.pos.x),
+            ref_y_mm: k.map(|k| k.target.pos.y),
+            error_mm: k.map(|k| k.error_mm),
+            v1_mm_s,
+            v2_mm_s,
+            v3_mm_s,
+            v4_mm_s,
+            pwm1,
+            pwm2,
+            pwm3,
+            pwm4,
+            rotating: k.is_some_and(|k| k.rotating),
             degraded: self.degraded(),
+            estop: self.estop,
+            link_state: self.link.phase,
+            sample_seq: self.session.last_sample().map(|s| s.seq),
         }
-    }
-}
-
-fn row(k: RunTick, pose: crate::geometry::Pose, degraded: bool) -> TelemetryRow {
-    let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = k.wheel_v_mm_s;
-    let [pwm1, pwm2, pwm3, pwm4] = k.pwm;
-    TelemetryRow {
-        t_s: k.t_s,
-        x_mm: pose.pos.x,
-        y_mm: pose.pos.y,
-        heading_deg: pose.heading_deg(),
-        ref_x_mm: k.target.pos.x,
-        ref_y_mm: k.target.pos.y,
-        error_mm: k.error_mm,
-        v1_mm_s,
-        v2_mm_s,
-        v3_mm_s,
-        v4_mm_s,
-        pwm1,
-        pwm2,
-        pwm3,
-        pwm4,
-        degraded,
     }
 }

@@ -1,10 +1,10 @@
 //! The link phase — owned here and nowhere else — and the timing that moves it.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 /// Where the link to the robot stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, schemars::JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum LinkPhase {
     /// No port open; the adapter retries with backoff.
@@ -29,6 +29,13 @@ impl LinkPhase {
             LinkPhase::Stale => "stale",
             LinkPhase::Mismatch => "mismatch",
         }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        [Self::Disconnected, Self::Handshaking, Self::Ready, Self::Stale, Self::Mismatch]
+            .into_iter()
+            .find(|p| p.name() == s)
     }
 }
 

@@ -44,12 +44,16 @@ use crate::doctor::{BringUp, DoctorConfig};
 use crate::geometry::Pose;
 use crate::robot::RobotDescription;
 use crate::session::{self, Session};
-use crate::telemetry::TelemetryRow;
+use crate::status::{
+    CalJob, CalibrationStatus, DoctorStatus, JobState, LinkStatus, LoopTiming, MiceStatus, MouseStatus,
+    PortStatus, RunStatus, Status, Tuning,
+};
+use crate::telemetry::Tick;
 pub use link::LinkPhase;
 use link::LinkWatch;
 pub use reason::StopReason;
 pub use recording::{ReplayStart, RunRecording};
-pub use status::{CalJob, DoctorJob, EndedRun, LiveRun, SupervisorStatus, TickTelemetry, Tuning};
+pub use status::DoctorJob;
 
 /// The MCU watchdog the supervisor asks for: six lost 15 ms commands in a
 /// row (the firmware's own boot default).
@@ -224,15 +228,8 @@ pub enum Record {
         /// The sample as the MCU sent it.
         sample: Sample,
     },
-    /// One tick of the active run.
-    Telemetry {
-        /// Run id.
-        run_id: i64,
-        /// The row.
-        row: TelemetryRow,
-        /// `seq` of the last sample integrated into the row's pose.
-        sample_seq: Option<u32>,
-    },
+    /// One tick of the active run (its `run_id` says which).
+    Telemetry(Tick),
     /// A run ended.
     RunEnded {
         /// Run id.
@@ -278,7 +275,7 @@ pub struct Actions {
     /// Records for storage.
     pub store: Vec<Record>,
     /// This tick's telemetry (ticks only).
-    pub telemetry: Option<TickTelemetry>,
+    pub telemetry: Option<Tick>,
     /// The answer to a command (commands only).
     pub answer: Option<Result<(), Refused>>,
 }
@@ -354,7 +351,7 @@ pub struct Supervisor {
     job: Option<Job>,
     cal_job: Option<CalJob>,
     doctor_job: Option<DoctorJob>,
-    last_run: Option<EndedRun>,
+    last_run: Option<RunStatus>,
     linearizer: (String, Linearizer),
     estop: bool,
     shutting_down: bool,
@@ -496,7 +493,11 @@ impl Supervisor {
         } else if self.link.phase == LinkPhase::Ready {
             self.drive(&mut out);
         }
-        out.telemetry = Some(self.telemetry(now_s));
+        let tick = self.tick_now(now_s);
+        if tick.run_id.is_some() {
+            out.store.push(Record::Telemetry(tick));
+        }
+        out.telemetry = Some(tick);
         out
     }
 
@@ -660,44 +661,93 @@ impl Supervisor {
         self.end_job(Some(reason), out);
     }
 
-    /// The state for `/api/status`.
-    pub fn status(&self) -> SupervisorStatus {
+    /// The published state ([`Status`]), with the two parts only the
+    /// loop's I/O knows: the port's counters and the loop's timing.
+    pub fn status(&self, port: &PortStatus, control_loop: LoopTiming) -> Status {
         let stats = self.session.stats();
         let sample = self.session.last_sample();
-        SupervisorStatus {
-            link: self.link.phase,
-            robot_protocol: self.link.robot_version,
-            firmware: self.session.hello_reply().map(|h| h.firmware_version),
-            handshakes: self.link.handshakes,
-            late_deliveries: self.link.late_deliveries,
-            frames_ok: stats.decoder.frames_ok,
-            frames_bad: stats.decoder.frames_bad(),
-            samples: stats.samples,
-            samples_lost: stats.samples_lost,
-            battery_mv: sample.map(|s| s.battery_mv),
-            pose: self.session.pose(),
-            mouse_residual_mm: self.session.localizer().residual_mm(),
-            mice_disagree: self.session.localizer().mouse_fault(),
-            mouse_timeout: self.mouse_timeout,
-            run: self.live_run(),
-            calibration_name: self.linearizer.0.clone(),
-            v_max_mm_s: self.linearizer.1.v_max_mm_s(),
-            calibration_job: self.cal_job.clone(),
-            estop: self.estop,
-            pwm: self.pwm,
-            faults: self.faults(),
-            degraded: self.degraded(),
-            loss_fraction: self.session.loss_fraction(),
-            robot: self.cfg.robot.clone(),
-            doctor: self.doctor_job.clone(),
-            last_run: self.last_run.clone(),
-            run_path: match &self.job {
-                Some(Job::Run { run, .. }) => Some(run.path().clone()),
-                _ => None,
+        let loc = self.session.localizer();
+        let counts = self.session.mouse_counts();
+        let mouse = |m: usize| MouseStatus {
+            counts_x: counts[m][0],
+            counts_y: counts[m][1],
+            timeout: self.mouse_timeout[m],
+        };
+        Status {
+            link: LinkStatus {
+                state: self.link.phase,
+                port: port.port.clone(),
+                handshakes: self.link.handshakes,
+                reconnects: self.link.handshakes.saturating_sub(1).max(port.reopens),
+                late_deliveries: self.link.late_deliveries,
+                frames_ok: stats.decoder.frames_ok,
+                frames_bad: stats.decoder.frames_bad(),
+                bytes_in: port.bytes_in,
+                bytes_out: port.bytes_out,
+                samples: stats.samples,
+                samples_lost: stats.samples_lost,
+                writes_dropped: port.writes_dropped,
+                loss_fraction: self.session.loss_fraction(),
+                degraded: self.degraded(),
+                last_error: port.last_error.clone(),
+                battery_mv: sample.map(|s| s.battery_mv),
+                firmware: self.session.hello_reply().map(|h| {
+                    let [a, b, c] = h.firmware_version;
+                    format!("{a}.{b}.{c}")
+                }),
+                robot_protocol: self.link.robot_version,
             },
-            mouse_counts: self.session.mouse_counts(),
-            um_per_count: self.session.localizer().config().um_per_count,
+            control_loop,
+            pose: self.session.pose().into(),
+            mice: MiceStatus {
+                residual_mm: loc.residual_mm(),
+                disagree: loc.mouse_fault(),
+                um_per_count: loc.config().um_per_count,
+                mouse1: mouse(0),
+                mouse2: mouse(1),
+            },
+            run: self.run_status(),
+            calibration: CalibrationStatus {
+                name: self.linearizer.0.clone(),
+                v_max_mm_s: self.linearizer.1.v_max_mm_s(),
+                job: self.cal_job.clone(),
+            },
+            doctor: self.doctor_status(),
+            estop: self.estop,
+            faults: self.faults(),
         }
+    }
+
+    /// The bring-up in brief.
+    fn doctor_status(&self) -> DoctorStatus {
+        let at = |state| DoctorStatus { state, stage: None, faults: None, reason: None };
+        match &self.doctor_job {
+            None => at(JobState::Idle),
+            Some(DoctorJob::Running { stage }) => {
+                DoctorStatus { stage: Some(stage.label()), ..at(JobState::Running) }
+            }
+            Some(DoctorJob::Done { diagnosis }) => {
+                let faults =
+                    diagnosis.findings.iter().filter(|f| f.severity == crate::doctor::Severity::Fault);
+                DoctorStatus { faults: Some(faults.count() as u32), ..at(JobState::Done) }
+            }
+            Some(DoctorJob::Failed { reason }) => {
+                DoctorStatus { reason: Some(reason.clone()), ..at(JobState::Failed) }
+            }
+        }
+    }
+
+    /// The running run's path.
+    pub fn run_path(&self) -> Option<&Arc<Path>> {
+        match &self.job {
+            Some(Job::Run { run, .. }) => Some(run.path()),
+            _ => None,
+        }
+    }
+
+    /// The PWM commanded now, wheel 1 first (0 after any stop).
+    pub fn pwm(&self) -> [i16; 4] {
+        self.pwm
     }
 
     /// Whether localization is degraded: too many samples lost lately.

@@ -2,7 +2,7 @@
 
 use std::sync::Arc;
 
-use firmware_proto::Sample;
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::control::linearizer::ActuationCurve;
@@ -10,6 +10,7 @@ use crate::control::localization::{LocalizerConfig, LocalizerState};
 use crate::control::path::Path;
 use crate::control::run::RunConfig;
 use crate::robot::RobotDescription;
+use crate::wire::SampleJson;
 
 /// The start of a run, as a recording keeps it.
 #[derive(Debug, Clone)]
@@ -38,7 +39,7 @@ pub struct RunRecording {
 /// from: with the localizer's state and the sample its next one is
 /// differenced against, localization can be re-run over the recorded
 /// samples and land on the same poses (`mwr replay`).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, JsonSchema)]
 pub struct ReplayStart {
     /// Run id.
     pub run_id: i64,
@@ -46,8 +47,10 @@ pub struct ReplayStart {
     pub localizer: LocalizerConfig,
     /// Its state when the run started.
     pub state: LocalizerState,
-    /// The sample before the run: the first of the run is differenced against it.
-    pub prev_sample: Option<Sample>,
+    /// The sample before the run: the first of the run is differenced
+    /// against it (absent when the run began with the first sample).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub prev_sample: Option<SampleJson>,
     /// The run's first `SetPwm` sequence number (for the watchdog judgement).
     pub first_seq: u32,
     /// [`SupervisorConfig::max_gap_samples`](super::SupervisorConfig::max_gap_samples) in effect.

@@ -11,6 +11,7 @@ use super::*;
 use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
 use crate::geometry::Vec2;
+use crate::status::{CalJob, JobState};
 
 const PERIOD: f64 = 0.015;
 
@@ -66,6 +67,11 @@ impl Rig {
         assert!(a.send.is_empty(), "no Configure when the settings already match: {:?}", a.send);
         assert_eq!(r.sup.phase(), LinkPhase::Ready);
         r
+    }
+
+    /// The published status (the loop's parts left at their defaults).
+    fn status(&self) -> crate::status::Status {
+        self.sup.status(&crate::status::PortStatus::default(), crate::status::LoopTiming::default())
     }
 
     fn event(&mut self, e: Event<'_>) -> Actions {
@@ -139,7 +145,7 @@ impl Rig {
             "the run drives: {:?}",
             a.send
         );
-        assert!(self.sup.status().pwm.iter().any(|p| *p != 0));
+        assert!(self.sup.pwm().iter().any(|p| *p != 0));
     }
 }
 
@@ -186,7 +192,7 @@ fn another_protocol_version_is_refused_and_nothing_is_driven() {
     r.event(Event::PortOpened);
     r.bytes(&reply(PROTOCOL_VERSION + 1, WATCHDOG_MS));
     assert_eq!(r.sup.phase(), LinkPhase::Mismatch);
-    assert_eq!(r.sup.status().robot_protocol, Some(PROTOCOL_VERSION + 1));
+    assert_eq!(r.status().link.robot_protocol, Some(PROTOCOL_VERSION + 1));
     let (res, _) = r.command(Command::StartCalibration(Default::default()));
     assert_eq!(res, Err(Refused::NotReady("mismatch")));
 }
@@ -199,9 +205,9 @@ fn a_lost_port_ends_the_run_and_the_published_pwm_is_zero() {
     ended(&a, RunState::Aborted, "serial link lost: write failed: EIO");
     assert!(a.send.is_empty(), "nothing can be sent on a closed port: {:?}", a.send);
     assert_eq!(r.sup.phase(), LinkPhase::Disconnected);
-    assert_eq!(r.sup.status().pwm, [0; 4]);
+    assert_eq!(r.sup.pwm(), [0; 4]);
     let t = r.silent_tick().telemetry.unwrap();
-    assert_eq!(t.wheels.pwm, [0; 4], "the UI must not keep showing the undelivered PWM");
+    assert_eq!(t.pwm(), [0; 4], "the UI must not keep showing the undelivered PWM");
     assert_eq!(t.run_id, None);
 }
 
@@ -231,8 +237,8 @@ fn a_stale_link_stops_the_motors_and_samples_that_continue_the_sequence_resume_i
     let a = r.sample();
     assert!(a.send.is_empty(), "no new handshake for late bytes: {:?}", a.send);
     assert_eq!(r.sup.phase(), LinkPhase::Ready);
-    assert_eq!(r.sup.status().late_deliveries, 1);
-    assert_eq!(r.sup.status().handshakes, 1);
+    assert_eq!(r.status().link.late_deliveries, 1);
+    assert_eq!(r.status().link.handshakes, 1);
 }
 
 #[test]
@@ -251,8 +257,8 @@ fn a_stale_link_that_returns_with_samples_lost_or_in_a_new_session_is_handshaken
         assert_eq!(r.sup.phase(), LinkPhase::Handshaking, "{what}");
         r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
         assert_eq!(r.sup.phase(), LinkPhase::Ready, "{what}");
-        assert_eq!(r.sup.status().handshakes, 2, "{what}");
-        assert_eq!(r.sup.status().late_deliveries, 0, "{what}");
+        assert_eq!(r.status().link.handshakes, 2, "{what}");
+        assert_eq!(r.status().link.late_deliveries, 0, "{what}");
     }
 }
 
@@ -319,7 +325,7 @@ fn a_mouse_timeout_stops_the_run_and_blocks_new_jobs_until_it_clears() {
     let a = r.sample();
     stops(&a);
     ended(&a, RunState::Aborted, "mouse 2 stopped reporting");
-    assert_eq!(r.sup.status().mouse_timeout, [false, true]);
+    assert_eq!(r.status().mice.timeouts(), [false, true]);
     let (res, _) = r.command(Command::StartCalibration(Default::default()));
     assert!(matches!(res, Err(Refused::Fault(ref f)) if f.contains("mouse 2")), "{res:?}");
     r.flags = Flags::empty();
@@ -357,7 +363,7 @@ fn the_estop_stops_latches_and_repeats_stop_until_cleared() {
     stops(&a);
     ended(&a, RunState::Aborted, "e-stop");
     assert!(r.period().stops(), "Stop again on every tick while latched");
-    assert!(r.sup.status().estop);
+    assert!(r.status().estop);
     let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 1.0)]).unwrap());
     let start = || {
         Command::StartRun(Box::new(RunStart {
@@ -418,7 +424,8 @@ fn a_finished_run_stops_the_motors_and_is_recorded_completed() {
 fn a_calibration_stopped_early_is_handed_over_with_its_reason() {
     let mut r = Rig::ready();
     assert_eq!(r.command(Command::StartCalibration(Default::default())).0, Ok(()));
-    assert!(matches!(r.sup.status().calibration_job, Some(CalJob::Running { .. })));
+    let job = |r: &Rig| r.status().calibration.job.expect("a calibration job");
+    assert_eq!(job(&r).state, JobState::Running);
     r.period();
     let (_, a) = r.command(Command::StopCalibration);
     stops(&a);
@@ -427,7 +434,7 @@ fn a_calibration_stopped_early_is_handed_over_with_its_reason() {
         _ => None,
     });
     assert_eq!(why, Some(Some("stopped by request".to_string())));
-    assert_eq!(r.sup.status().calibration_job, Some(CalJob::Fitting));
+    assert_eq!(job(&r), CalJob::fitting());
     assert_eq!(
         r.command(Command::CalibrationResult(Ok(CalibrationSaved {
             id: 4,
@@ -437,10 +444,7 @@ fn a_calibration_stopped_early_is_handed_over_with_its_reason() {
         .0,
         Ok(())
     );
-    assert_eq!(
-        r.sup.status().calibration_job,
-        Some(CalJob::Done { calibration_id: 4, name: "cal".into(), active: false })
-    );
+    assert_eq!(job(&r), CalJob::done(4, "cal".into(), false));
 }
 
 #[test]
@@ -546,7 +550,7 @@ fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_t
         (9, Some(r.seq)),
         "the sample the next is differenced against"
     );
-    assert_eq!(start.replay.state.pose, r.sup.status().pose);
+    assert_eq!(start.replay.state.pose, r.sup.pose());
     let a = r.period();
     let samples: Vec<u32> = a
         .store
@@ -558,7 +562,7 @@ fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_t
         .collect();
     assert_eq!(samples, vec![r.seq - 2, r.seq - 1, r.seq]);
     let seq = a.store.iter().find_map(|x| match x {
-        Record::Telemetry { sample_seq, .. } => Some(*sample_seq),
+        Record::Telemetry(t) => Some(t.sample_seq),
         _ => None,
     });
     assert_eq!(seq, Some(Some(r.seq)), "the tick's pose includes the last sample");

@@ -168,7 +168,7 @@ pub struct Ps2Host {
 }
 
 fn odd_parity(byte: u8) -> bool {
-    byte.count_ones() % 2 == 0
+    byte.count_ones().is_multiple_of(2)
 }
 
 impl Ps2Host {

@@ -24,7 +24,19 @@ use crate::geometry::{Pose, wrap_deg_180};
 use crate::robot::{Actuation, WheelGeometry};
 
 /// Which controller a run uses.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize, utoipa::ToSchema)]
+#[derive(
+    Debug,
+    Clone,
+    Copy,
+    Default,
+    PartialEq,
+    Eq,
+    Hash,
+    Serialize,
+    Deserialize,
+    utoipa::ToSchema,
+    schemars::JsonSchema,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum ControllerKind {
     /// Paper-faithful LA-G.

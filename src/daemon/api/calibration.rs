@@ -16,7 +16,8 @@ use crate::calibrate::file::CalibrationFile;
 use crate::calibrate::plots;
 use crate::calibrate::procedure::CalibrationConfig;
 use crate::daemon::storage::{self, CalibrationRecord, StorageMsg};
-use crate::supervisor::{CalJob, Command};
+use crate::status::CalJob;
+use crate::supervisor::Command;
 
 /// The active calibration.
 #[derive(Debug, Serialize, ToSchema)]
@@ -113,7 +114,7 @@ impl PlotName {
 #[utoipa::path(get, path = "/api/calibration", tag = "calibration", operation_id = "get_calibration",
     responses((status = 200, description = "the active calibration", body = ActiveCalibration)))]
 pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<ActiveCalibration>> {
-    let name = loop_status(&state)?.sup.calibration_name.clone();
+    let name = loop_status(&state)?.status.calibration.name.clone();
     let stored = state.db.read(|c| storage::calibration_json(c, None)).await?;
     let (id, file) =
         match stored.and_then(|(id, json)| CalibrationFile::from_json(&json).ok().map(|f| (id, f))) {
@@ -239,7 +240,7 @@ pub async fn start(
     responses((status = 200, description = "the procedure's state", body = CalibrationJobState)))]
 pub async fn job(State(state): State<Shared>) -> ApiResult<Json<CalibrationJobState>> {
     Ok(Json(CalibrationJobState {
-        job: loop_status(&state)?.sup.calibration_job.clone(),
+        job: loop_status(&state)?.status.calibration.job.clone(),
         default_plan: CalibrationPlan::of(&CalibrationConfig::default()),
     }))
 }

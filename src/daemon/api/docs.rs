@@ -13,7 +13,7 @@ use utoipa::openapi::{ContentBuilder, Ref, RefOr, ResponseBuilder};
 
 use super::assets;
 use super::error::ErrorBody;
-use crate::supervisor::TickTelemetry;
+use crate::telemetry::Tick;
 
 /// The document's fixed parts; the paths come from the router.
 #[derive(OpenApi)]
@@ -23,10 +23,10 @@ use crate::supervisor::TickTelemetry;
         description = "Drive a Mecanum-wheeled robot: upload paths, start and stop runs, stream live pose, \
                        calibrate the linearizer. Units are in field names (mm, mm/s, s, degrees); headings are \
                        counter-clockwise, 0 = facing world +y. Every error is `{\"error\": \"…\"}` naming the \
-                       problem. `GET /api/ws` streams one `TickTelemetry` JSON message per control tick.",
+                       problem. `GET /api/ws` streams one `Tick` JSON message per control tick.",
         license(name = "MIT OR Apache-2.0")
     ),
-    components(schemas(ErrorBody, TickTelemetry)),
+    components(schemas(ErrorBody, Tick)),
     tags(
         (name = "status", description = "Health, status and metrics"),
         (name = "paths", description = "Paths to track"),
@@ -72,9 +72,55 @@ fn close_objects(v: &mut serde_json::Value) {
     }
 }
 
-/// The document as served: [`finish`]ed, every object closed.
+/// A `#[serde(flatten)]` field comes out of the derive as an `allOf` of
+/// its type and the rest of the struct; closed one by one, each half would
+/// refuse the other half's fields. Merge such an `allOf` into one object
+/// (properties and `required` of every member, `$ref`s resolved) before the
+/// objects are closed.
+fn merge_flattened(v: &mut serde_json::Value, schemas: &serde_json::Value) {
+    use serde_json::{Map, Value};
+    let resolve = |m: &Value| -> Option<Value> {
+        match m.get("$ref").and_then(Value::as_str) {
+            Some(r) => schemas.get(r.strip_prefix("#/components/schemas/")?).cloned(),
+            None => Some(m.clone()),
+        }
+    };
+    match v {
+        Value::Object(o) => {
+            let parts = o.get("allOf").and_then(Value::as_array).filter(|a| a.len() > 1).and_then(|a| {
+                a.iter()
+                    .map(resolve)
+                    .collect::<Option<Vec<_>>>()
+                    .filter(|parts| parts.iter().all(|p| p.get("properties").is_some_and(Value::is_object)))
+            });
+            if let Some(parts) = parts {
+                let (mut props, mut required) = (Map::new(), Vec::new());
+                for p in parts {
+                    if let Some(Value::Object(ps)) = p.get("properties") {
+                        props.extend(ps.clone());
+                    }
+                    if let Some(Value::Array(r)) = p.get("required") {
+                        required.extend(r.iter().cloned());
+                    }
+                }
+                o.remove("allOf");
+                o.insert("type".into(), "object".into());
+                o.insert("properties".into(), Value::Object(props));
+                o.insert("required".into(), Value::Array(required));
+            }
+            o.values_mut().for_each(|c| merge_flattened(c, schemas));
+        }
+        Value::Array(a) => a.iter_mut().for_each(|c| merge_flattened(c, schemas)),
+        _ => {}
+    }
+}
+
+/// The document as served: [`finish`]ed, flattened structs merged, every
+/// object closed.
 pub fn served(doc: utoipa::openapi::OpenApi) -> serde_json::Value {
     let mut v = serde_json::to_value(finish(doc)).unwrap_or_default();
+    let schemas = v.pointer("/components/schemas").cloned().unwrap_or_default();
+    merge_flattened(&mut v, &schemas);
     close_objects(&mut v);
     v
 }
@@ -121,4 +167,24 @@ pub async fn openapi(Extension(doc): Extension<Arc<serde_json::Value>>) -> Json<
 pub async fn page() -> impl IntoResponse {
     let (_, body) = assets::find("api.html").unwrap_or(("", b""));
     ([(header::CONTENT_TYPE, "text/html; charset=utf-8")], body)
+}
+
+#[cfg(test)]
+mod tests {
+    /// `/api/status` flattens the published status into its response: the
+    /// served schema must be one closed object that names both halves'
+    /// fields, or a validator refuses every status the daemon sends.
+    #[test]
+    fn flattened_structs_are_one_closed_object() {
+        let doc = crate::daemon::api::openapi_document();
+        let s = &doc["components"]["schemas"]["StatusResponse"];
+        assert!(s.get("allOf").is_none(), "{s}");
+        assert_eq!(s["additionalProperties"], false);
+        for field in ["link", "pose", "run", "faults", "ws_clients", "sim"] {
+            assert!(s["properties"].get(field).is_some(), "{field} missing from {s}");
+        }
+        let required = s["required"].as_array().unwrap();
+        assert!(required.iter().any(|r| r == "link") && required.iter().any(|r| r == "sim"));
+        assert!(!doc.to_string().contains("\"allOf\":[{\"$ref\":\"#/components/schemas/Status\""));
+    }
 }

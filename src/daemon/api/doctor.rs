@@ -49,7 +49,7 @@ pub struct Ack {
 #[utoipa::path(get, path = "/api/doctor", tag = "doctor", operation_id = "doctor_state",
     responses((status = 200, description = "the bring-up's state", body = DoctorState)))]
 pub async fn state(State(state): State<Shared>) -> ApiResult<Json<DoctorState>> {
-    Ok(Json(DoctorState { job: loop_status(&state)?.sup.doctor.clone() }))
+    Ok(Json(DoctorState { job: loop_status(&state)?.doctor.clone() }))
 }
 
 /// Start the bring-up: each wheel alone, forward and back, at a moderate

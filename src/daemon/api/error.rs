@@ -91,6 +91,11 @@ pub type ApiResult<T> = Result<T, ApiError>;
 /// Error responses that are not JSON (axum's own: 405, a body over the
 /// limit, …) are rewritten as `{"error": …}`, keeping status and headers.
 pub async fn json_errors(req: Request, next: Next) -> Response {
+    if let Some(len) = declared_length(&req)
+        && len > super::BODY_LIMIT as u64
+    {
+        return too_large(req, len).await;
+    }
     let what = format!("{} {}", req.method(), req.uri().path());
     let res = next.run(req).await;
     let status = res.status();
@@ -114,4 +119,32 @@ pub async fn json_errors(req: Request, next: Next) -> Response {
     parts.headers.insert(header::CONTENT_TYPE, header::HeaderValue::from_static("application/json"));
     parts.headers.remove(header::CONTENT_LENGTH);
     Response::from_parts(parts, Body::from(body))
+}
+
+/// The declared `Content-Length`, if any.
+fn declared_length(req: &Request) -> Option<u64> {
+    req.headers().get(header::CONTENT_LENGTH)?.to_str().ok()?.parse().ok()
+}
+
+/// Bodies over the limit but under this are read to their end before the
+/// 413 goes out; beyond it the connection is simply closed.
+const DRAIN_AT_MOST: u64 = 64 << 20;
+/// How long a refused body may take to arrive.
+const DRAIN_FOR: std::time::Duration = std::time::Duration::from_secs(10);
+
+/// A JSON 413 for a body declared larger than the limit — after reading
+/// (and dropping) the body, so that the client, still writing it, reads
+/// the answer instead of a connection reset (RFC 9112 §9.6's lingering
+/// close). The connection is closed after it.
+async fn too_large(req: Request, len: u64) -> Response {
+    use futures_util::StreamExt;
+    if len <= DRAIN_AT_MOST {
+        let mut body = req.into_body().into_data_stream();
+        let drain = async { while let Some(Ok(_)) = body.next().await {} };
+        let _ = tokio::time::timeout(DRAIN_FOR, drain).await;
+    }
+    let msg = format!("request body too large: {len} bytes declared, at most {} bytes", super::BODY_LIMIT);
+    let mut res = ApiError(StatusCode::PAYLOAD_TOO_LARGE, msg).into_response();
+    res.headers_mut().insert(header::CONNECTION, header::HeaderValue::from_static("close"));
+    res
 }

@@ -16,8 +16,8 @@ use crate::control::run::RunConfig;
 use crate::daemon::storage::StorageMsg;
 use crate::geometry::{Pose, Vec2};
 use crate::robot::RobotDescription;
+use crate::status::PoseJson;
 use crate::supervisor::Command;
-use crate::supervisor::status::PoseJson;
 use axum::http::StatusCode;
 
 /// An empty request body (`{}`), for actions that take no parameters.
@@ -74,7 +74,7 @@ pub async fn put_config(
     State(state): State<Shared>,
     JsonBody(d): JsonBody<RunConfig>,
 ) -> ApiResult<Json<RunConfig>> {
-    let v_max = loop_status(&state)?.sup.v_max_mm_s;
+    let v_max = loop_status(&state)?.status.calibration.v_max_mm_s;
     check_tuning(d.speed_mm_s, d.pos_kp, d.head_kp, v_max)?;
     check_run_limits(&d)?;
     *state.defaults.write().await = d;
@@ -156,10 +156,9 @@ pub struct RobotJson {
 impl RobotJson {
     /// From a description.
     pub fn new(d: &RobotDescription) -> Self {
-        let (x, y) = (d.wheels.half_track_mm, d.wheels.half_wheelbase_mm);
         Self {
             description: d.clone(),
-            wheels_mm: [[x, y], [-x, y], [x, -y], [-x, -y]],
+            wheels_mm: d.geometry().positions_mm(),
             mice_mm: [[0.0, 0.0], [0.0, d.mouse_spacing_mm]],
         }
     }
@@ -169,7 +168,7 @@ impl RobotJson {
 #[utoipa::path(get, path = "/api/robot", tag = "robot", operation_id = "robot",
     responses((status = 200, description = "the robot", body = RobotJson)))]
 pub async fn robot(State(state): State<Shared>) -> ApiResult<Json<RobotJson>> {
-    Ok(Json(RobotJson::new(&loop_status(&state)?.sup.robot)))
+    Ok(Json(RobotJson::new(&loop_status(&state)?.robot)))
 }
 
 /// `PUT /api/robot`'s answer.

@@ -19,8 +19,9 @@ use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::daemon::storage::{self, RunRecord, StorageMsg};
 use crate::geometry::Vec2;
-use crate::supervisor::{Command, RunStart, Tuning};
-use crate::telemetry::TelemetryRow;
+use crate::status::Tuning;
+use crate::supervisor::{Command, RunStart};
+use crate::telemetry::{ColumnValue, Tick};
 
 /// Largest speed any calibration may allow, mm/s (the active one's limit is lower).
 pub const SPEED_LIMIT_MM_S: f64 = 1000.0;
@@ -158,7 +159,7 @@ pub async fn create(
 ) -> ApiResult<(StatusCode, Json<RunCreated>)> {
     let d = *state.defaults.read().await;
     let status = loop_status(&state)?;
-    let v_max = status.sup.v_max_mm_s;
+    let v_max = status.status.calibration.v_max_mm_s;
     // A default speed above a new calibration's limit is lowered to it; a
     // speed asked for is checked against it.
     let defaults = RunConfig { speed_mm_s: d.speed_mm_s.min(v_max), ..d };
@@ -176,7 +177,7 @@ pub async fn create(
         Arc::new(Path::new(pts).map_err(|e| {
             ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
         })?);
-    let calibration = status.sup.calibration_name.clone();
+    let calibration = status.status.calibration.name.clone();
     let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
     let started =
         state.control.command(Command::StartRun(Box::new(RunStart { id, path_id, path, cfg }))).await;
@@ -216,12 +217,12 @@ pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>)
     if !(1..=10_000).contains(&limit) {
         return Err(ApiError::invalid(format!("query `limit` must be in 1..=10000, got {limit}")));
     }
-    let live = loop_status(&state)?.sup.run.clone();
+    let live = live_metrics(&state)?;
     let mut runs = state.db.read(move |c| storage::list_runs(c, limit)).await?;
-    if let Some(l) = live
-        && let Some(r) = runs.iter_mut().find(|r| r.id == l.id)
+    if let Some((id, m)) = live
+        && let Some(r) = runs.iter_mut().find(|r| r.id == id)
     {
-        r.metrics = l.metrics.into();
+        r.metrics = m;
     }
     Ok(Json(RunList { runs }))
 }
@@ -232,7 +233,7 @@ pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>)
     responses((status = 200, description = "the run", body = RunRecord),
               (status = 404, description = "no such run", body = ErrorBody)))]
 pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<RunRecord>> {
-    let live = loop_status(&state)?.sup.run.clone().filter(|r| r.id == id);
+    let live = live_metrics(&state)?.filter(|(active, _)| *active == id);
     if live.is_none() {
         // A run that just ended may still be on its way to disk.
         state.db.flush().await;
@@ -242,11 +243,18 @@ pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> 
         .read(move |c| storage::get_run(c, id))
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no run {id}")))?;
-    if let Some(l) = live {
-        r.metrics = l.metrics.into();
+    if let Some((_, m)) = live {
+        r.metrics = m;
         r.state = RunState::Running;
     }
     Ok(Json(r))
+}
+
+/// The running run's id and its metrics so far.
+fn live_metrics(state: &Shared) -> ApiResult<Option<(i64, crate::control::metrics::MetricsJson)>> {
+    let s = loop_status(state)?;
+    let run = &s.status.run;
+    Ok(run.active().zip(run.metrics))
 }
 
 /// Stop a run (the motors stop at once).
@@ -288,20 +296,19 @@ pub async fn tune(
     JsonBody(req): JsonBody<TuningChange>,
 ) -> ApiResult<Json<Tuning>> {
     let status = loop_status(&state)?;
-    let Some(live) = status.sup.run.as_ref().filter(|r| r.id == id) else {
+    let Some(was) = status.status.run.tuning.filter(|_| status.status.run.active() == Some(id)) else {
         return match state.db.read(move |c| storage::get_run(c, id)).await? {
             Some(r) => Err(ApiError::conflict(format!("run {id} is not running (it is {})", r.state.name()))),
             None => Err(ApiError::not_found(format!("no run {id}"))),
         };
     };
-    let was = live.tuning;
     let t = Tuning {
         controller: req.controller.unwrap_or(was.controller),
         speed_mm_s: req.speed_mm_s.unwrap_or(was.speed_mm_s),
         pos_kp: req.pos_kp.unwrap_or(was.pos_kp),
         head_kp: req.head_kp.unwrap_or(was.head_kp),
     };
-    check_tuning(t.speed_mm_s, t.pos_kp, t.head_kp, status.sup.v_max_mm_s)?;
+    check_tuning(t.speed_mm_s, t.pos_kp, t.head_kp, status.status.calibration.v_max_mm_s)?;
     state.control.command(Command::Tune(id, t)).await??;
     Ok(Json(t))
 }
@@ -327,11 +334,12 @@ pub struct TelemetryQuery {
     format: Option<TelemetryFormat>,
 }
 
-/// A run's telemetry, one row per control tick (columns: `TelemetryRow`).
+/// A run's telemetry, one row per control tick (the fields of `Tick`; in
+/// the CSV a field with no value is an empty cell).
 #[utoipa::path(get, path = "/api/runs/{id}/telemetry", tag = "runs", operation_id = "run_telemetry",
     params(("id" = i64, Path, description = "run id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64), TelemetryQuery),
-    responses((status = 200, description = "rows of `TelemetryRow`, as NDJSON or CSV",
-               content((TelemetryRow = "application/x-ndjson"), (String = "text/csv"))),
+    responses((status = 200, description = "rows of `Tick`, as NDJSON or CSV",
+               content((Tick = "application/x-ndjson"), (String = "text/csv"))),
               (status = 404, description = "no such run", body = ErrorBody)))]
 pub async fn telemetry(
     State(state): State<Shared>,
@@ -347,12 +355,18 @@ pub async fn telemetry(
     let internal = |e: String| ApiError(StatusCode::INTERNAL_SERVER_ERROR, e);
     match q.format.unwrap_or_default() {
         TelemetryFormat::Csv => {
-            let mut w = csv::Writer::from_writer(Vec::with_capacity(rows.len() * 120));
-            if rows.is_empty() {
-                w.write_record(TelemetryRow::COLUMNS).map_err(|e| internal(e.to_string()))?;
-            }
+            let mut w = csv::Writer::from_writer(Vec::with_capacity(rows.len() * 160));
+            w.write_record(Tick::COLUMNS).map_err(|e| internal(e.to_string()))?;
+            let mut cells: Vec<String> = Vec::with_capacity(Tick::COLUMNS.len());
             for r in &rows {
-                w.serialize(r).map_err(|e| internal(e.to_string()))?;
+                cells.clear();
+                cells.extend(r.values().into_iter().map(|v| match v {
+                    ColumnValue::Null => String::new(),
+                    ColumnValue::Real(x) => x.to_string(),
+                    ColumnValue::Int(i) => i.to_string(),
+                    ColumnValue::Text(t) => t,
+                }));
+                w.write_record(&cells).map_err(|e| internal(e.to_string()))?;
             }
             let out = w.into_inner().map_err(|e| internal(e.to_string()))?;
             let name = format!("attachment; filename=\"run-{id}.csv\"");
@@ -379,7 +393,7 @@ pub async fn telemetry(
               (status = 404, description = "no such run, or no recording of it", body = ErrorBody),
               (status = 409, description = "the run is still being recorded", body = ErrorBody)))]
 pub async fn recording(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Response> {
-    if loop_status(&state)?.sup.run.as_ref().is_some_and(|r| r.id == id) {
+    if loop_status(&state)?.status.run.active() == Some(id) {
         return Err(ApiError::conflict(format!(
             "run {id} is still running; its recording is ready when it ends"
         )));

@@ -10,7 +10,7 @@ use super::extract::JsonBody;
 use super::robot::Empty;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::sim::{FaultKind, PtyTwin};
-use crate::supervisor::status::PoseJson;
+use crate::status::PoseJson;
 
 /// The twin's wheels.
 #[derive(Debug, Serialize, ToSchema)]

@@ -1,4 +1,4 @@
-//! `GET /api/ws`: one JSON message per control tick (`TickTelemetry`).
+//! `GET /api/ws`: one JSON message per control tick (`Tick`).
 //!
 //! Every client reads the loop's broadcast channel through its own cursor,
 //! so the loop never waits for anyone. What a client is sent is bounded in
@@ -23,7 +23,7 @@ use tokio::sync::broadcast::error::RecvError;
 
 use super::{ApiError, ErrorBody, Shared};
 use crate::daemon::http::ConnSocket;
-use crate::daemon::robot_loop::Published;
+use crate::status::Published;
 
 /// A message older than this is not sent.
 pub const MAX_AGE: Duration = Duration::from_secs(1);

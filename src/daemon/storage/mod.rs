@@ -22,7 +22,7 @@ use crate::control::controller::ControllerKind;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
-use crate::telemetry::{ColumnValue, TelemetryRow};
+use crate::telemetry::{ColumnValue, Tick};
 
 pub mod lock;
 mod read;
@@ -116,13 +116,8 @@ pub struct CalibrationRecord {
 
 /// What the writer thread is asked to do.
 pub enum StorageMsg {
-    /// A telemetry row (batched).
-    Telemetry {
-        /// Run it belongs to.
-        run_id: i64,
-        /// The row.
-        row: TelemetryRow,
-    },
+    /// A tick of a run (its `run_id` says which; batched).
+    Telemetry(Tick),
     /// Create a run row; replies with its id.
     CreateRun {
         /// Path.
@@ -281,7 +276,8 @@ fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
         let mut m = TrackingMetrics::default();
         let rows = telemetry(conn, id)?;
         for w in rows.windows(2) {
-            m.add(w[1].error_mm, w[1].t_s - w[0].t_s);
+            let dt = w[1].run_t_s.unwrap_or(w[1].t_s) - w[0].run_t_s.unwrap_or(w[0].t_s);
+            m.add(w[1].error_mm.unwrap_or_default(), dt);
         }
         conn.execute(
             "UPDATE runs SET iae_mm_s = ?2, ise_mm2_s = ?3, max_error_mm = ?4, rms_error_mm = ?5, duration_s = ?6
@@ -292,22 +288,25 @@ fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
     Ok(())
 }
 
-/// `INSERT INTO telemetry (run_id, <every column>) VALUES (?1, ?2, …)`.
+/// `INSERT INTO telemetry (<every column of a tick>) VALUES (?1, ?2, …)`.
 fn telemetry_insert() -> String {
-    let cols = TelemetryRow::COLUMNS.join(", ");
-    let marks: Vec<String> = (1..=TelemetryRow::COLUMNS.len() + 1).map(|i| format!("?{i}")).collect();
-    format!("INSERT INTO telemetry (run_id, {cols}) VALUES ({})", marks.join(", "))
+    let cols = Tick::COLUMNS.join(", ");
+    let marks: Vec<String> = (1..=Tick::COLUMNS.len()).map(|i| format!("?{i}")).collect();
+    format!("INSERT INTO telemetry ({cols}) VALUES ({})", marks.join(", "))
 }
 
 fn sql_value(v: ColumnValue) -> rusqlite::types::Value {
+    use rusqlite::types::Value;
     match v {
-        ColumnValue::Real(x) => rusqlite::types::Value::Real(x),
-        ColumnValue::Int(i) => rusqlite::types::Value::Integer(i),
+        ColumnValue::Null => Value::Null,
+        ColumnValue::Real(x) => Value::Real(x),
+        ColumnValue::Int(i) => Value::Integer(i),
+        ColumnValue::Text(t) => Value::Text(t),
     }
 }
 
 fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
-    let mut batch: Vec<(i64, TelemetryRow)> = Vec::with_capacity(256);
+    let mut batch: Vec<Tick> = Vec::with_capacity(256);
     let mut last_flush = Instant::now();
     let insert = telemetry_insert();
     loop {
@@ -320,7 +319,7 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
             }
         };
         match msg {
-            Some(StorageMsg::Telemetry { run_id, row }) => batch.push((run_id, row)),
+            Some(StorageMsg::Telemetry(tick)) => batch.push(tick),
             Some(other) => {
                 // Everything else is ordered after the telemetry before it.
                 flush_telemetry(&mut conn, &insert, &mut batch);
@@ -336,7 +335,7 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
     }
 }
 
-fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<(i64, TelemetryRow)>) {
+fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>) {
     if batch.is_empty() {
         return;
     }
@@ -344,10 +343,8 @@ fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<(i64, Te
         let tx = conn.transaction()?;
         {
             let mut st = tx.prepare_cached(insert)?;
-            for (run_id, row) in batch.iter() {
-                let mut values = vec![rusqlite::types::Value::Integer(*run_id)];
-                values.extend(row.values().into_iter().map(sql_value));
-                st.execute(rusqlite::params_from_iter(values))?;
+            for tick in batch.iter() {
+                st.execute(rusqlite::params_from_iter(tick.values().into_iter().map(sql_value)))?;
             }
         }
         tx.commit()
@@ -361,7 +358,7 @@ fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<(i64, Te
 fn handle(conn: &Connection, msg: StorageMsg) {
     let now = unix_now();
     match msg {
-        StorageMsg::Telemetry { .. } => {}
+        StorageMsg::Telemetry(_) => {}
         StorageMsg::CreateRun { path_id, config, calibration, reply } => {
             let r = serde_json::to_string(&config)
                 .map_err(|e| StorageError::Schema(e.to_string()))

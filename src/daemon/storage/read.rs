@@ -6,7 +6,7 @@ use rusqlite::{Connection, OptionalExtension, params};
 use super::{CalibrationRecord, PathRecord, RunRecord};
 use crate::control::metrics::TrackingMetrics;
 use crate::control::run::RunState;
-use crate::telemetry::{ColumnValue, TelemetryRow};
+use crate::telemetry::{ColumnValue, Tick};
 
 /// All runs, newest first (metrics as stored).
 pub fn list_runs(conn: &Connection, limit: i64) -> rusqlite::Result<Vec<RunRecord>> {
@@ -62,27 +62,28 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
 }
 
 /// A run's telemetry, in time order.
-pub fn telemetry(conn: &Connection, run_id: i64) -> rusqlite::Result<Vec<TelemetryRow>> {
+pub fn telemetry(conn: &Connection, run_id: i64) -> rusqlite::Result<Vec<Tick>> {
     let sql =
-        format!("SELECT {} FROM telemetry WHERE run_id = ?1 ORDER BY t_s", TelemetryRow::COLUMNS.join(", "));
+        format!("SELECT {} FROM telemetry WHERE run_id = ?1 ORDER BY t_s, rowid", Tick::COLUMNS.join(", "));
     let mut st = conn.prepare(&sql)?;
     st.query_map(params![run_id], |r| {
-        let mut values = Vec::with_capacity(TelemetryRow::COLUMNS.len());
-        for i in 0..TelemetryRow::COLUMNS.len() {
+        let mut values = Vec::with_capacity(Tick::COLUMNS.len());
+        for i in 0..Tick::COLUMNS.len() {
             values.push(match r.get::<_, Value>(i)? {
                 Value::Integer(n) => ColumnValue::Int(n),
                 Value::Real(x) => ColumnValue::Real(x),
-                Value::Null => ColumnValue::Real(f64::NAN),
-                _ => return Err(bad_column(i)),
+                Value::Null => ColumnValue::Null,
+                Value::Text(t) => ColumnValue::Text(t),
+                Value::Blob(_) => return Err(bad_column(i)),
             });
         }
-        TelemetryRow::from_values(&values).ok_or_else(|| bad_column(0))
+        Tick::from_values(values).ok_or_else(|| bad_column(0))
     })?
     .collect()
 }
 
 fn bad_column(i: usize) -> rusqlite::Error {
-    let what = TelemetryRow::COLUMNS.get(i).copied().unwrap_or("?");
+    let what = Tick::COLUMNS.get(i).copied().unwrap_or("?");
     rusqlite::Error::FromSqlConversionFailure(
         i,
         rusqlite::types::Type::Null,
@@ -183,9 +184,9 @@ mod tests {
         let first = runs.iter().find(|r| r.id == 1).unwrap();
         assert_eq!(first.state, RunState::Completed);
         assert_eq!(first.controller, crate::control::controller::ControllerKind::LagPlus);
-        assert!(first.metrics.metrics.duration_s > 3.0, "{:?}", first.metrics);
-        assert!(first.metrics.metrics.iae_mm_s > 0.0, "the renamed integral kept its value");
-        assert_eq!(first.metrics.iae, first.metrics.metrics.iae_mm_s, "and its old name says the same");
+        assert!(first.metrics.duration_s > 3.0, "{:?}", first.metrics);
+        assert!(first.metrics.iae_mm_s > 0.0, "the renamed integral kept its value");
+        assert_eq!(first.metrics.iae, first.metrics.iae_mm_s, "and its old name says the same");
         assert!(first.config.pos_kp > 0.0, "the nested gains moved to the top: {:?}", first.config);
         let rows = telemetry(&conn, 1).unwrap();
         assert!(rows.len() > 200, "{} rows", rows.len());

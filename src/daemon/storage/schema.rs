@@ -76,6 +76,19 @@ const MIGRATIONS: &[M<'static>] = &[
              '$.gains')
            WHERE json_type(config, '$.gains') = 'object';",
     ),
+    // 6: a telemetry row is the published tick (`telemetry::Tick`): the
+    // loop's clock beside the run's, and the tick's other fields.
+    M::up(
+        "ALTER TABLE telemetry RENAME COLUMN t_s TO run_t_s;
+         ALTER TABLE telemetry ADD COLUMN t_s REAL NOT NULL DEFAULT 0;
+         UPDATE telemetry SET t_s = run_t_s;
+         ALTER TABLE telemetry ADD COLUMN rotating INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE telemetry ADD COLUMN estop INTEGER NOT NULL DEFAULT 0;
+         ALTER TABLE telemetry ADD COLUMN link_state TEXT NOT NULL DEFAULT 'ready';
+         ALTER TABLE telemetry ADD COLUMN sample_seq INTEGER;
+         DROP INDEX IF EXISTS telemetry_run;
+         CREATE INDEX telemetry_run ON telemetry (run_id, t_s);",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.

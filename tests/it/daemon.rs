@@ -6,7 +6,7 @@
 //! must complete should not be failed by the machine. Link-loss detection
 //! itself is exercised by cutting the link for seconds.
 
-mod support;
+use crate::support;
 
 use std::time::{Duration, Instant};
 
@@ -57,9 +57,9 @@ fn upload_run_stream_complete_and_download() {
     let with_run: Vec<&Value> = msgs.iter().filter(|m| m["run_id"] == id).collect();
     assert!(!with_run.is_empty(), "no tick carried the run id");
     for m in &with_run {
-        assert!(m["pose"]["x_mm"].is_number() && m["pose"]["heading_deg"].is_number());
-        assert!(m["ref"]["x_mm"].is_number() && m["error_mm"].is_number());
-        assert_eq!(m["wheels"]["pwm"].as_array().unwrap().len(), 4);
+        assert!(m["x_mm"].is_number() && m["heading_deg"].is_number());
+        assert!(m["ref_x_mm"].is_number() && m["error_mm"].is_number() && m["run_t_s"].is_number());
+        assert!((1..=4).all(|w| m[format!("pwm{w}")].is_number()), "{m}");
         assert_eq!(m["link_state"], "ready");
     }
     let ts: Vec<f64> = msgs.iter().map(|m| m["t_s"].as_f64().unwrap()).collect();
@@ -77,7 +77,7 @@ fn upload_run_stream_complete_and_download() {
     assert_eq!(code, 200);
     let csv = String::from_utf8(csv).unwrap();
     let mut lines = csv.lines();
-    assert!(lines.next().unwrap().starts_with("t_s,x_mm,y_mm,heading_deg"));
+    assert!(lines.next().unwrap().starts_with("t_s,run_id,run_t_s,x_mm,y_mm,heading_deg"));
     let rows = lines.count();
     assert!(rows > 100, "{rows} telemetry rows");
     let (code, nd) = d.get_raw(&format!("/api/runs/{id}/telemetry?format=ndjson"));

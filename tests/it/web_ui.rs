@@ -7,7 +7,7 @@
 //! Needs Debian's `chromium` and `chromium-driver`; `tests/run.sh` installs
 //! them. Paths can be overridden with `CHROMIUM` and `CHROMEDRIVER`.
 
-mod support;
+use crate::support;
 
 use std::net::TcpListener;
 use std::path::PathBuf;

@@ -3,7 +3,7 @@
 //! that description the 8 is tracked; with the wrong one the supervisor
 //! stops the run before the robot drives off.
 
-mod support;
+use crate::support;
 
 use std::sync::Arc;
 use std::time::Duration;

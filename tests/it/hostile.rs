@@ -3,7 +3,7 @@
 //! requests go over plain TCP, so nothing a client library fixes for us
 //! hides a problem.
 
-mod support;
+use crate::support;
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
@@ -289,7 +289,7 @@ fn faults_gate_starts_and_recovery_is_automatic() {
     let s =
         d.wait_for("/api/status", Duration::from_secs(3), |s| !s["faults"].as_array().unwrap().is_empty());
     assert!(s["faults"].to_string().contains("mouse 2 is not reporting"), "{s}");
-    assert_eq!(s["mice"]["timeout"][1], true);
+    assert_eq!(s["mice"]["mouse2"]["timeout"], true);
     let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
     assert_eq!(code, 409, "{v}");
     assert!(v["error"].as_str().unwrap().contains("mouse 2"), "{v}");

@@ -2,7 +2,7 @@
 //! reader, replayed through the code exactly, and replayed with another
 //! mouse spacing, which changes the heading the way the geometry says.
 
-mod support;
+use crate::support;
 
 use std::time::Duration;
 
@@ -10,12 +10,9 @@ use mwr::dash::replay::{read, replay};
 use mwr::robot::RobotDescription;
 use support::{Daemon, temp_dir};
 
-/// Runs an 8 on the twin and returns its recording, its duration and the
-/// control periods the loop missed meanwhile (a host that pauses the VM
-/// takes ticks away; they are counted, not hidden).
-fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64, u64) {
-    let missed = || d.get("/api/status").1["loop"]["missed_ticks"].as_u64().unwrap();
-    let missed_before = missed();
+/// Runs an 8 on the twin and returns its recording and the run's record
+/// and telemetry rows (what the run itself recorded).
+fn recorded_eight(d: &Daemon) -> (Vec<u8>, serde_json::Value, usize) {
     let (code, p) =
         d.send("POST", "/api/paths", r#"{"name":"eight","preset":{"kind":"eight","size_mm":100}}"#);
     assert_eq!(code, 201, "{p}");
@@ -29,25 +26,24 @@ fn recorded_eight(d: &Daemon) -> (Vec<u8>, f64, u64) {
     assert_eq!(r["state"], "completed", "{r}");
     let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
     assert_eq!(code, 200);
-    (bytes, r["metrics"]["duration_s"].as_f64().unwrap(), missed() - missed_before)
+    let (_, rows) = d.get_raw(&format!("/api/runs/{id}/telemetry?format=ndjson"));
+    let rows = String::from_utf8(rows).unwrap().lines().count();
+    (bytes, r, rows)
 }
 
 #[test]
 fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_heading() {
     let d = Daemon::start(&temp_dir("recording"), &["--stale-ms", "250"]);
-    let (bytes, duration_s, missed) = recorded_eight(&d);
+    let (bytes, run, rows) = recorded_eight(&d);
+    let id = run["id"].as_i64().unwrap();
 
-    // The mcap crate's reader: every topic, with its schema, counted.
+    // The mcap crate's reader: every topic, with its schema, read message by message.
     let summary = mcap::Summary::read(&bytes).unwrap().expect("a finished file has a summary");
-    let stats = summary.stats.as_ref().expect("statistics");
-    let count = |topic: &str| {
-        let (id, ch) =
-            summary.channels.iter().find(|(_, c)| c.topic == topic).unwrap_or_else(|| panic!("{topic}"));
-        (
-            stats.channel_message_counts.get(id).copied().unwrap_or(0),
-            ch.schema.as_ref().map(|s| s.name.clone()),
-        )
-    };
+    let schemas: std::collections::BTreeMap<String, String> = summary
+        .channels
+        .values()
+        .map(|c| (c.topic.clone(), c.schema.as_ref().map(|s| s.name.clone()).unwrap_or_default()))
+        .collect();
     for (topic, schema) in [
         ("/mwr/pose", "foxglove.PoseInFrame"),
         ("/tf", "foxglove.FrameTransform"),
@@ -55,32 +51,35 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
         ("/mwr/scene/path", "foxglove.SceneUpdate"),
         ("/mwr/scene/trail", "foxglove.SceneUpdate"),
         ("/mwr/scene/reference", "foxglove.SceneUpdate"),
-        ("/mwr/error", "mwr.Error"),
-        ("/mwr/wheels", "mwr.Wheels"),
-        ("/mwr/mice", "mwr.Mice"),
-        ("/mwr/link", "mwr.Link"),
-        ("/mwr/loop", "mwr.Loop"),
-        ("/mwr/run", "mwr.RunState"),
-        ("/mcu/sample", "mwr.Sample"),
-        ("/mcu/command", "mwr.HostMsg"),
-        ("/mwr/replay/start", "mwr.RunStart"),
-        ("/mwr/replay/tick", "mwr.TickRow"),
+        ("/mwr/tick", "mwr.Tick"),
+        ("/mwr/status", "mwr.Status"),
+        ("/mcu/sample", "mwr.SampleJson"),
+        ("/mcu/command", "mwr.CommandJson"),
+        ("/mwr/replay/start", "mwr.ReplayStart"),
         ("/mwr/replay/end", "mwr.RunEnd"),
     ] {
-        let (n, s) = count(topic);
-        assert!(n > 0, "{topic} is empty");
-        assert_eq!(s.as_deref(), Some(schema), "{topic}");
+        assert_eq!(schemas.get(topic).map(String::as_str), Some(schema), "{topic} in {schemas:?}");
     }
-    // One pose per 15 ms tick (but none for a period the loop missed) and
-    // one sample per 5 ms, over the run.
-    let near = |n: u64, expected: f64| (n as f64 / expected - 1.0).abs() <= 0.02;
-    let (poses, _) = count("/mwr/pose");
-    let (samples, _) = count("/mcu/sample");
-    assert!(
-        near(poses, duration_s / 0.015 - missed as f64),
-        "{poses} poses over {duration_s} s, {missed} missed"
-    );
-    assert!(near(samples, duration_s / 0.005), "{samples} samples over {duration_s} s");
+    // Counted against what the run itself recorded, not the clock: one
+    // tick of the run per telemetry row, and every sample of its sequence
+    // but those it lost.
+    let (mut run_ticks, mut seqs) = (0, Vec::new());
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let v: serde_json::Value = match m.channel.topic.as_str() {
+            "/mwr/tick" | "/mcu/sample" => serde_json::from_slice(&m.data).unwrap(),
+            _ => continue,
+        };
+        if m.channel.topic == "/mwr/tick" && v["run_id"] == id {
+            run_ticks += 1;
+        } else if m.channel.topic == "/mcu/sample" {
+            seqs.push(v["seq"].as_u64().unwrap());
+        }
+    }
+    assert_eq!(run_ticks, rows, "one recorded tick per telemetry row");
+    let span = seqs.last().unwrap() - seqs[0] + 1;
+    let lost = run["samples_lost"].as_u64().unwrap();
+    assert_eq!(seqs.len() as u64 + lost, span, "{} samples, {lost} lost, a sequence of {span}", seqs.len());
     let names: Vec<_> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
     for a in ["robot.json", "calibration.json", "path.json"] {
         assert!(names.iter().any(|n| n == a), "{a} attached: {names:?}");
@@ -90,8 +89,7 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
     // Replayed through the same code: every pose reproduced.
     let rec = read(&bytes).unwrap();
     let exact = replay(&rec, None);
-    // Every tick that drove has a row; the tick that ended the run has a pose only.
-    assert!((poses - 1..=poses).contains(&(exact.ticks as u64)), "{} rows, {poses} poses", exact.ticks);
+    assert_eq!(exact.ticks, rows, "every tick of the run compared");
     assert!(exact.max_position_diff_mm <= 1e-9, "{} mm", exact.max_position_diff_mm);
     assert!(exact.max_heading_diff_deg <= 1e-9);
     assert!(exact.fault.is_none(), "{:?}", exact.fault);

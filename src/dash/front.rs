@@ -1,0 +1,284 @@
+//! The Foxglove port's front door: it reads each connection's upgrade
+//! request and hands the connection to the SDK's server, which listens on a
+//! private loopback port behind it.
+//!
+//! Why a door of our own: the `foxglove` crate's server accepts only the
+//! subprotocol names `foxglove.sdk.v1` and `foxglove.sdk.v1.1` and answers
+//! anything else with a bare `400` and a log line that says only "handshake
+//! failed". The protocol it speaks under `foxglove.sdk.v1` is the one
+//! older clients know as `foxglove.websocket.v1` (Lichtblick before 1.21,
+//! every tool on `@foxglove/ws-protocol` ≤ 0.8 by default), so the door
+//! offers the server the new name and answers the client with the old one;
+//! a client that offers neither gets a `400` whose body, and the daemon's
+//! log, say which apps and versions work. It also bounds what a connection
+//! may cost before it is a WebSocket: a request head of at most
+//! [`MAX_HEAD`] bytes, read within [`HANDSHAKE_TIMEOUT`], and at most
+//! [`MAX_CONNECTIONS`] connections at once.
+
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::time::Duration;
+
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::net::{TcpListener, TcpStream};
+use tokio::task::JoinSet;
+
+/// The subprotocol names the SDK's server accepts.
+pub const SDK_SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
+/// The same protocol's name before the SDK renamed it.
+pub const OLD_SUBPROTOCOL: &str = "foxglove.websocket.v1";
+/// The apps that connect, for the log and the `400`'s body.
+pub const WHICH_APPS: &str = "the Foxglove app (app.foxglove.dev or desktop, current), Lichtblick 1.21 or later \
+     (foxglove.sdk.v1; earlier Lichtblick releases connect too, under foxglove.websocket.v1), and tools on \
+     @foxglove/ws-protocol";
+
+/// Longest request head read before the connection is refused.
+pub const MAX_HEAD: usize = 16 * 1024;
+/// Time a client has to send its request head.
+pub const HANDSHAKE_TIMEOUT: Duration = Duration::from_secs(5);
+/// Connections served at once; more are refused with `503`.
+pub const MAX_CONNECTIONS: usize = 32;
+
+/// What the door decided about one request.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Offer {
+    /// The client offers a name the server takes: passed on as it is.
+    Current,
+    /// The client offers only the old name: renamed on the way in and back.
+    Old,
+    /// Neither: refused, with what the client offered (empty: no header).
+    Unsupported(Vec<String>),
+}
+
+/// The subprotocols a request head offers, in order.
+pub fn offered(head: &str) -> Vec<String> {
+    head.split("\r\n")
+        .skip(1)
+        .filter_map(|line| line.split_once(':'))
+        .filter(|(name, _)| name.trim().eq_ignore_ascii_case("sec-websocket-protocol"))
+        .flat_map(|(_, value)| value.split(','))
+        .map(|p| p.trim().to_string())
+        .filter(|p| !p.is_empty())
+        .collect()
+}
+
+/// What to do with a request that offers `protocols`.
+pub fn classify(protocols: &[String]) -> Offer {
+    if protocols.iter().any(|p| SDK_SUBPROTOCOLS.contains(&p.as_str())) {
+        Offer::Current
+    } else if protocols.iter().any(|p| p == OLD_SUBPROTOCOL) {
+        Offer::Old
+    } else {
+        Offer::Unsupported(protocols.to_vec())
+    }
+}
+
+/// `head` with every `Sec-WebSocket-Protocol` header replaced by one that
+/// offers `to`.
+pub fn rename_offer(head: &str, to: &str) -> String {
+    let mut out = String::with_capacity(head.len());
+    let mut renamed = false;
+    for (i, line) in head.split("\r\n").enumerate() {
+        let is_protocol = i > 0
+            && line
+                .split_once(':')
+                .is_some_and(|(n, _)| n.trim().eq_ignore_ascii_case("sec-websocket-protocol"));
+        if is_protocol {
+            if !renamed {
+                out.push_str("Sec-WebSocket-Protocol: ");
+                out.push_str(to);
+                out.push_str("\r\n");
+                renamed = true;
+            }
+            continue;
+        }
+        out.push_str(line);
+        out.push_str("\r\n");
+    }
+    // `split` yields an empty piece after each CRLF; the head keeps its end.
+    out.truncate(out.len() - 2);
+    out
+}
+
+/// Where the request head ends (just past its blank line), if it has.
+fn head_end(buf: &[u8]) -> Option<usize> {
+    buf.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4)
+}
+
+/// The plain-text reply that refuses a connection.
+fn refusal(status: &str, body: &str) -> String {
+    format!(
+        "HTTP/1.1 {status}\r\nContent-Type: text/plain; charset=utf-8\r\nContent-Length: {}\r\nConnection: close\r\n\r\n{body}",
+        body.len()
+    )
+}
+
+/// Why a connection did not become a WebSocket.
+#[derive(Debug, thiserror::Error)]
+enum DoorError {
+    #[error("no request head within {0:?}")]
+    Timeout(Duration),
+    #[error("the request head is over {MAX_HEAD} bytes")]
+    TooLarge,
+    #[error("the connection closed before its request head ended")]
+    Closed,
+    #[error("the request head is not UTF-8")]
+    NotText,
+    #[error(transparent)]
+    Io(#[from] std::io::Error),
+}
+
+/// Reads up to and including the blank line; returns the head and any
+/// bytes read past it.
+async fn read_head<S: AsyncRead + Unpin>(s: &mut S) -> Result<(String, Vec<u8>), DoorError> {
+    let mut buf = Vec::with_capacity(1024);
+    let mut chunk = [0u8; 2048];
+    loop {
+        let n = s.read(&mut chunk).await?;
+        if n == 0 {
+            return Err(DoorError::Closed);
+        }
+        buf.extend_from_slice(&chunk[..n]);
+        if let Some(end) = head_end(&buf) {
+            let rest = buf.split_off(end);
+            let head = String::from_utf8(buf).map_err(|_| DoorError::NotText)?;
+            return Ok((head, rest));
+        }
+        if buf.len() > MAX_HEAD {
+            return Err(DoorError::TooLarge);
+        }
+    }
+}
+
+/// The door: accepts on `listener`, serves each connection through
+/// `upstream` (the SDK's server), until the task is aborted (which drops
+/// every connection with it).
+pub async fn serve(listener: TcpListener, upstream: SocketAddr) {
+    let open = Arc::new(AtomicUsize::new(0));
+    let mut connections = JoinSet::new();
+    loop {
+        let (mut client, peer) = match listener.accept().await {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::warn!(error = %e, "foxglove: accept failed");
+                tokio::time::sleep(Duration::from_millis(50)).await;
+                continue;
+            }
+        };
+        while connections.try_join_next().is_some() {}
+        if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
+            tracing::warn!(%peer, limit = MAX_CONNECTIONS, "foxglove: refused a connection: the limit is reached");
+            let reply = refusal("503 Service Unavailable", "mwr: too many Foxglove connections at once\n");
+            connections.spawn(async move {
+                let _ = client.write_all(reply.as_bytes()).await;
+            });
+            continue;
+        }
+        open.fetch_add(1, Ordering::Relaxed);
+        let open = open.clone();
+        connections.spawn(async move {
+            if let Err(e) = connection(client, peer, upstream).await {
+                tracing::info!(%peer, error = %e, "foxglove: a connection ended before it was a WebSocket");
+            }
+            open.fetch_sub(1, Ordering::Relaxed);
+        });
+    }
+}
+
+/// One connection: its head read and judged, then bytes both ways.
+async fn connection(mut client: TcpStream, peer: SocketAddr, upstream: SocketAddr) -> Result<(), DoorError> {
+    let (head, rest) = tokio::time::timeout(HANDSHAKE_TIMEOUT, read_head(&mut client))
+        .await
+        .map_err(|_| DoorError::Timeout(HANDSHAKE_TIMEOUT))??;
+    let offer = classify(&offered(&head));
+    let rename = offer == Offer::Old;
+    let head = match offer {
+        Offer::Current => head,
+        Offer::Old => {
+            tracing::info!(
+                %peer,
+                "foxglove: a client offered only {OLD_SUBPROTOCOL} (Lichtblick before 1.21, @foxglove/ws-protocol \
+                 0.8 by default): serving it the same protocol, which the SDK calls foxglove.sdk.v1"
+            );
+            rename_offer(&head, SDK_SUBPROTOCOLS[1])
+        }
+        Offer::Unsupported(p) => {
+            let offered = if p.is_empty() { "none".to_string() } else { p.join(", ") };
+            tracing::warn!(
+                %peer,
+                %offered,
+                "foxglove: refused a client that offers no Foxglove subprotocol; {WHICH_APPS} connect"
+            );
+            let body = format!(
+                "mwr's Foxglove server speaks the Foxglove WebSocket protocol ({}, or {OLD_SUBPROTOCOL}); this \
+                 request offered {offered}. Connect with {WHICH_APPS}.\n",
+                SDK_SUBPROTOCOLS[1]
+            );
+            client.write_all(refusal("400 Bad Request", &body).as_bytes()).await?;
+            return Ok(());
+        }
+    };
+    let mut server = TcpStream::connect(upstream).await?;
+    server.write_all(head.as_bytes()).await?;
+    server.write_all(&rest).await?;
+    if rename {
+        // The server's answer names the protocol it chose; the client must
+        // hear the name it offered.
+        let (answer, rest) = read_head(&mut server).await?;
+        let answer = rename_offer(&answer, OLD_SUBPROTOCOL);
+        client.write_all(answer.as_bytes()).await?;
+        client.write_all(&rest).await?;
+    }
+    pipe(client, server).await;
+    Ok(())
+}
+
+/// Copies both ways until either side closes.
+async fn pipe<A, B>(mut a: A, mut b: B)
+where
+    A: AsyncRead + AsyncWrite + Unpin,
+    B: AsyncRead + AsyncWrite + Unpin,
+{
+    let _ = tokio::io::copy_bidirectional(&mut a, &mut b).await;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const OLD: &str = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nSec-WebSocket-Protocol: foxglove.websocket.v1\r\n\
+                       Upgrade: websocket\r\n\r\n";
+
+    #[test]
+    fn reads_every_offered_name() {
+        let head = "GET / HTTP/1.1\r\nsec-websocket-protocol: a, foxglove.sdk.v1\r\nSEC-WEBSOCKET-PROTOCOL: b\r\n\r\n";
+        assert_eq!(offered(head), ["a", "foxglove.sdk.v1", "b"]);
+        assert_eq!(classify(&offered(head)), Offer::Current);
+        assert_eq!(classify(&offered(OLD)), Offer::Old);
+        assert_eq!(classify(&offered("GET / HTTP/1.1\r\nHost: x\r\n\r\n")), Offer::Unsupported(vec![]));
+        assert_eq!(classify(&["foxglove.sdk.v2".into()]), Offer::Unsupported(vec!["foxglove.sdk.v2".into()]));
+    }
+
+    #[test]
+    fn renames_the_offer_and_keeps_the_rest() {
+        let renamed = rename_offer(OLD, "foxglove.sdk.v1");
+        assert_eq!(
+            renamed,
+            "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nSec-WebSocket-Protocol: foxglove.sdk.v1\r\nUpgrade: websocket\r\n\r\n"
+        );
+        assert_eq!(head_end(renamed.as_bytes()), Some(renamed.len()));
+        assert_eq!(offered(&renamed), ["foxglove.sdk.v1"]);
+    }
+
+    #[tokio::test]
+    async fn refuses_an_endless_head() {
+        let (mut a, mut b) = tokio::io::duplex(64 * 1024);
+        let writer = tokio::spawn(async move {
+            let _ = a.write_all(b"GET / HTTP/1.1\r\n").await;
+            let _ = a.write_all(&vec![b'x'; MAX_HEAD + 10]).await;
+        });
+        assert!(matches!(read_head(&mut b).await, Err(DoorError::TooLarge)));
+        writer.abort();
+    }
+}

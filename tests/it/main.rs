@@ -1,0 +1,26 @@
+//! The integration tests, in one binary: built once, linked once, and run
+//! two at a time across all the modules (each module is what was a test
+//! file of its own).
+//!
+//! - [`daemon`]: `mwr serve` over real HTTP and WebSocket.
+//! - [`hostile`]: the daemon against a hostile tester.
+//! - [`recording`]: runs recorded as MCAP and replayed.
+//! - [`bringup`]: the bring-up against miswired twins.
+//! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin.
+//! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
+//! - [`web_ui`]: the web UI in a real headless Chromium.
+
+mod support;
+
+mod battery;
+mod bench;
+mod bringup;
+mod calibration;
+mod closed_loop;
+mod daemon;
+mod endings;
+mod hostile;
+mod recording;
+mod sim_pty;
+mod twin;
+mod web_ui;
