@@ -3,6 +3,7 @@
 //! in `docs/method.md`.
 //!
 //! - [`geometry`], [`robot`]: conventions and kinematics, written once.
+//! - [`access`]: who may talk to the daemon (Host, Origin, token), for every port.
 //! - [`control`]: the method, sans-IO.
 //! - [`session`]: the host side of the wire protocol, sans-IO.
 //! - [`supervisor`]: every decision about faults, jobs and the link, sans-IO.
@@ -19,6 +20,7 @@
 //! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
 
+pub mod access;
 pub mod bench;
 pub mod calibrate;
 pub mod control;

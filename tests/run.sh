@@ -5,8 +5,9 @@
 # chromium-driver, nodejs and npm; Rust's thumbv6m-none-eabi target; the npm
 # and PyPI tools the checks run), builds everything once in release — the
 # same feature set `cargo build --release` uses, so nothing it built is
-# built again — and runs the tests. Downloads and the firmware build run
-# beside the host build; each step prints how long it took.
+# built again — and runs the tests. Downloads run beside the host build,
+# the firmware build beside the tests, the checks against a daemon side by
+# side; each step prints how long it took.
 set -eu
 cd "$(dirname "$0")/.."
 mkdir -p target
@@ -29,27 +30,66 @@ if [ -n "$missing" ]; then
     step "apt-get install$missing" "$s"
 fi
 
-# In the background while the host builds: the firmware for Cortex-M0 (the
-# paper's MCU class) and for the Raspberry Pi Pico (its own workspace), and
-# the npm and PyPI tools. Each writes a log; its result is read below.
+# In the background while the host builds: the npm and PyPI tools (mostly
+# downloads). Each background step writes a log; its result is read below.
+fs=$(date +%s)
+sh tests/tools.sh >target/tools.log 2>&1 &
+tools=$!
+
+# The host build gets both cores: it is the longest step.
+s=$(date +%s)
+cargo test --workspace --release --no-run
+step "cargo test --no-run (host build)" "$s"
+
+# The firmware for Cortex-M0 (the paper's MCU class) and for the Raspberry
+# Pi Pico (its own workspace) builds beside the tests, which spend most of
+# their time waiting on the twin's real-time runs.
 fs=$(date +%s)
 (
     if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
         || rustup target add thumbv6m-none-eabi >/dev/null 2>&1; then
-        cargo build -q -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release \
+        # Its own target directory: cargo locks a build directory for the
+        # whole of a command, and `cargo test` holds the host's meanwhile.
+        CARGO_TARGET_DIR=target/firmware-core \
+            cargo build -q -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release \
             && (cd firmware-proto/rp2040 && cargo build -q --release) && echo built
     else
         echo "rustup could not add the target"
     fi
 ) >target/firmware-build.log 2>&1 &
 firmware=$!
-sh tests/tools.sh >target/tools.log 2>&1 &
-tools=$!
+
+wait $tools || true
+cat target/tools.log
+step "npm and PyPI tools (beside the host build)" "$t0"
 
 s=$(date +%s)
-cargo test --workspace --release --no-run
-step "cargo test --no-run (host build)" "$s"
+cargo test --workspace --release
+step "cargo test" "$s"
 
+# The checks against a daemon: each starts its own on free ports with its
+# own data directory, so they run side by side; their output is printed
+# in order.
+s=$(date +%s)
+checks="api_contract python_client readme_curl foxglove_client mcap_reader lichtblick_parser"
+for check in $checks; do
+    (
+        c0=$(date +%s)
+        if sh "tests/$check.sh" >"target/check-$check.log" 2>&1; then r=ok; else r=FAILED; fi
+        echo "$r $(($(date +%s) - c0))" >"target/check-$check.result"
+    ) &
+done
+wait
+failed=""
+for check in $checks; do
+    cat "target/check-$check.log"
+    read -r r took <"target/check-$check.result"
+    printf 'tests/run.sh: %-44s %4d s %s\n' "$check" "$took" "$r"
+    [ "$r" = ok ] || failed="$failed $check"
+done
+step "the checks (side by side)" "$s"
+
+s=$(date +%s)
 wait $firmware || true
 case "$(tail -n 1 target/firmware-build.log)" in
     built)
@@ -63,22 +103,13 @@ case "$(tail -n 1 target/firmware-build.log)" in
         ;;
     *)
         cat target/firmware-build.log
-        echo "tests/run.sh: the firmware build failed"
-        exit 1
+        failed="$failed firmware-build"
         ;;
 esac
-step "firmware builds (beside the host build)" "$fs"
-wait $tools || true
-cat target/tools.log
-step "npm and PyPI tools (beside the host build)" "$fs"
-
-s=$(date +%s)
-cargo test --workspace --release
-step "cargo test" "$s"
-
-for check in api_contract python_client readme_curl foxglove_client mcap_reader lichtblick_parser; do
-    s=$(date +%s)
-    sh "tests/$check.sh"
-    step "$check" "$s"
-done
+step "firmware builds (beside the tests; waited)" "$s"
+step "firmware builds (started after the host build)" "$fs"
+if [ -n "$failed" ]; then
+    echo "tests/run.sh: FAILED:$failed"
+    exit 1
+fi
 step "all" "$t0"

@@ -90,7 +90,12 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         });
     let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
     let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(colour);
-    tracing_subscriber::registry().with(fmt.with_filter(filter)).init();
+    // A client can make the SDK's server log a line per message it sends:
+    // those lines have a budget (mwr::dash::log_budget).
+    let budget = mwr::dash::log_budget::SdkBudget;
+    // The budget after the level filter: only lines that would be written spend it.
+    use tracing_subscriber::filter::FilterExt;
+    tracing_subscriber::registry().with(fmt.with_filter(filter.and(budget))).init();
 }
 
 impl Cli {

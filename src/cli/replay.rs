@@ -46,7 +46,7 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
         a.speed
     );
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
-    let rec = read(&bytes).with_context(|| format!("{}", a.file.display()))?;
+    let rec = read(&bytes).with_context(|| format!("{} is not a readable recording", a.file.display()))?;
     let robot = a.robot.as_ref().map(|p| super::robot::read(p)).transpose()?;
     if rec.truncated {
         eprintln!("mwr: {} ends early (cut short by a crash?): replaying what it holds", a.file.display());
@@ -115,7 +115,7 @@ async fn republish(
     report: &ReplayReport,
 ) -> anyhow::Result<()> {
     use std::sync::atomic::Ordering;
-    let server = LiveServer::start(addr, "mwr replay").await?;
+    let server = LiveServer::start(addr, "mwr replay", Default::default()).await?;
     println!("Foxglove: open ws://{}:{} (replaying at {speed}×; Ctrl-C stops)", server.ip(), server.port());
     if wait {
         println!("waiting for a Foxglove client to connect");

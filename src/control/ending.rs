@@ -10,12 +10,16 @@
 //!   wheels buzz and hunt, pulsing forward and back across the target.
 //! - **Completed, in tolerance**: within tolerance and stopped (speed below
 //!   [`STOPPED_MM_S`]) for `settle_s`.
-//! - **Completed, stalled**: not in tolerance, but no motion beyond the
-//!   mice's noise ([`STALL_MOTION_MM`]) for `stall_s` while the commands
-//!   stopped growing — the wheel commands sit inside the dead zones, or the
-//!   error stopped shrinking. A P controller has a steady-state error (the
-//!   paper says so); that is an ending, not a failure, and `final_error_mm`
-//!   says how far from the end it stopped.
+//! - **Stalled**: not in tolerance, but no motion beyond the mice's noise
+//!   ([`STALL_MOTION_MM`]) for `stall_s` while the commands stopped growing
+//!   — the wheel commands sit inside the dead zones, or the error stopped
+//!   shrinking. A P controller has a steady-state error (the paper says
+//!   so): within the arrival radius `stall_accept_mm` of the end that is
+//!   **completed, stalled** (`final_error_mm` says how far from the end it
+//!   stopped). Farther away the robot did not arrive, whatever the
+//!   reference did — with the step reference the reference sits at the end
+//!   from the first tick, so a stall anywhere on the way would otherwise
+//!   pass for an arrival: that is **failed**, at once, not at the timeout.
 //! - **Failed, timeout** only for a robot that is still moving or
 //!   oscillating when the run's time is up, and the reason says which.
 
@@ -44,8 +48,10 @@ pub struct EndingConfig {
     pub tolerance_mm: f64,
     /// In tolerance and stopped this long completes, s.
     pub settle_s: f64,
-    /// Not moving this long (commands not growing) completes as stalled, s.
+    /// Not moving this long (commands not growing) is a stall, s.
     pub stall_s: f64,
+    /// A stall within this distance of the end completes; farther, it fails, mm.
+    pub stall_accept_mm: f64,
     /// Time limit, s.
     pub timeout_s: f64,
 }
@@ -134,7 +140,15 @@ impl Ending {
             if (pos - p0).norm() > STALL_MOTION_MM || command > c0 * (1.0 + COMMAND_GROWTH) + 0.05 {
                 self.anchor = Some((pos, t_s, command));
             } else if t_s - t0 >= self.cfg.stall_s {
-                return Some(Outcome::Completed(Settled::Stalled));
+                if d_end <= self.cfg.stall_accept_mm {
+                    return Some(Outcome::Completed(Settled::Stalled));
+                }
+                return Some(Outcome::Failed(format!(
+                    "stalled {d_end:.1} mm from the end (arrival radius {:.1} mm): the wheel commands \
+                     sit in the dead zones or a wheel does not drive — calibrate \
+                     (mwr calibrate), or check the wiring (mwr doctor)",
+                    self.cfg.stall_accept_mm
+                )));
             }
         }
         if t_s > self.cfg.timeout_s {
@@ -179,7 +193,13 @@ mod tests {
     use super::*;
 
     fn ending() -> Ending {
-        Ending::new(EndingConfig { tolerance_mm: 3.0, settle_s: 0.3, stall_s: 2.0, timeout_s: 30.0 })
+        Ending::new(EndingConfig {
+            tolerance_mm: 3.0,
+            settle_s: 0.3,
+            stall_s: 2.0,
+            stall_accept_mm: 5.0,
+            timeout_s: 30.0,
+        })
     }
 
     #[test]
@@ -217,6 +237,20 @@ mod tests {
         }
         assert_eq!(out, Some(Outcome::Completed(Settled::Stalled)));
         assert!((2.0..2.1).contains(&t), "{t}");
+    }
+
+    #[test]
+    fn a_stall_beyond_the_arrival_radius_fails_at_once() {
+        let mut e = ending();
+        let (mut t, mut out) = (0.0, None);
+        while out.is_none() && t < 30.0 {
+            t += 0.015;
+            out = e.update(t, 0.015, Vec2::new(182.4, 0.0), Vec2::ZERO, true, [5.0, -6.4, -6.4, 5.0]);
+        }
+        let Some(Outcome::Failed(why)) = out else { panic!("{out:?}") };
+        assert!(why.starts_with("stalled 182.4 mm from the end"), "{why}");
+        assert!(why.contains("calibrate") && why.contains("doctor"), "{why}");
+        assert!((2.0..2.1).contains(&t), "failed after {t} s, not at the stall");
     }
 
     #[test]

@@ -2,8 +2,9 @@
 //! whoever owns the clock (the daemon's loop, the lockstep twin).
 //!
 //! How it ends is [`super::ending`]'s business, the same for every
-//! controller: **completed** in tolerance or stalled, **failed** only on a
-//! timeout while still moving or oscillating; it can be **aborted** at any
+//! controller: **completed** in tolerance, or stalled within the arrival
+//! radius; **failed** on a stall farther away, or on a timeout while still
+//! moving or oscillating; it can be **aborted** at any
 //! time. Once it has an outcome it commands zero, and its metrics carry the
 //! final error and how it settled.
 
@@ -47,9 +48,14 @@ pub struct RunConfig {
     #[schema(exclusive_minimum = 0.0, maximum = 60.0)]
     pub settle_s: f64,
     /// After the reference ends, no motion beyond noise for this long (while
-    /// the commands stop growing) ends the run as stalled, s. Default 2.
+    /// the commands stop growing) is a stall, s. Default 2.
     #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub stall_s: f64,
+    /// The arrival radius for a stall, mm: a stall within the larger of
+    /// this and `tolerance_mm` of the end is `completed` with `settled:
+    /// stalled`; farther away it is `failed`. Default 5.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub stall_accept_mm: f64,
     /// Give up after this long, s; `null` = derived from the path's length. Default `null`.
     #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
@@ -79,6 +85,7 @@ impl Default for RunConfig {
             tolerance_mm: 3.0,
             settle_s: 0.3,
             stall_s: 2.0,
+            stall_accept_mm: 5.0,
             timeout_s: None,
             max_lead_mm: DEFAULT_MAX_LEAD_MM,
             battery_compensation: true,
@@ -193,6 +200,7 @@ impl Run {
             tolerance_mm: cfg.tolerance_mm,
             settle_s: cfg.settle_s,
             stall_s: cfg.stall_s,
+            stall_accept_mm: cfg.stall_accept_mm.max(cfg.tolerance_mm),
             timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
         });
         Self {

@@ -142,7 +142,11 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     // Bound here, not in `serve`: a taken port refuses the start before
     // `mwr listening …` is printed.
     let foxglove = match cfg.foxglove {
-        Some(addr) => Some(crate::dash::live::LiveServer::start(addr, "mwr").await?),
+        Some(addr) => {
+            let policy =
+                crate::dash::front::DoorPolicy { allowed: cfg.allowed.clone(), token: cfg.token.clone() };
+            Some(crate::dash::live::LiveServer::start(addr, "mwr", policy).await?)
+        }
         None => None,
     };
     Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults, foxglove })

@@ -14,6 +14,16 @@
 //! may cost before it is a WebSocket: a request head of at most
 //! [`MAX_HEAD`] bytes, read within [`HANDSHAKE_TIMEOUT`], and at most
 //! [`MAX_CONNECTIONS`] connections at once.
+//!
+//! And it applies the API's guards, which the SDK's server has none of
+//! ([`crate::access`]): the `Host` must name this port (421 otherwise: DNS
+//! rebinding), a browser page must be served from this machine, be the
+//! Foxglove web app or be allowed with `--allow-origin` (403; `Origin: null`
+//! too), and with a token set the client must present it (401), as
+//! `Authorization: Bearer …` or, from a browser, `?token=…` in the URL.
+//! Refusals are logged within a [`LogBudget`], and so are the SDK's own
+//! lines ([`super::log_budget::sdk_filter`]), whose suppressed count the
+//! door reports every [`super::log_budget::WINDOW_S`] seconds.
 
 use std::net::SocketAddr;
 use std::sync::Arc;
@@ -23,6 +33,18 @@ use std::time::Duration;
 use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::task::JoinSet;
+
+use super::log_budget::{LogBudget, WINDOW_S, take_sdk_suppressed};
+use crate::access::{Access, Allowed, bearer, query_token, token_ok};
+
+/// Who the door lets in, besides clients on this machine.
+#[derive(Debug, Clone, Default)]
+pub struct DoorPolicy {
+    /// Extra hosts and origins (`--allow-host`, `--allow-origin`).
+    pub allowed: Allowed,
+    /// The daemon's token: required of every client when set.
+    pub token: Option<String>,
+}
 
 /// The subprotocol names the SDK's server accepts.
 pub const SDK_SUBPROTOCOLS: [&str; 2] = ["foxglove.sdk.v1.1", "foxglove.sdk.v1"];
@@ -101,6 +123,57 @@ pub fn rename_offer(head: &str, to: &str) -> String {
     out
 }
 
+/// The value of header `name` in a request head (the first one).
+pub fn header<'h>(head: &'h str, name: &str) -> Option<&'h str> {
+    head.split("\r\n")
+        .skip(1)
+        .filter_map(|line| line.split_once(':'))
+        .find(|(n, _)| n.trim().eq_ignore_ascii_case(name))
+        .map(|(_, v)| v.trim())
+}
+
+/// Why the guards refuse a request: the status line and the reason.
+pub fn refused_by(head: &str, access: &Access, token: Option<&str>) -> Option<(&'static str, String)> {
+    let host = header(head, "host").unwrap_or("");
+    if !access.host_ok(host) {
+        return Some((
+            "421 Misdirected Request",
+            format!(
+                "Host `{host}` is not this Foxglove server ({}); connect to its address or localhost, or start \
+                 mwr with --allow-host",
+                access.bind()
+            ),
+        ));
+    }
+    if let Some(origin) = header(head, "origin")
+        && !access.dashboard_origin(origin)
+    {
+        return Some((
+            "403 Forbidden",
+            format!(
+                "pages of origin `{origin}` may not read the robot; pages served from this machine and the \
+                 Foxglove app may, and --allow-origin adds others"
+            ),
+        ));
+    }
+    if let Some(token) = token {
+        let target = head.split(' ').nth(1).unwrap_or("");
+        let presented = header(head, "authorization")
+            .and_then(bearer)
+            .map(str::to_string)
+            .or_else(|| target.split_once('?').and_then(|(_, q)| query_token(q)));
+        if !presented.is_some_and(|p| token_ok(&p, token)) {
+            return Some((
+                "401 Unauthorized",
+                "this daemon has a token: send `Authorization: Bearer <token>`, or add `?token=<token>` to the \
+                 WebSocket URL"
+                    .to_string(),
+            ));
+        }
+    }
+    None
+}
+
 /// Where the request head ends (just past its blank line), if it has.
 fn head_end(buf: &[u8]) -> Option<usize> {
     buf.windows(4).position(|w| w == b"\r\n\r\n").map(|i| i + 4)
@@ -154,11 +227,25 @@ async fn read_head<S: AsyncRead + Unpin>(s: &mut S) -> Result<(String, Vec<u8>),
 /// The door: accepts on `listener`, serves each connection through
 /// `upstream` (the SDK's server), until the task is aborted (which drops
 /// every connection with it).
-pub async fn serve(listener: TcpListener, upstream: SocketAddr) {
+pub async fn serve(listener: TcpListener, upstream: SocketAddr, policy: DoorPolicy) {
+    let bind = listener.local_addr().unwrap_or(upstream);
+    let door = Arc::new(Door {
+        access: Access::new(bind, policy.allowed),
+        token: policy.token,
+        budget: std::sync::Mutex::new((std::time::Instant::now(), LogBudget::default())),
+    });
     let open = Arc::new(AtomicUsize::new(0));
     let mut connections = JoinSet::new();
+    let mut summary = tokio::time::interval(Duration::from_secs_f64(WINDOW_S));
     loop {
-        let (mut client, peer) = match listener.accept().await {
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            _ = summary.tick() => {
+                door.report_suppressed();
+                continue;
+            }
+        };
+        let (mut client, peer) = match accepted {
             Ok(c) => c,
             Err(e) => {
                 tracing::warn!(error = %e, "foxglove: accept failed");
@@ -168,7 +255,9 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr) {
         };
         while connections.try_join_next().is_some() {}
         if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
-            tracing::warn!(%peer, limit = MAX_CONNECTIONS, "foxglove: refused a connection: the limit is reached");
+            if door.may_log() {
+                tracing::warn!(%peer, limit = MAX_CONNECTIONS, "foxglove: refused a connection: the limit is reached");
+            }
             let reply = refusal("503 Service Unavailable", "mwr: too many Foxglove connections at once\n");
             connections.spawn(async move {
                 let _ = client.write_all(reply.as_bytes()).await;
@@ -177,8 +266,11 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr) {
         }
         open.fetch_add(1, Ordering::Relaxed);
         let open = open.clone();
+        let door = door.clone();
         connections.spawn(async move {
-            if let Err(e) = connection(client, peer, upstream).await {
+            if let Err(e) = connection(client, peer, upstream, &door).await
+                && door.may_log()
+            {
                 tracing::info!(%peer, error = %e, "foxglove: a connection ended before it was a WebSocket");
             }
             open.fetch_sub(1, Ordering::Relaxed);
@@ -186,17 +278,59 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr) {
     }
 }
 
+/// What every connection shares: the guards and the log's budget.
+struct Door {
+    access: Access,
+    token: Option<String>,
+    budget: std::sync::Mutex<(std::time::Instant, LogBudget)>,
+}
+
+impl Door {
+    /// Whether a line about a connection may be logged now.
+    fn may_log(&self) -> bool {
+        self.budget.lock().is_ok_and(|mut b| {
+            let now = b.0.elapsed().as_secs_f64();
+            b.1.allow(now)
+        })
+    }
+
+    /// One line for what the budgets held back since the last report.
+    fn report_suppressed(&self) {
+        let door = self.budget.lock().map(|mut b| b.1.take_suppressed()).unwrap_or(0);
+        let sdk = take_sdk_suppressed();
+        if door + sdk > 0 {
+            tracing::warn!(
+                door_lines = door,
+                sdk_lines = sdk,
+                "foxglove: log lines suppressed in the last {WINDOW_S} s (a client sends what is refused)"
+            );
+        }
+    }
+}
+
 /// One connection: its head read and judged, then bytes both ways.
-async fn connection(mut client: TcpStream, peer: SocketAddr, upstream: SocketAddr) -> Result<(), DoorError> {
+async fn connection(
+    mut client: TcpStream,
+    peer: SocketAddr,
+    upstream: SocketAddr,
+    door: &Door,
+) -> Result<(), DoorError> {
     let (head, rest) = tokio::time::timeout(HANDSHAKE_TIMEOUT, read_head(&mut client))
         .await
         .map_err(|_| DoorError::Timeout(HANDSHAKE_TIMEOUT))??;
+    if let Some((status, why)) = refused_by(&head, &door.access, door.token.as_deref()) {
+        if door.may_log() {
+            tracing::warn!(%peer, status, "foxglove: refused a connection: {why}");
+        }
+        client.write_all(refusal(status, &format!("mwr: {why}\n")).as_bytes()).await?;
+        return Ok(());
+    }
     let offer = classify(&offered(&head));
     let rename = offer == Offer::Old;
     let head = match offer {
         Offer::Current => head,
         Offer::Old => {
-            tracing::info!(
+            tracing::debug!(
                 %peer,
                 "foxglove: a client offered only {OLD_SUBPROTOCOL} (Lichtblick before 1.21, @foxglove/ws-protocol \
                  0.8 by default): serving it the same protocol, which the SDK calls foxglove.sdk.v1"
@@ -205,11 +339,13 @@ async fn connection(mut client: TcpStream, peer: SocketAddr, upstream: SocketAdd
         }
         Offer::Unsupported(p) => {
             let offered = if p.is_empty() { "none".to_string() } else { p.join(", ") };
-            tracing::warn!(
-                %peer,
-                %offered,
-                "foxglove: refused a client that offers no Foxglove subprotocol; {WHICH_APPS} connect"
-            );
+            if door.may_log() {
+                tracing::warn!(
+                    %peer,
+                    %offered,
+                    "foxglove: refused a client that offers no Foxglove subprotocol; {WHICH_APPS} connect"
+                );
+            }
             let body = format!(
                 "mwr's Foxglove server speaks the Foxglove WebSocket protocol ({}, or {OLD_SUBPROTOCOL}); this \
                  request offered {offered}. Connect with {WHICH_APPS}.\n",
@@ -269,6 +405,27 @@ mod tests {
         );
         assert_eq!(head_end(renamed.as_bytes()), Some(renamed.len()));
         assert_eq!(offered(&renamed), ["foxglove.sdk.v1"]);
+    }
+
+    #[test]
+    fn the_guards_refuse_other_hosts_origins_and_missing_tokens() {
+        let access = Access::new("127.0.0.1:8765".parse().unwrap(), Allowed::default());
+        let head = |extra: &str| format!("GET /?token=s%3D HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n{extra}\r\n");
+        assert_eq!(refused_by(&head(""), &access, None), None);
+        assert_eq!(refused_by(&head("Origin: http://localhost:8080\r\n"), &access, None), None);
+        assert_eq!(refused_by(&head("Origin: https://app.foxglove.dev\r\n"), &access, None), None);
+        for (extra, status) in
+            [("Origin: http://evil.example\r\n", "403 Forbidden"), ("Origin: null\r\n", "403 Forbidden")]
+        {
+            assert_eq!(refused_by(&head(extra), &access, None).map(|r| r.0), Some(status), "{extra}");
+        }
+        let rebound = "GET / HTTP/1.1\r\nHost: rebind.evil.example:8765\r\n\r\n";
+        assert_eq!(refused_by(rebound, &access, None).map(|r| r.0), Some("421 Misdirected Request"));
+        assert_eq!(refused_by(&head(""), &access, Some("s=")), None, "the query's token");
+        let bare = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\n\r\n";
+        assert_eq!(refused_by(bare, &access, Some("s=")).map(|r| r.0), Some("401 Unauthorized"));
+        let bearer = "GET / HTTP/1.1\r\nHost: 127.0.0.1:8765\r\nAuthorization: Bearer s=\r\n\r\n";
+        assert_eq!(refused_by(bearer, &access, Some("s=")), None);
     }
 
     #[tokio::test]

@@ -84,7 +84,11 @@ impl foxglove::websocket::ServerListener for ClientCount {
 impl LiveServer {
     /// Starts the server on `addr` (loopback only; see [`check`]): the
     /// front door there, the SDK's server behind it on a free loopback port.
-    pub async fn start(addr: SocketAddr, name: &str) -> Result<Self, LiveError> {
+    pub async fn start(
+        addr: SocketAddr,
+        name: &str,
+        policy: super::front::DoorPolicy,
+    ) -> Result<Self, LiveError> {
         check(addr)?;
         let listener =
             tokio::net::TcpListener::bind(addr).await.map_err(|e| LiveError::Start(addr, e.to_string()))?;
@@ -101,7 +105,7 @@ impl LiveServer {
             .await
             .map_err(|e| LiveError::Start(addr, e.to_string()))?;
         let upstream = SocketAddr::from((std::net::Ipv4Addr::LOCALHOST, handle.port()));
-        let door = tokio::spawn(super::front::serve(listener, upstream));
+        let door = tokio::spawn(super::front::serve(listener, upstream, policy));
         Ok(Self { ctx, handle, addr: bound, door, clients })
     }
 

@@ -11,5 +11,7 @@ pub mod channels;
 pub mod front;
 pub mod journal;
 pub mod live;
+pub mod log_budget;
+pub mod mcap_check;
 pub mod recorder;
 pub mod replay;

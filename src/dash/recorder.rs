@@ -98,22 +98,43 @@ pub fn spawn(dir: PathBuf) -> std::io::Result<(RecorderHandle, std::thread::Join
     Ok((RecorderHandle { tx, dropped }, thread))
 }
 
-/// Recovers every recording in `dir` that a crash left without a footer.
+/// Where damaged recordings are moved, under the recordings directory.
+pub const DAMAGED_DIR: &str = "damaged";
+
+/// Recovers every recording in `dir` that a crash left without a footer,
+/// and moves each one that is damaged (or that recovery could not read)
+/// into `dir/damaged/`, with one warning naming it and why: a bad file
+/// must never keep the daemon from starting.
 pub fn recover_all(dir: &FsPath) {
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for e in entries.flatten() {
         let p = e.path();
-        if p.extension().is_some_and(|x| x == "mcap") {
-            match recover(&p) {
-                Ok(Some(n)) => {
-                    tracing::warn!(file = %p.display(), messages = n, "recording cut short by a crash: recovered")
-                }
-                Ok(None) => {}
-                Err(e) => {
-                    tracing::warn!(file = %p.display(), error = %e, "recording cut short by a crash: not recoverable")
-                }
-            }
+        if p.extension().is_none_or(|x| x != "mcap") || !p.is_file() {
+            continue;
         }
+        match recover(&p) {
+            Ok(Some(n)) => {
+                tracing::warn!(file = %p.display(), messages = n, "recording cut short by a crash: recovered")
+            }
+            Ok(None) => {}
+            Err(RecoverError::Io(e)) => {
+                tracing::warn!(file = %p.display(), error = %e, "recording could not be read")
+            }
+            Err(e) => set_aside(dir, &p, &e),
+        }
+    }
+}
+
+fn set_aside(dir: &FsPath, p: &FsPath, why: &RecoverError) {
+    let to = dir.join(DAMAGED_DIR).join(p.file_name().unwrap_or_default());
+    let moved = std::fs::create_dir_all(dir.join(DAMAGED_DIR)).and_then(|_| std::fs::rename(p, &to));
+    match moved {
+        Ok(()) => {
+            tracing::warn!(file = %p.display(), to = %to.display(), error = %why, "damaged recording set aside")
+        }
+        Err(e) => tracing::warn!(
+            file = %p.display(), error = %why, move_error = %e, "damaged recording: could not set it aside"
+        ),
     }
 }
 
@@ -254,9 +275,12 @@ pub enum RecoverError {
     /// Reading or writing the file.
     #[error("{0}")]
     Io(#[from] std::io::Error),
-    /// Writing the new file.
+    /// Writing the new file, or the crate refused what it read.
     #[error("{0}")]
     Mcap(#[from] mcap::McapError),
+    /// The file is damaged.
+    #[error("{0}")]
+    Damaged(#[from] super::mcap_check::Damaged),
 }
 
 /// Rewrites a recording cut short by a crash (no footer) into a complete
@@ -265,16 +289,25 @@ pub enum RecoverError {
 /// the file was complete.
 pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
     let bytes = std::fs::read(path)?;
-    if is_complete(&bytes) {
+    let checked = super::mcap_check::check(&bytes)?;
+    if !checked.cut {
+        // Whole, and every length in it fits (a walk over its records that
+        // allocates nothing: cheap enough for every file at every start).
         return Ok(None);
     }
+    super::mcap_check::read_guarded(&bytes, |b, _| rewrite(path, b))?.map(Some)
+}
+
+/// Writes what `bytes` (a readable prefix) holds into a new, complete file
+/// in place of `path`.
+fn rewrite(path: &FsPath, bytes: &[u8]) -> Result<usize, RecoverError> {
     let tmp = path.with_extension("mcap.recovering");
     let mut w = mcap::Writer::with_options(
         BufWriter::new(File::create(&tmp)?),
         mcap::WriteOptions::new().compression(None),
     )?;
     // Attachments and metadata are top-level records before the first chunk.
-    for rec in mcap::read::LinearReader::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?
+    for rec in mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
         .map_while(Result::ok)
     {
         match rec {
@@ -290,7 +323,7 @@ pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
         }
     }
     let mut kept = 0;
-    for m in mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())?
+    for m in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
         .map_while(Result::ok)
     {
         w.write(&m)?;
@@ -299,7 +332,7 @@ pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
     w.finish()?;
     drop(w);
     std::fs::rename(&tmp, path)?;
-    Ok(Some(kept))
+    Ok(kept)
 }
 
 #[cfg(test)]

@@ -34,6 +34,9 @@ pub enum ReplayError {
     /// Not an MCAP file, or damaged before its first message.
     #[error("not a readable MCAP file: {0}")]
     Mcap(#[from] mcap::McapError),
+    /// Declares lengths its bytes do not hold, or made the MCAP reader fail.
+    #[error("damaged: {0}")]
+    Damaged(#[from] super::mcap_check::Damaged),
     /// A message on a replay topic is not what mwr writes.
     #[error("message {index} on {topic} is not valid: {error}")]
     Message {
@@ -75,8 +78,13 @@ pub struct Recording {
     pub truncated: bool,
 }
 
-/// Reads a recording from its bytes.
+/// Reads a recording from its bytes, through [`super::mcap_check`]: a
+/// damaged file is an error, never a panic or an allocation beyond its size.
 pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
+    super::mcap_check::read_guarded(bytes, |b, checked| read_checked(b, checked.cut))?
+}
+
+fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
     let mut start = None;
     let mut samples = Vec::new();
     let mut ticks = Vec::new();
@@ -86,7 +94,7 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
     let mut counts = BTreeMap::<String, usize>::new();
     // A file cut short (a crash before the daemon recovered it) is read up
     // to where it ends.
-    let mut truncated = false;
+    let mut truncated = cut;
     for m in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())? {
         let Ok(m) = m else {
             truncated = true;

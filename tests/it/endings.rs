@@ -1,7 +1,8 @@
 //! Runs end honestly on a robot that differs from its calibration: dead
 //! zones +8/−6/+10/+5 PWM off the linearizer's, motors 10 % slower (or
 //! faster). Every controller's line and 8 end `completed` — in tolerance or
-//! stalled, with the final error — within 2× the nominal duration + 5 s;
+//! stalled within the arrival radius, with the final error — within 2× the
+//! nominal duration + 5 s;
 //! `lag_plus` ends in tolerance; no wheel command reverses more than twice
 //! in the last second.
 
@@ -17,14 +18,27 @@ use mwr::sim::TwinConfig;
 const OFF: [i16; 4] = [8, -6, 10, 5];
 
 fn mismatched(preset: &Preset, controller: ControllerKind, speed_scale: f64, seed: u64) -> TrialResult {
-    let cfg = RunConfig { controller, ..paper_run_config(preset) };
-    let mut t = paper_trial(preset, cfg, seed, vec![]);
+    let dead_zones = std::array::from_fn(|i| (PAPER_DEAD_ZONES[i] as i16 + OFF[i]) as u8);
+    on_twin(preset, RunConfig { controller, ..paper_run_config(preset) }, dead_zones, speed_scale, seed)
+}
+
+fn on_twin(preset: &Preset, cfg: RunConfig, dead_zones: [u8; 4], speed_scale: f64, seed: u64) -> TrialResult {
     // The ideal twin, so that its dead zones are off the calibration by
     // exactly these offsets (the realistic one adds its own on top).
-    t.twin = TwinConfig { seed, ..TwinConfig::ideal() };
-    for i in 0..4 {
-        t.twin.actuators.dead_zone_pwm[i] = (PAPER_DEAD_ZONES[i] as i16 + OFF[i]) as u8;
-    }
+    on(TwinConfig { seed, ..TwinConfig::ideal() }, preset, cfg, dead_zones, speed_scale, seed)
+}
+
+fn on(
+    twin: TwinConfig,
+    preset: &Preset,
+    cfg: RunConfig,
+    dead_zones: [u8; 4],
+    speed_scale: f64,
+    seed: u64,
+) -> TrialResult {
+    let mut t = paper_trial(preset, cfg, seed, vec![]);
+    t.twin = twin;
+    t.twin.actuators.dead_zone_pwm = dead_zones;
     t.twin.actuators.speed_scale = speed_scale;
     t.keep_trace = true;
     run_trial(&t, &Linearizer::paper()).expect("twin handshake")
@@ -76,6 +90,8 @@ fn check(preset: Preset, controller: ControllerKind, speed_scale: f64) -> (Settl
     if settled == Settled::InTolerance {
         assert!(final_mm <= 3.0, "{what}: in tolerance at {final_mm:.2} mm");
     }
+    let radius = paper_run_config(&preset).stall_accept_mm;
+    assert!(final_mm <= radius, "{what}: completed {final_mm:.2} mm from the end, radius {radius} mm");
     eprintln!("{what}: {} at {final_mm:.2} mm after {:.1} s", settled.name(), r.end.metrics.duration_s);
     (settled, final_mm)
 }
@@ -119,4 +135,39 @@ fn the_run_record_says_where_it_ended() {
     let got = m.final_error_mm.unwrap();
     assert!((got - expect).abs() < 0.5, "final error {got:.2} mm, last estimate {expect:.2} mm from the end");
     assert_eq!(r.reason(), m.settled.map(|s| s.name()), "the reason names how it settled");
+}
+
+/// The step reference sits at the end from the first tick: a robot that
+/// stalls on the way has not arrived, and the run says so as soon as the
+/// stall is seen — not at the timeout, and not as `completed`.
+#[test]
+fn a_stall_far_from_the_end_fails_at_once_with_the_distance() {
+    let preset = Preset::Line { alpha0_deg: 270.0, length_mm: 300.0 };
+    let cfg = RunConfig {
+        controller: ControllerKind::Lag,
+        reference: ReferenceKind::Step,
+        ..paper_run_config(&preset)
+    };
+    // The realistic twin (static friction, per-motor curves) with these
+    // dead zones: the robot of the report.
+    let r = on(TwinConfig { seed: 7, ..TwinConfig::default() }, &preset, cfg, [53, 39, 65, 60], 0.9, 7);
+    assert_eq!(r.end.state, mwr::control::run::RunState::Failed, "{:?}", r.end);
+    let why = r.reason().unwrap_or_default().to_string();
+    let d: f64 = why
+        .strip_prefix("stalled ")
+        .and_then(|w| w.split(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("{why}"));
+    assert!(d > cfg.stall_accept_mm && why.contains("calibrate"), "{why}");
+    // When it stalled: the last time the robot moved more than the mice's noise.
+    let last = r.trace.last().unwrap();
+    let stalled_at = r
+        .trace
+        .iter()
+        .rev()
+        .find(|p| (p.est - last.est).norm() > mwr::control::ending::STALL_MOTION_MM)
+        .map_or(0.0, |p| p.t_s);
+    let after = last.t_s - stalled_at;
+    assert!(after <= cfg.stall_s + 1.0, "ended {after:.1} s after stalling (stall_s {})", cfg.stall_s);
+    eprintln!("{why}; ended {after:.2} s after it stopped moving");
 }

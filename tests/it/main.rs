@@ -3,8 +3,8 @@
 //! file of its own).
 //!
 //! - [`daemon`]: `mwr serve` over real HTTP and WebSocket.
-//! - [`hostile`]: the daemon against a hostile tester.
-//! - [`recording`]: runs recorded as MCAP and replayed.
+//! - [`hostile`]: the daemon against a hostile tester; [`foxglove_port`]: the Foxglove port's guards.
+//! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings.
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
@@ -18,7 +18,9 @@ mod bringup;
 mod calibration;
 mod closed_loop;
 mod daemon;
+mod damaged;
 mod endings;
+mod foxglove_port;
 mod hostile;
 mod recording;
 mod sim_pty;

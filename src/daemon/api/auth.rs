@@ -23,15 +23,12 @@ fn presented(req: &Request) -> Option<String> {
         .headers()
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok())
-        .and_then(|v| v.split_once(' '))
-        .filter(|(scheme, _)| scheme.eq_ignore_ascii_case("bearer"))
-        .map(|(_, t)| t.trim().to_string());
+        .and_then(crate::access::bearer)
+        .map(str::to_string);
     if bearer.is_some() || req.uri().path() != "/api/ws" {
         return bearer;
     }
-    let query = req.uri().query()?;
-    let raw = query.split('&').find_map(|kv| kv.strip_prefix("token="))?;
-    percent_encoding::percent_decode_str(raw).decode_utf8().ok().map(|t| t.into_owned())
+    crate::access::query_token(req.uri().query()?)
 }
 
 /// The middleware.
@@ -40,16 +37,12 @@ pub async fn auth(State(state): State<Shared>, req: Request, next: Next) -> Resp
     if !guarded(req.uri().path()) {
         return next.run(req).await;
     }
-    if presented(&req).is_some_and(|g| constant_time_eq(g.as_bytes(), token.as_bytes())) {
+    if presented(&req).is_some_and(|g| crate::access::token_ok(&g, token)) {
         next.run(req).await
     } else {
         ApiError(StatusCode::UNAUTHORIZED, "missing or wrong bearer token (Authorization: Bearer …)".into())
             .into_response()
     }
-}
-
-fn constant_time_eq(a: &[u8], b: &[u8]) -> bool {
-    a.len() == b.len() && a.iter().zip(b).fold(0u8, |acc, (x, y)| acc | (x ^ y)) == 0
 }
 
 #[cfg(test)]

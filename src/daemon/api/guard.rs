@@ -17,7 +17,7 @@
 //!    without asking (a CORS "simple request"); `application/json` makes the
 //!    browser ask first (a preflight), and the daemon never says yes.
 
-use std::net::{IpAddr, SocketAddr};
+use std::net::SocketAddr;
 
 use axum::extract::{Request, State};
 use axum::http::{HeaderMap, Method, StatusCode, header};
@@ -25,74 +25,34 @@ use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
 use super::{ApiError, Shared};
+use crate::access::Access;
+pub use crate::access::Allowed;
 
-/// Who may talk to the daemon, besides itself.
-#[derive(Debug, Clone, Default)]
-pub struct Allowed {
-    /// Extra host names (`robot.local`), matched without their port.
-    pub hosts: Vec<String>,
-    /// Extra origins (`http://dashboard.lan:3000`), matched exactly.
-    pub origins: Vec<String>,
-}
-
-/// The checks, for the daemon bound at `bind`.
+/// The checks, for the daemon bound at `bind` (the rules: [`crate::access`]).
 #[derive(Debug, Clone)]
-pub struct Guard {
-    bind: SocketAddr,
-    allowed: Allowed,
-}
+pub struct Guard(Access);
 
 impl Guard {
     /// A guard for a daemon bound at `bind`.
     pub fn new(bind: SocketAddr, allowed: Allowed) -> Self {
-        let allowed = Allowed {
-            hosts: allowed.hosts.iter().map(|h| h.to_ascii_lowercase()).collect(),
-            origins: allowed.origins.iter().map(|o| o.trim_end_matches('/').to_ascii_lowercase()).collect(),
-        };
-        Self { bind, allowed }
-    }
-
-    /// Whether `host` (a `Host` header) names this daemon.
-    pub fn host_ok(&self, host: &str) -> bool {
-        let host = host.to_ascii_lowercase();
-        let (name, port) = split_host(&host);
-        let port_ok = match port {
-            Some(p) => p == self.bind.port(),
-            None => self.bind.port() == 80,
-        };
-        if !port_ok {
-            return false;
-        }
-        let ip = self.bind.ip();
-        let literal = name.trim_start_matches('[').trim_end_matches(']').parse::<IpAddr>().ok();
-        if literal == Some(ip) || self.allowed.hosts.iter().any(|h| h == name) {
-            return true;
-        }
-        let local_name = name == "localhost" || name.ends_with(".localhost");
-        if ip.is_loopback() {
-            return local_name || literal.is_some_and(|a| a.is_loopback());
-        }
-        // Bound to every address: any IP literal names this machine; names
-        // (which DNS can rebind) only when allowed.
-        ip.is_unspecified() && (literal.is_some() || local_name)
+        Self(Access::new(bind, allowed))
     }
 
     /// Checks one request; `Err` is the response to send instead.
     pub fn check(&self, headers: &HeaderMap) -> Result<(), ApiError> {
         let host = headers.get(header::HOST).and_then(|v| v.to_str().ok()).unwrap_or("");
-        if !self.host_ok(host) {
+        if !self.0.host_ok(host) {
             return Err(ApiError(
                 StatusCode::MISDIRECTED_REQUEST,
                 format!(
                     "Host `{host}` is not this daemon ({}); use its address or localhost, or start it with --allow-host",
-                    self.bind
+                    self.0.bind()
                 ),
             ));
         }
         if let Some(origin) = headers.get(header::ORIGIN) {
-            let origin = origin.to_str().unwrap_or("").trim_end_matches('/').to_ascii_lowercase();
-            let own = format!("http://{}", host.to_ascii_lowercase());
-            if origin != own && !self.allowed.origins.contains(&origin) {
+            let origin = origin.to_str().unwrap_or("");
+            if !self.0.same_origin(origin, host) {
                 return Err(ApiError(
                     StatusCode::FORBIDDEN,
                     format!(
@@ -121,23 +81,6 @@ pub fn content_type(method: &Method, headers: &HeaderMap) -> Result<(), ApiError
     ))
 }
 
-/// `name` and `port` of a `Host` header (`[::1]:8080`, `localhost`, …).
-fn split_host(host: &str) -> (&str, Option<u16>) {
-    if let Some(rest) = host.strip_prefix('[') {
-        return match rest.split_once(']') {
-            Some((ip, tail)) => (&host[..ip.len() + 2], tail.strip_prefix(':').and_then(|p| p.parse().ok())),
-            None => (host, None),
-        };
-    }
-    match host.rsplit_once(':') {
-        Some((name, port)) => match port.parse() {
-            Ok(p) => (name, Some(p)),
-            Err(_) => (host, Some(0)),
-        },
-        None => (host, None),
-    }
-}
-
 /// The middleware.
 pub async fn guard(State(state): State<Shared>, req: Request, next: Next) -> Response {
     match state.guard.check(req.headers()) {
@@ -152,23 +95,6 @@ mod tests {
 
     fn g(bind: &str) -> Guard {
         Guard::new(bind.parse().unwrap(), Allowed { hosts: vec!["Robot.local".into()], origins: vec![] })
-    }
-
-    #[test]
-    fn hosts() {
-        let l = g("127.0.0.1:8080");
-        for ok in ["127.0.0.1:8080", "localhost:8080", "LOCALHOST:8080", "[::1]:8080", "robot.local:8080"] {
-            assert!(l.host_ok(ok), "{ok}");
-        }
-        for bad in ["evil.example:8080", "127.0.0.1:9999", "127.0.0.1", "10.0.0.5:8080", "", "localhost:80x"]
-        {
-            assert!(!l.host_ok(bad), "{bad}");
-        }
-        let any = g("0.0.0.0:8080");
-        assert!(any.host_ok("192.168.1.20:8080") && any.host_ok("localhost:8080"));
-        assert!(!any.host_ok("rebind.evil.example:8080"));
-        let lan = g("192.168.1.20:80");
-        assert!(lan.host_ok("192.168.1.20") && !lan.host_ok("localhost"));
     }
 
     #[test]

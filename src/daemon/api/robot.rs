@@ -88,6 +88,8 @@ pub(super) fn check_run_limits(c: &RunConfig) -> ApiResult<()> {
     check_range("tolerance_mm", c.tolerance_mm, 0.0, 100.0, false)?;
     check_range("settle_s", c.settle_s, 0.0, 60.0, false)?;
     check_range("stall_s", c.stall_s, 0.0, 600.0, false)?;
+    check_range("stall_accept_mm", c.stall_accept_mm, 0.0, 1000.0, false)?;
+
     check_range("max_lead_mm", c.max_lead_mm, 0.0, 1000.0, false)?;
     if let Some(t) = c.timeout_s {
         check_range("timeout_s", t, 0.0, 86_400.0, false)?;

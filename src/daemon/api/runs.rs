@@ -54,9 +54,13 @@ pub struct NewRun {
     #[schema(exclusive_minimum = 0.0, maximum = 60.0)]
     pub settle_s: Option<f64>,
     /// After the reference ends, this long without motion (commands not
-    /// growing) ends the run `completed` with `settled: stalled`, s. Default 2.
+    /// growing) is a stall, s. Default 2.
     #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
     pub stall_s: Option<f64>,
+    /// A stall within this distance (or `tolerance_mm`, if larger) of the
+    /// end is `completed` (`settled: stalled`), farther away `failed`, mm. Default 5.
+    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
+    pub stall_accept_mm: Option<f64>,
     /// Give up after this long, s (default: from the path's length).
     #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
     pub timeout_s: Option<f64>,
@@ -81,6 +85,7 @@ impl NewRun {
             tolerance_mm: self.tolerance_mm.unwrap_or(d.tolerance_mm),
             settle_s: self.settle_s.unwrap_or(d.settle_s),
             stall_s: self.stall_s.unwrap_or(d.stall_s),
+            stall_accept_mm: self.stall_accept_mm.unwrap_or(d.stall_accept_mm),
             timeout_s: self.timeout_s.or(d.timeout_s),
             max_lead_mm: self.max_lead_mm.unwrap_or(d.max_lead_mm),
             battery_compensation: self.battery_compensation.unwrap_or(d.battery_compensation),

@@ -20,6 +20,31 @@ pub struct Daemon {
     pub log: Arc<Mutex<String>>,
 }
 
+/// How a test daemon is started, beyond its arguments.
+#[derive(Debug, Clone, Copy, Default)]
+struct Opts {
+    /// `RLIMIT_AS`, bytes.
+    address_space: Option<u64>,
+    /// The daemon's default log filter instead of `RUST_LOG=mwr=info`.
+    default_log: bool,
+}
+
+/// Starts `cmd` with its address space limited to `bytes` (`RLIMIT_AS`).
+pub fn limit_address_space(cmd: &mut Command, bytes: u64) {
+    use std::os::unix::process::CommandExt;
+    // SAFETY: setrlimit is async-signal-safe; nothing else runs between
+    // fork and exec.
+    unsafe {
+        cmd.pre_exec(move || {
+            let l = libc::rlimit { rlim_cur: bytes, rlim_max: bytes };
+            if libc::setrlimit(libc::RLIMIT_AS, &l) != 0 {
+                return Err(std::io::Error::last_os_error());
+            }
+            Ok(())
+        });
+    }
+}
+
 /// A fresh temporary directory.
 pub fn temp_dir(tag: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("mwr-test-{tag}-{}-{}", std::process::id(), rand_suffix()));
@@ -39,15 +64,29 @@ impl Daemon {
 
     /// Like `start`, but returns the daemon's stderr when it exits instead.
     pub fn try_start(data: &std::path::Path, extra: &[&str]) -> Result<Daemon, String> {
-        Self::spawn(&["serve"], data, extra)
+        Self::spawn(&["serve"], data, extra, Opts::default())
+    }
+
+    /// Like `start`, with the address space limited to `bytes`
+    /// (`RLIMIT_AS`): an allocation a hostile length asks for fails.
+    pub fn start_limited(data: &std::path::Path, extra: &[&str], bytes: u64) -> Daemon {
+        Self::spawn(&["serve"], data, extra, Opts { address_space: Some(bytes), ..Opts::default() })
+            .expect("daemon did not start")
+    }
+
+    /// Like `start`, logging with the daemon's own default filter (no
+    /// `RUST_LOG`): what a user sees.
+    pub fn start_default_log(data: &std::path::Path, extra: &[&str]) -> Daemon {
+        Self::spawn(&["serve"], data, extra, Opts { default_log: true, ..Opts::default() })
+            .expect("daemon did not start")
     }
 
     /// `mwr --bind 127.0.0.1:0 --data <data> <extra…>`: no subcommand is `serve`.
     pub fn start_without_subcommand(data: &std::path::Path, extra: &[&str]) -> Daemon {
-        Self::spawn(&[], data, extra).expect("daemon did not start")
+        Self::spawn(&[], data, extra, Opts::default()).expect("daemon did not start")
     }
 
-    fn spawn(first: &[&str], data: &std::path::Path, extra: &[&str]) -> Result<Daemon, String> {
+    fn spawn(first: &[&str], data: &std::path::Path, extra: &[&str], opts: Opts) -> Result<Daemon, String> {
         let mut args = first.to_vec();
         args.extend(["--data", data.to_str().unwrap()]);
         if !extra.contains(&"--bind") {
@@ -60,10 +99,14 @@ impl Daemon {
         args.extend_from_slice(extra);
         // In the data directory: a `robot.toml` the daemon reads or writes
         // by default belongs to the test, not to the repository.
-        let mut child = Command::new(env!("CARGO_BIN_EXE_mwr"))
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_mwr"));
+        if let Some(bytes) = opts.address_space {
+            limit_address_space(&mut cmd, bytes);
+        }
+        let mut child = cmd
             .args(&args)
             .current_dir(data)
-            .env("RUST_LOG", "mwr=info")
+            .env("RUST_LOG", if opts.default_log { "" } else { "mwr=info" })
             .stdout(Stdio::piped())
             .stderr(Stdio::piped())
             .spawn()
