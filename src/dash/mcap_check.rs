@@ -20,7 +20,7 @@
 use std::fmt;
 
 /// The MCAP magic, at both ends of a file.
-const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// Why a file is not a readable recording.
 #[derive(Debug, Clone, PartialEq, Eq)]

@@ -263,12 +263,6 @@ fn json<T: serde::Serialize + ?Sized>(v: &T) -> Vec<u8> {
     serde_json::to_vec_pretty(v).unwrap_or_default()
 }
 
-/// Whether an MCAP file's bytes end with its closing magic: finished, not
-/// cut short (nor still being written).
-pub fn is_complete(bytes: &[u8]) -> bool {
-    bytes.len() > 2 * mcap::MAGIC.len() && bytes.ends_with(mcap::MAGIC)
-}
-
 /// Why a recording could not be recovered.
 #[derive(Debug, thiserror::Error)]
 pub enum RecoverError {

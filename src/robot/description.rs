@@ -162,12 +162,15 @@ impl Motors {
     }
 }
 
+/// The longest robot name, characters.
+pub const NAME_MAX_CHARS: usize = 200;
+
 /// A robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
 pub struct RobotDescription {
-    /// A label, printable characters. Default "paper robot".
-    #[schema(max_length = 200)]
+    /// A label: 1 to 200 printable characters, not all blank. Default "paper robot".
+    #[schema(min_length = 1, max_length = 200, pattern = "\\S")]
     pub name: String,
     /// Mouse 1 → mouse 2 along the forward axis (D), mm. Default 100.
     #[schema(minimum = 10.0, maximum = 2000.0)]
@@ -219,7 +222,8 @@ impl RobotDescription {
         toml::to_string(self).unwrap_or_default()
     }
 
-    /// Refuses what cannot describe a robot, naming the field.
+    /// Refuses what cannot describe a robot, naming the field (the file
+    /// loader and `PUT /api/robot` alike).
     pub fn validate(&self) -> Result<(), DescriptionError> {
         let bad = |field: &str, what: String| Err(DescriptionError(format!("`{field}` {what}")));
         let within = |field: &str, v: f64, min: f64, max: f64| {
@@ -229,8 +233,13 @@ impl RobotDescription {
                 bad(field, format!("must be a number from {min} to {max}, got {v}"))
             }
         };
-        if self.name.chars().count() > 200 || self.name.chars().any(char::is_control) {
-            return bad("name", "must be at most 200 printable characters".into());
+        let n = self.name.chars().count();
+        if n == 0
+            || n > NAME_MAX_CHARS
+            || self.name.trim().is_empty()
+            || self.name.chars().any(char::is_control)
+        {
+            return bad("name", format!("must be 1 to {NAME_MAX_CHARS} printable characters, not all blank"));
         }
         within("mouse_spacing_mm", self.mouse_spacing_mm, 10.0, 2000.0)?;
         within("v_max_mm_s", self.v_max_mm_s, 1.0, crate::calibrate::file::V_MAX_LIMIT_MM_S)?;

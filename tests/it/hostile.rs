@@ -373,3 +373,84 @@ fn a_stalled_websocket_client_is_cut_off_and_reconnects_to_fresh_state() {
         assert!(now - first > 7.5);
     });
 }
+
+/// What a person types in a hurry — `curl -X POST …/api/estop`, no body,
+/// no Content-Type — stops a moving robot.
+#[test]
+fn a_bare_estop_stops_a_moving_twin() {
+    let d = Daemon::start(&temp_dir("bare-estop"), &STALE);
+    let path = d.line(0.0, 300.0);
+    let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path},"speed_mm_s":30}}"#));
+    assert_eq!(code, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let t = Instant::now();
+    while truth_moved(&d) < 5.0 {
+        assert!(t.elapsed() < Duration::from_secs(20), "the twin did not move");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+    let mut s = TcpStream::connect(&d.addr).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(10))).unwrap();
+    s.write_all(
+        format!("POST /api/estop HTTP/1.1\r\nHost: {}\r\nConnection: close\r\n\r\n", d.addr).as_bytes(),
+    )
+    .unwrap();
+    let mut out = String::new();
+    let _ = s.read_to_string(&mut out);
+    assert!(out.starts_with("HTTP/1.1 200"), "{out}");
+    let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(10), |r| r["state"] != "running");
+    assert_eq!(r["state"], "aborted", "{r}");
+    let (_, st) = d.get("/api/status");
+    assert_eq!(st["estop"], true);
+    // The wheels stop: once the motors have spun down, the twin's truth is at rest.
+    std::thread::sleep(Duration::from_millis(1000));
+    let at = truth_moved(&d);
+    std::thread::sleep(Duration::from_millis(500));
+    let moved = (truth_moved(&d) - at).abs();
+    assert!(moved < 0.5, "moved {moved:.2} mm in 0.5 s, a second after the e-stop");
+}
+
+/// Ids are never reused: a path made after the newest was deleted gets a
+/// fresh id, so an old run never points at a path it did not drive.
+#[test]
+fn a_deleted_paths_id_is_not_given_to_the_next() {
+    let d = Daemon::start(&temp_dir("fresh-ids"), &STALE);
+    let a = d.line(0.0, 50.0);
+    let b = d.line(90.0, 50.0);
+    let (code, v) = d.send("DELETE", &format!("/api/paths/{b}"), "");
+    assert!(code == 200 || code == 204, "{code} {v}");
+    let c = d.line(180.0, 50.0);
+    assert!(c > b && b > a, "ids {a}, {b} (deleted), then {c}");
+}
+
+/// Concurrent descriptions: serialized and written atomically, never a
+/// 500; the file holds the last one in use.
+#[test]
+fn concurrent_robot_descriptions_never_fail() {
+    let data = temp_dir("robot-puts");
+    // The daemon's default robot file: `robot.toml` in its working directory.
+    let robot = data.join("robot.toml");
+    let d = Daemon::start(&data, &STALE);
+    let codes: Vec<u16> = std::thread::scope(|s| {
+        let hs: Vec<_> = (0..30)
+            .map(|i| {
+                let d = &d;
+                s.spawn(move || d.send("PUT", "/api/robot", &format!(r#"{{"name":"robot {i}"}}"#)).0)
+            })
+            .collect();
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    assert!(codes.iter().all(|&c| c == 200), "{codes:?}");
+    let (_, now) = d.get("/api/robot");
+    let file = std::fs::read_to_string(&robot).unwrap();
+    let name = now["description"]["name"].as_str().unwrap_or_else(|| panic!("{now}")).to_string();
+    assert!(file.contains(&format!("name = \"{name}\"")), "in use: {name}; file: {file}");
+    let (code, v) = d.send("PUT", "/api/robot", r#"{"name":""}"#);
+    assert_eq!(code, 422, "{v}");
+    assert!(v["error"].as_str().unwrap_or_default().contains("name"), "{v}");
+    let leftovers: Vec<_> = std::fs::read_dir(&data)
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().ends_with(".tmp"))
+        .collect();
+    assert!(leftovers.is_empty(), "temporary files left: {leftovers:?}");
+}

@@ -33,13 +33,16 @@ pub struct EStopState {
 }
 
 /// Motors off now, the run aborted, new runs refused until cleared.
+///
+/// The one POST that needs no JSON: whatever body it has (none, `{}`, a
+/// form) is ignored, because stopping is always safe and a person stopping
+/// a robot in a hurry types `curl -X POST …/api/estop`. A page of another
+/// origin is still refused by the Origin check.
 #[utoipa::path(post, path = "/api/estop", tag = "robot", operation_id = "estop",
-    request_body(content = Empty, description = "`{}`"),
+    description = "Motors off now, the run aborted, new runs refused until cleared. Any body (none, `{}`) is \
+        ignored: stopping is always safe.",
     responses((status = 200, description = "latched; the loop has sent Stop", body = EStopState)))]
-pub async fn estop(
-    State(state): State<Shared>,
-    JsonBody(Empty {}): JsonBody<Empty>,
-) -> ApiResult<Json<EStopState>> {
+pub async fn estop(State(state): State<Shared>) -> ApiResult<Json<EStopState>> {
     state.control.estop().await?;
     state.db.flush().await;
     Ok(Json(EStopState { estop: true }))
@@ -195,6 +198,10 @@ pub async fn put_robot(
     JsonBody(d): JsonBody<RobotDescription>,
 ) -> ApiResult<Json<RobotChanged>> {
     d.validate().map_err(|e| ApiError::invalid(e.to_string()))?;
+    // One change at a time, in use and on disk in the same order: the last
+    // PUT's description is both the one in use and the one in the file.
+    static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
+    let _turn = ONE_AT_A_TIME.lock().await;
     state.control.command(Command::SetRobot(Box::new(d.clone()))).await??;
     let written_to = match &state.robot_file {
         Some(path) => {
@@ -212,14 +219,28 @@ pub async fn put_robot(
     Ok(Json(RobotChanged { robot: RobotJson::new(&d), written_to }))
 }
 
-/// Writes beside the file and renames over it: a crash leaves the old
+/// Writes a file of its own beside the target (a name no other write
+/// uses), syncs it and renames it over the target: a crash leaves the old
 /// file or the new one, never half of one.
 async fn write_description(path: &std::path::Path, d: &RobotDescription) -> std::io::Result<()> {
+    use std::io::Write;
+    static WRITES: std::sync::atomic::AtomicU64 = std::sync::atomic::AtomicU64::new(0);
     let text = format!("# Robot description, written by mwr (PUT /api/robot).\n\n{}", d.to_toml());
-    let (path, tmp) = (path.to_path_buf(), path.with_extension("toml.tmp"));
+    let n = WRITES.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+    let path = path.to_path_buf();
+    let tmp = path.with_extension(format!("toml.{}.{n}.tmp", std::process::id()));
     tokio::task::spawn_blocking(move || {
-        std::fs::write(&tmp, text)?;
-        std::fs::rename(&tmp, &path)
+        let written = std::fs::File::create(&tmp).and_then(|mut f| {
+            f.write_all(text.as_bytes())?;
+            f.sync_all()
+        });
+        match written.and_then(|()| std::fs::rename(&tmp, &path)) {
+            Ok(()) => Ok(()),
+            Err(e) => {
+                let _ = std::fs::remove_file(&tmp);
+                Err(e)
+            }
+        }
     })
     .await
     .map_err(std::io::Error::other)?

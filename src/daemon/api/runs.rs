@@ -405,18 +405,18 @@ pub async fn recording(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -
     }
     let path = crate::dash::recorder::path_for(&state.recordings, id);
     // The recorder finishes the file just after the run ends: wait briefly.
-    let mut bytes = None;
+    let mut file = None;
     for _ in 0..20 {
-        match tokio::fs::read(&path).await {
-            Ok(b) if crate::dash::recorder::is_complete(&b) => {
-                bytes = Some(b);
+        match finished_file(&path).await {
+            Ok(Some(f)) => {
+                file = Some(f);
                 break;
             }
-            Ok(_) => tokio::time::sleep(std::time::Duration::from_millis(50)).await,
+            Ok(None) => tokio::time::sleep(std::time::Duration::from_millis(50)).await,
             Err(_) => break,
         }
     }
-    let Some(bytes) = bytes else {
+    let Some((file, len)) = file else {
         return match state.db.read(move |c| storage::get_run(c, id)).await? {
             Some(_) => Err(ApiError::not_found(format!("run {id} has no recording"))),
             None => Err(ApiError::not_found(format!("no run {id}"))),
@@ -424,8 +424,50 @@ pub async fn recording(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -
     };
     let name = format!("attachment; filename=\"run-{id}.mcap\"");
     Ok((
-        [(header::CONTENT_TYPE, "application/octet-stream".to_string()), (header::CONTENT_DISPOSITION, name)],
-        bytes,
+        [
+            (header::CONTENT_TYPE, "application/octet-stream".to_string()),
+            (header::CONTENT_DISPOSITION, name),
+            (header::CONTENT_LENGTH, len.to_string()),
+        ],
+        axum::body::Body::from_stream(chunks(file)),
     )
         .into_response())
+}
+
+/// The recording at `path`, opened, with its length, if it is finished
+/// (ends with the MCAP magic); `None` while the recorder is still on it.
+async fn finished_file(path: &std::path::Path) -> std::io::Result<Option<(tokio::fs::File, u64)>> {
+    use tokio::io::{AsyncReadExt, AsyncSeekExt};
+    let mut f = tokio::fs::File::open(path).await?;
+    let len = f.metadata().await?.len();
+    let magic = crate::dash::mcap_check::MAGIC;
+    if len < 2 * magic.len() as u64 {
+        return Ok(None);
+    }
+    f.seek(std::io::SeekFrom::End(-(magic.len() as i64))).await?;
+    let mut tail = [0u8; 8];
+    f.read_exact(&mut tail).await?;
+    if &tail != magic {
+        return Ok(None);
+    }
+    f.seek(std::io::SeekFrom::Start(0)).await?;
+    Ok(Some((f, len)))
+}
+
+/// A file as a stream of 64 KiB chunks: a download holds one chunk, not
+/// the file.
+fn chunks(file: tokio::fs::File) -> impl futures_util::Stream<Item = std::io::Result<bytes::Bytes>> {
+    use tokio::io::AsyncReadExt;
+    futures_util::stream::unfold(Some(file), |file| async move {
+        let mut file = file?;
+        let mut buf = vec![0u8; 64 * 1024];
+        match file.read(&mut buf).await {
+            Ok(0) => None,
+            Ok(n) => {
+                buf.truncate(n);
+                Some((Ok(bytes::Bytes::from(buf)), Some(file)))
+            }
+            Err(e) => Some((Err(e), None)),
+        }
+    })
 }

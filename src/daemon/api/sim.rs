@@ -34,7 +34,8 @@ pub struct Truth {
     pub mcu_resets: u32,
 }
 
-/// A fault to inject, for `duration_s` (ignored by `mcu_reset`).
+/// A fault to inject, for `duration_s` — but `mcu_reset`, which takes no
+/// other field (a reboot is an instant; sending `duration_s` with it is a 422).
 #[derive(Debug, Clone, Copy, ToSchema)]
 #[serde(tag = "kind", rename_all = "snake_case")]
 pub enum FaultRequest {

@@ -195,6 +195,16 @@ mod tests {
         assert_eq!(list_paths(&conn).unwrap().len(), 2);
         let (_, json) = calibration_json(&conn, None).unwrap().expect("an active calibration");
         assert!(json.contains("hand-written fixture"));
+        // Ids are never reused after the migration: the newest path
+        // deleted, the next one gets a fresh id.
+        let newest: i64 = conn.query_row("SELECT max(id) FROM paths", [], |r| r.get(0)).unwrap();
+        conn.execute("DELETE FROM paths WHERE id = ?1", [newest]).unwrap();
+        conn.execute(
+            "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points) VALUES ('p', 0, '[]', NULL, 0, 0)",
+            [],
+        )
+        .unwrap();
+        assert_eq!(conn.last_insert_rowid(), newest + 1, "the deleted path's id was reused");
         // Opening again is a no-op.
         drop(conn);
         super::super::open_migrated(&file).unwrap();

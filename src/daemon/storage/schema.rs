@@ -89,6 +89,37 @@ const MIGRATIONS: &[M<'static>] = &[
          DROP INDEX IF EXISTS telemetry_run;
          CREATE INDEX telemetry_run ON telemetry (run_id, t_s);",
     ),
+    // 7: ids are never reused (AUTOINCREMENT): with plain INTEGER PRIMARY
+    // KEY, deleting the newest path gave its id to the next one, and an
+    // old run then pointed at a path it never drove. SQLite sets
+    // AUTOINCREMENT only when a table is created: each table is rebuilt
+    // with its columns in their current order.
+    M::up(
+        "ALTER TABLE paths RENAME TO paths_v6;
+         CREATE TABLE paths (
+            id INTEGER PRIMARY KEY AUTOINCREMENT, name TEXT NOT NULL, created_at REAL NOT NULL,
+            points TEXT NOT NULL, preset TEXT, length_mm REAL NOT NULL, n_points INTEGER NOT NULL);
+         INSERT INTO paths SELECT * FROM paths_v6;
+         DROP TABLE paths_v6;
+         ALTER TABLE runs RENAME TO runs_v6;
+         CREATE TABLE runs (
+            id INTEGER PRIMARY KEY AUTOINCREMENT, path_id INTEGER NOT NULL, controller TEXT NOT NULL,
+            reference TEXT NOT NULL, config TEXT NOT NULL, state TEXT NOT NULL, reason TEXT,
+            started_at REAL NOT NULL, ended_at REAL,
+            iae_mm_s REAL NOT NULL DEFAULT 0, ise_mm2_s REAL NOT NULL DEFAULT 0,
+            max_error_mm REAL NOT NULL DEFAULT 0, rms_error_mm REAL NOT NULL DEFAULT 0,
+            duration_s REAL NOT NULL DEFAULT 0, calibration TEXT NOT NULL,
+            samples_lost INTEGER NOT NULL DEFAULT 0, degraded INTEGER NOT NULL DEFAULT 0,
+            final_error_mm REAL, settled TEXT);
+         INSERT INTO runs SELECT * FROM runs_v6;
+         DROP TABLE runs_v6;
+         ALTER TABLE calibrations RENAME TO calibrations_v6;
+         CREATE TABLE calibrations (
+            id INTEGER PRIMARY KEY AUTOINCREMENT, name TEXT NOT NULL, created_at REAL NOT NULL,
+            json TEXT NOT NULL, active INTEGER NOT NULL DEFAULT 0);
+         INSERT INTO calibrations SELECT * FROM calibrations_v6;
+         DROP TABLE calibrations_v6;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.
