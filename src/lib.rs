@@ -10,6 +10,7 @@
 //! - [`status`]: the daemon's published state, defined once (`/api/status`, Foxglove, MCAP).
 //! - [`telemetry`]: one control tick, defined once (`/api/ws`, a run's rows, Foxglove, MCAP).
 //! - [`wire`]: the protocol's messages as recordings hold them.
+//! - [`write_health`]: whether writes to disk succeed (a full disk stops the run).
 //! - [`sim`]: the twin, a simulated robot running the real firmware core.
 //! - [`harness`]: the twin under the supervisor, in lockstep.
 //! - [`experiment`]: one tracking trial on the twin, scored against the truth.
@@ -39,3 +40,4 @@ pub mod svg;
 pub mod tagged;
 pub mod telemetry;
 pub mod wire;
+pub mod write_health;

@@ -266,6 +266,14 @@ impl Run {
         }
     }
 
+    /// Ends it as failed — it could not do its work (its data cannot be
+    /// stored) — unless it has already ended.
+    pub fn fail(&mut self, reason: impl Into<String>) {
+        if self.outcome.is_none() {
+            self.finish(Outcome::Failed(reason.into()));
+        }
+    }
+
     fn finish(&mut self, outcome: Outcome) {
         self.metrics.final_error_mm = Some((self.last_pos - self.path.end()).norm());
         self.metrics.settled = match outcome {

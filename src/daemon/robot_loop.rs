@@ -144,6 +144,7 @@ pub fn spawn(
                 recording: None,
                 status_recorded: Instant::now(),
                 epoch_unix_ns: now_ns(),
+                write_fault: None,
             };
             l.run(cmd_rx, estop_rx).await;
         });
@@ -170,6 +171,8 @@ struct Adapter {
     recording: Option<i64>,
     status_recorded: Instant,
     epoch_unix_ns: u64,
+    /// What the supervisor was last told about the writes to disk.
+    write_fault: Option<String>,
 }
 
 /// Ticks the telemetry stream holds for a reader that falls behind (about
@@ -279,6 +282,14 @@ impl Adapter {
                 n => tracing::info!("serial port {} open again (reconnect {n})", self.link.path().display()),
             }
             let a = self.event(Event::PortOpened);
+            self.apply(a);
+        }
+        // Writes to disk (telemetry, the recording) failing or succeeding again.
+        let write_fault =
+            self.db.write_fault().or_else(|| self.recorder.as_ref().and_then(RecorderHandle::write_fault));
+        if write_fault != self.write_fault {
+            self.write_fault = write_fault.clone();
+            let a = self.event(Event::Storage(write_fault));
             self.apply(a);
         }
         let a = self.sup.tick(self.now_s());

@@ -71,9 +71,15 @@ pub enum Rec {
 pub struct RecorderHandle {
     tx: SyncSender<(u64, Rec)>,
     dropped: Arc<AtomicU64>,
+    health: Arc<crate::write_health::WriteHealth>,
 }
 
 impl RecorderHandle {
+    /// Why the recorder's writes are failing now, if they are.
+    pub fn write_fault(&self) -> Option<String> {
+        self.health.fault()
+    }
+
     /// Hands `rec` over without waiting; counts it if the queue is full.
     pub fn send(&self, at_ns: u64, rec: Rec) {
         if let Err(TrySendError::Full(_)) = self.tx.try_send((at_ns, rec)) {
@@ -93,13 +99,34 @@ pub fn spawn(dir: PathBuf) -> std::io::Result<(RecorderHandle, std::thread::Join
     std::fs::create_dir_all(&dir)?;
     let (tx, rx) = sync_channel(QUEUE);
     let dropped = Arc::new(AtomicU64::new(0));
-    let counted = dropped.clone();
-    let thread = std::thread::Builder::new().name("recorder".into()).spawn(move || run(dir, rx, &counted))?;
-    Ok((RecorderHandle { tx, dropped }, thread))
+    let health = Arc::new(crate::write_health::WriteHealth::new(&dir));
+    let (counted, h) = (dropped.clone(), health.clone());
+    let thread =
+        std::thread::Builder::new().name("recorder".into()).spawn(move || run(dir, rx, &counted, &h))?;
+    Ok((RecorderHandle { tx, dropped, health }, thread))
 }
 
 /// Where damaged recordings are moved, under the recordings directory.
 pub const DAMAGED_DIR: &str = "damaged";
+
+/// While the recorder's writes fail, it tries a small write this often to
+/// find out when there is room again.
+const PROBE_EVERY: std::time::Duration = std::time::Duration::from_millis(250);
+
+/// Whether the disk has room for a recording again: room on its disk
+/// ([`crate::write_health::room_on_disk`]), and a 64 KiB file (a chunk)
+/// written, synced and removed in `dir`.
+fn probe(dir: &FsPath) -> std::io::Result<()> {
+    use std::io::Write;
+    crate::write_health::room_on_disk(dir)?;
+    let p = dir.join(".write-probe");
+    let r = File::create(&p).and_then(|mut f| {
+        f.write_all(&[0u8; 64 * 1024])?;
+        f.sync_all()
+    });
+    let _ = std::fs::remove_file(&p);
+    r
+}
 
 /// Recovers every recording in `dir` that a crash left without a footer,
 /// and moves each one that is damaged (or that recovery could not read)
@@ -150,7 +177,12 @@ struct Open {
     _ctx: Arc<Context>,
 }
 
-fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>, dropped: &AtomicU64) {
+fn run(
+    dir: PathBuf,
+    rx: Receiver<(u64, Rec)>,
+    dropped: &AtomicU64,
+    health: &crate::write_health::WriteHealth,
+) {
     let mut open: Option<Open> = None;
     let close = |o: Open, ns: u64, state: RunState, reason: Option<String>| {
         let lost = dropped.load(Ordering::Relaxed) - o.dropped_at_start;
@@ -163,16 +195,24 @@ fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>, dropped: &AtomicU64) {
         }
         finish(o, ns, state, reason);
     };
-    while let Ok((ns, rec)) = rx.recv() {
+    loop {
+        let (ns, rec) = match rx.recv_timeout(PROBE_EVERY) {
+            Ok(m) => m,
+            Err(std::sync::mpsc::RecvTimeoutError::Timeout) => {
+                if health.fault().is_some() && open.is_none() {
+                    health.note("a probe write", probe(&dir));
+                }
+                continue;
+            }
+            Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
+        };
         match rec {
             Rec::Start(r) => {
                 if let Some(o) = open.take() {
                     close(o, ns, RunState::Interrupted, Some("a new run started".into()));
                 }
-                match start(&dir, &r, ns, dropped.load(Ordering::Relaxed)) {
-                    Ok(o) => open = Some(o),
-                    Err(e) => tracing::warn!(run = r.id, error = %e, "cannot record this run"),
-                }
+                open =
+                    health.note("the run's recording", start(&dir, &r, ns, dropped.load(Ordering::Relaxed)));
             }
             Rec::End { state, reason } => {
                 if let Some(o) = open.take() {
@@ -191,9 +231,7 @@ fn run(dir: PathBuf, rx: Receiver<(u64, Rec)>, dropped: &AtomicU64) {
                     Rec::Start(_) | Rec::End { .. } => unreachable!("handled above"),
                 }
                 if ns.saturating_sub(o.flushed_ns) >= FLUSH_EVERY_NS {
-                    if let Err(e) = o.mcap.flush() {
-                        tracing::warn!(run = o.id, error = %e, "recording flush failed");
-                    }
+                    health.note("the run's recording", o.mcap.flush());
                     o.flushed_ns = ns;
                 }
             }

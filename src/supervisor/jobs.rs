@@ -200,6 +200,12 @@ impl Supervisor {
         if self.session.localizer().mouse_fault() {
             return Err(Refused::Fault(format!("{}; check the mice", StopReason::MiceDisagree)));
         }
+        if let Some(why) = &self.storage_fault {
+            return Err(Refused::Fault(format!(
+                "{}: free some space in the data directory, or check its disk",
+                StopReason::Storage(why.clone())
+            )));
+        }
         Ok(())
     }
 
@@ -298,8 +304,10 @@ impl Supervisor {
         self.last_tick = None;
         match self.job.take() {
             Some(Job::Run { id, path_id, mut run, lost_at_start, degraded, .. }) => {
-                if let Some(r) = &reason {
-                    run.abort(r.to_string());
+                match &reason {
+                    Some(r) if r.fails_the_run() => run.fail(r.to_string()),
+                    Some(r) => run.abort(r.to_string()),
+                    None => {}
                 }
                 let outcome =
                     run.outcome().cloned().unwrap_or(Outcome::Aborted("ended without an outcome".into()));

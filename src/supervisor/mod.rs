@@ -135,6 +135,9 @@ pub enum Event<'a> {
     Bytes(&'a [u8]),
     /// A request from a user.
     Command(Command),
+    /// A telemetry or recording write failed (the cause), or, with `None`,
+    /// writes succeed again.
+    Storage(Option<String>),
 }
 
 /// A run to start (already stored under `id`).
@@ -357,6 +360,8 @@ pub struct Supervisor {
     shutting_down: bool,
     idle_confirmed: bool,
     mouse_timeout: [bool; 2],
+    /// The storage's last write failed, and why (cleared when one succeeds).
+    storage_fault: Option<String>,
     pwm: [i16; 4],
     last_tick: Option<RunTick>,
     scratch: Vec<session::Event>,
@@ -379,6 +384,7 @@ impl Supervisor {
             shutting_down: false,
             idle_confirmed: false,
             mouse_timeout: [false; 2],
+            storage_fault: None,
             pwm: [0; 4],
             last_tick: None,
             scratch: Vec::with_capacity(16),
@@ -459,6 +465,14 @@ impl Supervisor {
             Event::Command(c) => {
                 let answer = self.command(now_s, c, &mut out);
                 out.answer = Some(answer);
+            }
+            Event::Storage(fault) => {
+                if let Some(why) = &fault
+                    && matches!(self.job, Some(Job::Run { .. }))
+                {
+                    self.halt(StopReason::Storage(why.clone()), &mut out);
+                }
+                self.storage_fault = fault;
             }
         }
         out
@@ -771,6 +785,9 @@ impl Supervisor {
         }
         if self.session.localizer().mouse_fault() {
             f.push("the two mice disagree (one lifted or slipping)".into());
+        }
+        if let Some(why) = &self.storage_fault {
+            f.push(format!("storage: {why}"));
         }
         f
     }

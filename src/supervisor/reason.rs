@@ -31,6 +31,17 @@ pub enum StopReason {
     /// So many samples in a row were lost that dead reckoning cannot
     /// bridge them safely (the count, and how long they cover, ms).
     LocalizationGap(u32, f64),
+    /// A telemetry or recording write failed (the storage's own words):
+    /// driving on would lose what the run is for.
+    Storage(String),
+}
+
+impl StopReason {
+    /// Whether the run it ends is `failed` (it could not do its work)
+    /// rather than `aborted` (stopped on purpose or for the robot's safety).
+    pub fn fails_the_run(&self) -> bool {
+        matches!(self, StopReason::Storage(_))
+    }
 }
 
 impl std::fmt::Display for StopReason {
@@ -66,6 +77,7 @@ impl std::fmt::Display for StopReason {
                  may be wider than the calibration says (calibrate), or the wiring differs from the \
                  description (mwr doctor)"
             ),
+            StopReason::Storage(why) => write!(f, "storage: {why}"),
             StopReason::LocalizationGap(n, ms) => {
                 write!(f, "localization gap: {n} samples ({ms:.0} ms) lost in a row, too long to bridge")
             }

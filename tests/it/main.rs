@@ -4,7 +4,7 @@
 //!
 //! - [`daemon`]: `mwr serve` over real HTTP and WebSocket.
 //! - [`hostile`]: the daemon against a hostile tester; [`foxglove_port`]: the Foxglove port's guards.
-//! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings.
+//! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings; [`disk_full`]: a full disk.
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
@@ -19,6 +19,7 @@ mod calibration;
 mod closed_loop;
 mod daemon;
 mod damaged;
+mod disk_full;
 mod endings;
 mod foxglove_port;
 mod hostile;

@@ -10,7 +10,7 @@
 //! a crash are marked `interrupted`.
 
 use std::path::{Path, PathBuf};
-use std::sync::mpsc;
+use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use rusqlite::{Connection, OptionalExtension, params};
@@ -23,6 +23,7 @@ use crate::control::metrics::TrackingMetrics;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::telemetry::{ColumnValue, Tick};
+use crate::write_health::WriteHealth;
 
 pub mod lock;
 mod read;
@@ -185,6 +186,7 @@ pub enum StorageMsg {
 pub struct Db {
     tx: mpsc::Sender<StorageMsg>,
     file: PathBuf,
+    health: Arc<WriteHealth>,
 }
 
 /// Seconds since the Unix epoch.
@@ -223,8 +225,15 @@ impl Db {
         )?;
         rescore_interrupted(&conn)?;
         let (tx, rx) = mpsc::channel();
-        std::thread::Builder::new().name("storage".into()).spawn(move || writer(conn, rx))?;
-        Ok((Db { tx, file }, interrupted))
+        let health = Arc::new(WriteHealth::new(dir));
+        let h = health.clone();
+        std::thread::Builder::new().name("storage".into()).spawn(move || writer(conn, rx, &h))?;
+        Ok((Db { tx, file, health }, interrupted))
+    }
+
+    /// Why the writer's writes are failing now, if they are.
+    pub fn write_fault(&self) -> Option<String> {
+        self.health.fault()
     }
 
     /// Queues a message for the writer (never blocks).
@@ -305,7 +314,7 @@ fn sql_value(v: ColumnValue) -> rusqlite::types::Value {
     }
 }
 
-fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
+fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>, health: &WriteHealth) {
     let mut batch: Vec<Tick> = Vec::with_capacity(256);
     let mut last_flush = Instant::now();
     let insert = telemetry_insert();
@@ -314,7 +323,7 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
             Ok(m) => Some(m),
             Err(mpsc::RecvTimeoutError::Timeout) => None,
             Err(mpsc::RecvTimeoutError::Disconnected) => {
-                flush_telemetry(&mut conn, &insert, &mut batch);
+                flush_telemetry(&mut conn, &insert, &mut batch, health);
                 return;
             }
         };
@@ -322,20 +331,35 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>) {
             Some(StorageMsg::Telemetry(tick)) => batch.push(tick),
             Some(other) => {
                 // Everything else is ordered after the telemetry before it.
-                flush_telemetry(&mut conn, &insert, &mut batch);
+                flush_telemetry(&mut conn, &insert, &mut batch, health);
                 last_flush = Instant::now();
-                handle(&conn, other);
+                handle(&conn, other, health);
             }
             None => {}
         }
         if last_flush.elapsed() >= FLUSH_EVERY {
-            flush_telemetry(&mut conn, &insert, &mut batch);
+            flush_telemetry(&mut conn, &insert, &mut batch, health);
             last_flush = Instant::now();
+            if health.fault().is_some() && batch.is_empty() {
+                // Nothing else may write while the fault keeps jobs from
+                // starting: a small write finds out when space is back.
+                let dir = conn.path().map(|p| Path::new(p).parent().unwrap_or(Path::new(".")).to_path_buf());
+                let probe =
+                    crate::write_health::room_on_disk(&dir.unwrap_or_else(|| ".".into())).and_then(|()| {
+                        conn.execute(
+                            "INSERT INTO settings (key, value) VALUES ('write_probe', ?1)
+                         ON CONFLICT(key) DO UPDATE SET value = ?1",
+                            params![unix_now().to_string()],
+                        )
+                        .map_err(std::io::Error::other)
+                    });
+                health.note("a probe write", probe);
+            }
         }
     }
 }
 
-fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>) {
+fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>, health: &WriteHealth) {
     if batch.is_empty() {
         return;
     }
@@ -349,13 +373,14 @@ fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>) {
         }
         tx.commit()
     })();
-    if let Err(e) = result {
-        tracing::error!(error = %e, rows = batch.len(), "telemetry batch not written");
-    }
+    health.note("telemetry", result);
     batch.clear();
 }
 
-fn handle(conn: &Connection, msg: StorageMsg) {
+fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth) {
+    let log = |r: rusqlite::Result<usize>| {
+        health.note("a run or setting", r);
+    };
     let now = unix_now();
     match msg {
         StorageMsg::Telemetry(_) => {}
@@ -444,11 +469,5 @@ fn handle(conn: &Connection, msg: StorageMsg) {
         StorageMsg::Flush(reply) => {
             let _ = reply.send(());
         }
-    }
-}
-
-fn log<T>(r: rusqlite::Result<T>) {
-    if let Err(e) = r {
-        tracing::error!(error = %e, "storage write failed");
     }
 }
