@@ -89,6 +89,10 @@ fn a_full_disk_fails_the_run_and_clears_when_space_is_back() {
             .as_array()
             .is_some_and(|f| f.iter().all(|f| !f.as_str().unwrap_or("").starts_with("storage")))
     });
+    // Nothing lost: the run's end, which the full disk refused, is stored now.
+    let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(10), |r| r["state"] != "running");
+    assert_eq!(r["state"], "failed", "{r}");
+    assert_eq!(r["reason"].as_str(), Some(reason), "{r}");
     eprintln!("{}", lines.join("\n"));
     eprintln!(
         "run {id} ended {:.1} s after it started: {reason}; {} log lines about it; cleared: {}",

@@ -318,6 +318,8 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>, health: &WriteHe
     let mut batch: Vec<Tick> = Vec::with_capacity(256);
     let mut last_flush = Instant::now();
     let insert = telemetry_insert();
+    // Runs whose end could not be stored (a full disk): retried until it is.
+    let mut unfinished: Vec<(StorageMsg, f64)> = Vec::new();
     loop {
         let msg = match rx.recv_timeout(FLUSH_EVERY) {
             Ok(m) => Some(m),
@@ -333,13 +335,14 @@ fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>, health: &WriteHe
                 // Everything else is ordered after the telemetry before it.
                 flush_telemetry(&mut conn, &insert, &mut batch, health);
                 last_flush = Instant::now();
-                handle(&conn, other, health);
+                handle(&conn, other, health, &mut unfinished);
             }
             None => {}
         }
         if last_flush.elapsed() >= FLUSH_EVERY {
             flush_telemetry(&mut conn, &insert, &mut batch, health);
             last_flush = Instant::now();
+            unfinished.retain(|(msg, at)| finish_run(&conn, msg, *at).is_err());
             if health.fault().is_some() && batch.is_empty() {
                 // Nothing else may write while the fault keeps jobs from
                 // starting: a small write finds out when space is back.
@@ -377,7 +380,37 @@ fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>, h
     batch.clear();
 }
 
-fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth) {
+/// Stores how a run ended (`msg` is a [`StorageMsg::FinishRun`]; `now` when
+/// it ended, so that a retry keeps the time).
+fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result<usize> {
+    let StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } = msg else {
+        return Ok(0);
+    };
+    let (samples_lost, degraded) = (*samples_lost, *degraded);
+    conn.execute(
+        "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
+               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
+               final_error_mm = ?12, settled = ?13
+             WHERE id = ?1",
+        params![
+            id,
+            state,
+            reason,
+            now,
+            m.iae_mm_s,
+            m.ise_mm2_s,
+            m.max_error_mm,
+            m.rms_error_mm,
+            m.duration_s,
+            samples_lost as i64,
+            degraded,
+            m.final_error_mm,
+            m.settled
+        ],
+    )
+}
+
+fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: &mut Vec<(StorageMsg, f64)>) {
     let log = |r: rusqlite::Result<usize>| {
         health.note("a run or setting", r);
     };
@@ -399,27 +432,13 @@ fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth) {
             let _ = reply.send(r);
         }
         StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
-        StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } => log(conn.execute(
-            "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
-               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
-               final_error_mm = ?12, settled = ?13
-             WHERE id = ?1",
-            params![
-                id,
-                state,
-                reason,
-                now,
-                m.iae_mm_s,
-                m.ise_mm2_s,
-                m.max_error_mm,
-                m.rms_error_mm,
-                m.duration_s,
-                samples_lost as i64,
-                degraded,
-                m.final_error_mm,
-                m.settled
-            ],
-        )),
+        StorageMsg::FinishRun { .. } => match finish_run(conn, &msg, now) {
+            Ok(_) => health.succeeded(),
+            Err(e) => {
+                health.failed("a run's end", &e);
+                unfinished.push((msg, now));
+            }
+        },
         StorageMsg::SavePath { name, points, preset, length_mm, reply } => {
             let pts = serde_json::to_string(&points).unwrap_or_else(|_| "[]".into());
             let r = conn
