@@ -79,8 +79,8 @@ impl TrackingMetrics {
 /// A run's metrics as the API reports them: the fields of
 /// [`TrackingMetrics`], and for one release (until mwr 0.3) the old names
 /// of the two integrals, which carried no unit. (Written out rather than
-/// flattened: an OpenAPI `allOf` of two closed objects would refuse either
-/// half's fields.)
+/// flattened: `TrackingMetrics` reads the old names as aliases, which a
+/// flattened sibling field of the same name would make ambiguous.)
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
 )]
