@@ -63,14 +63,12 @@ wait $tools || true
 cat target/tools.log
 step "npm and PyPI tools (beside the host build)" "$t0"
 
-s=$(date +%s)
-cargo test --workspace --release
-step "cargo test" "$s"
-
 # The checks against a daemon: each starts its own on free ports with its
-# own data directory, so they run side by side; their output is printed
-# in order.
-s=$(date +%s)
+# own data directory, so they run side by side, and beside `cargo test`,
+# whose integration tests spend most of their time waiting on the twin's
+# real-time runs. Their output is printed in order.
+cs=$(date +%s)
+rm -f target/check-*.result
 checks="api_contract python_client readme_curl foxglove_client mcap_reader lichtblick_parser"
 for check in $checks; do
     (
@@ -79,15 +77,27 @@ for check in $checks; do
         echo "$r $(($(date +%s) - c0))" >"target/check-$check.result"
     ) &
 done
-wait
+
+s=$(date +%s)
 failed=""
+cargo test --workspace --release || failed=" cargo-test"
+step "cargo test (beside the checks)" "$s"
+
+wait_checks() {
+    for check in $checks; do
+        while [ ! -f "target/check-$check.result" ]; do sleep 1; done
+    done
+}
+s=$(date +%s)
+wait_checks
 for check in $checks; do
     cat "target/check-$check.log"
     read -r r took <"target/check-$check.result"
     printf 'tests/run.sh: %-44s %4d s %s\n' "$check" "$took" "$r"
     [ "$r" = ok ] || failed="$failed $check"
 done
-step "the checks (side by side)" "$s"
+step "the checks (waited after cargo test)" "$s"
+step "the checks (started after the host build)" "$cs"
 
 s=$(date +%s)
 wait $firmware || true

@@ -41,7 +41,7 @@ struct Mouse {
 }
 
 fn parity(b: u8) -> bool {
-    b.count_ones() % 2 == 0
+    b.count_ones().is_multiple_of(2)
 }
 
 impl Mouse {
@@ -224,7 +224,7 @@ impl Bus {
         let end = self.t + us;
         while self.t < end {
             self.t += 5;
-            if self.t % 1000 == 0 {
+            if self.t.is_multiple_of(1000) {
                 each_ms(&mut self.mouse);
             }
             let now = self.t as u32;
@@ -267,12 +267,12 @@ fn every_count_arrives_even_through_garbled_bytes() {
     bus.run_us(2_000_000, |m| {
         ms += 1;
         // 3 counts right and 1 back per millisecond, now and then a burst.
-        let (dx, dy) = if ms % 250 == 0 { (200, -180) } else { (3, -1) };
+        let (dx, dy) = if ms.is_multiple_of(250) { (200, -180) } else { (3, -1) };
         m.motion[0] += dx;
         m.motion[1] += dy;
         moved[0] += dx as i64;
         moved[1] += dy as i64;
-        if ms % 37 == 0 {
+        if ms.is_multiple_of(37) {
             m.bad_parity = 1;
         }
     });

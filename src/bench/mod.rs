@@ -5,8 +5,10 @@
 //! - [`findings`]: the paper's findings beside the twin's figures.
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
+//! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
 pub mod findings;
 pub mod paper;
 pub mod perf;
 pub mod report;
+pub mod resources;

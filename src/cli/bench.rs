@@ -9,8 +9,8 @@ use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use mwr::bench::findings;
 use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
-use mwr::bench::perf;
 use mwr::bench::report::{self, stat};
+use mwr::bench::{perf, resources};
 use mwr::control::controller::ControllerKind;
 use mwr::daemon::loop_stats::PeriodSummary;
 
@@ -277,6 +277,12 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         }
         perf::load(&addr, a.clients, a.foxglove_clients, a.rest, Duration::from_secs_f64(a.duration_s)).await
     });
+    // What the daemon holds: only a daemon of this bench's own has a /proc
+    // entry and a database here to look at.
+    let held = match (&child, &report) {
+        (Some((c, data)), Ok(r)) if r.runs > 0 => Some(held_under_load(&addr, c.id(), data)),
+        _ => None,
+    };
     if let Some((mut c, data)) = child {
         let _ = Command::new("kill").arg("-TERM").arg(c.id().to_string()).status();
         let _ = c.wait();
@@ -303,5 +309,33 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         r.rest_failed,
         r.runs
     );
+    match held {
+        Some(Ok((rest, dl))) => println!("\nresources: {rest}\nresources: {dl}"),
+        Some(Err(e)) => println!("\nresources: not measured: {e}"),
+        None => println!("\nresources: measured only on a daemon the bench starts (no --url)"),
+    }
     Ok(())
+}
+
+/// The REST and download loads of [`resources`] on the bench's daemon,
+/// downloading the largest recording its runs left.
+fn held_under_load(
+    addr: &str,
+    pid: u32,
+    data: &std::path::Path,
+) -> std::io::Result<(resources::RestLoad, resources::Downloads)> {
+    let db = data.join("mwr.db");
+    let rest =
+        resources::rest_load(addr, pid, &db, 100, Duration::from_secs(10), Duration::from_millis(100))?;
+    let largest = std::fs::read_dir(data.join("recordings"))?
+        .flatten()
+        .filter_map(|e| {
+            let id =
+                e.file_name().to_str()?.strip_prefix("run-")?.strip_suffix(".mcap")?.parse::<i64>().ok()?;
+            Some((e.metadata().ok()?.len(), id))
+        })
+        .max()
+        .ok_or_else(|| std::io::Error::other("the load left no recording"))?;
+    let dl = resources::downloads(addr, pid, &db, largest.1, 30)?;
+    Ok((rest, dl))
 }

@@ -94,6 +94,14 @@ pub async fn serve(
     Ok(())
 }
 
+/// The most a connection buffers on its way out, bytes (hyper's default is
+/// ~400 kB; thirty slow downloads held 12 MB with it). Also the longest
+/// request head hyper reads.
+const MAX_BUF_BYTES: usize = 32 * 1024;
+
+/// The size of the chunks a streamed response is read in, bytes.
+pub const CHUNK_BYTES: usize = 32 * 1024;
+
 async fn connection(stream: TcpStream, app: Router, mut close: watch::Receiver<bool>, limits: HttpLimits) {
     let _ = stream.set_nodelay(true);
     let socket = ConnSocket(stream.as_raw_fd());
@@ -106,6 +114,7 @@ async fn connection(stream: TcpStream, app: Router, mut close: watch::Receiver<b
         .timer(TokioTimer::new())
         .header_read_timeout(limits.header_read)
         .keep_alive(true)
+        .max_buf_size(MAX_BUF_BYTES)
         .serve_connection(io, service)
         .with_upgrades();
     let mut conn = pin!(conn);

@@ -5,6 +5,7 @@
 //! - [`daemon`]: `mwr serve` over real HTTP and WebSocket.
 //! - [`hostile`]: the daemon against a hostile tester; [`foxglove_port`]: the Foxglove port's guards.
 //! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings; [`disk_full`]: a full disk.
+//! - [`resources`]: descriptors and memory under REST and download load.
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
@@ -24,6 +25,7 @@ mod endings;
 mod foxglove_port;
 mod hostile;
 mod recording;
+mod resources;
 mod sim_pty;
 mod twin;
 mod web_ui;

@@ -58,6 +58,7 @@ impl From<StorageError> for ApiError {
     fn from(e: StorageError) -> Self {
         match e {
             StorageError::Closed => Self::unavailable(),
+            e @ StorageError::Pool(_) => Self(StatusCode::SERVICE_UNAVAILABLE, format!("{e}; try again")),
             e => Self(StatusCode::INTERNAL_SERVER_ERROR, e.to_string()),
         }
     }

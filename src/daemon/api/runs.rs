@@ -454,13 +454,14 @@ async fn finished_file(path: &std::path::Path) -> std::io::Result<Option<(tokio:
     Ok(Some((f, len)))
 }
 
-/// A file as a stream of 64 KiB chunks: a download holds one chunk, not
-/// the file.
+/// A file as a stream of [`crate::daemon::http::CHUNK_BYTES`] chunks: a
+/// download holds a chunk or two (the one read, the one hyper is writing),
+/// not the file.
 fn chunks(file: tokio::fs::File) -> impl futures_util::Stream<Item = std::io::Result<bytes::Bytes>> {
     use tokio::io::AsyncReadExt;
     futures_util::stream::unfold(Some(file), |file| async move {
         let mut file = file?;
-        let mut buf = vec![0u8; 64 * 1024];
+        let mut buf = vec![0u8; crate::daemon::http::CHUNK_BYTES];
         match file.read(&mut buf).await {
             Ok(0) => None,
             Ok(n) => {

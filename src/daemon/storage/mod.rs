@@ -3,13 +3,14 @@
 //! One thread owns the writing connection and takes messages from a channel,
 //! so the control loop never touches the disk: it sends and moves on.
 //! Telemetry is written in one transaction per batch, at most every 250 ms,
-//! which bounds what a `kill -9` can lose. Readers open their own
-//! connections (WAL mode lets them read while the writer writes).
+//! which bounds what a `kill -9` can lose. Readers share a small pool of
+//! read-only connections ([`readers`]; WAL mode lets them read while the
+//! writer writes): one writer and at most [`readers::READERS`] readers.
 //!
 //! The schema is versioned ([`schema`]); at start, runs left `running` by
 //! a crash are marked `interrupted`.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::{Arc, mpsc};
 use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
@@ -27,6 +28,7 @@ use crate::write_health::WriteHealth;
 
 pub mod lock;
 mod read;
+pub mod readers;
 pub mod schema;
 
 pub use read::*;
@@ -43,6 +45,9 @@ pub enum StorageError {
     /// The schema could not be brought up to date.
     #[error("database schema: {0}")]
     Schema(String),
+    /// No reader connection could be had (the pool timed out opening one).
+    #[error("database connection: {0}")]
+    Pool(String),
     /// The writer thread is gone (the daemon is shutting down).
     #[error("the storage thread has stopped")]
     Closed,
@@ -185,7 +190,7 @@ pub enum StorageMsg {
 #[derive(Clone)]
 pub struct Db {
     tx: mpsc::Sender<StorageMsg>,
-    file: PathBuf,
+    readers: readers::Readers,
     health: Arc<WriteHealth>,
 }
 
@@ -228,7 +233,7 @@ impl Db {
         let health = Arc::new(WriteHealth::new(dir));
         let h = health.clone();
         std::thread::Builder::new().name("storage".into()).spawn(move || writer(conn, rx, &h))?;
-        Ok((Db { tx, file, health }, interrupted))
+        Ok((Db { tx, readers: readers::Readers::new(&file), health }, interrupted))
     }
 
     /// Why the writer's writes are failing now, if they are.
@@ -259,19 +264,18 @@ impl Db {
         }
     }
 
-    /// Runs a read query on a fresh connection, off the async runtime.
+    /// Runs a read query on one of the pooled reader connections, off the
+    /// async runtime.
     pub async fn read<T: Send + 'static>(
         &self,
         f: impl FnOnce(&Connection) -> rusqlite::Result<T> + Send + 'static,
     ) -> Result<T, StorageError> {
-        let file = self.file.clone();
-        tokio::task::spawn_blocking(move || {
-            let conn = Connection::open_with_flags(&file, rusqlite::OpenFlags::SQLITE_OPEN_READ_ONLY)?;
-            conn.busy_timeout(Duration::from_secs(5))?;
-            Ok(f(&conn)?)
-        })
-        .await
-        .map_err(|_| StorageError::Closed)?
+        self.readers.read(f).await
+    }
+
+    /// Reader connections open now (at most [`readers::READERS`]).
+    pub fn reader_connections(&self) -> u32 {
+        self.readers.open_connections()
     }
 }
 
