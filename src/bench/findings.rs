@@ -6,7 +6,7 @@
 use serde::Serialize;
 
 use super::paper::{BenchRun, NEAR_90_270, PaperOptions, SuitePath, one, suite};
-use super::report::stat;
+use super::stats::stat;
 use crate::control::controller::ControllerKind;
 use crate::control::linearizer::Linearizer;
 use crate::robot::Actuation;

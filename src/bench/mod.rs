@@ -12,3 +12,4 @@ pub mod paper;
 pub mod perf;
 pub mod report;
 pub mod resources;
+pub mod stats;

@@ -51,7 +51,7 @@ impl TickWork {
         let pose = self.loc.pose();
         let progress = self.path.nearest_around(pose.pos, 10.0, 40.0);
         let input = ControlInput {
-            dt_s: 0.015,
+            dt_s: crate::supervisor::CONTROL_PERIOD_MS / 1e3,
             pose,
             target: RefPoint {
                 pos: Vec2::new(5.0, 20.0),

@@ -23,33 +23,13 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
+pub use super::finding::{Finding, Severity};
 use super::fix::{mount_finding, remount, rewire, wiring_findings};
 use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
 use super::procedure::Evidence;
 use super::wheel_name;
 use crate::geometry::Vec2;
 use crate::robot::RobotDescription;
-
-/// How bad a finding is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum Severity {
-    /// As described.
-    Ok,
-    /// Worth a look; not a wiring fault.
-    Warning,
-    /// The robot differs from its description; the proposal fixes it.
-    Fault,
-}
-
-/// One thing found, in words.
-#[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
-pub struct Finding {
-    /// How bad.
-    pub severity: Severity,
-    /// What, and what to do.
-    pub text: String,
-}
 
 /// The result of a bring-up.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]

@@ -1,7 +1,7 @@
 //! What a hypothesis means for the description — the corrected wiring and
 //! mounting — and the findings in words.
 
-use super::analysis::{Finding, Severity};
+use super::finding::{Finding, Severity};
 use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
 use super::wheel_name;
 use crate::robot::description::{MotorWiring, Motors, MouseMount};

@@ -14,6 +14,7 @@
 //! `mwr doctor` and the UI's Robot tab drive it.
 
 pub mod analysis;
+mod finding;
 mod fix;
 mod hypothesis;
 pub mod procedure;
