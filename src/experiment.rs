@@ -143,12 +143,12 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
 /// The paper's protocol starts with calibrating the robot: the default
 /// calibration sweep on `twin` (its faults left out), from the paper's
 /// curves, fitted into the linearizer the runs then use.
-pub fn calibrated(twin: &TwinConfig) -> Result<Linearizer, crate::calibrate::CalibrateError> {
+pub fn calibrated(twin: &TwinConfig) -> Result<Linearizer, HarnessError> {
     let mut clean = twin.clone();
     clean.faults = Default::default();
     let cfg = crate::calibrate::procedure::CalibrationConfig::default();
-    let file = crate::calibrate::lockstep(clean, cfg, Linearizer::paper(), |_| {})?;
-    Ok(file.linearizer()?)
+    let file = crate::harness::calibrate_twin(clean, cfg, Linearizer::paper(), |_| {})?;
+    Ok(file.linearizer().map_err(crate::calibrate::CalibrateError::from)?)
 }
 
 /// Convenience: a trial of a preset with the paper's protocol.

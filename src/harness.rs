@@ -9,8 +9,10 @@
 
 use firmware_proto::HostMsg;
 
+use crate::calibrate::file::CalibrationFile;
 use crate::calibrate::procedure::{CalibrationConfig, Progress};
 use crate::calibrate::step::StepRecord;
+use crate::calibrate::{CalibrateError, build_file};
 use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::run::RunState;
@@ -23,8 +25,8 @@ use crate::supervisor::{
 };
 use crate::telemetry::Tick;
 
-/// Control period of the daemon, µs (15 ms, the paper's).
-pub const CONTROL_PERIOD_US: u64 = 15_000;
+/// Control period of the daemon, µs (the supervisor's, the paper's 15 ms).
+pub const CONTROL_PERIOD_US: u64 = (crate::supervisor::CONTROL_PERIOD_MS * 1e3) as u64;
 
 /// One control tick of a run as the harness saw it.
 #[derive(Debug, Clone, Copy)]
@@ -66,6 +68,23 @@ pub enum HarnessError {
     /// A job did not end within the time allowed.
     #[error("the job did not end within {0} s of twin time")]
     Timeout(f64),
+    /// The calibration's steps did not make a calibration file.
+    #[error(transparent)]
+    Calibration(#[from] CalibrateError),
+}
+
+/// Runs the calibration procedure on a lockstep twin, through the daemon's
+/// supervisor, and fits its file; `progress` is called after each step.
+pub fn calibrate_twin(
+    twin: TwinConfig,
+    cfg: CalibrationConfig,
+    active: Linearizer,
+    progress: impl FnMut(&Progress),
+) -> Result<CalibrationFile, HarnessError> {
+    let name = format!("twin seed {}", twin.seed);
+    let mut h = Harness::with_defaults(twin, active)?;
+    let (records, stopped) = h.calibrate(cfg, progress)?;
+    Ok(build_file(&name, records, stopped.is_none())?)
 }
 
 /// A twin under a supervisor.

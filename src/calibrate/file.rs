@@ -22,9 +22,7 @@ pub const MAX_DROP_PWM: f64 = 2.0;
 /// How far a fit may stray outside 0..255 at the ends of its range, PWM.
 pub const FIT_OVERSHOOT_PWM: f64 = 10.0;
 
-/// Largest velocity limit a calibration may give, mm/s: beyond any robot of
-/// this class (a 60 mm wheel would need ~160 RPM), so a larger one is a mistake.
-pub const V_MAX_LIMIT_MM_S: f64 = 500.0;
+pub use crate::robot::V_MAX_LIMIT_MM_S;
 
 /// The only version this build reads and writes.
 pub const CALIBRATION_VERSION: u32 = 1;

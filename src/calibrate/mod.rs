@@ -6,7 +6,8 @@
 //! - [`file`]: the versioned JSON calibration file.
 //! - [`plots`]: SVG figures after the paper's Figs. 4, 5 and 7.
 //!
-//! [`lockstep`] runs the whole procedure on the twin, through the supervisor.
+//! `harness::calibrate_twin` runs the whole procedure on the twin, through
+//! the supervisor; this module knows nothing of the harness.
 
 pub mod file;
 pub mod fit;
@@ -17,13 +18,9 @@ pub mod step;
 
 use file::{ActuationFit, Actuations, CALIBRATION_VERSION, CalibrationFile};
 use fit::{FitError, fit_cubic};
-use procedure::{CalibrationConfig, Progress};
 use step::StepRecord;
 
-use crate::control::linearizer::Linearizer;
-use crate::harness::{Harness, HarnessError};
 use crate::robot::Actuation;
-use crate::sim::TwinConfig;
 
 /// Why no calibration came out.
 #[derive(Debug, thiserror::Error)]
@@ -36,9 +33,6 @@ pub enum CalibrateError {
         /// Why.
         source: FitError,
     },
-    /// The twin did not come up, or the procedure did not end.
-    #[error(transparent)]
-    Twin(#[from] HarnessError),
     /// The fitted file does not make a linearizer.
     #[error(transparent)]
     File(#[from] file::CalibrationError),
@@ -87,18 +81,4 @@ pub fn build_file(
         complete,
         battery_mv,
     })
-}
-
-/// Runs the procedure on the lockstep twin, through the daemon's
-/// supervisor; `progress` is called after each step.
-pub fn lockstep(
-    twin: TwinConfig,
-    cfg: CalibrationConfig,
-    active: Linearizer,
-    progress: impl FnMut(&Progress),
-) -> Result<CalibrationFile, CalibrateError> {
-    let name = format!("twin seed {}", twin.seed);
-    let mut h = Harness::with_defaults(twin, active)?;
-    let (records, stopped) = h.calibrate(cfg, progress)?;
-    build_file(&name, records, stopped.is_none())
 }

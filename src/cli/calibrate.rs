@@ -6,9 +6,10 @@ use std::time::Instant;
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use mwr::calibrate::file::CalibrationFile;
+use mwr::calibrate::plots;
 use mwr::calibrate::procedure::{CalibrationConfig, Progress};
-use mwr::calibrate::{self, plots};
 use mwr::control::linearizer::Linearizer;
+use mwr::harness::calibrate_twin;
 use mwr::robot::Actuation;
 
 use super::sim::load_twin_config;
@@ -139,7 +140,7 @@ pub fn run(args: CalibrateArgs) -> anyhow::Result<()> {
     );
     let bar = progress_bar();
     let t0 = Instant::now();
-    let file = calibrate::lockstep(twin, cfg, active, |p| show(&bar, p))?;
+    let file = calibrate_twin(twin, cfg, active, |p| show(&bar, p))?;
     bar.finish_and_clear();
     let wall = t0.elapsed();
     finish(&file, &args, Some(wall.as_secs_f64()))

@@ -25,9 +25,22 @@
 
 use std::collections::VecDeque;
 
+use serde::{Deserialize, Serialize};
+
 use super::metrics::Settled;
-use super::run::Outcome;
 use crate::geometry::Vec2;
+
+/// How a run ended.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(tag = "state", content = "reason", rename_all = "snake_case")]
+pub enum Outcome {
+    /// Reached the end and came to rest, in tolerance or stalled.
+    Completed(Settled),
+    /// Stopped by request (API, e-stop) or by a fault.
+    Aborted(String),
+    /// Did not finish: timeout.
+    Failed(String),
+}
 
 /// The motors are released from the deadband beyond this many tolerances.
 pub const RELEASE_FACTOR: f64 = 2.0;

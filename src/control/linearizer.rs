@@ -106,8 +106,7 @@ pub const PAPER_CUBICS: [Cubic; 4] = [
 /// First PWM that moves the paper's robot, per actuation (45 for W1W4, 55 for W2W3).
 pub const PAPER_DEAD_ZONES: [u8; 4] = [45, 45, 55, 55];
 
-/// The paper's velocity limit: the slowest actuation (W2W3_B) tops out near 37.5 mm/s.
-pub const PAPER_V_MAX_MM_S: f64 = 37.0;
+pub use crate::robot::PAPER_V_MAX_MM_S;
 
 /// Below this magnitude a command is "zero": the motor is switched off.
 pub const V_ZERO_MM_S: f64 = 1e-6;

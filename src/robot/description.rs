@@ -195,13 +195,21 @@ impl Default for RobotDescription {
             name: "paper robot".into(),
             mouse_spacing_mm: 100.0,
             pwm_limit: 255,
-            v_max_mm_s: crate::control::linearizer::PAPER_V_MAX_MM_S,
+            v_max_mm_s: PAPER_V_MAX_MM_S,
             wheels: Wheels::default(),
             motors: Motors::default(),
             mice: Mice::default(),
         }
     }
 }
+
+/// The paper's velocity limit: the slowest actuation (W2W3_B) tops out near 37.5 mm/s.
+pub const PAPER_V_MAX_MM_S: f64 = 37.0;
+
+/// Largest velocity limit a description or a calibration may give, mm/s:
+/// beyond any robot of this class (a 60 mm wheel would need ~160 RPM), so a
+/// larger one is a mistake.
+pub const V_MAX_LIMIT_MM_S: f64 = 500.0;
 
 /// A robot description that cannot be used, naming the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -242,7 +250,7 @@ impl RobotDescription {
             return bad("name", format!("must be 1 to {NAME_MAX_CHARS} printable characters, not all blank"));
         }
         within("mouse_spacing_mm", self.mouse_spacing_mm, 10.0, 2000.0)?;
-        within("v_max_mm_s", self.v_max_mm_s, 1.0, crate::calibrate::file::V_MAX_LIMIT_MM_S)?;
+        within("v_max_mm_s", self.v_max_mm_s, 1.0, V_MAX_LIMIT_MM_S)?;
         if self.pwm_limit == 0 {
             return bad("pwm_limit", "must be 1..255, got 0".into());
         }

@@ -15,7 +15,7 @@ use crate::geometry::Vec2;
 
 pub mod description;
 
-pub use description::RobotDescription;
+pub use description::{PAPER_V_MAX_MM_S, RobotDescription, V_MAX_LIMIT_MM_S};
 
 /// Wheel diameter of the paper's robot, mm.
 pub const WHEEL_DIAMETER_MM: f64 = 60.0;

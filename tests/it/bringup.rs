@@ -8,13 +8,13 @@ use crate::support;
 use std::sync::Arc;
 use std::time::Duration;
 
-use mwr::calibrate::{self, procedure::CalibrationConfig};
+use mwr::calibrate::procedure::CalibrationConfig;
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::Preset;
 use mwr::control::run::RunState;
 use mwr::doctor::{Diagnosis, DoctorConfig, Severity};
 use mwr::experiment::{Trial, TrialResult, paper_run_config, run_trial};
-use mwr::harness::Harness;
+use mwr::harness::{Harness, calibrate_twin};
 use mwr::robot::RobotDescription;
 use mwr::robot::description::MotorWiring;
 use mwr::sim::TwinConfig;
@@ -49,7 +49,7 @@ fn eight(truth: &RobotDescription, described: &RobotDescription) -> TrialResult 
         run: paper_run_config(&preset),
         keep_trace: true,
     };
-    let cal = calibrate::lockstep(twin(truth, 11), CalibrationConfig::default(), Linearizer::paper(), |_| {})
+    let cal = calibrate_twin(twin(truth, 11), CalibrationConfig::default(), Linearizer::paper(), |_| {})
         .expect("calibration");
     run_trial(&trial, &cal.linearizer().expect("a usable calibration")).expect("the run ends")
 }

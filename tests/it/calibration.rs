@@ -2,12 +2,13 @@
 
 use std::sync::Arc;
 
-use mwr::calibrate::{self, procedure::CalibrationConfig};
+use mwr::calibrate::procedure::CalibrationConfig;
 use mwr::control::controller::ControllerKind;
 use mwr::control::linearizer::{Cubic, Linearizer};
 use mwr::control::path::Preset;
 use mwr::control::run::RunConfig;
 use mwr::experiment::{Trial, paper_run_config, run_trial};
+use mwr::harness::calibrate_twin;
 use mwr::robot::Actuation;
 use mwr::sim::TwinConfig;
 use mwr::sim::config::ActuatorConfig;
@@ -22,7 +23,7 @@ fn recovers_the_ideal_twins_characteristics() {
     let twin = TwinConfig::ideal();
     let truth = twin.actuators.clone();
     let cfg = CalibrationConfig::default();
-    let file = calibrate::lockstep(twin, cfg.clone(), Linearizer::paper(), |_| {}).unwrap();
+    let file = calibrate_twin(twin, cfg.clone(), Linearizer::paper(), |_| {}).unwrap();
     assert!(file.complete);
     for a in Actuation::ALL {
         let e = file.actuations.get(a);
@@ -47,7 +48,7 @@ fn recovers_the_ideal_twins_characteristics() {
     }
     // The file round-trips through JSON and loads as a linearizer.
     let text = serde_json::to_string(&file).unwrap();
-    let back = calibrate::file::CalibrationFile::from_json(&text).unwrap();
+    let back = mwr::calibrate::file::CalibrationFile::from_json(&text).unwrap();
     assert!(back.linearizer().is_ok() && !back.steps.is_empty());
 }
 
@@ -63,7 +64,7 @@ fn calibration_pays_off_on_a_perturbed_twin() {
         twin.actuators.dead_zone_pwm[i] = (twin.actuators.dead_zone_pwm[i] as f64 + shift) as u8;
     }
     let file =
-        calibrate::lockstep(twin.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+        calibrate_twin(twin.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
     let calibrated = file.linearizer().unwrap();
     let eight = Preset::Eight { size_mm: 200.0 };
     let run = RunConfig { controller: ControllerKind::Lag, ..paper_run_config(&eight) };
@@ -158,9 +159,9 @@ fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
         truth.actuators.cubics[i].coeffs[3] += shift;
         truth.actuators.dead_zone_pwm[i] = (truth.actuators.dead_zone_pwm[i] as f64 + shift) as u8;
     }
-    let file = calibrate::lockstep(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {})
-        .unwrap();
-    let fit = calibrate::plant_fit::fit_plant(&file, &truth.robot).unwrap();
+    let file =
+        calibrate_twin(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+    let fit = mwr::calibrate::plant_fit::fit_plant(&file, &truth.robot).unwrap();
     eprintln!(
         "fitted: dead time {:.1} ms (true 55), τ {:.1} ms (true 110), imbalance {:?}, rms {:.3} mm over {} steps",
         fit.dead_time_ms, fit.motor_tau_ms, fit.pair_imbalance, fit.response_rms_mm, fit.steps

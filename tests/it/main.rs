@@ -24,6 +24,7 @@ mod disk_full;
 mod endings;
 mod foxglove_port;
 mod hostile;
+mod layers;
 mod recording;
 mod resources;
 mod sim_pty;
