@@ -304,6 +304,11 @@ impl Tuning {
     pub fn gains(&self) -> Gains {
         Gains { pos_kp: self.pos_kp, head_kp: self.head_kp }
     }
+
+    /// Refuses what a run's configuration would refuse for these fields.
+    pub fn validate(&self, v_max_mm_s: f64) -> Result<(), crate::control::bounds::SettingError> {
+        crate::control::bounds::check_tuning(self.speed_mm_s, self.pos_kp, self.head_kp, v_max_mm_s)
+    }
 }
 
 /// The linearizer in use, and the calibration procedure.

@@ -13,10 +13,21 @@
 use serde::{Deserialize, Serialize};
 
 use super::step::StepRecord;
+use crate::control::bounds::{Bound, SettingError};
 use crate::control::heading::rotation_wheels;
 use crate::control::linearizer::{Linearizer, PAPER_CUBICS};
 use crate::geometry::{Pose, Vec2, wrap_deg_180};
 use crate::robot::{Actuation, Pair};
+
+/// The bounds of [`CalibrationConfig`]'s numbers, in field order: the
+/// schema attributes below repeat them, and a test holds the two together.
+pub const CALIBRATION_BOUNDS: [Bound; 5] = [
+    Bound::closed("step_s", 0.5, 20.0),
+    Bound::closed("settle_s", 0.0, 10.0),
+    Bound::closed("return_tolerance_mm", 1.0, 1000.0),
+    Bound::closed("heading_tolerance_deg", 0.05, 45.0),
+    Bound::closed("align_timeout_s", 0.5, 600.0),
+];
 
 /// What to sweep and how.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -34,14 +45,19 @@ pub struct CalibrationConfig {
     /// Also step at 255 (full duty). Default true.
     pub include_255: bool,
     /// Duration of each open-loop step, s. Default 2.0.
+    #[schema(minimum = 0.5, maximum = 20.0)]
     pub step_s: f64,
     /// Zero command after each step before measuring the next, s. Default 0.5.
+    #[schema(minimum = 0.0, maximum = 10.0)]
     pub settle_s: f64,
     /// Drive back to the start when farther than this, mm. Default 15.
+    #[schema(minimum = 1.0, maximum = 1000.0)]
     pub return_tolerance_mm: f64,
     /// Re-align the heading when off by more than this, degrees. Default 0.5.
+    #[schema(minimum = 0.05, maximum = 45.0)]
     pub heading_tolerance_deg: f64,
     /// Give up aligning after this long (the step runs anyway), s. Default 10.
+    #[schema(minimum = 0.5, maximum = 600.0)]
     pub align_timeout_s: f64,
     /// Narrow each dead zone by bisection after the sweep. Default true.
     pub refine_dead_zones: bool,
@@ -70,22 +86,17 @@ impl Default for CalibrationConfig {
 
 impl CalibrationConfig {
     /// Refuses settings the procedure cannot run with, naming the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let within = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("`{name}` must be in [{lo}, {hi}], got {v}"))
-            }
-        };
+    pub fn validate(&self) -> Result<(), SettingError> {
         if self.pwm_step == 0 || self.pwm_from >= self.pwm_to {
-            return Err("the sweep needs pwm_from < pwm_to and pwm_step ≥ 1".into());
+            return Err(SettingError::Inconsistent("the sweep needs pwm_from < pwm_to and pwm_step ≥ 1"));
         }
-        within("step_s", self.step_s, 0.5, 20.0)?;
-        within("settle_s", self.settle_s, 0.0, 10.0)?;
-        within("return_tolerance_mm", self.return_tolerance_mm, 1.0, 1000.0)?;
-        within("heading_tolerance_deg", self.heading_tolerance_deg, 0.05, 45.0)?;
-        within("align_timeout_s", self.align_timeout_s, 0.5, 600.0)
+        let [step, settle, ret, head, align] = CALIBRATION_BOUNDS;
+        step.check(self.step_s)?;
+        settle.check(self.settle_s)?;
+        ret.check(self.return_tolerance_mm)?;
+        head.check(self.heading_tolerance_deg)?;
+        align.check(self.align_timeout_s)?;
+        Ok(())
     }
 
     /// The sweep's PWM values.

@@ -12,6 +12,7 @@
 //! - [`run`]: a run from start to outcome.
 
 pub mod angle_gain;
+pub mod bounds;
 pub mod controller;
 pub mod ending;
 pub mod heading;

@@ -12,10 +12,12 @@ use std::sync::Arc;
 
 use serde::{Deserialize, Serialize};
 
+use super::bounds::{self, SettingError};
 use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
+pub use super::ending::Outcome;
 use super::ending::{Ending, EndingConfig};
 use super::linearizer::Linearizer;
-use super::metrics::{Settled, TrackingMetrics};
+use super::metrics::TrackingMetrics;
 use super::path::Path;
 use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
 use crate::geometry::{Pose, Vec2};
@@ -68,6 +70,21 @@ pub struct RunConfig {
 }
 
 impl RunConfig {
+    /// Refuses settings outside [`super::bounds`], or a speed above the
+    /// active calibration's `v_max_mm_s`, naming the field.
+    pub fn validate(&self, v_max_mm_s: f64) -> Result<(), SettingError> {
+        bounds::check_tuning(self.speed_mm_s, self.pos_kp, self.head_kp, v_max_mm_s)?;
+        bounds::TOLERANCE_MM.check(self.tolerance_mm)?;
+        bounds::SETTLE_S.check(self.settle_s)?;
+        bounds::STALL_S.check(self.stall_s)?;
+        bounds::STALL_ACCEPT_MM.check(self.stall_accept_mm)?;
+        bounds::MAX_LEAD_MM.check(self.max_lead_mm)?;
+        if let Some(t) = self.timeout_s {
+            bounds::TIMEOUT_S.check(t)?;
+        }
+        Ok(())
+    }
+
     /// The two gains, as the controllers take them.
     pub fn gains(&self) -> Gains {
         Gains { pos_kp: self.pos_kp, head_kp: self.head_kp }
@@ -91,18 +108,6 @@ impl Default for RunConfig {
             battery_compensation: true,
         }
     }
-}
-
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(tag = "state", content = "reason", rename_all = "snake_case")]
-pub enum Outcome {
-    /// Reached the end and came to rest, in tolerance or stalled.
-    Completed(Settled),
-    /// Stopped by request (API, e-stop) or by a fault.
-    Aborted(String),
-    /// Did not finish: timeout.
-    Failed(String),
 }
 
 /// Where a run stands, as storage and the API name it.

@@ -13,6 +13,17 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use crate::control::bounds::{Bound, SettingError};
+
+/// The bounds of [`DoctorConfig`]'s numbers, in field order: the schema
+/// attributes repeat them, and a test holds the two together.
+pub const DOCTOR_BOUNDS: [Bound; 4] = [
+    Bound::closed("pwm", 40.0, 220.0),
+    Bound::closed("drive_s", 0.1, 2.0),
+    Bound::closed("coast_s", 0.2, 2.0),
+    Bound::closed("hand_turn_timeout_s", 5.0, 3600.0),
+];
+
 /// How the test drives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -44,20 +55,13 @@ impl Default for DoctorConfig {
 
 impl DoctorConfig {
     /// Refuses settings that would not test anything or move too much.
-    pub fn validate(&self) -> Result<(), String> {
-        if !(40..=220).contains(&self.pwm) {
-            return Err(format!("`pwm` must be 40..220, got {}", self.pwm));
-        }
-        let within = |name: &str, v: f64, lo: f64, hi: f64| {
-            if v.is_finite() && (lo..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("`{name}` must be {lo}..{hi} s, got {v}"))
-            }
-        };
-        within("drive_s", self.drive_s, 0.1, 2.0)?;
-        within("coast_s", self.coast_s, 0.2, 2.0)?;
-        within("hand_turn_timeout_s", self.hand_turn_timeout_s, 5.0, 3600.0)
+    pub fn validate(&self) -> Result<(), SettingError> {
+        let [pwm, drive, coast, hand] = DOCTOR_BOUNDS;
+        pwm.check(f64::from(self.pwm))?;
+        drive.check(self.drive_s)?;
+        coast.check(self.coast_s)?;
+        hand.check(self.hand_turn_timeout_s)?;
+        Ok(())
     }
 
     /// How long the motion part takes, s.
@@ -368,9 +372,13 @@ mod tests {
     fn settings_are_checked() {
         assert!(DoctorConfig::default().validate().is_ok());
         assert!(
-            DoctorConfig { pwm: 255, ..DoctorConfig::default() }.validate().unwrap_err().contains("`pwm`")
+            DoctorConfig { pwm: 255, ..DoctorConfig::default() }
+                .validate()
+                .unwrap_err()
+                .to_string()
+                .contains("`pwm`")
         );
         let e = DoctorConfig { drive_s: f64::NAN, ..DoctorConfig::default() }.validate().unwrap_err();
-        assert!(e.contains("`drive_s`"), "{e}");
+        assert!(e.to_string().contains("`drive_s`"), "{e}");
     }
 }

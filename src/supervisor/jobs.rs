@@ -17,6 +17,7 @@ impl Supervisor {
     pub(super) fn command(&mut self, _now_s: f64, c: Command, out: &mut Actions) -> Result<(), Refused> {
         match c {
             Command::StartRun(r) => {
+                r.cfg.validate(self.linearizer.1.v_max_mm_s())?;
                 self.can_start()?;
                 let run = Run::new(r.path.clone(), r.cfg, self.cfg.robot.geometry());
                 tracing::info!(
@@ -86,6 +87,7 @@ impl Supervisor {
             }
             Command::Tune(id, t) => match &mut self.job {
                 Some(Job::Run { id: active, run, .. }) if *active == id => {
+                    t.validate(self.linearizer.1.v_max_mm_s())?;
                     run.set_gains(t.gains());
                     run.set_speed(t.speed_mm_s);
                     run.set_controller(t.controller, self.cfg.robot.geometry());
@@ -108,7 +110,7 @@ impl Supervisor {
                 Ok(())
             }
             Command::StartDoctor(cfg) => {
-                cfg.validate().map_err(Refused::Invalid)?;
+                cfg.validate()?;
                 self.can_start_bringup()?;
                 tracing::info!(pwm = cfg.pwm, "bring-up started");
                 let bringup = BringUp::new(cfg);
@@ -132,6 +134,7 @@ impl Supervisor {
                 Ok(())
             }
             Command::StartCalibration(cfg) => {
+                cfg.validate()?;
                 self.can_start()?;
                 let cal = Calibrator::new(cfg, self.linearizer.1.clone());
                 self.cal_job = Some(CalJob::running(cal.progress()));

@@ -35,6 +35,7 @@ use firmware_proto::{FaultCode, Flags, HostMsg, PROTOCOL_VERSION, Sample};
 
 use crate::calibrate::procedure::{CalibrationConfig, Calibrator};
 use crate::calibrate::step::StepRecord;
+use crate::control::bounds::SettingError;
 use crate::control::linearizer::Linearizer;
 use crate::control::localization::LocalizerConfig;
 use crate::control::metrics::TrackingMetrics;
@@ -217,6 +218,19 @@ pub enum Refused {
     /// The request does not fit what is happening now (the text says why).
     #[error("{0}")]
     NotNow(String),
+}
+
+impl From<SettingError> for Refused {
+    /// Out of its bounds is invalid whatever happens; above the active
+    /// calibration's limit is a conflict with the robot's state.
+    fn from(e: SettingError) -> Self {
+        match e {
+            SettingError::OutOfRange { .. } | SettingError::Inconsistent(_) => {
+                Refused::Invalid(e.to_string())
+            }
+            SettingError::AboveCalibration { .. } => Refused::NotNow(e.to_string()),
+        }
+    }
 }
 
 /// Something to store.

@@ -8,9 +8,17 @@
 
 use crate::support;
 
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use futures_util::StreamExt;
+use mwr::control::linearizer::Linearizer;
+use mwr::control::path::Path;
+use mwr::control::run::RunConfig;
+use mwr::geometry::Vec2;
+use mwr::harness::{Harness, HarnessError};
+use mwr::sim::TwinConfig;
+use mwr::supervisor::RunStart;
 use serde_json::{Value, json};
 use support::{Daemon, temp_dir};
 use tokio_tungstenite::tungstenite::Message;
@@ -272,6 +280,14 @@ fn validation_names_the_problem() {
         let msg = v["error"].as_str().unwrap_or_default();
         assert!(msg.contains(word), "{path} {body}: error `{msg}` should name {word}");
     }
+    // The rule is the supervisor's: a run started through the lockstep
+    // harness is refused in the same words as through the API.
+    let (code, v) = d.send("POST", "/api/runs", r#"{"path_id":1,"pos_kp":50}"#);
+    assert_eq!(code, 422, "{v}");
+    assert_eq!(harness_refusal(RunConfig { pos_kp: 50.0, ..RunConfig::default() }), v["error"], "{v}");
+    let (code, v) = d.send("POST", "/api/runs", r#"{"path_id":1,"speed_mm_s":500}"#);
+    assert_eq!(code, 409, "{v}");
+    assert_eq!(harness_refusal(RunConfig { speed_mm_s: 500.0, ..RunConfig::default() }), v["error"], "{v}");
     let many = format!(r#"{{"name":"x","points":[{}]}}"#, vec!["[1.5,2]"; 100_001].join(","));
     let (code, v) = d.send("POST", "/api/paths", &many);
     assert_eq!(code, 422, "{v}");
@@ -288,6 +304,15 @@ fn validation_names_the_problem() {
     assert_eq!(d.get("/api/nope").0, 404);
     // The daemon is still fine.
     assert_eq!(d.get("/api/health").0, 200);
+}
+
+/// Why the lockstep harness refuses to start a run with `cfg` on the default twin.
+fn harness_refusal(cfg: RunConfig) -> String {
+    let mut h = Harness::with_defaults(TwinConfig::default(), Linearizer::paper()).unwrap();
+    let path = Arc::new(Path::new(vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 100.0)]).unwrap());
+    let refused = h.run(RunStart { id: 1, path_id: 1, path, cfg }, 1.0, |_| {}).unwrap_err();
+    assert!(matches!(refused, HarnessError::Refused(_)), "{refused:?}");
+    refused.to_string()
 }
 
 #[test]

@@ -8,8 +8,8 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::extract::Empty;
 use super::extract::{ApiPath, JsonBody, check_name};
-use super::robot::Empty;
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::calibrate::file::CalibrationFile;
@@ -229,7 +229,6 @@ pub async fn start(
     State(state): State<Shared>,
     JsonBody(cfg): JsonBody<CalibrationConfig>,
 ) -> ApiResult<(StatusCode, Json<CalibrationPlan>)> {
-    cfg.validate().map_err(ApiError::invalid)?;
     let plan = CalibrationPlan::of(&cfg);
     state.control.command(Command::StartCalibration(cfg)).await??;
     Ok((StatusCode::ACCEPTED, Json(plan)))

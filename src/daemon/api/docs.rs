@@ -187,4 +187,73 @@ mod tests {
         assert!(required.iter().any(|r| r == "link") && required.iter().any(|r| r == "sim"));
         assert!(!doc.to_string().contains("\"allOf\":[{\"$ref\":\"#/components/schemas/Status\""));
     }
+
+    /// Every documented bound of a command's settings is the one the
+    /// supervisor enforces, in both directions: each `minimum`/`maximum` in
+    /// the schema is a bound of the settings' table, and the settings'
+    /// `validate` accepts each bound's ends and refuses just past them.
+    #[test]
+    fn documented_bounds_are_the_enforced_ones() {
+        use crate::calibrate::procedure::{CALIBRATION_BOUNDS, CalibrationConfig};
+        use crate::control::bounds::{Bound, RUN_CONFIG};
+        use crate::control::run::RunConfig;
+        use crate::doctor::procedure::{DOCTOR_BOUNDS, DoctorConfig};
+        type Validates = fn(&str, f64) -> bool;
+        fn accepts<T: serde::de::DeserializeOwned>(field: &str, v: f64, ok: fn(&T) -> bool) -> bool {
+            // Whole numbers go as JSON integers so integer fields can read
+            // them; a value its type cannot hold (a u8 past 255) is refused.
+            let n = if v.fract() == 0.0 { serde_json::json!(v as i64) } else { serde_json::json!(v) };
+            serde_json::from_value::<T>(serde_json::json!({ field: n })).is_ok_and(|c| ok(&c))
+        }
+        let run: Validates = |f, v| accepts::<RunConfig>(f, v, |c| c.validate(f64::INFINITY).is_ok());
+        let cal: Validates = |f, v| accepts::<CalibrationConfig>(f, v, |c| c.validate().is_ok());
+        let doc_: Validates = |f, v| accepts::<DoctorConfig>(f, v, |c| c.validate().is_ok());
+        let sets: [(&[&str], &[Bound], Validates); 3] = [
+            (&["RunConfig", "NewRun", "TuningChange"], &RUN_CONFIG, run),
+            (&["CalibrationConfig"], &CALIBRATION_BOUNDS, cal),
+            (&["DoctorConfig"], &DOCTOR_BOUNDS, doc_),
+        ];
+        let doc = crate::daemon::api::openapi_document();
+        let mut seen = 0;
+        for (schemas, bounds, validates) in sets {
+            for schema in schemas {
+                let props = doc["components"]["schemas"][schema]["properties"].as_object();
+                let props = props.unwrap_or_else(|| panic!("{schema} is not in the document"));
+                for (field, p) in props {
+                    let (min, xmin, max) = (p.get("minimum"), p.get("exclusiveMinimum"), p.get("maximum"));
+                    let b = bounds.iter().find(|b| b.field == field);
+                    // An integer without a bound of its own is bounded by its type.
+                    if (min.is_none() && xmin.is_none() && max.is_none())
+                        || (b.is_none() && p.to_string().contains("\"integer\""))
+                    {
+                        continue;
+                    }
+                    let b = b.unwrap_or_else(|| {
+                        panic!("{schema}.{field} documents a bound the checks do not know")
+                    });
+                    let lo = min.or(xmin).and_then(|v| v.as_f64());
+                    assert_eq!(lo, Some(b.lo), "{schema}.{field}: lower bound");
+                    assert_eq!(min.is_some(), b.lo_inclusive, "{schema}.{field}: lower bound inclusive");
+                    assert_eq!(max.and_then(|v| v.as_f64()), Some(b.hi), "{schema}.{field}: upper bound");
+                    seen += 1;
+                }
+            }
+            let first = &doc["components"]["schemas"][schemas[0]]["properties"];
+            for b in bounds {
+                let p = first.get(b.field).unwrap_or_else(|| panic!("{} is not documented", b.field));
+                // Just past an end: the next integer, or a hair for a real.
+                let (past_hi, past_lo) = if p.to_string().contains("\"integer\"") {
+                    (b.hi + 1.0, b.lo - 1.0)
+                } else {
+                    (b.hi * (1.0 + 1e-9), b.lo - 1e-9)
+                };
+                assert!(validates(b.field, b.hi), "{} refuses its documented maximum", b.field);
+                assert!(!validates(b.field, past_hi), "{} accepts past its maximum", b.field);
+                assert_eq!(validates(b.field, b.lo), b.lo_inclusive, "{} at its lower end", b.field);
+                assert!(!validates(b.field, past_lo), "{} accepts below its minimum", b.field);
+            }
+        }
+        let all = RUN_CONFIG.len() + 3 + CALIBRATION_BOUNDS.len() + DOCTOR_BOUNDS.len();
+        assert!(seen >= all, "only {seen} of {all} bounds documented");
+    }
 }

@@ -8,8 +8,8 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::extract::Empty;
 use super::extract::JsonBody;
-use super::robot::Empty;
 use super::status::loop_status;
 use super::{ApiResult, ErrorBody, Shared};
 use crate::doctor::DoctorConfig;

@@ -11,6 +11,7 @@ use axum::response::{IntoResponse, Response};
 use serde::Serialize;
 use utoipa::ToSchema;
 
+use crate::control::bounds::SettingError;
 use crate::daemon::robot_loop::Gone;
 use crate::daemon::storage::StorageError;
 use crate::supervisor::Refused;
@@ -77,6 +78,14 @@ impl From<Refused> for ApiError {
             Refused::Invalid(why) => Self::invalid(why),
             r => Self::conflict(r.to_string()),
         }
+    }
+}
+
+impl From<SettingError> for ApiError {
+    /// As the supervisor would refuse it: 422 out of bounds, 409 above the
+    /// active calibration.
+    fn from(e: SettingError) -> Self {
+        Refused::from(e).into()
     }
 }
 

@@ -9,6 +9,7 @@ use axum::http::request::Parts;
 use serde::de::DeserializeOwned;
 
 use super::error::ApiError;
+use crate::control::bounds::Bound;
 
 /// A JSON body, strictly: an object (not an array or a scalar), nothing
 /// after it, no unknown fields (the types deny them), every error naming
@@ -132,15 +133,21 @@ impl<S: Send + Sync, T: DeserializeOwned> FromRequestParts<S> for ApiQuery<T> {
 }
 
 /// Checks `lo < v ≤ hi` (or `lo ≤ v` when `lo_inclusive`), naming the field.
-pub fn check_range(field: &str, v: f64, lo: f64, hi: f64, lo_inclusive: bool) -> Result<f64, ApiError> {
-    let ok = v.is_finite() && v <= hi && if lo_inclusive { v >= lo } else { v > lo };
-    if ok {
-        Ok(v)
-    } else {
-        let open = if lo_inclusive { '[' } else { '(' };
-        Err(ApiError::invalid(format!("field `{field}` must be a number in {open}{lo}, {hi}], got {v}")))
-    }
+pub fn check_range(
+    field: &'static str,
+    v: f64,
+    lo: f64,
+    hi: f64,
+    lo_inclusive: bool,
+) -> Result<f64, ApiError> {
+    let bound = if lo_inclusive { Bound::closed(field, lo, hi) } else { Bound::open(field, lo, hi) };
+    Ok(bound.check(v)?)
 }
+
+/// An empty request body (`{}`), for actions that take no parameters.
+#[derive(Debug, Default, serde::Deserialize, utoipa::ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct Empty {}
 
 /// Checks a name: 1 to 200 characters (not bytes), none of them a control character.
 pub fn check_name(field: &str, name: &str) -> Result<(), ApiError> {

@@ -6,8 +6,7 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::extract::{JsonBody, check_range};
-use super::runs::check_tuning;
+use super::extract::{Empty, JsonBody, check_range};
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::ControllerKind;
@@ -19,11 +18,6 @@ use crate::robot::RobotDescription;
 use crate::status::PoseJson;
 use crate::supervisor::Command;
 use axum::http::StatusCode;
-
-/// An empty request body (`{}`), for actions that take no parameters.
-#[derive(Debug, Default, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct Empty {}
 
 /// The e-stop's state.
 #[derive(Debug, Serialize, ToSchema)]
@@ -78,26 +72,11 @@ pub async fn put_config(
     JsonBody(d): JsonBody<RunConfig>,
 ) -> ApiResult<Json<RunConfig>> {
     let v_max = loop_status(&state)?.status.calibration.v_max_mm_s;
-    check_tuning(d.speed_mm_s, d.pos_kp, d.head_kp, v_max)?;
-    check_run_limits(&d)?;
+    d.validate(v_max)?;
     *state.defaults.write().await = d;
     let json = serde_json::to_string(&d).map_err(|e| ApiError::internal(e.to_string()))?;
     state.db.send(StorageMsg::SetSetting("defaults".into(), json));
     Ok(Json(d))
-}
-
-/// The bounds of a run's settings beyond the tuning (shared with `POST /api/runs`).
-pub(super) fn check_run_limits(c: &RunConfig) -> ApiResult<()> {
-    check_range("tolerance_mm", c.tolerance_mm, 0.0, 100.0, false)?;
-    check_range("settle_s", c.settle_s, 0.0, 60.0, false)?;
-    check_range("stall_s", c.stall_s, 0.0, 600.0, false)?;
-    check_range("stall_accept_mm", c.stall_accept_mm, 0.0, 1000.0, false)?;
-
-    check_range("max_lead_mm", c.max_lead_mm, 0.0, 1000.0, false)?;
-    if let Some(t) = c.timeout_s {
-        check_range("timeout_s", t, 0.0, 86_400.0, false)?;
-    }
-    Ok(())
 }
 
 /// One choice the UI offers.

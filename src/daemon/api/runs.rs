@@ -9,8 +9,7 @@ use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
-use super::extract::{ApiPath, ApiQuery, JsonBody, check_range};
-use super::robot::{Empty, check_run_limits};
+use super::extract::{ApiPath, ApiQuery, Empty, JsonBody};
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::ControllerKind;
@@ -22,9 +21,6 @@ use crate::geometry::Vec2;
 use crate::status::Tuning;
 use crate::supervisor::{Command, RunStart};
 use crate::telemetry::{ColumnValue, Tick};
-
-/// Largest speed any calibration may allow, mm/s (the active one's limit is lower).
-pub const SPEED_LIMIT_MM_S: f64 = 1000.0;
 
 /// `POST /api/runs`: what to run and how; unset fields take the defaults of
 /// `/api/config` (the same names as a run's `config`).
@@ -134,20 +130,6 @@ pub struct RunStopped {
     pub stopped: bool,
 }
 
-/// Checks gains and speed (shared with `/api/config`); a speed above the
-/// active calibration's limit conflicts with the robot's state: 409.
-pub(super) fn check_tuning(speed: f64, pos_kp: f64, head_kp: f64, v_max: f64) -> ApiResult<()> {
-    check_range("speed_mm_s", speed, 0.0, SPEED_LIMIT_MM_S, false)?;
-    check_range("pos_kp", pos_kp, 0.0, 20.0, false)?;
-    check_range("head_kp", head_kp, 0.0, 20.0, true)?;
-    if speed > v_max {
-        return Err(ApiError::conflict(format!(
-            "field `speed_mm_s` ({speed}) exceeds the active calibration's limit of {v_max} mm/s"
-        )));
-    }
-    Ok(())
-}
-
 /// Start a run.
 #[utoipa::path(post, path = "/api/runs", tag = "runs", operation_id = "create_run", request_body = NewRun,
     responses((status = 201, description = "started", body = RunCreated, links(
@@ -169,8 +151,8 @@ pub async fn create(
     // speed asked for is checked against it.
     let defaults = RunConfig { speed_mm_s: d.speed_mm_s.min(v_max), ..d };
     let cfg = req.config(defaults);
-    check_tuning(cfg.speed_mm_s, cfg.pos_kp, cfg.head_kp, v_max)?;
-    check_run_limits(&cfg)?;
+    // Settings out of bounds are refused before the path is looked up.
+    cfg.validate(v_max)?;
     let path_id = req.path_id;
     let record = state
         .db
@@ -313,7 +295,6 @@ pub async fn tune(
         pos_kp: req.pos_kp.unwrap_or(was.pos_kp),
         head_kp: req.head_kp.unwrap_or(was.head_kp),
     };
-    check_tuning(t.speed_mm_s, t.pos_kp, t.head_kp, status.status.calibration.v_max_mm_s)?;
     state.control.command(Command::Tune(id, t)).await??;
     Ok(Json(t))
 }

@@ -6,8 +6,8 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::extract::Empty;
 use super::extract::JsonBody;
-use super::robot::Empty;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::sim::{FaultKind, PtyTwin};
 use crate::status::PoseJson;

@@ -1,0 +1,153 @@
+//! The bounds of a command's settings, written once: the supervisor refuses
+//! what is outside them (whoever asks — the API, the lockstep harness, the
+//! bench, the CLI), and a test holds the OpenAPI schema's
+//! `minimum`/`maximum` to them. A run's bounds are here; a calibration's
+//! and a bring-up's sit beside their configuration types and use the same
+//! [`Bound`] and [`SettingError`].
+//!
+//! Why a table rather than checks inline: the schema attributes are literals
+//! that utoipa reads at compile time, so they cannot name a constant; the
+//! next best thing is one table that both the check and the schema test
+//! read, so a bound changed on one side only fails the test.
+
+/// The range one setting may take.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Bound {
+    /// The field's name on the wire.
+    pub field: &'static str,
+    /// Lower end.
+    pub lo: f64,
+    /// Whether `lo` itself is allowed (`[lo, hi]`) or not (`(lo, hi]`).
+    pub lo_inclusive: bool,
+    /// Upper end, always allowed.
+    pub hi: f64,
+}
+
+/// A setting that cannot be used, naming the field.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SettingError {
+    /// Outside its bound (or not a finite number).
+    #[error("field `{field}` must be a number in {}{lo}, {hi}], got {got}", if *lo_inclusive { '[' } else { '(' })]
+    OutOfRange {
+        /// Which field.
+        field: &'static str,
+        /// The bound's lower end.
+        lo: f64,
+        /// Whether the lower end is allowed.
+        lo_inclusive: bool,
+        /// The bound's upper end.
+        hi: f64,
+        /// What was asked.
+        got: f64,
+    },
+    /// A speed the active calibration cannot give: in range, but not now
+    /// (a calibration with a higher limit allows it).
+    #[error("field `speed_mm_s` ({speed_mm_s}) exceeds the active calibration's limit of {v_max_mm_s} mm/s")]
+    AboveCalibration {
+        /// What was asked.
+        speed_mm_s: f64,
+        /// The active calibration's limit.
+        v_max_mm_s: f64,
+    },
+    /// Each field is in range but together they cannot be used.
+    #[error("{0}")]
+    Inconsistent(&'static str),
+}
+
+impl Bound {
+    /// A bound that excludes its lower end.
+    pub const fn open(field: &'static str, lo: f64, hi: f64) -> Self {
+        Self { field, lo, lo_inclusive: false, hi }
+    }
+
+    /// A bound that includes its lower end.
+    pub const fn closed(field: &'static str, lo: f64, hi: f64) -> Self {
+        Self { field, lo, lo_inclusive: true, hi }
+    }
+
+    /// Whether `v` is inside.
+    pub fn contains(&self, v: f64) -> bool {
+        v.is_finite() && v <= self.hi && if self.lo_inclusive { v >= self.lo } else { v > self.lo }
+    }
+
+    /// `v` if it is inside, else the error that names the field and the range.
+    pub fn check(&self, v: f64) -> Result<f64, SettingError> {
+        if self.contains(v) {
+            Ok(v)
+        } else {
+            Err(SettingError::OutOfRange {
+                field: self.field,
+                lo: self.lo,
+                lo_inclusive: self.lo_inclusive,
+                hi: self.hi,
+                got: v,
+            })
+        }
+    }
+}
+
+/// Ramp speed, mm/s; beyond any robot of this class (see also the active
+/// calibration's own limit).
+pub const SPEED_MM_S: Bound = Bound::open("speed_mm_s", 0.0, 1000.0);
+/// Position P gain, 1/s.
+pub const POS_KP: Bound = Bound::open("pos_kp", 0.0, 20.0);
+/// Heading P gain, mm/s per degree; 0 turns heading control off.
+pub const HEAD_KP: Bound = Bound::closed("head_kp", 0.0, 20.0);
+/// Arrival tolerance, mm.
+pub const TOLERANCE_MM: Bound = Bound::open("tolerance_mm", 0.0, 100.0);
+/// Settling time, s.
+pub const SETTLE_S: Bound = Bound::open("settle_s", 0.0, 60.0);
+/// Stall time, s.
+pub const STALL_S: Bound = Bound::open("stall_s", 0.0, 600.0);
+/// Arrival radius of a stall, mm.
+pub const STALL_ACCEPT_MM: Bound = Bound::open("stall_accept_mm", 0.0, 1000.0);
+/// Run timeout, s (a day).
+pub const TIMEOUT_S: Bound = Bound::open("timeout_s", 0.0, 86_400.0);
+/// Leash of the ramp target, mm.
+pub const MAX_LEAD_MM: Bound = Bound::open("max_lead_mm", 0.0, 1000.0);
+
+/// Every bound of a run's configuration, for the schema test.
+pub const RUN_CONFIG: [Bound; 9] =
+    [SPEED_MM_S, POS_KP, HEAD_KP, TOLERANCE_MM, SETTLE_S, STALL_S, STALL_ACCEPT_MM, TIMEOUT_S, MAX_LEAD_MM];
+
+/// The tuning of a running run (speed and gains) against its bounds and
+/// the active calibration's limit.
+pub fn check_tuning(speed_mm_s: f64, pos_kp: f64, head_kp: f64, v_max_mm_s: f64) -> Result<(), SettingError> {
+    SPEED_MM_S.check(speed_mm_s)?;
+    POS_KP.check(pos_kp)?;
+    HEAD_KP.check(head_kp)?;
+    if speed_mm_s > v_max_mm_s {
+        return Err(SettingError::AboveCalibration { speed_mm_s, v_max_mm_s });
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_message_names_the_field_and_the_range() {
+        let e = POS_KP.check(50.0).unwrap_err();
+        assert_eq!(e.to_string(), "field `pos_kp` must be a number in (0, 20], got 50");
+        let e = HEAD_KP.check(f64::NAN).unwrap_err();
+        assert_eq!(e.to_string(), "field `head_kp` must be a number in [0, 20], got NaN");
+    }
+
+    #[test]
+    fn ends_are_as_declared() {
+        assert!(HEAD_KP.contains(0.0) && !POS_KP.contains(0.0));
+        assert!(POS_KP.contains(20.0) && !POS_KP.contains(20.000_001));
+        assert!(!SPEED_MM_S.contains(f64::INFINITY));
+    }
+
+    #[test]
+    fn a_speed_above_the_calibration_is_its_own_error() {
+        assert!(matches!(check_tuning(30.0, 2.0, 1.0, 25.0), Err(SettingError::AboveCalibration { .. })));
+        assert!(matches!(
+            check_tuning(30.0, 0.0, 1.0, 25.0),
+            Err(SettingError::OutOfRange { field: "pos_kp", .. })
+        ));
+        check_tuning(20.0, 2.0, 0.0, 25.0).unwrap();
+    }
+}
