@@ -240,6 +240,21 @@ impl Session {
         self.last_sample_at_s.map(|t| now_s - t)
     }
 
+    /// Puts the session where a recorded run found it (`mwr replay`): the
+    /// sample the next one is differenced against (received at `at_s`),
+    /// the robot clock so far, and the sequence number of the next `SetPwm`.
+    pub fn resume_at(&mut self, prev: Option<Sample>, at_s: f64, robot_time_us: u64, next_seq: u32) {
+        self.last_sample = prev;
+        self.last_sample_at_s = prev.map(|_| at_s);
+        self.robot_time_us = robot_time_us;
+        self.cmd_seq = next_seq.wrapping_sub(1);
+    }
+
+    /// The robot clock, µs (what [`Self::robot_time_s`] reads).
+    pub fn robot_time_us(&self) -> u64 {
+        self.robot_time_us
+    }
+
     /// Forgets sample timing and half-received frames (after the port
     /// closed), keeping the pose.
     pub fn forget_link(&mut self) {

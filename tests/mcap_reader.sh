@@ -44,3 +44,5 @@ else
 fi
 ./target/release/mwr replay "$data/run.mcap" | tee "$data/replay.log"
 grep -q "(reproduced)" "$data/replay.log" || { echo "mcap reader: mwr replay did not reproduce the poses"; exit 1; }
+grep -q "the same on every tick" "$data/replay.log" || { echo "mcap reader: mwr replay did not reproduce the commands"; exit 1; }
+grep -q "ends as the recorded run did" "$data/replay.log" || { echo "mcap reader: mwr replay did not end as the run did"; exit 1; }

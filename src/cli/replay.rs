@@ -1,12 +1,13 @@
-//! `mwr replay`: a recorded run through localization and the fault
-//! judgement again; optionally with a corrected robot description, and
-//! re-published to Foxglove.
+//! `mwr replay`: a recorded run driven again through the supervisor;
+//! optionally with a corrected robot description, and re-published to
+//! Foxglove.
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::time::Duration;
 
 use anyhow::Context;
+use mwr::control::run::RunState;
 use mwr::dash::channels::{Channels, StatusView};
 use mwr::dash::live::LiveServer;
 use mwr::dash::replay::{ReplayReport, read, replay};
@@ -51,7 +52,12 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     if rec.truncated {
         eprintln!("mwr: {} ends early (cut short by a crash?): replaying what it holds", a.file.display());
     }
-    let report = replay(&rec, robot.as_ref());
+    // The supervisor logs what it decides as it would live; the report
+    // below says it once.
+    let report = tracing::subscriber::with_default(tracing::subscriber::NoSubscriber::default(), || {
+        replay(&rec, robot.as_ref())
+    })
+    .with_context(|| format!("replaying {}", a.file.display()))?;
     if a.json {
         let poses: Vec<_> =
             report.poses.iter().map(|p| serde_json::json!([p.t_s, p.recorded, p.replayed])).collect();
@@ -94,16 +100,33 @@ fn print_report(r: &ReplayReport, corrected: bool) {
             if r.max_position_diff_mm <= 1e-9 { "reproduced" } else { "NOT reproduced" }
         );
     }
-    match &r.fault {
-        Some(f) => println!("fault found at sample {} ({:.3} s in): {}", f.sample_seq, f.after_s, f.reason),
-        None => println!("no fault in the samples"),
+    if r.max_pwm_diff == 0 {
+        println!("commanded PWM: the same on every tick both drove");
+    } else {
+        println!("commanded PWM: differs by up to {} on some tick", r.max_pwm_diff);
+    }
+    let end = |state: RunState, reason: &Option<String>| {
+        format!("{}{}", state.name(), reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default())
+    };
+    match &r.replayed_end {
+        Some(e) => println!(
+            "replayed end: {} at sample {}, {:.3} s in",
+            end(e.state, &e.reason),
+            e.sample_seq.map_or("-".into(), |s| s.to_string()),
+            e.after_s
+        ),
+        None => println!(
+            "replayed end: still driving where the recording ends — something outside the run ended it \
+             (a stop, an e-stop, a lost port, a storage fault or a shutdown)"
+        ),
     }
     if let Some(e) = &r.recorded_end {
-        println!(
-            "recorded end: {}{}",
-            e.state.name(),
-            e.reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default()
-        );
+        println!("recorded end: {}", end(e.state, &e.reason));
+    }
+    match r.same_end() {
+        Some(true) => println!("the replay ends as the recorded run did"),
+        Some(false) => println!("the replay ends differently from the recorded run"),
+        None => {}
     }
 }
 
@@ -134,7 +157,7 @@ async fn republish(
     let started = tokio::time::Instant::now();
     let wall0 = mwr::dash::live::now_ns();
     let mut statuses = rec.statuses.iter().peekable();
-    for (p, (_, tick)) in report.poses.iter().zip(&rec.ticks) {
+    for (p, (_, tick)) in report.poses.iter().zip(rec.run_ticks()) {
         let offset = Duration::from_secs_f64((p.at_ns - t0) as f64 * 1e-9 / speed);
         tokio::time::sleep_until(started + offset).await;
         let ns = wall0 + offset.as_nanos() as u64;

@@ -15,7 +15,8 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use super::channels::{json_channel, log_json};
-use crate::control::run::RunState;
+use crate::control::linearizer::{ActuationCurve, Linearizer};
+use crate::control::run::{RunConfig, RunState};
 use crate::supervisor::ReplayStart;
 use crate::wire::{CommandJson, SampleJson};
 
@@ -42,6 +43,42 @@ pub struct RunEnd {
     /// Why (absent for a run completed in tolerance without more to say).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub reason: Option<String>,
+}
+
+/// The `run.json` attachment: how the run was driven.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RunAttachment {
+    /// The path's id.
+    pub path_id: i64,
+    /// The run's settings as it started.
+    pub config: RunConfig,
+}
+
+/// The `calibration.json` attachment: the linearizer the run used.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CalibrationAttachment {
+    /// The calibration's name.
+    pub name: String,
+    /// Its velocity limit as the run used it, mm/s.
+    pub v_max_mm_s: f64,
+    /// The four curves, [`Actuation::ALL`](crate::robot::Actuation::ALL) order.
+    pub actuations: [ActuationCurve; 4],
+    /// The battery voltage they were measured at, mV (absent: no battery
+    /// compensation).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub battery_ref_mv: Option<f64>,
+}
+
+impl CalibrationAttachment {
+    /// The linearizer it describes, named.
+    pub fn linearizer(&self) -> (String, Linearizer) {
+        let lin = Linearizer::new(self.actuations, self.v_max_mm_s);
+        let lin = match self.battery_ref_mv {
+            Some(mv) => lin.with_battery_ref(mv),
+            None => lin,
+        };
+        (self.name.clone(), lin)
+    }
 }
 
 /// The replay topics on one context.

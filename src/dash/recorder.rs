@@ -24,7 +24,7 @@ use firmware_proto::{HostMsg, Sample};
 use foxglove::{Context, McapAttachment, McapWriteOptions, McapWriterHandle};
 
 use super::channels::{Channels, StatusView};
-use super::journal::Journal;
+use super::journal::{CalibrationAttachment, Journal, RunAttachment};
 use crate::control::path::Path;
 use crate::control::run::RunState;
 use crate::robot::RobotDescription;
@@ -261,12 +261,14 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64, dropped: u64) -> Result<Open, 
     };
     attach("robot.json", json(&r.robot))?;
     attach("path.json", json(&r.path.points()))?;
-    let calibration = serde_json::json!({
-        "name": r.calibration,
-        "v_max_mm_s": r.v_max_mm_s,
-        "actuations": r.curves,
-    });
+    let calibration = CalibrationAttachment {
+        name: r.calibration.clone(),
+        v_max_mm_s: r.v_max_mm_s,
+        actuations: r.curves,
+        battery_ref_mv: r.battery_ref_mv,
+    };
     attach("calibration.json", json(&calibration))?;
+    attach("run.json", json(&RunAttachment { path_id: r.path_id, config: r.cfg }))?;
     let mut meta = BTreeMap::new();
     meta.insert("run_id".to_string(), r.id.to_string());
     meta.insert("path_id".to_string(), r.path_id.to_string());

@@ -1,30 +1,30 @@
-//! `mwr replay`: a recorded run through the code again.
+//! `mwr replay`: a recorded run driven again through the supervisor.
 //!
-//! The recorded raw samples are framed again and fed to the same
-//! [`Session`] the daemon runs (differencing, wrap and loss handling,
-//! localization), starting from the localizer's recorded state; each
-//! recorded tick's pose is compared with the replayed one after the same
-//! sample. Each sample is also judged by the supervisor's own
-//! [`sample_fault`] and the localizer's mice-disagree flag, and each tick's
-//! sample age by its [`LinkWatch`] (on the recorded host times), so a fault
-//! the daemon stopped for is found again, and one it did not (another
-//! robot description, say) would show.
+//! A [`Supervisor`] is placed where the recorded run began
+//! ([`Supervisor::replaying`]) and fed the recorded samples — framed
+//! again, at their recorded host times — and the recorded control ticks,
+//! in their order: each tick's `sample_seq` says which samples came
+//! before it. The supervisor localizes, drives the run (its reference,
+//! controller and linearizer), and judges every sample and tick with the
+//! daemon's own policy, so the replay stops the run where the daemon did
+//! and for the same reason — a divergence, a motion mismatch, a stall, a
+//! lost mouse or link — or says it did not. Each tick's pose and PWM are
+//! compared with the recorded ones.
 //!
-//! With another robot description (`--robot`), localization runs with its
-//! mouse spacing and mountings instead: the difference to the recorded
-//! poses is what the correction changes.
+//! With another robot description (`--robot`), the run is driven with its
+//! mouse spacing and mountings (and its wheel geometry) instead: the
+//! difference to the recorded poses is what the correction changes.
 
 use std::collections::BTreeMap;
 
 use firmware_proto::{McuMsg, Sample};
 use serde::Serialize;
 
-use super::journal::{RunEnd, topic};
-use crate::control::localization::Localizer;
+use super::journal::{CalibrationAttachment, RunAttachment, RunEnd, topic};
+use crate::control::run::RunState;
 use crate::robot::RobotDescription;
-use crate::session::{Session, encode_into};
-use crate::supervisor::link::LinkWatch;
-use crate::supervisor::{ReplayStart, StopReason, sample_fault};
+use crate::session::encode_into;
+use crate::supervisor::{Actions, Event, Record, ReplayStart, Supervisor, SupervisorConfig};
 use crate::telemetry::Tick;
 use crate::wire::SampleJson;
 
@@ -50,6 +50,12 @@ pub enum ReplayError {
     /// No `/mwr/replay/start`: not an mwr run recording.
     #[error("no {} message: this is not a recording of an mwr run", topic::START)]
     NoStart,
+    /// An attachment the run cannot be driven again without is missing
+    /// or not what mwr writes.
+    #[error(
+        "the recording has no readable {0} attachment (recorded by an older mwr?): the run cannot be driven again"
+    )]
+    Incomplete(&'static str),
 }
 
 /// A run recording, read.
@@ -57,13 +63,13 @@ pub enum ReplayError {
 pub struct Recording {
     /// Where localization started.
     pub start: ReplayStart,
+    /// When the run started (the start message's log time), ns.
+    pub start_ns: u64,
     /// The raw samples with their log time, ns.
     pub samples: Vec<(u64, Sample)>,
-    /// The run's ticks (those that carry its id) with their log time, ns.
+    /// Every control tick recorded, with its log time, ns: the run's own
+    /// (they carry its id) and the one at which it stopped.
     pub ticks: Vec<(u64, Tick)>,
-    /// Every control tick's log time while recording, ns: also the ticks
-    /// at which the run had already stopped driving.
-    pub tick_times: Vec<u64>,
     /// The daemon's status as recorded, with its log time, ns.
     pub statuses: Vec<(u64, crate::status::Status)>,
     /// How it ended, if the file says.
@@ -72,6 +78,10 @@ pub struct Recording {
     pub robot: Option<RobotDescription>,
     /// The path attached.
     pub path: Option<std::sync::Arc<crate::control::path::Path>>,
+    /// The run's settings attached.
+    pub run: Option<RunAttachment>,
+    /// The calibration attached.
+    pub calibration: Option<CalibrationAttachment>,
     /// Messages per topic.
     pub counts: BTreeMap<String, usize>,
     /// The file ends in the middle of a record (cut short by a crash).
@@ -86,10 +96,10 @@ pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
 
 fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
     let mut start = None;
+    let mut start_ns = 0;
     let mut samples = Vec::new();
     let mut ticks = Vec::new();
     let mut end = None;
-    let mut tick_times = Vec::new();
     let mut statuses = Vec::new();
     let mut counts = BTreeMap::<String, usize>::new();
     // A file cut short (a crash before the daemon recovered it) is read up
@@ -106,14 +116,16 @@ fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
         *n += 1;
         let bad = |error| ReplayError::Message { topic: topic.clone(), index, error };
         match topic.as_str() {
-            topic::START => start = Some(serde_json::from_slice::<ReplayStart>(&m.data).map_err(bad)?),
+            topic::START => {
+                start = Some(serde_json::from_slice::<ReplayStart>(&m.data).map_err(bad)?);
+                start_ns = m.log_time;
+            }
             topic::SAMPLE => {
                 let s: SampleJson = serde_json::from_slice(&m.data).map_err(bad)?;
                 samples.push((m.log_time, Sample::from(s)));
             }
             super::channels::topic::TICK => {
                 let t: Tick = serde_json::from_slice(&m.data).map_err(bad)?;
-                tick_times.push(m.log_time);
                 ticks.push((m.log_time, t));
             }
             super::channels::topic::STATUS => {
@@ -123,7 +135,7 @@ fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
             _ => {}
         }
     }
-    let (mut robot, mut path) = (None, None);
+    let (mut robot, mut path, mut run, mut calibration) = (None, None, None, None);
     for rec in mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
         .map_while(Result::ok)
     {
@@ -135,16 +147,49 @@ fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
                     path =
                         points.and_then(|p| crate::control::path::Path::new(p).ok()).map(std::sync::Arc::new);
                 }
+                "run.json" => run = serde_json::from_slice(&data).ok(),
+                "calibration.json" => calibration = serde_json::from_slice(&data).ok(),
                 _ => {}
             }
         }
     }
     let start = start.ok_or(ReplayError::NoStart)?;
-    ticks.retain(|(_, t)| t.run_id == Some(start.run_id));
-    Ok(Recording { start, samples, ticks, tick_times, statuses, end, robot, path, counts, truncated })
+    Ok(Recording {
+        start,
+        start_ns,
+        samples,
+        ticks,
+        statuses,
+        end,
+        robot,
+        path,
+        run,
+        calibration,
+        counts,
+        truncated,
+    })
 }
 
-/// One replayed tick.
+impl Recording {
+    /// The ticks at which the run drove (they carry its id).
+    pub fn run_ticks(&self) -> impl Iterator<Item = &(u64, Tick)> {
+        self.ticks.iter().filter(|(_, t)| t.run_id == Some(self.start.run_id))
+    }
+
+    /// Host time (the supervisor's clock, s) of a log time: the ticks
+    /// carry both.
+    fn host_clock(&self) -> impl Fn(u64) -> f64 + use<> {
+        let offset = self
+            .ticks
+            .iter()
+            .map(|(ns, t)| *ns as i128 - (t.t_s * 1e9).round() as i128)
+            .min()
+            .unwrap_or(self.start_ns as i128);
+        move |ns| (ns as i128 - offset) as f64 * 1e-9
+    }
+}
+
+/// One replayed tick of the recorded run.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ReplayedTick {
     /// Log time, ns.
@@ -157,15 +202,17 @@ pub struct ReplayedTick {
     pub replayed: [f64; 3],
 }
 
-/// A fault found in the samples.
+/// How the replayed run ended.
 #[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct FoundFault {
-    /// The sample's sequence number.
-    pub sample_seq: u32,
-    /// Seconds after the first recorded sample.
+pub struct ReplayedEnd {
+    /// Final state.
+    pub state: RunState,
+    /// Why, as the supervisor says it.
+    pub reason: Option<String>,
+    /// The last sample fed before it ended.
+    pub sample_seq: Option<u32>,
+    /// Seconds after the run started (host time).
     pub after_s: f64,
-    /// The supervisor's words for it.
-    pub reason: String,
 }
 
 /// What a replay found.
@@ -173,120 +220,118 @@ pub struct FoundFault {
 pub struct ReplayReport {
     /// Samples fed.
     pub samples: usize,
-    /// Ticks compared.
+    /// Ticks of the recorded run compared.
     pub ticks: usize,
     /// Largest position difference recorded vs replayed, mm.
     pub max_position_diff_mm: f64,
     /// Largest heading difference, degrees.
     pub max_heading_diff_deg: f64,
-    /// The first fault the supervisor's judgement finds in the samples.
-    pub fault: Option<FoundFault>,
+    /// Largest difference of a wheel's PWM, recorded vs replayed, over the
+    /// ticks at which both drove the run.
+    pub max_pwm_diff: i32,
+    /// How the replayed run ended; `None`: it was still driving where the
+    /// recording ends, so something outside the run ended it there (a
+    /// stop, an e-stop, a lost port, a storage fault, a shutdown), which
+    /// the recording does not hold as an input.
+    pub replayed_end: Option<ReplayedEnd>,
     /// How the recorded run ended.
     pub recorded_end: Option<RunEnd>,
-    /// Every tick.
+    /// Every tick of the recorded run.
     #[serde(skip)]
     pub poses: Vec<ReplayedTick>,
 }
 
-/// Replays `rec`, with its own localizer configuration or with `robot`'s
-/// geometry (mouse spacing and mountings; the MCU's resolution is kept).
-pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> ReplayReport {
-    let cfg = robot.map_or(rec.start.localizer, |r| rec.start.localizer.with_robot(r));
-    let mut session = Session::new(cfg);
-    let (mut frame, mut events) = (Vec::new(), Vec::new());
-    let mut feed = |session: &mut Session, s: &Sample| {
-        frame.clear();
-        encode_into(&McuMsg::Sample(*s), &mut frame);
-        events.clear();
-        session.on_bytes(&frame, 0.0, &mut events);
-    };
-    if let Some(prev) = rec.start.prev_sample {
-        feed(&mut session, &Sample::from(prev));
+impl ReplayReport {
+    /// Whether the replay ended as the recording says (state and words),
+    /// if both say.
+    pub fn same_end(&self) -> Option<bool> {
+        let (r, e) = (self.replayed_end.as_ref()?, self.recorded_end.as_ref()?);
+        Some(r.state == e.state && r.reason == e.reason)
     }
-    *session.localizer_mut() = Localizer::restored(cfg, &rec.start.state);
+}
 
-    let t0 = rec.samples.first().map_or(0, |s| s.0);
-    let mut fault: Option<FoundFault> = None;
-    let mut next = 0;
-    let mut poses = Vec::with_capacity(rec.ticks.len());
-    let (mut max_pos, mut max_head) = (0.0f64, 0.0f64);
-    // Feeds the next sample and judges it as the supervisor does.
-    let mut advance = |session: &mut Session, next: &mut usize, fault: &mut Option<FoundFault>| {
-        let (ns, s) = &rec.samples[*next];
-        feed(session, s);
-        *next += 1;
-        if fault.is_none() {
-            let judged =
-                sample_fault(s, session.last_gap(), rec.start.max_gap_samples, rec.start.first_seq, true)
-                    .map(|r| r.to_string())
-                    .or_else(|| {
-                        session.localizer().mouse_fault().then(|| StopReason::MiceDisagree.to_string())
-                    });
-            *fault = judged.map(|reason| FoundFault {
-                sample_seq: s.seq,
-                after_s: ns.saturating_sub(t0) as f64 * 1e-9,
-                reason,
-            });
-        }
-    };
-    for &(at_ns, ref tick) in &rec.ticks {
-        // Feed samples up to the one this tick's pose was computed after.
-        if let Some(seq) = tick.sample_seq {
-            while next < rec.samples.len() && session.last_sample().is_none_or(|s| s.seq != seq) {
-                advance(&mut session, &mut next, &mut fault);
+/// Drives `rec` again through the supervisor, with its own robot
+/// description or with `robot` (its mouse spacing, mountings and wheel
+/// geometry; the MCU's resolution is kept).
+pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<ReplayReport, ReplayError> {
+    let recorded_robot = rec.robot.clone().ok_or(ReplayError::Incomplete("robot.json"))?;
+    let run = rec.run.as_ref().ok_or(ReplayError::Incomplete("run.json"))?;
+    let path = rec.path.clone().ok_or(ReplayError::Incomplete("path.json"))?;
+    let lin = rec.calibration.as_ref().ok_or(ReplayError::Incomplete("calibration.json"))?.linearizer();
+    let cfg = SupervisorConfig::replaying(&rec.start, robot.cloned().unwrap_or(recorded_robot));
+    let host = rec.host_clock();
+    let t_start = host(rec.start_ns);
+    let id = rec.start.run_id;
+    let mut sup = Supervisor::replaying(cfg, lin, &rec.start, (run.path_id, path, run.config), t_start);
+
+    let mut frame = Vec::new();
+    let mut ended: Option<ReplayedEnd> = None;
+    let mut note = |sup: &Supervisor, a: &Actions, now_s: f64| {
+        for r in &a.store {
+            if let Record::RunEnded { state, reason, .. } = r
+                && ended.is_none()
+            {
+                ended = Some(ReplayedEnd {
+                    state: *state,
+                    reason: reason.clone(),
+                    sample_seq: sup.session().last_sample().map(|s| s.seq),
+                    after_s: now_s - t_start,
+                });
             }
         }
-        let p = session.pose();
-        let replayed = [p.pos.x, p.pos.y, p.heading_deg()];
+    };
+    let mut next = 0;
+    // Feeds the recorded samples up to and including sequence number `upto`.
+    let mut feed = |sup: &mut Supervisor,
+                    next: &mut usize,
+                    upto: Option<u32>,
+                    note: &mut dyn FnMut(&Supervisor, &Actions, f64)| {
+        while let Some((ns, s)) = rec.samples.get(*next) {
+            if upto.is_some_and(|seq| seq.wrapping_sub(s.seq) >= u32::MAX / 2) {
+                break;
+            }
+            frame.clear();
+            encode_into(&McuMsg::Sample(*s), &mut frame);
+            let now_s = host(*ns);
+            let a = sup.on_event(now_s, Event::Bytes(&frame));
+            note(sup, &a, now_s);
+            *next += 1;
+        }
+    };
+
+    let mut poses = Vec::with_capacity(rec.ticks.len());
+    let (mut max_pos, mut max_head, mut max_pwm) = (0.0f64, 0.0f64, 0i32);
+    for (at_ns, tick) in &rec.ticks {
+        if let Some(seq) = tick.sample_seq {
+            feed(&mut sup, &mut next, Some(seq), &mut note);
+        }
+        let a = sup.tick(tick.t_s);
+        note(&sup, &a, tick.t_s);
+        let Some(live) = a.telemetry else { continue };
+        if tick.run_id != Some(id) {
+            continue;
+        }
+        let replayed = [live.x_mm, live.y_mm, live.heading_deg];
         let recorded = [tick.x_mm, tick.y_mm, tick.heading_deg];
         max_pos = max_pos.max((replayed[0] - recorded[0]).hypot(replayed[1] - recorded[1]));
         max_head = max_head.max((replayed[2] - recorded[2]).abs());
-        poses.push(ReplayedTick { at_ns, t_s: tick.run_t_s.unwrap_or_default(), recorded, replayed });
+        if live.run_id == Some(id) {
+            let pwm = |t: &Tick| [t.pwm1, t.pwm2, t.pwm3, t.pwm4];
+            let d = pwm(&live).iter().zip(pwm(tick)).map(|(a, b)| (*a as i32 - b as i32).abs()).max();
+            max_pwm = max_pwm.max(d.unwrap_or(0));
+        }
+        poses.push(ReplayedTick { at_ns: *at_ns, t_s: tick.run_t_s.unwrap_or_default(), recorded, replayed });
     }
     // Samples after the last tick: the one that ended the run may be among them.
-    while next < rec.samples.len() {
-        advance(&mut session, &mut next, &mut fault);
-    }
-    // The link's staleness, judged as the supervisor judges it: at every
-    // control tick (the live pose's log times), on the host's clock, on
-    // on-time ticks only. The earlier of the two faults is the one.
-    let stale = stale_fault(rec, t0);
-    if let Some(st) = stale
-        && fault.as_ref().is_none_or(|f| st.after_s < f.after_s)
-    {
-        fault = Some(st);
-    }
-    ReplayReport {
+    feed(&mut sup, &mut next, None, &mut note);
+    Ok(ReplayReport {
         samples: next,
         ticks: poses.len(),
         max_position_diff_mm: max_pos,
         max_heading_diff_deg: max_head,
-        fault,
+        max_pwm_diff: max_pwm,
+        replayed_end: ended,
         recorded_end: rec.end.clone(),
         poses,
-    }
-}
-
-/// The first tick at which the supervisor's link watch would have called
-/// the link stale, from the recorded tick and sample times.
-fn stale_fault(rec: &Recording, t0: u64) -> Option<FoundFault> {
-    let mut link = LinkWatch::default();
-    let mut i = 0;
-    let mut last: Option<&(u64, Sample)> = None;
-    for &at_ns in &rec.tick_times {
-        while i < rec.samples.len() && rec.samples[i].0 <= at_ns {
-            last = Some(&rec.samples[i]);
-            i += 1;
-        }
-        let on_time = link.tick(at_ns as f64 * 1e-9, rec.start.period_s);
-        let age_s = last.map_or(f64::INFINITY, |(ns, _)| at_ns.saturating_sub(*ns) as f64 * 1e-9);
-        if link.judge_stale(age_s, rec.start.stale_after_s, on_time) {
-            return Some(FoundFault {
-                sample_seq: last.map_or(0, |(_, s)| s.seq),
-                after_s: at_ns.saturating_sub(t0) as f64 * 1e-9,
-                reason: StopReason::LinkStale(Some(age_s * 1e3)).to_string(),
-            });
-        }
-    }
-    None
+    })
 }

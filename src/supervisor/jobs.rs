@@ -2,8 +2,8 @@
 //! that steer them.
 
 use super::{
-    Actions, Command, DoctorJob, Job, LinkPhase, Record, Refused, ReplayStart, RunRecording, StopReason,
-    Supervisor,
+    Actions, Command, DoctorJob, Job, LinkPhase, Record, Refused, ReplayStart, RunRecording, RunStart,
+    StopReason, Supervisor,
 };
 use crate::calibrate::procedure::{CalCommand, Calibrator};
 use crate::control::run::{Outcome, Run, RunTick};
@@ -19,50 +19,16 @@ impl Supervisor {
             Command::StartRun(r) => {
                 r.cfg.validate(self.linearizer.1.v_max_mm_s())?;
                 self.can_start()?;
-                let run = Run::new(r.path.clone(), r.cfg, self.cfg.robot.geometry());
                 tracing::info!(
                     run = r.id,
                     path = r.path_id,
                     controller = r.cfg.controller.name(),
                     "run started"
                 );
-                let first_seq = self.session.next_seq();
-                let lost_at_start = self.session.stats().samples_lost;
                 if self.cfg.record_samples {
-                    let lin = &self.linearizer.1;
-                    out.store.push(Record::RunStarted(Box::new(RunRecording {
-                        id: r.id,
-                        path_id: r.path_id,
-                        path: r.path.clone(),
-                        cfg: r.cfg,
-                        robot: self.cfg.robot.clone(),
-                        replay: ReplayStart {
-                            run_id: r.id,
-                            localizer: *self.session.localizer().config(),
-                            state: self.session.localizer().state(),
-                            prev_sample: self.session.last_sample().map(Into::into),
-                            first_seq,
-                            max_gap_samples: self.cfg.max_gap_samples,
-                            period_s: self.cfg.period_s,
-                            stale_after_s: self.cfg.stale_after_s,
-                        },
-                        calibration: self.linearizer.0.clone(),
-                        curves: Actuation::ALL.map(|a| *lin.curve(a)),
-                        v_max_mm_s: lin.v_max_mm_s(),
-                    })));
+                    out.store.push(Record::RunStarted(Box::new(self.recording_of(&r))));
                 }
-                self.job = Some(Job::Run {
-                    id: r.id,
-                    path_id: r.path_id,
-                    run: Box::new(run),
-                    first_seq,
-                    lost_at_start,
-                    degraded: false,
-                    motion: Box::default(),
-                    last_pose: self.session.pose(),
-                    closest_mm: f64::INFINITY,
-                    stall: Default::default(),
-                });
+                self.begin_run(&r);
                 Ok(())
             }
             Command::StopRun(id) => match &self.job {
@@ -166,6 +132,53 @@ impl Supervisor {
                 Ok(())
             }
         }
+    }
+
+    /// What a recording of run `r`, starting now, needs to replay it.
+    fn recording_of(&self, r: &RunStart) -> RunRecording {
+        let lin = &self.linearizer.1;
+        RunRecording {
+            id: r.id,
+            path_id: r.path_id,
+            path: r.path.clone(),
+            cfg: r.cfg,
+            robot: self.cfg.robot.clone(),
+            replay: ReplayStart {
+                run_id: r.id,
+                localizer: *self.session.localizer().config(),
+                state: self.session.localizer().state(),
+                prev_sample: self.session.last_sample().map(Into::into),
+                first_seq: self.session.next_seq(),
+                max_gap_samples: self.cfg.max_gap_samples,
+                robot_time_us: self.session.robot_time_us(),
+                abort_error_mm: self.cfg.abort_error_mm,
+                max_pwm_step: self.cfg.max_pwm_step,
+                degraded_loss: self.cfg.degraded_loss,
+                period_s: self.cfg.period_s,
+                stale_after_s: self.cfg.stale_after_s,
+            },
+            calibration: self.linearizer.0.clone(),
+            curves: Actuation::ALL.map(|a| *lin.curve(a)),
+            v_max_mm_s: lin.v_max_mm_s(),
+            battery_ref_mv: lin.battery_ref_mv(),
+        }
+    }
+
+    /// Makes run `r` the active job, from the session as it stands (a
+    /// started run and a replayed one alike).
+    pub(super) fn begin_run(&mut self, r: &RunStart) {
+        self.job = Some(Job::Run {
+            id: r.id,
+            path_id: r.path_id,
+            run: Box::new(Run::new(r.path.clone(), r.cfg, self.cfg.robot.geometry())),
+            first_seq: self.session.next_seq(),
+            lost_at_start: self.session.stats().samples_lost,
+            degraded: false,
+            motion: Box::default(),
+            last_pose: self.session.pose(),
+            closest_mm: f64::INFINITY,
+            stall: Default::default(),
+        });
     }
 
     fn idle(&self) -> Result<(), Refused> {

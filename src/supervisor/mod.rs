@@ -17,7 +17,8 @@
 //! twin harness cannot disagree about them.
 //!
 //! The supervisor owns the protocol [`Session`] (and with it localization)
-//! and the [`LinkPhase`]; nothing else keeps a copy of either.
+//! and the [`LinkPhase`]; nothing else keeps a copy of either. `mwr replay`
+//! drives a recorded run through it again ([`Supervisor::replaying`]).
 
 pub mod link;
 pub mod motion;
@@ -26,6 +27,7 @@ pub mod recording;
 pub mod status;
 
 mod jobs;
+mod replaying;
 #[cfg(test)]
 mod tests;
 
@@ -336,9 +338,8 @@ enum Job {
 /// What one sample says is wrong for a job whose first command was
 /// `first_seq` — the first reason the supervisor stops the job for, in
 /// the order it judges them. `mice_matter` is false for the bring-up,
-/// which reports a silent mouse as a finding instead. `mwr replay` judges
-/// recorded samples with this same function.
-pub fn sample_fault(
+/// which reports a silent mouse as a finding instead.
+fn sample_fault(
     s: &Sample,
     gap: u32,
     max_gap_samples: u32,

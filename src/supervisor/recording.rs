@@ -33,6 +33,8 @@ pub struct RunRecording {
     pub curves: [ActuationCurve; 4],
     /// Its velocity limit, mm/s.
     pub v_max_mm_s: f64,
+    /// The battery voltage its curves were measured at, mV.
+    pub battery_ref_mv: Option<f64>,
 }
 
 /// What localization and the supervisor's fault judgement start a run
@@ -55,6 +57,19 @@ pub struct ReplayStart {
     pub first_seq: u32,
     /// [`SupervisorConfig::max_gap_samples`](super::SupervisorConfig::max_gap_samples) in effect.
     pub max_gap_samples: u32,
+    /// The session's robot clock when the run started, µs (runs are timed
+    /// by it); recordings without it start it at 0.
+    #[serde(default)]
+    pub robot_time_us: u64,
+    /// [`SupervisorConfig::abort_error_mm`](super::SupervisorConfig::abort_error_mm) in effect.
+    #[serde(default = "default_abort_error_mm")]
+    pub abort_error_mm: f64,
+    /// [`SupervisorConfig::max_pwm_step`](super::SupervisorConfig::max_pwm_step) in effect.
+    #[serde(default = "default_max_pwm_step")]
+    pub max_pwm_step: u16,
+    /// [`SupervisorConfig::degraded_loss`](super::SupervisorConfig::degraded_loss) in effect.
+    #[serde(default = "default_degraded_loss")]
+    pub degraded_loss: f64,
     /// The control period, s.
     #[serde(default = "default_period_s")]
     pub period_s: f64,
@@ -72,4 +87,17 @@ fn default_period_s() -> f64 {
 /// limit of that time, 50 ms.
 fn default_stale_after_s() -> f64 {
     0.05
+}
+
+/// Recordings without these fields were made with the defaults of that time.
+fn default_abort_error_mm() -> f64 {
+    super::SupervisorConfig::default().abort_error_mm
+}
+
+fn default_max_pwm_step() -> u16 {
+    super::DEFAULT_MAX_PWM_STEP
+}
+
+fn default_degraded_loss() -> f64 {
+    super::SupervisorConfig::default().degraded_loss
 }

@@ -185,8 +185,9 @@ fn kill_9_mid_run_is_found_interrupted_with_its_telemetry() {
     let (code, mcap) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
     assert_eq!(code, 200);
     let rec = mwr::dash::replay::read(&mcap).expect("the recovered recording reads");
-    assert!(rec.ticks.len() + 17 >= rows, "{} recorded ticks, {rows} telemetry rows", rec.ticks.len());
-    let again = mwr::dash::replay::replay(&rec, None);
+    let ticks = rec.run_ticks().count();
+    assert!(ticks + 17 >= rows, "{ticks} recorded ticks, {rows} telemetry rows");
+    let again = mwr::dash::replay::replay(&rec, None).unwrap();
     assert!(again.max_position_diff_mm <= 1e-9, "{}", again.max_position_diff_mm);
 }
 

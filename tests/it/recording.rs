@@ -81,25 +81,27 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
     let lost = run["samples_lost"].as_u64().unwrap();
     assert_eq!(seqs.len() as u64 + lost, span, "{} samples, {lost} lost, a sequence of {span}", seqs.len());
     let names: Vec<_> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
-    for a in ["robot.json", "calibration.json", "path.json"] {
+    for a in ["robot.json", "calibration.json", "path.json", "run.json"] {
         assert!(names.iter().any(|n| n == a), "{a} attached: {names:?}");
     }
     assert!(summary.metadata_indexes.iter().any(|m| m.name == "mwr.run"));
 
     // Replayed through the same code: every pose reproduced.
     let rec = read(&bytes).unwrap();
-    let exact = replay(&rec, None);
+    let exact = replay(&rec, None).unwrap();
     assert_eq!(exact.ticks, rows, "every tick of the run compared");
     assert!(exact.max_position_diff_mm <= 1e-9, "{} mm", exact.max_position_diff_mm);
     assert!(exact.max_heading_diff_deg <= 1e-9);
-    assert!(exact.fault.is_none(), "{:?}", exact.fault);
+    // Driven again through the supervisor: the same commands, the same end.
+    assert_eq!(exact.max_pwm_diff, 0, "the replayed run commands what the recorded one did");
     assert_eq!(exact.recorded_end.as_ref().unwrap().state.name(), "completed");
+    assert_eq!(exact.same_end(), Some(true), "{:?} vs {:?}", exact.replayed_end, exact.recorded_end);
 
     // Twice the mouse spacing: every heading change dφ = (Δx₁ − Δx₂)/D
     // halves, so the heading's excursion from the start does too.
     let robot = rec.robot.clone().expect("the robot is attached");
     let wide = RobotDescription { mouse_spacing_mm: 2.0 * robot.mouse_spacing_mm, ..robot };
-    let other = replay(&rec, Some(&wide));
+    let other = replay(&rec, Some(&wide)).unwrap();
     let h0 = rec.start.state.pose.heading_deg();
     let swing = exact.poses.iter().map(|p| (p.recorded[2] - h0).abs()).fold(0.0, f64::max);
     assert!(swing > 0.05, "the run must turn a little for the test to mean something: {swing}°");
@@ -153,12 +155,61 @@ fn the_replay_finds_the_fault_the_daemon_stopped_for() {
         assert!(r["reason"].as_str().unwrap().contains(words), "{r}");
         let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
         assert_eq!(code, 200);
-        let report = replay(&read(&bytes).unwrap(), None);
-        let found = report.fault.unwrap_or_else(|| panic!("no fault found replaying run {id} ({words})"));
-        assert!(found.reason.contains(words), "{found:?} vs {r}");
+        let report = replay(&read(&bytes).unwrap(), None).unwrap();
+        let found =
+            report.replayed_end.unwrap_or_else(|| panic!("the replay of run {id} did not stop ({words})"));
+        assert_eq!(found.state.name(), "aborted", "{found:?} vs {r}");
+        assert!(found.reason.as_deref().is_some_and(|w| w.contains(words)), "{found:?} vs {r}");
         assert!(report.max_position_diff_mm <= 1e-9);
+        assert_eq!(report.max_pwm_diff, 0);
         assert_eq!(report.recorded_end.unwrap().reason.as_deref(), r["reason"].as_str());
         // Let the injected fault pass before the next run.
         std::thread::sleep(Duration::from_millis(2500));
+    }
+}
+
+/// Runs the supervisor's motion checks stopped on a twin built unlike its
+/// description: the replay, driving the run again through the supervisor,
+/// stops it at the same sample for the same reason, with the same
+/// commands on the way.
+#[test]
+fn the_replay_stops_where_the_supervisor_stopped_the_run() {
+    for (name, truth, alpha0_deg, words) in [
+        // Each sensor's x axis reversed: the mice see the robot go the other way.
+        (
+            "mirrored",
+            "[mice.mouse1]\nmirror_x = true\n[mice.mouse2]\nmirror_x = true\n",
+            0.0,
+            "does not move as commanded",
+        ),
+        // Both turned 90°: motion shows at right angles, so feedback circles off the path.
+        (
+            "rotated",
+            "[mice.mouse1]\nrotation_deg = 90\n[mice.mouse2]\nrotation_deg = 90\n",
+            90.0,
+            "diverging",
+        ),
+    ] {
+        let data = temp_dir(&format!("replay-{name}"));
+        let file = data.join("truth.toml");
+        std::fs::write(&file, truth).unwrap();
+        let d = Daemon::start(&data, &["--stale-ms", "250", "--twin-robot", file.to_str().unwrap()]);
+        let path = d.line(alpha0_deg, 200.0);
+        let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path},"speed_mm_s":35}}"#));
+        assert_eq!(code, 201, "{v}");
+        let id = v["id"].as_i64().unwrap();
+        let r = d.wait_for(&format!("/api/runs/{id}"), Duration::from_secs(40), |r| r["state"] != "running");
+        let reason = r["reason"].as_str().unwrap_or_default();
+        assert!(r["state"] != "completed" && reason.contains(words), "{name}: {r}");
+        let (code, bytes) = d.get_raw(&format!("/api/runs/{id}/recording.mcap"));
+        assert_eq!(code, 200);
+        let report = replay(&read(&bytes).unwrap(), None).unwrap();
+        let end = report.replayed_end.clone().unwrap_or_else(|| panic!("{name}: the replay did not stop"));
+        assert_eq!(end.state.name(), r["state"].as_str().unwrap(), "{name}: {end:?} vs {r}");
+        assert_eq!(end.reason.as_deref(), Some(reason), "{name}: the same words, figures included");
+        assert_eq!(report.same_end(), Some(true));
+        assert!(report.max_position_diff_mm <= 1e-9, "{name}: {} mm", report.max_position_diff_mm);
+        assert_eq!(report.max_pwm_diff, 0, "{name}");
+        assert!(report.ticks > 20, "{name}: {} ticks", report.ticks);
     }
 }
