@@ -64,6 +64,8 @@ const ML: f64 = 62.0;
 const MR: f64 = 14.0;
 const MT: f64 = 30.0;
 const MB: f64 = 46.0;
+/// An x-axis tick label sits this far below the plot area, px.
+const TICK_LABEL_DY: f64 = 15.0;
 
 impl Plot {
     /// A plot with a title and axis labels.
@@ -140,7 +142,7 @@ impl Plot {
             let _ = writeln!(
                 out,
                 r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
-                oy + MT + ph + 15.0,
+                oy + MT + ph + TICK_LABEL_DY,
                 fmt_tick(t)
             );
         }

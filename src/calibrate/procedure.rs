@@ -66,6 +66,10 @@ pub struct CalibrationConfig {
     pub activate: bool,
 }
 
+/// Default of [`CalibrationConfig::return_tolerance_mm`]: before a step, a
+/// robot farther than this from where the sweep began drives back first.
+const RETURN_TOLERANCE_MM: f64 = 15.0;
+
 impl Default for CalibrationConfig {
     fn default() -> Self {
         Self {
@@ -75,7 +79,7 @@ impl Default for CalibrationConfig {
             include_255: true,
             step_s: 2.0,
             settle_s: 0.5,
-            return_tolerance_mm: 15.0,
+            return_tolerance_mm: RETURN_TOLERANCE_MM,
             heading_tolerance_deg: 0.5,
             align_timeout_s: 10.0,
             refine_dead_zones: true,

@@ -100,102 +100,14 @@ fn residual(obs: &[Observed], sig: &[[Vec2; 2]; 4], w: &Wiring, a: [&Mat; 2], us
 /// Judges `evidence` against `robot`; `um_per_count` is the mice's
 /// resolution as the MCU reports it.
 pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64) -> Diagnosis {
-    let k = um_per_count * 1e-3;
-    let to_mm = |c: [[i64; 2]; 2]| -> [Vec2; 2] {
-        std::array::from_fn(|i| robot.mouse(i).to_robot(c[i][0] as f64 * k, c[i][1] as f64 * k))
-    };
-    let mut findings = Vec::new();
-    let mut proposed = robot.clone();
-    let mut fit_residual = None;
-    let mut measured_spacing_mm = None;
-    let say = |findings: &mut Vec<Finding>, severity, text: String| findings.push(Finding { severity, text });
-
-    for (i, silent) in evidence.mouse_silent.iter().enumerate() {
-        if *silent {
-            say(
-                &mut findings,
-                Severity::Fault,
-                format!(
-                    "mouse {} is not reporting (the MCU gets no packets from it): check its cable, its 5 V \
-                     supply and its clock/data pins; the motion test needs both mice",
-                    i + 1
-                ),
-            );
-        }
-    }
-    let quiet = to_mm(evidence.quiet);
-    for (i, q) in quiet.iter().enumerate() {
-        if q.norm() > 0.5 {
-            say(
-                &mut findings,
-                Severity::Warning,
-                format!(
-                    "mouse {} counted {:.1} mm while the robot stood still: a noisy sensor, a loose \
-                     mounting, or the robot was touched",
-                    i + 1,
-                    q.norm()
-                ),
-            );
-        }
-    }
-
-    let obs: Vec<Observed> = evidence
-        .tests
-        .iter()
-        .map(|r| Observed { wheel: (r.test.wheel as usize - 1) & 3, sign: r.test.sign(), m: to_mm(r.counts) })
-        .collect();
-    // A mouse that saw (almost) nothing while the other saw motion does not
-    // touch the floor; judge with the other one alone.
-    let seen: [f64; 2] = std::array::from_fn(|i| obs.iter().map(|o| o.m[i].norm()).sum());
-    let most = seen[0].max(seen[1]);
-    let used: [bool; 2] = std::array::from_fn(|i| most > 1.0 && seen[i] > 0.05 * most);
-    for i in 0..2 {
-        if !used[i] && most > 1.0 {
-            say(
-                &mut findings,
-                Severity::Fault,
-                format!(
-                    "mouse {} saw no motion ({:.1} mm in all tests, the other mouse {:.0} mm): it does not \
-                     touch the floor, or its ball or sensor is stuck",
-                    i + 1,
-                    seen[i],
-                    most
-                ),
-            );
-        }
-    }
-    // Tests in which the robot did not move say nothing about the wiring.
-    let norms: Vec<f64> =
-        obs.iter().map(|o| (0..2).filter(|&i| used[i]).map(|i| o.m[i].norm()).sum()).collect();
-    let typical = {
-        let mut n = norms.clone();
-        n.sort_by(f64::total_cmp);
-        n.get(n.len() / 2).copied().unwrap_or(0.0)
-    };
-    let moved: Vec<bool> = norms.iter().map(|n| *n > 0.3_f64.max(0.1 * typical)).collect();
-    for wheel in 0..4 {
-        let tests: Vec<usize> = (0..obs.len()).filter(|&t| obs[t].wheel == wheel).collect();
-        if !tests.is_empty() && tests.iter().all(|&t| !moved[t]) && most > 1.0 {
-            say(
-                &mut findings,
-                Severity::Fault,
-                format!(
-                    "wheel {} ({}) did not move the robot at PWM {}: its motor is not connected or not \
-                     powered, its driver channel is dead, or the duty is inside its dead zone",
-                    wheel + 1,
-                    wheel_name(wheel),
-                    evidence.pwm
-                ),
-            );
-        }
-    }
-    let obs: Vec<Observed> = obs.into_iter().zip(&moved).filter(|(_, m)| **m).map(|(o, _)| o).collect();
-
-    let mut best_mice = [0usize; 2];
+    let mut j =
+        Judgement { robot, mm_per_count: um_per_count * 1e-3, findings: Vec::new(), proposed: robot.clone() };
+    j.mouse_health(evidence);
+    let (obs, used) = j.observations(evidence);
+    let (mut fit_residual, mut best_mice) = (None, [0usize; 2]);
     if obs.is_empty() {
         if evidence.mouse_silent == [false; 2] && !evidence.tests.is_empty() {
-            say(
-                &mut findings,
+            j.say(
                 Severity::Fault,
                 "the robot did not move in any test (or neither mouse sees the floor): check the motor \
                  supply, the H-bridge enable pins and that the mice touch the floor"
@@ -203,6 +115,137 @@ pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64
             );
         }
     } else {
+        let best = j.wiring(&obs, used);
+        fit_residual = Some(best.residual);
+        best_mice = best.mice;
+        if used == [true, true] {
+            j.relative_resolution(&obs, best_mice);
+        }
+    }
+    let measured_spacing_mm = j.hand_turn(evidence, best_mice);
+    let Judgement { mut findings, proposed, .. } = j;
+    findings.sort_by_key(|f| match f.severity {
+        Severity::Fault => 0,
+        Severity::Warning => 1,
+        Severity::Ok => 2,
+    });
+    let diff = super::toml_diff(robot, &proposed);
+    Diagnosis { changed: proposed != *robot, findings, proposed, diff, fit_residual, measured_spacing_mm }
+}
+
+/// A diagnosis being built, step by step: what was found so far and the
+/// description that would explain it.
+struct Judgement<'a> {
+    robot: &'a RobotDescription,
+    mm_per_count: f64,
+    findings: Vec<Finding>,
+    proposed: RobotDescription,
+}
+
+impl Judgement<'_> {
+    fn say(&mut self, severity: Severity, text: String) {
+        self.findings.push(Finding { severity, text });
+    }
+
+    /// Counts of both mice in the robot frame, mm, as the mice are described.
+    fn to_mm(&self, c: [[i64; 2]; 2]) -> [Vec2; 2] {
+        let k = self.mm_per_count;
+        std::array::from_fn(|i| self.robot.mouse(i).to_robot(c[i][0] as f64 * k, c[i][1] as f64 * k))
+    }
+
+    /// A mouse that sends nothing, or counts while the robot stands still.
+    fn mouse_health(&mut self, evidence: &Evidence) {
+        for (i, silent) in evidence.mouse_silent.iter().enumerate() {
+            if *silent {
+                self.say(
+                    Severity::Fault,
+                    format!(
+                        "mouse {} is not reporting (the MCU gets no packets from it): check its cable, its 5 V \
+                         supply and its clock/data pins; the motion test needs both mice",
+                        i + 1
+                    ),
+                );
+            }
+        }
+        let quiet = self.to_mm(evidence.quiet);
+        for (i, q) in quiet.iter().enumerate() {
+            if q.norm() > 0.5 {
+                self.say(
+                    Severity::Warning,
+                    format!(
+                        "mouse {} counted {:.1} mm while the robot stood still: a noisy sensor, a loose \
+                         mounting, or the robot was touched",
+                        i + 1,
+                        q.norm()
+                    ),
+                );
+            }
+        }
+    }
+
+    /// The tests in which the robot moved, and which mice saw the floor; a
+    /// mouse that saw nothing and a wheel that moved nothing are findings.
+    fn observations(&mut self, evidence: &Evidence) -> (Vec<Observed>, [bool; 2]) {
+        let obs: Vec<Observed> = evidence
+            .tests
+            .iter()
+            .map(|r| Observed {
+                wheel: (r.test.wheel as usize - 1) & 3,
+                sign: r.test.sign(),
+                m: self.to_mm(r.counts),
+            })
+            .collect();
+        // A mouse that saw (almost) nothing while the other saw motion does not
+        // touch the floor; judge with the other one alone.
+        let seen: [f64; 2] = std::array::from_fn(|i| obs.iter().map(|o| o.m[i].norm()).sum());
+        let most = seen[0].max(seen[1]);
+        let used: [bool; 2] = std::array::from_fn(|i| most > 1.0 && seen[i] > 0.05 * most);
+        for i in 0..2 {
+            if !used[i] && most > 1.0 {
+                self.say(
+                    Severity::Fault,
+                    format!(
+                        "mouse {} saw no motion ({:.1} mm in all tests, the other mouse {:.0} mm): it does not \
+                         touch the floor, or its ball or sensor is stuck",
+                        i + 1,
+                        seen[i],
+                        most
+                    ),
+                );
+            }
+        }
+        // Tests in which the robot did not move say nothing about the wiring.
+        let norms: Vec<f64> =
+            obs.iter().map(|o| (0..2).filter(|&i| used[i]).map(|i| o.m[i].norm()).sum()).collect();
+        let typical = {
+            let mut n = norms.clone();
+            n.sort_by(f64::total_cmp);
+            n.get(n.len() / 2).copied().unwrap_or(0.0)
+        };
+        let moved: Vec<bool> = norms.iter().map(|n| *n > 0.3_f64.max(0.1 * typical)).collect();
+        for wheel in 0..4 {
+            let tests: Vec<usize> = (0..obs.len()).filter(|&t| obs[t].wheel == wheel).collect();
+            if !tests.is_empty() && tests.iter().all(|&t| !moved[t]) && most > 1.0 {
+                self.say(
+                    Severity::Fault,
+                    format!(
+                        "wheel {} ({}) did not move the robot at PWM {}: its motor is not connected or not \
+                         powered, its driver channel is dead, or the duty is inside its dead zone",
+                        wheel + 1,
+                        wheel_name(wheel),
+                        evidence.pwm
+                    ),
+                );
+            }
+        }
+        let obs = obs.into_iter().zip(&moved).filter(|(_, m)| **m).map(|(o, _)| o).collect();
+        (obs, used)
+    }
+
+    /// The wiring and mountings that explain the motion best (the module's
+    /// method), proposed with their findings.
+    fn wiring(&mut self, obs: &[Observed], used: [bool; 2]) -> Fit {
+        let robot = self.robot;
         let sig: [[Vec2; 2]; 4] =
             std::array::from_fn(|a| signature(a, robot.geometry().lever_mm(), robot.mouse_spacing_mm));
         let total: f64 =
@@ -215,7 +258,7 @@ pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64
                     if (!used[0] && a1 != 0) || (!used[1] && a2 != 0) {
                         continue;
                     }
-                    let r = residual(&obs, &sig, &w, [m1, m2], used) / total;
+                    let r = residual(obs, &sig, &w, [m1, m2], used) / total;
                     let changes = w.changes() + (a1 != 0) as usize + (a2 != 0) as usize;
                     fits.push(Fit { wiring: w, mice: [a1, a2], residual: r, changes });
                 }
@@ -229,11 +272,8 @@ pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64
             .min_by(|a, b| a.changes.cmp(&b.changes).then(a.residual.total_cmp(&b.residual)))
             .copied()
             .expect("the best fit is good enough");
-        fit_residual = Some(best.residual);
-        best_mice = best.mice;
         if best.residual > 0.15 {
-            say(
-                &mut findings,
+            self.say(
                 Severity::Warning,
                 format!(
                     "the motion fits no wiring well (residual {:.0} %): a wheel slipping, a roller jammed, \
@@ -243,111 +283,102 @@ pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64
                 ),
             );
         }
-        proposed.motors = rewire(&robot.motors, &best.wiring);
-        wiring_findings(&robot.motors, &proposed.motors, &best.wiring, &mut findings);
+        self.proposed.motors = rewire(&robot.motors, &best.wiring);
+        wiring_findings(&robot.motors, &self.proposed.motors, &best.wiring, &mut self.findings);
         for i in 0..2 {
             if !used[i] {
                 continue;
             }
             let m = remount(&robot.mouse(i), &D4[best.mice[i]]);
-            mount_finding(i, &D4[best.mice[i]], &mut findings);
+            mount_finding(i, &D4[best.mice[i]], &mut self.findings);
             if i == 0 {
-                proposed.mice.mouse1 = m;
+                self.proposed.mice.mouse1 = m;
             } else {
-                proposed.mice.mouse2 = m;
+                self.proposed.mice.mouse2 = m;
             }
         }
-        // Both mice move alike along the robot's forward axis in any rigid
-        // motion: their ratio there is their relative resolution.
-        if used == [true, true] {
-            let corrected: Vec<[Vec2; 2]> = obs
-                .iter()
-                .map(|o| std::array::from_fn(|i| mul(&transpose(&D4[best.mice[i]]), o.m[i])))
-                .collect();
-            let num: f64 = corrected.iter().map(|p| p[0].y * p[1].y).sum();
-            let den: f64 = corrected.iter().map(|p| p[0].y * p[0].y).sum();
-            let ratio = num / den;
-            if den > 1.0 && ratio.is_finite() && (ratio - 1.0).abs() > 0.03 {
-                let scale = round_to(proposed.mice.mouse2.counts_scale / ratio, 1e-3).clamp(0.5, 2.0);
-                say(
-                    &mut findings,
-                    Severity::Fault,
-                    format!(
-                        "mouse 2 counts {:+.1} % relative to mouse 1 along the forward axis: its \
-                         counts_scale should be {scale} (mouse 1 is the reference; check both against a \
-                         ruler)",
-                        (ratio - 1.0) * 100.0
-                    ),
-                );
-                proposed.mice.mouse2.counts_scale = scale;
-            }
+        best
+    }
+
+    /// Both mice move alike along the robot's forward axis in any rigid
+    /// motion: their ratio there is their relative resolution.
+    fn relative_resolution(&mut self, obs: &[Observed], best_mice: [usize; 2]) {
+        let corrected: Vec<[Vec2; 2]> =
+            obs.iter().map(|o| std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), o.m[i]))).collect();
+        let num: f64 = corrected.iter().map(|p| p[0].y * p[1].y).sum();
+        let den: f64 = corrected.iter().map(|p| p[0].y * p[0].y).sum();
+        let ratio = num / den;
+        if den > 1.0 && ratio.is_finite() && (ratio - 1.0).abs() > 0.03 {
+            let scale = round_to(self.proposed.mice.mouse2.counts_scale / ratio, 1e-3).clamp(0.5, 2.0);
+            self.say(
+                Severity::Fault,
+                format!(
+                    "mouse 2 counts {:+.1} % relative to mouse 1 along the forward axis: its \
+                     counts_scale should be {scale} (mouse 1 is the reference; check both against a \
+                     ruler)",
+                    (ratio - 1.0) * 100.0
+                ),
+            );
+            self.proposed.mice.mouse2.counts_scale = scale;
         }
     }
 
-    match evidence.hand_turn {
-        Some(c) => {
-            let m = to_mm(c);
-            let p: [Vec2; 2] = std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), m[i]));
-            let rel = proposed.mice.mouse2.counts_scale / robot.mice.mouse2.counts_scale;
-            let across = p[0].x - p[1].x * rel;
-            let along = p[1].y * rel - p[0].y;
-            let turns = across.abs() / (std::f64::consts::TAU * robot.mouse_spacing_mm);
-            if !(0.5..=2.0).contains(&turns) {
-                say(
-                    &mut findings,
-                    Severity::Warning,
-                    format!(
-                        "the hand turn measured {:.0}° (with the described spacing), not one full turn: \
-                         the spacing was not measured; turn the robot exactly once and repeat",
-                        turns * 360.0
-                    ),
-                );
-            } else {
-                let d = across.abs() / std::f64::consts::TAU;
-                measured_spacing_mm = Some(d);
-                if along.abs() > 0.1 * across.abs() {
-                    say(
-                        &mut findings,
-                        Severity::Warning,
-                        format!(
-                            "during the hand turn the mice moved {along:.1} mm apart along the forward axis: \
-                             mouse 2 may not be straight ahead of mouse 1, or a mouse slipped"
-                        ),
-                    );
-                }
-                let described = robot.mouse_spacing_mm;
-                if (d - described).abs() > (0.01 * described).max(0.5) {
-                    let rounded = round_to(d, 0.1);
-                    say(
-                        &mut findings,
-                        Severity::Fault,
-                        format!(
-                            "the mice are {rounded} mm apart, not {described} mm as described: \
-                             mouse_spacing_mm = {rounded}"
-                        ),
-                    );
-                    proposed.mouse_spacing_mm = rounded;
-                } else {
-                    say(
-                        &mut findings,
-                        Severity::Ok,
-                        format!("mouse spacing: measured {d:.1} mm, the described {described} mm holds"),
-                    );
-                }
+    /// The mouse spacing from the hand turn (module docs), if one was made
+    /// and looks like one full turn.
+    fn hand_turn(&mut self, evidence: &Evidence, best_mice: [usize; 2]) -> Option<f64> {
+        let Some(c) = evidence.hand_turn else {
+            if !evidence.tests.is_empty() {
+                self.say(Severity::Warning, "no hand turn: the mouse spacing was not checked".into());
             }
+            return None;
+        };
+        let robot = self.robot;
+        let m = self.to_mm(c);
+        let p: [Vec2; 2] = std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), m[i]));
+        let rel = self.proposed.mice.mouse2.counts_scale / robot.mice.mouse2.counts_scale;
+        let across = p[0].x - p[1].x * rel;
+        let along = p[1].y * rel - p[0].y;
+        let turns = across.abs() / (std::f64::consts::TAU * robot.mouse_spacing_mm);
+        if !(0.5..=2.0).contains(&turns) {
+            self.say(
+                Severity::Warning,
+                format!(
+                    "the hand turn measured {:.0}° (with the described spacing), not one full turn: \
+                     the spacing was not measured; turn the robot exactly once and repeat",
+                    turns * 360.0
+                ),
+            );
+            return None;
         }
-        None if !evidence.tests.is_empty() => {
-            say(&mut findings, Severity::Warning, "no hand turn: the mouse spacing was not checked".into())
+        let d = across.abs() / std::f64::consts::TAU;
+        if along.abs() > 0.1 * across.abs() {
+            self.say(
+                Severity::Warning,
+                format!(
+                    "during the hand turn the mice moved {along:.1} mm apart along the forward axis: \
+                     mouse 2 may not be straight ahead of mouse 1, or a mouse slipped"
+                ),
+            );
         }
-        None => {}
+        let described = robot.mouse_spacing_mm;
+        if (d - described).abs() > (0.01 * described).max(0.5) {
+            let rounded = round_to(d, 0.1);
+            self.say(
+                Severity::Fault,
+                format!(
+                    "the mice are {rounded} mm apart, not {described} mm as described: \
+                     mouse_spacing_mm = {rounded}"
+                ),
+            );
+            self.proposed.mouse_spacing_mm = rounded;
+        } else {
+            self.say(
+                Severity::Ok,
+                format!("mouse spacing: measured {d:.1} mm, the described {described} mm holds"),
+            );
+        }
+        Some(d)
     }
-    findings.sort_by_key(|f| match f.severity {
-        Severity::Fault => 0,
-        Severity::Warning => 1,
-        Severity::Ok => 2,
-    });
-    let diff = super::toml_diff(robot, &proposed);
-    Diagnosis { changed: proposed != *robot, findings, proposed, diff, fit_residual, measured_spacing_mm }
 }
 
 fn round_to(v: f64, step: f64) -> f64 {

@@ -29,12 +29,18 @@ const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reas
     iae_mm_s, ise_mm2_s, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
     final_error_mm, settled FROM runs";
 
-fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
-    let config: String = r.get("config")?;
-    let config = serde_json::from_str(&config).map_err(|e| {
-        let i = r.as_ref().column_index("config").unwrap_or_default();
+/// A JSON column, parsed: a value that does not parse is an error naming
+/// the column, never silently replaced by a default.
+fn json_column<T: serde::de::DeserializeOwned>(r: &rusqlite::Row<'_>, name: &str) -> rusqlite::Result<T> {
+    let text: String = r.get(name)?;
+    serde_json::from_str(&text).map_err(|e| {
+        let i = r.as_ref().column_index(name).unwrap_or_default();
         rusqlite::Error::FromSqlConversionFailure(i, rusqlite::types::Type::Text, Box::new(e))
-    })?;
+    })
+}
+
+fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
+    let config = json_column(r, "config")?;
     Ok(RunRecord {
         id: r.get("id")?,
         path_id: r.get("path_id")?,
@@ -103,23 +109,23 @@ pub fn get_path(conn: &Connection, id: i64) -> rusqlite::Result<Option<PathRecor
     conn.query_row(
         "SELECT id, name, created_at, length_mm, n_points, preset, points FROM paths WHERE id = ?1",
         params![id],
-        |r| {
-            let pts: String = r.get(6)?;
-            path_row(r, Some(serde_json::from_str(&pts).unwrap_or_default()))
-        },
+        |r| path_row(r, Some(json_column(r, "points")?)),
     )
     .optional()
 }
 
 fn path_row(r: &rusqlite::Row<'_>, points: Option<Vec<[f64; 2]>>) -> rusqlite::Result<PathRecord> {
-    let preset: Option<String> = r.get(5)?;
+    let preset = match r.get::<_, Option<String>>("preset")? {
+        Some(_) => Some(json_column(r, "preset")?),
+        None => None,
+    };
     Ok(PathRecord {
-        id: r.get(0)?,
-        name: r.get(1)?,
-        created_at_unix_s: r.get(2)?,
-        length_mm: r.get(3)?,
-        n_points: r.get::<_, i64>(4)? as usize,
-        preset: preset.and_then(|p| serde_json::from_str(&p).ok()),
+        id: r.get("id")?,
+        name: r.get("name")?,
+        created_at_unix_s: r.get("created_at")?,
+        length_mm: r.get("length_mm")?,
+        n_points: r.get::<_, i64>("n_points")? as usize,
+        preset,
         points,
     })
 }
@@ -129,10 +135,10 @@ pub fn list_calibrations(conn: &Connection) -> rusqlite::Result<Vec<CalibrationR
     let mut st = conn.prepare("SELECT id, name, created_at, active FROM calibrations ORDER BY id")?;
     st.query_map([], |r| {
         Ok(CalibrationRecord {
-            id: r.get(0)?,
-            name: r.get(1)?,
-            created_at_unix_s: r.get(2)?,
-            active: r.get::<_, i64>(3)? != 0,
+            id: r.get("id")?,
+            name: r.get("name")?,
+            created_at_unix_s: r.get("created_at")?,
+            active: r.get::<_, i64>("active")? != 0,
         })
     })?
     .collect()
@@ -205,6 +211,13 @@ mod tests {
         )
         .unwrap();
         assert_eq!(conn.last_insert_rowid(), newest + 1, "the deleted path's id was reused");
+        // A damaged JSON column is an error that names it, not an empty path.
+        let id = conn.last_insert_rowid();
+        conn.execute("UPDATE paths SET points = '[[0, 0], [1' WHERE id = ?1", [id]).unwrap();
+        let err = get_path(&conn, id).expect_err("damaged points must not read as a path");
+        assert!(matches!(err, rusqlite::Error::FromSqlConversionFailure(6, ..)), "{err}");
+        conn.execute("UPDATE paths SET points = '[]', preset = '{\"kind\":' WHERE id = ?1", [id]).unwrap();
+        assert!(list_paths(&conn).is_err(), "a damaged preset must not read as none");
         // Opening again is a no-op.
         drop(conn);
         super::super::open_migrated(&file).unwrap();
