@@ -23,6 +23,7 @@
 
 pub mod access;
 pub mod bench;
+pub mod bound;
 pub mod calibrate;
 pub mod control;
 pub mod daemon;

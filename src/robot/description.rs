@@ -30,6 +30,7 @@ use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
 use super::WheelGeometry;
+use crate::bound::{Bound, SettingError};
 use crate::geometry::Vec2;
 
 /// How one mouse's sensor axes sit on the robot.
@@ -122,7 +123,7 @@ impl Default for Wheels {
 #[serde(deny_unknown_fields)]
 pub struct MotorWiring {
     /// The MCU's motor channel, 0..3 (each channel drives one wheel).
-    #[schema(maximum = 3)]
+    #[schema(minimum = 0, maximum = 3)]
     pub channel: u8,
     /// Positive duty turns this wheel backward (the motor's leads are swapped).
     #[serde(default)]
@@ -211,16 +212,59 @@ pub const PAPER_V_MAX_MM_S: f64 = 37.0;
 /// larger one is a mistake.
 pub const V_MAX_LIMIT_MM_S: f64 = 500.0;
 
+/// The bounds of a description's numbers, named as in `robot.toml` and
+/// `PUT /api/robot` (a test holds the OpenAPI schema to them).
+pub const ROBOT_BOUNDS: [Bound; 14] = [
+    Bound::closed("mouse_spacing_mm", 10.0, 2000.0),
+    Bound::closed("pwm_limit", 1.0, 255.0),
+    Bound::closed("v_max_mm_s", 1.0, V_MAX_LIMIT_MM_S),
+    Bound::closed("wheels.half_wheelbase_mm", 10.0, 2000.0),
+    Bound::closed("wheels.half_track_mm", 10.0, 2000.0),
+    Bound::closed("wheels.diameter_mm", 5.0, 1000.0),
+    Bound::closed("motors.wheel1.channel", 0.0, 3.0),
+    Bound::closed("motors.wheel2.channel", 0.0, 3.0),
+    Bound::closed("motors.wheel3.channel", 0.0, 3.0),
+    Bound::closed("motors.wheel4.channel", 0.0, 3.0),
+    Bound::closed("mice.mouse1.rotation_deg", -360.0, 360.0),
+    Bound::closed("mice.mouse1.counts_scale", 0.5, 2.0),
+    Bound::closed("mice.mouse2.rotation_deg", -360.0, 360.0),
+    Bound::closed("mice.mouse2.counts_scale", 0.5, 2.0),
+];
+
 /// A robot description that cannot be used, naming the field.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
-#[error("robot description: {0}")]
-pub struct DescriptionError(pub String);
+pub enum DescriptionError {
+    /// Not TOML of a description (the parser's words).
+    #[error("robot description: {0}")]
+    Toml(String),
+    /// A number outside its bound.
+    #[error("robot description: {0}")]
+    Setting(#[from] SettingError),
+    /// An empty, blank, over-long or unprintable name.
+    #[error(
+        "robot description: field `name` must be 1 to {NAME_MAX_CHARS} printable characters, not all blank"
+    )]
+    Name,
+    /// Two wheels on one motor channel.
+    #[error(
+        "robot description: `motors.wheel{wheel}.channel` is {channel}, already the channel of wheel{other}: \
+         each channel drives one wheel"
+    )]
+    SharedChannel {
+        /// The wheel (1-based) whose channel repeats another's.
+        wheel: usize,
+        /// The channel.
+        channel: u8,
+        /// The wheel (1-based) that has it already.
+        other: usize,
+    },
+}
 
 impl RobotDescription {
     /// Parses TOML and validates.
     pub fn from_toml(text: &str) -> Result<Self, DescriptionError> {
         let d: RobotDescription =
-            toml::from_str(text).map_err(|e| DescriptionError(e.message().to_string()))?;
+            toml::from_str(text).map_err(|e| DescriptionError::Toml(e.message().to_string()))?;
         d.validate()?;
         Ok(d)
     }
@@ -233,52 +277,37 @@ impl RobotDescription {
     /// Refuses what cannot describe a robot, naming the field (the file
     /// loader and `PUT /api/robot` alike).
     pub fn validate(&self) -> Result<(), DescriptionError> {
-        let bad = |field: &str, what: String| Err(DescriptionError(format!("`{field}` {what}")));
-        let within = |field: &str, v: f64, min: f64, max: f64| {
-            if v.is_finite() && (min..=max).contains(&v) {
-                Ok(())
-            } else {
-                bad(field, format!("must be a number from {min} to {max}, got {v}"))
-            }
-        };
         let n = self.name.chars().count();
         if n == 0
             || n > NAME_MAX_CHARS
             || self.name.trim().is_empty()
             || self.name.chars().any(char::is_control)
         {
-            return bad("name", format!("must be 1 to {NAME_MAX_CHARS} printable characters, not all blank"));
+            return Err(DescriptionError::Name);
         }
-        within("mouse_spacing_mm", self.mouse_spacing_mm, 10.0, 2000.0)?;
-        within("v_max_mm_s", self.v_max_mm_s, 1.0, V_MAX_LIMIT_MM_S)?;
-        if self.pwm_limit == 0 {
-            return bad("pwm_limit", "must be 1..255, got 0".into());
-        }
-        within("wheels.half_wheelbase_mm", self.wheels.half_wheelbase_mm, 10.0, 2000.0)?;
-        within("wheels.half_track_mm", self.wheels.half_track_mm, 10.0, 2000.0)?;
-        within("wheels.diameter_mm", self.wheels.diameter_mm, 5.0, 1000.0)?;
+        let [spacing, pwm, v_max, wheelbase, track, diameter, channels @ .., r1, s1, r2, s2] = &ROBOT_BOUNDS;
+        spacing.check(self.mouse_spacing_mm)?;
+        pwm.check(self.pwm_limit as f64)?;
+        v_max.check(self.v_max_mm_s)?;
+        wheelbase.check(self.wheels.half_wheelbase_mm)?;
+        track.check(self.wheels.half_track_mm)?;
+        diameter.check(self.wheels.diameter_mm)?;
         let mut owner: [Option<usize>; 4] = [None; 4];
-        for (i, m) in self.motors.all().iter().enumerate() {
+        for (i, (m, b)) in self.motors.all().iter().zip(channels).enumerate() {
+            b.check(m.channel as f64)?;
             let c = m.channel as usize;
-            if c > 3 {
-                return bad(&format!("motors.wheel{}.channel", i + 1), format!("must be 0..3, got {c}"));
-            }
             if let Some(j) = owner[c] {
-                return bad(
-                    &format!("motors.wheel{}.channel", i + 1),
-                    format!("is {c}, already the channel of wheel{}: each channel drives one wheel", j + 1),
-                );
+                return Err(DescriptionError::SharedChannel {
+                    wheel: i + 1,
+                    channel: m.channel,
+                    other: j + 1,
+                });
             }
             owner[c] = Some(i);
         }
-        for (i, m) in self.mice.both().iter().enumerate() {
-            let f = |k: &str| format!("mice.mouse{}.{k}", i + 1);
-            if !m.rotation_deg.is_finite() || m.rotation_deg.abs() > 360.0 {
-                return bad(&f("rotation_deg"), format!("must be within ±360, got {}", m.rotation_deg));
-            }
-            if !(m.counts_scale.is_finite() && (0.5..=2.0).contains(&m.counts_scale)) {
-                return bad(&f("counts_scale"), format!("must be in 0.5..2, got {}", m.counts_scale));
-            }
+        for (m, (rotation, scale)) in self.mice.both().iter().zip([(r1, s1), (r2, s2)]) {
+            rotation.check(m.rotation_deg)?;
+            scale.check(m.counts_scale)?;
         }
         Ok(())
     }

@@ -13,8 +13,10 @@
 
 use serde::{Deserialize, Serialize};
 
+use crate::bound::{Bound, SettingError};
 use crate::control::linearizer::{Cubic, PAPER_CUBICS, PAPER_DEAD_ZONES};
 use crate::robot::RobotDescription;
+use crate::robot::description::DescriptionError;
 
 /// Everything that defines a simulated robot.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -108,67 +110,92 @@ impl TwinConfig {
 
     /// A twin file: its `preset` (default `realistic`) with the file's
     /// fields laid over it, then validated.
-    pub fn from_json(text: &str) -> Result<Self, String> {
-        let mut file: serde_json::Value = serde_json::from_str(text).map_err(|e| e.to_string())?;
+    pub fn from_json(text: &str) -> Result<Self, TwinConfigError> {
+        let mut file: serde_json::Value = serde_json::from_str(text)?;
         let preset = match file.get("preset") {
             None => TwinPreset::default(),
-            Some(p) => serde_json::from_value(p.clone()).map_err(|e| format!("`preset`: {e}"))?,
+            Some(p) => serde_json::from_value(p.clone()).map_err(TwinConfigError::Preset)?,
         };
-        let mut base = serde_json::to_value(preset.config()).map_err(|e| e.to_string())?;
+        let mut base = serde_json::to_value(preset.config())?;
         merge(&mut base, file.take());
-        let cfg: TwinConfig = serde_json::from_value(base).map_err(|e| e.to_string())?;
+        let cfg: TwinConfig = serde_json::from_value(base)?;
         cfg.validate()?;
         Ok(cfg)
     }
 
     /// Refuses a twin that cannot be simulated, naming the field.
-    pub fn validate(&self) -> Result<(), String> {
-        let positive = |name: &str, v: f64| {
-            if v.is_finite() && v > 0.0 {
-                Ok(())
-            } else {
-                Err(format!("`{name}` must be a positive number, got {v}"))
-            }
-        };
-        self.robot.validate().map_err(|e| e.to_string())?;
-        positive("actuators.speed_scale", self.actuators.speed_scale)?;
-        if self.actuators.cubics.iter().flat_map(|c| c.coeffs).any(|c| !c.is_finite()) {
-            return Err("`actuators.cubics` must hold finite coefficients".into());
+    pub fn validate(&self) -> Result<(), TwinConfigError> {
+        self.robot.validate()?;
+        let [
+            speed_scale,
+            deviation,
+            spread,
+            side,
+            roller,
+            pair,
+            pair_fixed,
+            slip,
+            resistance,
+            nominal,
+            corrupt,
+            drop,
+        ] = &TWIN_BOUNDS;
+        let a = &self.actuators;
+        speed_scale.check(a.speed_scale)?;
+        if a.cubics.iter().flat_map(|c| c.coeffs).any(|c| !c.is_finite()) {
+            return Err(TwinConfigError::Cubics);
         }
-        let rate = |name: &str, v: f64| {
-            if (0.0..=1.0).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("`{name}` must be a probability in [0, 1], got {v}"))
-            }
-        };
-        let up_to = |name: &str, v: f64, hi: f64| {
-            if v.is_finite() && (0.0..=hi).contains(&v) {
-                Ok(())
-            } else {
-                Err(format!("`{name}` must be in [0, {hi}], got {v}"))
-            }
-        };
-        up_to("actuators.curve_deviation", self.actuators.curve_deviation, 0.5)?;
-        up_to("actuators.motor_spread", self.actuators.motor_spread, 0.5)?;
-        up_to("actuators.side_imbalance", self.actuators.side_imbalance, 0.5)?;
-        up_to("actuators.roller_breakaway_mm_s", self.actuators.roller_breakaway_mm_s, 50.0)?;
-        up_to("actuators.pair_imbalance", self.actuators.pair_imbalance, 0.5)?;
-        if let Some(e) = self.actuators.pair_imbalance_fixed {
-            for (i, v) in e.iter().enumerate() {
-                if !(v.is_finite() && v.abs() <= 0.5) {
-                    return Err(format!(
-                        "`actuators.pair_imbalance_fixed[{i}]` must be in [-0.5, 0.5], got {v}"
-                    ));
-                }
-            }
+        deviation.check(a.curve_deviation)?;
+        spread.check(a.motor_spread)?;
+        side.check(a.side_imbalance)?;
+        roller.check(a.roller_breakaway_mm_s)?;
+        pair.check(a.pair_imbalance)?;
+        for e in a.pair_imbalance_fixed.iter().flatten() {
+            pair_fixed.check(*e)?;
         }
-        up_to("actuators.accel_slip_s2_per_mm", self.actuators.accel_slip_s2_per_mm, 0.01)?;
-        up_to("battery.internal_resistance_mohm", self.battery.internal_resistance_mohm, 10_000.0)?;
-        positive("battery.nominal_mv", self.battery.nominal_mv)?;
-        rate("faults.corrupt_byte_rate", self.faults.corrupt_byte_rate)?;
-        rate("faults.drop_byte_rate", self.faults.drop_byte_rate)
+        slip.check(a.accel_slip_s2_per_mm)?;
+        resistance.check(self.battery.internal_resistance_mohm)?;
+        nominal.check(self.battery.nominal_mv)?;
+        corrupt.check(self.faults.corrupt_byte_rate)?;
+        drop.check(self.faults.drop_byte_rate)?;
+        Ok(())
     }
+}
+
+/// The bounds of a twin file's numbers, named as in the file.
+pub const TWIN_BOUNDS: [Bound; 12] = [
+    Bound::open("actuators.speed_scale", 0.0, 100.0),
+    Bound::closed("actuators.curve_deviation", 0.0, 0.5),
+    Bound::closed("actuators.motor_spread", 0.0, 0.5),
+    Bound::closed("actuators.side_imbalance", 0.0, 0.5),
+    Bound::closed("actuators.roller_breakaway_mm_s", 0.0, 50.0),
+    Bound::closed("actuators.pair_imbalance", 0.0, 0.5),
+    Bound::closed("actuators.pair_imbalance_fixed", -0.5, 0.5),
+    Bound::closed("actuators.accel_slip_s2_per_mm", 0.0, 0.01),
+    Bound::closed("battery.internal_resistance_mohm", 0.0, 10_000.0),
+    Bound::open("battery.nominal_mv", 0.0, 100_000.0),
+    Bound::closed("faults.corrupt_byte_rate", 0.0, 1.0),
+    Bound::closed("faults.drop_byte_rate", 0.0, 1.0),
+];
+
+/// A twin file that cannot be simulated, naming the problem.
+#[derive(Debug, thiserror::Error)]
+pub enum TwinConfigError {
+    /// Not JSON, or not the fields of a twin.
+    #[error("{0}")]
+    Json(#[from] serde_json::Error),
+    /// `preset` names no preset.
+    #[error("field `preset`: {0}")]
+    Preset(#[source] serde_json::Error),
+    /// Its robot description cannot be used.
+    #[error(transparent)]
+    Robot(#[from] DescriptionError),
+    /// A number outside its bound.
+    #[error("twin: {0}")]
+    Setting(#[from] SettingError),
+    /// A curve that is not a curve.
+    #[error("twin: field `actuators.cubics` must hold finite coefficients")]
+    Cubics,
 }
 
 /// Lays `over`'s fields over `base`, recursively for objects.
@@ -398,4 +425,25 @@ pub enum FaultKind {
         /// Full turns, e.g. 1.0.
         turns: f64,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_twin_file_is_refused_naming_the_field_in_the_one_message_style() {
+        let err = |text: &str| TwinConfig::from_json(text).unwrap_err().to_string();
+        assert_eq!(
+            err(r#"{"faults": {"drop_byte_rate": 2}}"#),
+            "twin: field `faults.drop_byte_rate` must be a number in [0, 1], got 2"
+        );
+        assert_eq!(
+            err(r#"{"actuators": {"speed_scale": 0}}"#),
+            "twin: field `actuators.speed_scale` must be a number in (0, 100], got 0"
+        );
+        assert!(err(r#"{"preset": "nope"}"#).starts_with("field `preset`: unknown variant"));
+        assert!(err(r#"{"actuatorz": {}}"#).contains("unknown field `actuatorz`"));
+        assert_eq!(TwinConfig::from_json("{}").unwrap(), TwinPreset::default().config());
+    }
 }
