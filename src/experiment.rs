@@ -15,7 +15,7 @@ use crate::control::path::{Path, Preset};
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::geometry::Vec2;
-use crate::harness::{Harness, HarnessError, RunEnd};
+use crate::harness::{Harness, HarnessError, RunResult};
 use crate::sim::{FaultEvent, TwinConfig};
 use crate::supervisor::RunStart;
 
@@ -61,7 +61,7 @@ pub struct TracePoint {
 #[derive(Debug, Clone)]
 pub struct TrialResult {
     /// How the run ended.
-    pub end: RunEnd,
+    pub end: RunResult,
     /// Metrics of the estimated pose (what the robot believes).
     pub est: TrackingMetrics,
     /// Metrics of the true pose (what happened).

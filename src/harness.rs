@@ -43,7 +43,7 @@ pub struct TickRecord {
 
 /// How a run ended.
 #[derive(Debug, Clone, PartialEq)]
-pub struct RunEnd {
+pub struct RunResult {
     /// Final state.
     pub state: RunState,
     /// Why, unless completed.
@@ -211,7 +211,7 @@ impl Harness {
         run: RunStart,
         limit_s: f64,
         mut observe: impl FnMut(&TickRecord),
-    ) -> Result<RunEnd, HarnessError> {
+    ) -> Result<RunResult, HarnessError> {
         let id = run.id;
         self.command(Command::StartRun(Box::new(run)))?;
         let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
@@ -229,7 +229,7 @@ impl Harness {
                     {
                         // One more period for the Stop to reach the motors.
                         self.run_for_us(CONTROL_PERIOD_US);
-                        return Ok(RunEnd { state, reason, metrics, samples_lost, degraded });
+                        return Ok(RunResult { state, reason, metrics, samples_lost, degraded });
                     }
                     _ => {}
                 }

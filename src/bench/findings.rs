@@ -17,7 +17,7 @@ pub const WIDENED_DEAD_ZONE_PWM: u8 = 12;
 
 /// One finding of the paper against the twin.
 #[derive(Debug, Clone, Serialize)]
-pub struct Finding {
+pub struct PaperClaim {
     /// What the paper reports.
     pub paper: &'static str,
     /// What the twin run shows, with the figure.
@@ -46,7 +46,7 @@ pub fn widened_dead_zone_runs(opts: &PaperOptions, lin: &Linearizer) -> Vec<Benc
 }
 
 /// The findings, judged on the suite's `lag` runs and the widened-dead-zone ∞ runs.
-pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
+pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<PaperClaim> {
     let lag: Vec<&BenchRun> = runs.iter().filter(|r| r.controller == "lag").collect();
     if lag.is_empty() {
         return Vec::new();
@@ -63,7 +63,7 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
         if NEAR_90_270.contains(&p.name.as_str()) { near.extend(v) } else { others.extend(v) }
     }
     let (n, o) = (stat(&near).mean, stat(&others).mean);
-    out.push(Finding {
+    out.push(PaperClaim {
         paper: "tracking deteriorates for α0 near 90° and 270° (every wheel turns the same way)",
         twin: format!(
             "mean IAE of the six lines nearest 90°/270° {n:.1} mm·s vs {o:.1} mm·s on the other 26 (×{:.2})",
@@ -77,7 +77,7 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
     let (m0, m1) = (max(&normal), max(&widened.iter().collect::<Vec<_>>()));
     let iae0 = stat(&normal.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
     let iae1 = stat(&widened.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
-    out.push(Finding {
+    out.push(PaperClaim {
         paper: "a W2W3_B dead zone causes a visible deviation on the ∞",
         twin: format!(
             "with W2W3_B's dead zone {WIDENED_DEAD_ZONE_PWM} PWM wider than calibrated: max error {m1:.1} mm \
@@ -99,7 +99,7 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
         .collect();
     let (worst_a, worst_c) = covs.iter().copied().fold((0.0, 0.0), |w, x| if x.1 > w.1 { x } else { w });
     let at_84 = covs.iter().find(|(a, _)| *a == 84.375).map_or(f64::NAN, |x| x.1);
-    out.push(Finding {
+    out.push(PaperClaim {
         paper: "COV of the IAE below 0.50 on every line except α0 = 84.375° (0.5022)",
         twin: if above.is_empty() {
             format!("largest COV {worst_c:.3} (α0 = {worst_a}°); at 84.375° {at_84:.3}")
@@ -110,7 +110,7 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
     });
 
     let m8 = max(&lag.iter().copied().filter(|r| r.path == "eight").collect::<Vec<_>>());
-    out.push(Finding {
+    out.push(PaperClaim {
         paper: "the 8 and the ∞ are tracked within 10 mm",
         twin: format!("largest error {m8:.1} mm on the 8, {m0:.1} mm on the ∞"),
         reproduced: m8 <= 10.0 && m0 <= 10.0,
@@ -119,7 +119,7 @@ pub fn judge(runs: &[BenchRun], widened: &[BenchRun]) -> Vec<Finding> {
 }
 
 /// The findings as a Markdown table.
-pub fn markdown(findings: &[Finding]) -> String {
+pub fn markdown(findings: &[PaperClaim]) -> String {
     let mut md = String::from("| the paper | the twin | reproduced |\n|---|---|---|\n");
     for f in findings {
         md += &format!("| {} | {} | {} |\n", f.paper, f.twin, if f.reproduced { "yes" } else { "**no**" });

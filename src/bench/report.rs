@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 
 use serde_json::json;
 
-use super::findings::{self, Finding};
+use super::findings::{self, PaperClaim};
 use super::paper::{BenchRun, NEAR_90_270, PaperOptions, suite};
 pub use super::stats::{Stat, stat};
 use crate::control::controller::ControllerKind;
@@ -23,7 +23,7 @@ fn present(runs: &[BenchRun]) -> Vec<ControllerKind> {
 }
 
 /// `results.json`.
-pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64, findings: &[Finding]) -> String {
+pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64, findings: &[PaperClaim]) -> String {
     let doc = json!({
         "findings": findings,
         "suite": {
@@ -40,7 +40,7 @@ pub fn results_json(runs: &[BenchRun], opts: &PaperOptions, wall_s: f64, finding
 }
 
 /// `tables.md`.
-pub fn tables_md(runs: &[BenchRun], found: &[Finding]) -> String {
+pub fn tables_md(runs: &[BenchRun], found: &[PaperClaim]) -> String {
     let ctrls = present(runs);
     let mut md = String::new();
     let _ = writeln!(md, "# The paper's experiments on the twin\n");
@@ -212,7 +212,7 @@ pub fn write_all(
     runs: &[BenchRun],
     opts: &PaperOptions,
     wall_s: f64,
-    found: &[Finding],
+    found: &[PaperClaim],
 ) -> std::io::Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir)?;
     let mut written = Vec::new();

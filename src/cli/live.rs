@@ -8,7 +8,7 @@ use std::time::Duration;
 
 use anyhow::Context;
 use mwr::control::linearizer::Linearizer;
-use mwr::daemon::link::explain_open_error;
+use mwr::daemon::port::explain_open_error;
 use mwr::daemon::robot_loop::{self, LoopConfig, LoopHandle};
 use mwr::daemon::storage::Db;
 use mwr::robot::RobotDescription;

@@ -13,8 +13,8 @@
 
 pub mod api;
 pub mod http;
-pub mod link;
 pub mod loop_stats;
+pub mod port;
 pub mod robot_loop;
 pub mod storage;
 pub mod ticker;
@@ -186,8 +186,8 @@ pub async fn serve(
     };
     let (recorder, recorder_thread) = crate::dash::recorder::spawn(recordings_dir(&cfg.data_dir))
         .map_err(|e| ServeError::Io("recorder thread", e))?;
-    let (control, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver, Some(recorder))
-        .map_err(|e| ServeError::Io("control thread", e))?;
+    let (robot_loop, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver, Some(recorder))
+        .map_err(|e| ServeError::Io("robot loop thread", e))?;
     let (foxglove_stop, foxglove_stopped) = tokio::sync::oneshot::channel::<()>();
     let mut foxglove_url = None;
     let foxglove_clients = foxglove.as_ref().map_or_else(Default::default, |s| s.clients.clone());
@@ -199,7 +199,7 @@ pub async fn serve(
                  the protocol's old name), layout dashboards/mwr.foxglove-layout.json"
             );
             foxglove_url = Some((url, server.app_url()));
-            let (telemetry, status) = (control.telemetry.subscribe(), control.watch());
+            let (telemetry, status) = (robot_loop.telemetry.subscribe(), robot_loop.watch());
             Some(tokio::spawn(async move {
                 let stopped = async { drop(foxglove_stopped.await) };
                 if let Err(e) = crate::dash::live::publish(server, telemetry, status, stopped).await {
@@ -210,7 +210,7 @@ pub async fn serve(
         None => None,
     };
     let state = Arc::new(api::AppState {
-        control: control.clone(),
+        robot_loop: robot_loop.clone(),
         db: db.clone(),
         twin,
         token: cfg.token.clone(),
@@ -228,7 +228,7 @@ pub async fn serve(
     let stop_robot = async move {
         shutdown.await;
         tracing::info!("shutting down: stopping the robot");
-        let _ = control.command(Command::Shutdown).await;
+        let _ = robot_loop.command(Command::Shutdown).await;
     };
     let result = http::serve(listener, app, stop_robot, http::HttpLimits::default())
         .await

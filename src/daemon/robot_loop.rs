@@ -19,13 +19,13 @@ use std::time::{Duration, Instant};
 use bytes::Bytes;
 use tokio::sync::{broadcast, mpsc, oneshot, watch};
 
-use super::link::Link;
 use super::loop_stats::{PeriodStats, PeriodSummary, summarize};
+use super::port::Port;
 use super::storage::{Db, StorageMsg};
 use super::ticker::{Ticker, try_realtime};
 use crate::calibrate::step::StepRecord;
 use crate::dash::live::now_ns;
-use crate::dash::recorder::{Rec, RecorderHandle};
+use crate::dash::recorder::{RecorderHandle, RecorderMsg};
 use crate::session::encode_into;
 use crate::sim::TwinDriver;
 use crate::status::{Jitter, LoopStatus, LoopTiming, Periods, Published};
@@ -113,21 +113,21 @@ pub fn spawn(
     let (estop_tx, estop_rx) = mpsc::channel(16);
     let (telemetry, _) = broadcast::channel(TELEMETRY_BACKLOG);
     let sup = Supervisor::new(cfg.supervisor.clone(), cfg.linearizer.clone());
-    let link = Link::new(&cfg.serial_path, cfg.baud);
+    let port = Port::new(&cfg.serial_path, cfg.baud);
     let stats = PeriodStats::default();
-    let first = loop_status(&sup, &link, &stats, &cfg, false, &Window::default());
+    let first = loop_status(&sup, &port, &stats, &cfg, false, &Window::default());
     let (status_tx, status_rx) = watch::channel(Arc::new(first));
     let handle =
         LoopHandle { cmd: cmd_tx.clone(), estop: estop_tx, telemetry: telemetry.clone(), status: status_rx };
-    let thread = std::thread::Builder::new().name("control".into()).spawn(move || {
+    let thread = std::thread::Builder::new().name("robot-loop".into()).spawn(move || {
         let realtime = try_realtime(20);
         let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().expect("control runtime");
         rt.block_on(async move {
             if let Some((driver, stop)) = twin {
                 tokio::spawn(driver.run(stop));
             }
-            let mut l = Adapter {
-                link,
+            let mut l = RobotLoop {
+                port,
                 cfg,
                 sup,
                 db,
@@ -152,10 +152,10 @@ pub fn spawn(
     Ok((handle, thread))
 }
 
-struct Adapter {
+struct RobotLoop {
     cfg: LoopConfig,
     sup: Supervisor,
-    link: Link,
+    port: Port,
     db: Db,
     cmd_tx: mpsc::Sender<Request>,
     telemetry: broadcast::Sender<Arc<Published>>,
@@ -187,7 +187,7 @@ const STATUS_RECORD_EVERY: Duration = Duration::from_millis(100);
 /// How long shutdown waits for a sample confirming the motors idle.
 const SHUTDOWN_CONFIRM: Duration = Duration::from_millis(500);
 
-impl Adapter {
+impl RobotLoop {
     async fn run(
         &mut self,
         mut cmd_rx: mpsc::Receiver<Request>,
@@ -201,7 +201,7 @@ impl Adapter {
             }
         };
         tracing::info!(
-            port = %self.link.path().display(),
+            port = %self.port.path().display(),
             period_ms = self.cfg.period.as_secs_f64() * 1e3,
             realtime = self.realtime,
             "control loop started"
@@ -216,7 +216,7 @@ impl Adapter {
                     let _ = reply.send(());
                 }
                 t = ticker.tick() => self.tick(t.unwrap_or(1)),
-                r = self.link.read(&mut buf) => match r {
+                r = self.port.read(&mut buf) => match r {
                     Ok(0) => self.close("the port closed (end of file)".into()),
                     Ok(n) => {
                         let a = self.event(Event::Bytes(&buf[..n]));
@@ -260,7 +260,7 @@ impl Adapter {
     }
 
     fn close(&mut self, why: String) {
-        self.link.close(why.clone(), Instant::now());
+        self.port.close(why.clone(), Instant::now());
         let a = self.event(Event::PortClosed(why));
         self.apply(a);
     }
@@ -276,10 +276,10 @@ impl Adapter {
             self.stats.missed += missed - 1;
         }
         self.last_tick = Some(now);
-        if !self.link.is_open() && self.link.try_open(now) {
-            match self.link.reopens {
-                0 => tracing::info!("serial port {} open", self.link.path().display()),
-                n => tracing::info!("serial port {} open again (reconnect {n})", self.link.path().display()),
+        if !self.port.is_open() && self.port.try_open(now) {
+            match self.port.reopens {
+                0 => tracing::info!("serial port {} open", self.port.path().display()),
+                n => tracing::info!("serial port {} open again (reconnect {n})", self.port.path().display()),
             }
             let a = self.event(Event::PortOpened);
             self.apply(a);
@@ -311,39 +311,39 @@ impl Adapter {
         for m in &a.send {
             self.tx_buf.clear();
             encode_into(m, &mut self.tx_buf);
-            if let Err(e) = self.link.write_now(&self.tx_buf) {
+            if let Err(e) = self.port.write_now(&self.tx_buf) {
                 failed = Some(format!("write failed: {e}"));
                 break;
             }
-            self.record(ns, || Rec::Sent(*m));
+            self.record(ns, || RecorderMsg::Sent(*m));
         }
         // Before the records: the tick at which a run stops is still in its
         // recording (a replay judges the link's staleness at every tick).
         if let Some(t) = &a.telemetry {
-            self.record(ns, || Rec::Tick(Box::new(*t)));
+            self.record(ns, || RecorderMsg::Tick(Box::new(*t)));
         }
         for r in a.store {
             match r {
                 Record::RunStarted(r) => {
                     if let Some(rec) = &self.recorder {
                         self.recording = Some(r.id);
-                        rec.send(ns, Rec::Start(r));
+                        rec.send(ns, RecorderMsg::Start(r));
                     }
                 }
-                Record::Sample { sample, .. } => self.record(ns, || Rec::Sample(sample)),
+                Record::Sample { sample, .. } => self.record(ns, || RecorderMsg::Sample(sample)),
                 Record::Telemetry(tick) => self.db.send(StorageMsg::Telemetry(tick)),
                 Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
                     // The recording's last status is the run's outcome, as
                     // /api/status shows it from now on.
                     self.record_status(&loop_status(
                         &self.sup,
-                        &self.link,
+                        &self.port,
                         &self.stats,
                         &self.cfg,
                         self.realtime,
                         &self.window,
                     ));
-                    self.record(ns, || Rec::End { state, reason: reason.clone() });
+                    self.record(ns, || RecorderMsg::End { state, reason: reason.clone() });
                     self.recording = None;
                     self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
                 }
@@ -365,7 +365,7 @@ impl Adapter {
     }
 
     fn publish_status(&mut self) {
-        let status = loop_status(&self.sup, &self.link, &self.stats, &self.cfg, self.realtime, &self.window);
+        let status = loop_status(&self.sup, &self.port, &self.stats, &self.cfg, self.realtime, &self.window);
         if self.status_recorded.elapsed() >= STATUS_RECORD_EVERY {
             self.record_status(&status);
         }
@@ -380,7 +380,7 @@ impl Adapter {
         self.status_recorded = Instant::now();
         let (robot, path) = (status.robot.clone(), status.run_path.clone());
         let s = Box::new(status.status.clone());
-        self.record(self.now_ns(), || Rec::Status { status: s, robot, path });
+        self.record(self.now_ns(), || RecorderMsg::Status { status: s, robot, path });
     }
 
     /// Unix nanoseconds now, on the loop's clock.
@@ -389,7 +389,7 @@ impl Adapter {
     }
 
     /// Hands a message to the recorder if a run is being recorded.
-    fn record(&self, ns: u64, rec: impl FnOnce() -> Rec) {
+    fn record(&self, ns: u64, rec: impl FnOnce() -> RecorderMsg) {
         if self.recording.is_some()
             && let Some(r) = &self.recorder
         {
@@ -438,8 +438,8 @@ impl Adapter {
         let a = self.event(Event::Command(Command::Shutdown));
         self.apply(a);
         let deadline = tokio::time::Instant::now() + SHUTDOWN_CONFIRM;
-        while self.link.is_open() && !self.sup.idle_confirmed() {
-            match tokio::time::timeout_at(deadline, self.link.read(buf)).await {
+        while self.port.is_open() && !self.sup.idle_confirmed() {
+            match tokio::time::timeout_at(deadline, self.port.read(buf)).await {
                 Ok(Ok(n)) if n > 0 => {
                     let a = self.event(Event::Bytes(&buf[..n]));
                     self.apply(a);
@@ -476,7 +476,7 @@ impl Window {
 /// counters and the loop's timing, and the parts only the daemon needs.
 fn loop_status(
     sup: &Supervisor,
-    link: &Link,
+    port: &Port,
     stats: &PeriodStats,
     cfg: &LoopConfig,
     realtime: bool,
@@ -499,7 +499,7 @@ fn loop_status(
         realtime,
     };
     LoopStatus {
-        status: sup.status(&link.counters(), timing),
+        status: sup.status(&port.counters(), timing),
         robot: sup.robot().clone(),
         run_path: sup.run_path().cloned(),
         doctor: sup.doctor_job().cloned(),

@@ -37,9 +37,10 @@ const QUEUE: usize = 4096;
 /// A chunk is closed (and the file flushed) this often, ns.
 const FLUSH_EVERY_NS: u64 = 250_000_000;
 
-/// What the loop hands over, stamped with the host's wall clock.
+/// What the robot loop hands the recorder, stamped with the host's wall
+/// clock (beside `StorageMsg`, what it hands storage).
 #[derive(Debug)]
-pub enum Rec {
+pub enum RecorderMsg {
     /// A run started.
     Start(Box<RunRecording>),
     /// A sample arrived.
@@ -69,7 +70,7 @@ pub enum Rec {
 /// The loop's end of the queue.
 #[derive(Clone)]
 pub struct RecorderHandle {
-    tx: SyncSender<(u64, Rec)>,
+    tx: SyncSender<(u64, RecorderMsg)>,
     dropped: Arc<AtomicU64>,
     health: Arc<crate::write_health::WriteHealth>,
 }
@@ -81,7 +82,7 @@ impl RecorderHandle {
     }
 
     /// Hands `rec` over without waiting; counts it if the queue is full.
-    pub fn send(&self, at_ns: u64, rec: Rec) {
+    pub fn send(&self, at_ns: u64, rec: RecorderMsg) {
         if let Err(TrySendError::Full(_)) = self.tx.try_send((at_ns, rec)) {
             self.dropped.fetch_add(1, Ordering::Relaxed);
         }
@@ -179,7 +180,7 @@ struct Open {
 
 fn run(
     dir: PathBuf,
-    rx: Receiver<(u64, Rec)>,
+    rx: Receiver<(u64, RecorderMsg)>,
     dropped: &AtomicU64,
     health: &crate::write_health::WriteHealth,
 ) {
@@ -207,14 +208,14 @@ fn run(
             Err(std::sync::mpsc::RecvTimeoutError::Disconnected) => break,
         };
         match rec {
-            Rec::Start(r) => {
+            RecorderMsg::Start(r) => {
                 if let Some(o) = open.take() {
                     close(o, ns, RunState::Interrupted, Some("a new run started".into()));
                 }
                 open =
                     health.note("the run's recording", start(&dir, &r, ns, dropped.load(Ordering::Relaxed)));
             }
-            Rec::End { state, reason } => {
+            RecorderMsg::End { state, reason } => {
                 if let Some(o) = open.take() {
                     close(o, ns, state, reason);
                 }
@@ -222,13 +223,13 @@ fn run(
             other => {
                 let Some(o) = open.as_mut() else { continue };
                 match other {
-                    Rec::Sample(s) => o.journal.sample(&s, ns),
-                    Rec::Sent(m) => o.journal.sent(&m, ns),
-                    Rec::Tick(t) => o.channels.tick(&t, ns),
-                    Rec::Status { status, robot, path } => o
+                    RecorderMsg::Sample(s) => o.journal.sample(&s, ns),
+                    RecorderMsg::Sent(m) => o.journal.sent(&m, ns),
+                    RecorderMsg::Tick(t) => o.channels.tick(&t, ns),
+                    RecorderMsg::Status { status, robot, path } => o
                         .channels
                         .status(&StatusView { status: &status, robot: &robot, path: path.as_ref() }, ns),
-                    Rec::Start(_) | Rec::End { .. } => unreachable!("handled above"),
+                    RecorderMsg::Start(_) | RecorderMsg::End { .. } => unreachable!("handled above"),
                 }
                 if ns.saturating_sub(o.flushed_ns) >= FLUSH_EVERY_NS {
                     health.note("the run's recording", o.mcap.flush());

@@ -209,7 +209,7 @@ fn write_or_drop(master: &mut PtyMaster, mut bytes: &[u8]) {
     }
 }
 
-/// Never waits: the daemon runs this driver on its control thread, and an
+/// Never waits: the daemon runs this driver on its robot loop's thread, and an
 /// API handler may be holding the lock; the exchange simply happens a few
 /// milliseconds later.
 fn exchange(twin: &mut Twin, shared: &Mutex<Shared>) {

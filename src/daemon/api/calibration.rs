@@ -127,7 +127,7 @@ pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<ActiveCal
 async fn activate_file(state: &Shared, file: CalibrationFile, id: i64) -> ApiResult<()> {
     let lin = file.linearizer().map_err(|e| ApiError::invalid(e.to_string()))?;
     let name = if file.name.is_empty() { format!("calibration {id}") } else { file.name };
-    state.control.command(Command::SetLinearizer(name, Box::new(lin))).await??;
+    state.robot_loop.command(Command::SetLinearizer(name, Box::new(lin))).await??;
     Ok(())
 }
 
@@ -230,7 +230,7 @@ pub async fn start(
     JsonBody(cfg): JsonBody<CalibrationConfig>,
 ) -> ApiResult<(StatusCode, Json<CalibrationPlan>)> {
     let plan = CalibrationPlan::of(&cfg);
-    state.control.command(Command::StartCalibration(cfg)).await??;
+    state.robot_loop.command(Command::StartCalibration(cfg)).await??;
     Ok((StatusCode::ACCEPTED, Json(plan)))
 }
 
@@ -252,6 +252,6 @@ pub async fn stop(
     State(state): State<Shared>,
     JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<Stopping>> {
-    state.control.command(Command::StopCalibration).await??;
+    state.robot_loop.command(Command::StopCalibration).await??;
     Ok(Json(Stopping { stopping: true }))
 }

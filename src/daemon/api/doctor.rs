@@ -63,7 +63,7 @@ pub async fn start(
     JsonBody(cfg): JsonBody<DoctorConfig>,
 ) -> ApiResult<(StatusCode, Json<DoctorStarted>)> {
     let motion_s = cfg.motion_duration_s();
-    state.control.command(Command::StartDoctor(cfg)).await??;
+    state.robot_loop.command(Command::StartDoctor(cfg)).await??;
     Ok((StatusCode::ACCEPTED, Json(DoctorStarted { motion_s })))
 }
 
@@ -73,7 +73,7 @@ pub async fn start(
     responses((status = 200, description = "noted", body = Ack),
               (status = 409, description = "no bring-up is waiting for a hand turn", body = ErrorBody)))]
 pub async fn hand_turn(State(state): State<Shared>, JsonBody(h): JsonBody<HandTurn>) -> ApiResult<Json<Ack>> {
-    state.control.command(Command::DoctorHandTurn(h.done)).await??;
+    state.robot_loop.command(Command::DoctorHandTurn(h.done)).await??;
     Ok(Json(Ack { ok: true }))
 }
 
@@ -82,6 +82,6 @@ pub async fn hand_turn(State(state): State<Shared>, JsonBody(h): JsonBody<HandTu
     request_body(content = Empty, description = "`{}`"),
     responses((status = 200, description = "stopped", body = Ack)))]
 pub async fn stop(State(state): State<Shared>, JsonBody(Empty {}): JsonBody<Empty>) -> ApiResult<Json<Ack>> {
-    state.control.command(Command::StopDoctor).await??;
+    state.robot_loop.command(Command::StopDoctor).await??;
     Ok(Json(Ack { ok: true }))
 }

@@ -6,7 +6,7 @@
 //! router and cannot drift from it. Units are in field names; headings are
 //! degrees **counter-clockwise** (0 = facing world +y).
 //!
-//! Every handler is thin: validate, then ask the control loop or the
+//! Every handler is thin: validate, then ask the robot loop or the
 //! storage thread; none touches the robot itself. Every error is
 //! `{"error": "…"}` ([`error`]).
 
@@ -46,8 +46,9 @@ pub const BODY_LIMIT: usize = 4 << 20;
 
 /// Shared by every handler.
 pub struct AppState {
-    /// The control loop.
-    pub control: LoopHandle,
+    /// The robot loop (`daemon::robot_loop`): the one thread that drives
+    /// the supervisor.
+    pub robot_loop: LoopHandle,
     /// Storage.
     pub db: Db,
     /// The embedded twin, when no serial port was given.

@@ -37,7 +37,7 @@ pub struct EStopState {
         ignored: stopping is always safe.",
     responses((status = 200, description = "latched; the loop has sent Stop", body = EStopState)))]
 pub async fn estop(State(state): State<Shared>) -> ApiResult<Json<EStopState>> {
-    state.control.estop().await?;
+    state.robot_loop.estop().await?;
     state.db.flush().await;
     Ok(Json(EStopState { estop: true }))
 }
@@ -50,7 +50,7 @@ pub async fn estop_clear(
     State(state): State<Shared>,
     JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<EStopState>> {
-    state.control.command(Command::EStopClear).await??;
+    state.robot_loop.command(Command::EStopClear).await??;
     Ok(Json(EStopState { estop: false }))
 }
 
@@ -181,7 +181,7 @@ pub async fn put_robot(
     // PUT's description is both the one in use and the one in the file.
     static ONE_AT_A_TIME: tokio::sync::Mutex<()> = tokio::sync::Mutex::const_new(());
     let _turn = ONE_AT_A_TIME.lock().await;
-    state.control.command(Command::SetRobot(Box::new(d.clone()))).await??;
+    state.robot_loop.command(Command::SetRobot(Box::new(d.clone()))).await??;
     let written_to = match &state.robot_file {
         Some(path) => {
             write_description(path, &d).await.map_err(|e| {
@@ -263,6 +263,6 @@ pub async fn reset_pose(
     check_range("y_mm", b.y_mm, -1e5, 1e5, true)?;
     check_range("heading_deg", b.heading_deg, -360.0, 360.0, true)?;
     let pose = Pose { pos: Vec2::new(b.x_mm, b.y_mm), heading_rad: b.heading_deg.to_radians() };
-    state.control.command(Command::ResetPose(pose)).await??;
+    state.robot_loop.command(Command::ResetPose(pose)).await??;
     Ok(Json(PoseReset { pose: PoseJson::from(pose) }))
 }

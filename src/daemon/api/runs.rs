@@ -167,7 +167,7 @@ pub async fn create(
     let calibration = status.status.calibration.name.clone();
     let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
     let started =
-        state.control.command(Command::StartRun(Box::new(RunStart { id, path_id, path, cfg }))).await;
+        state.robot_loop.command(Command::StartRun(Box::new(RunStart { id, path_id, path, cfg }))).await;
     match started {
         Ok(Ok(())) => {
             // The run row is committed before anyone can ask for it.
@@ -256,7 +256,7 @@ pub async fn stop(
     ApiPath(id): ApiPath<i64>,
     JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<RunStopped>> {
-    match state.control.command(Command::StopRun(id)).await? {
+    match state.robot_loop.command(Command::StopRun(id)).await? {
         Ok(()) => {
             state.db.flush().await;
             Ok(Json(RunStopped { id, stopped: true }))
@@ -295,7 +295,7 @@ pub async fn tune(
         pos_kp: req.pos_kp.unwrap_or(was.pos_kp),
         head_kp: req.head_kp.unwrap_or(was.head_kp),
     };
-    state.control.command(Command::Tune(id, t)).await??;
+    state.robot_loop.command(Command::Tune(id, t)).await??;
     Ok(Json(t))
 }
 

@@ -51,7 +51,7 @@ pub struct StatusResponse {
 
 /// The loop's state, or 503 once it has stopped.
 pub(super) fn loop_status(state: &Shared) -> ApiResult<Arc<LoopStatus>> {
-    let s = state.control.status();
+    let s = state.robot_loop.status();
     if s.alive { Ok(s) } else { Err(ApiError::unavailable()) }
 }
 

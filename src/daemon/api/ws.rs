@@ -44,7 +44,7 @@ pub async fn upgrade(
 ) -> Response {
     match ws {
         Ok(ws) => {
-            let rx = state.control.telemetry.subscribe();
+            let rx = state.robot_loop.telemetry.subscribe();
             let fd = socket.map(|Extension(s)| s);
             let counted = Connected::new(state.ws_clients.clone());
             ws.on_upgrade(move |ws| async move {

@@ -16,7 +16,7 @@ const BACKOFF_MIN: Duration = Duration::from_millis(100);
 const BACKOFF_MAX: Duration = Duration::from_secs(2);
 
 /// The serial port and its counters.
-pub struct Link {
+pub struct Port {
     path: PathBuf,
     baud: u32,
     port: Option<SerialStream>,
@@ -35,7 +35,7 @@ pub struct Link {
     opened_once: bool,
 }
 
-impl Link {
+impl Port {
     /// A link to `path`, not yet open.
     pub fn new(path: &Path, baud: u32) -> Self {
         Self {
