@@ -627,16 +627,37 @@ impl Supervisor {
         if let Some(Job::Run { degraded, .. }) = &mut self.job {
             *degraded |= self.session.loss_fraction() > self.cfg.degraded_loss;
         }
-        let (first_seq, mice_matter) = match &self.job {
-            Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => (*first_seq, true),
-            // The bring-up reports a silent mouse as a finding.
-            Some(Job::Doctor { first_seq, .. }) => (*first_seq, false),
-            None => return,
-        };
         let gap = self.session.last_gap();
-        if let Some(reason) = sample_fault(s, gap, self.cfg.max_gap_samples, first_seq, mice_matter) {
+        let judged = match &self.job {
+            Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => Some((*first_seq, true)),
+            // The bring-up reports a silent mouse as a finding.
+            Some(Job::Doctor { first_seq, .. }) => Some((*first_seq, false)),
+            None => None,
+        };
+        if let Some((first_seq, mice_matter)) = judged
+            && let Some(reason) = sample_fault(s, gap, self.cfg.max_gap_samples, first_seq, mice_matter)
+        {
             self.halt(reason, out);
         }
+        self.outage_while_ready(now_s, gap, out);
+    }
+
+    /// A sample that ends a gap longer than a job may bridge, arriving
+    /// while the link is ready: the line was out (cut, unplugged, a
+    /// reflash) and the stale check did not see it — the loop was late
+    /// while the robot was silent, or late bytes made the link ready again
+    /// before the outage showed. An outage means a new handshake, whether
+    /// or not the stale check saw it.
+    fn outage_while_ready(&mut self, now_s: f64, gap: u32, out: &mut Actions) {
+        if self.link.phase != LinkPhase::Ready || !self.session.continued() || gap <= self.cfg.max_gap_samples
+        {
+            return;
+        }
+        let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
+        tracing::warn!("{gap} samples ({ms:.0} ms) lost on the link: it was out; handshaking again");
+        self.link.enter(LinkPhase::Handshaking);
+        self.halt(StopReason::LocalizationGap(gap, ms), out);
+        self.hello(now_s, out);
     }
 
     /// Samples arrived again after the link was called stale.

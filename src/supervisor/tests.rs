@@ -262,6 +262,28 @@ fn a_stale_link_that_returns_with_samples_lost_or_in_a_new_session_is_handshaken
     }
 }
 
+/// What a busy host did to a cut line (seen on a loaded 2-core VM): the
+/// link went stale, late bytes from before the cut made it ready again,
+/// and the outage itself was never called stale. The sample after the
+/// gap says it: a new handshake all the same.
+#[test]
+fn a_gap_that_ends_while_the_link_is_ready_is_handshaken_again() {
+    let mut r = Rig::ready();
+    r.period();
+    let a = r.sample();
+    assert!(a.send.is_empty(), "a sample in sequence changes nothing: {:?}", a.send);
+    r.seq += 400;
+    let a = r.sample();
+    assert!(a.send.iter().any(|m| matches!(m, HostMsg::Hello { .. })), "{:?}", a.send);
+    assert_eq!(r.sup.phase(), LinkPhase::Handshaking);
+    r.bytes(&reply(PROTOCOL_VERSION, WATCHDOG_MS));
+    assert_eq!(r.status().link.handshakes, 2);
+    // A gap a job may bridge is not an outage.
+    r.seq += 10;
+    let a = r.sample();
+    assert!(a.send.is_empty() && r.sup.phase() == LinkPhase::Ready, "{:?}", a.send);
+}
+
 #[test]
 fn late_ticks_do_not_count_toward_staleness() {
     let mut r = Rig::ready();
