@@ -17,6 +17,7 @@
 //! - [`calibrate`]: the linearizer from open-loop step responses.
 //! - [`doctor`]: bring-up — the mice judge the wiring against the robot description.
 //! - [`svg`]: the figures.
+//! - [`tagged`], [`strict_json`]: request bodies read as their JSON Schema says.
 //! - [`dash`]: Foxglove live, every run recorded as MCAP, and replay.
 //! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
@@ -36,6 +37,7 @@ pub mod robot;
 pub mod session;
 pub mod sim;
 pub mod status;
+pub mod strict_json;
 pub mod supervisor;
 pub mod svg;
 pub mod tagged;

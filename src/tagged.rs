@@ -26,7 +26,7 @@ pub fn split<'de, D: serde::Deserializer<'de>>(
 pub fn fields<T: DeserializeOwned, E: Error>(
     fields: serde_json::Map<String, serde_json::Value>,
 ) -> Result<T, E> {
-    serde_path_to_error::deserialize(serde_json::Value::Object(fields)).map_err(|e| {
+    crate::strict_json::from_value(&serde_json::Value::Object(fields)).map_err(|e| {
         let path = e.path().to_string();
         if path == "." {
             E::custom(e.into_inner())

@@ -65,10 +65,11 @@ pub fn parse_json<T: DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
     // Syntax first (this also refuses anything after the object) …
     let mut value: serde_json::Value =
         serde_json::from_slice(body).map_err(|e| ApiError::bad(format!("malformed JSON: {e}")))?;
-    // … then the shape. JSON has one number type: `3.0` is the integer 3
+    // … then the shape (an object wherever the schema says object, see
+    // `strict_json`). JSON has one number type: `3.0` is the integer 3
     // (as JSON Schema says), so integral floats are made integers first.
     integral_floats_to_ints(&mut value);
-    serde_path_to_error::deserialize::<_, T>(value).map_err(|e| {
+    crate::strict_json::from_value::<T>(&value).map_err(|e| {
         let path = e.path().to_string();
         let inner = e.into_inner();
         if path == "." {
@@ -201,6 +202,14 @@ mod tests {
         assert_eq!(parse_json::<Id>(br#"{"id": 7.0}"#).unwrap().id, 7, "7.0 is the integer 7");
         assert!(parse_json::<Id>(br#"{"id": 7.5}"#).is_err());
         assert!(parse_json::<Body>(b" {\"speed_mm_s\": 1}\n ").is_ok());
+        #[derive(Debug, serde::Deserialize)]
+        #[allow(dead_code)]
+        struct Outer {
+            inner: Body,
+        }
+        let e = parse_json::<Outer>(br#"{"inner": [1]}"#).unwrap_err();
+        assert_eq!(e.0, StatusCode::UNPROCESSABLE_ENTITY, "a struct from an array: {}", e.1);
+        assert!(e.1.starts_with("field `inner`: invalid type: sequence"), "{}", e.1);
         let e = check_range("pos_kp", f64::INFINITY, 0.0, 20.0, false).unwrap_err();
         assert!(e.1.contains("pos_kp"));
     }
