@@ -15,7 +15,7 @@ fn main() -> std::process::ExitCode {
     match cli::run(args, &matches) {
         Ok(code) => code,
         Err(e) => {
-            eprintln!("mwr: {e:#}");
+            eprintln!("mwr: {}", cli::error_line(&e));
             std::process::ExitCode::from(cli::COULD_NOT_RUN)
         }
     }

@@ -350,8 +350,7 @@ fn sample_fault(
         return Some(StopReason::MouseTimeout(m));
     }
     if gap > max_gap_samples {
-        let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
-        return Some(StopReason::LocalizationGap(gap, ms));
+        return Some(localization_gap(gap));
     }
     // The flag persists until a SetPwm re-arms the watchdog: only a trip
     // after this job's first command counts.
@@ -359,6 +358,11 @@ fn sample_fault(
         return Some(StopReason::WatchdogTripped);
     }
     None
+}
+
+/// `gap` samples lost in a row, with the time they cover.
+fn localization_gap(gap: u32) -> StopReason {
+    StopReason::LocalizationGap(gap, gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3)
 }
 
 /// The supervisor.
@@ -653,10 +657,10 @@ impl Supervisor {
         {
             return;
         }
-        let ms = gap as f64 * SAMPLE_PERIOD_US as f64 * 1e-3;
-        tracing::warn!("{gap} samples ({ms:.0} ms) lost on the link: it was out; handshaking again");
+        let reason = localization_gap(gap);
+        tracing::warn!("{reason}: the link was out; handshaking again");
         self.link.enter(LinkPhase::Handshaking);
-        self.halt(StopReason::LocalizationGap(gap, ms), out);
+        self.halt(reason, out);
         self.hello(now_s, out);
     }
 
