@@ -99,7 +99,7 @@ fn main() -> ! {
             fw.on_uart_byte(b);
         }
         let now = timer.get_counter_low();
-        let (packets, ready) = mice::poll(now);
+        let (packets, ready) = mice::poll();
         for (m, packet) in packets.iter() {
             for b in packet {
                 fw.on_mouse_byte(m, b);

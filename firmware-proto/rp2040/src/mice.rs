@@ -54,8 +54,16 @@ impl Mouse {
     fn apply(&mut self) {
         let d = self.host.drive();
         if d != self.applied {
+            // Pull before release: from inhibit (clock low) to request to
+            // send (data low, clock released) the mouse must never see both
+            // lines released, which would read as an idle bus.
+            if d.data_low {
+                release(&mut self.data, false);
+            }
             release(&mut self.clock, !d.clock_low);
-            release(&mut self.data, !d.data_low);
+            if !d.data_low {
+                release(&mut self.data, true);
+            }
             self.applied = d;
         }
     }
@@ -112,11 +120,17 @@ impl Packets {
 
 /// From the main loop: timeouts and the next poll of each mouse; returns
 /// the packets that arrived and whether both mice are initialised.
-pub fn poll(now_us: u32) -> (Packets, bool) {
+///
+/// The time is read inside the critical section: read before it, a clock
+/// edge taken in between would be newer than "now", the host's timeout
+/// arithmetic would wrap, and the frame arriving would be declared dead
+/// (found by running this firmware in rp2040js: no mouse ever came up).
+pub fn poll() -> (Packets, bool) {
     let mut out = Packets { items: [(0, [0; 3]); 2 * QUEUE], n: 0 };
     let mut ready = true;
     critical_section::with(|cs| {
         if let Some(s) = SHARED.borrow(cs).borrow_mut().as_mut() {
+            let now_us = s.timer.get_counter_low();
             for (i, m) in s.mice.iter_mut().enumerate() {
                 m.host.poll(now_us);
                 m.apply();
