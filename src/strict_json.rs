@@ -19,6 +19,16 @@ pub fn from_value<T: DeserializeOwned>(value: &Value) -> Result<T, serde_path_to
     serde_path_to_error::deserialize(Strict(value))
 }
 
+/// An error of [`from_value`] in the API's words: `field `a.b`: …`, or the
+/// bare message when the value as a whole is at fault.
+pub fn field_message(e: serde_path_to_error::Error<Error>) -> String {
+    let path = e.path().to_string();
+    match path.as_str() {
+        "." => e.into_inner().to_string(),
+        _ => format!("field `{path}`: {}", e.into_inner()),
+    }
+}
+
 /// A borrowed JSON value as a deserializer that keeps to the schema's shapes.
 #[derive(Clone, Copy)]
 pub struct Strict<'a>(pub &'a Value);
@@ -58,12 +68,7 @@ impl<'a> de::Deserializer<'a> for Strict<'a> {
         match self.0 {
             Value::Null => visitor.visit_unit(),
             Value::Bool(b) => visitor.visit_bool(*b),
-            Value::Number(n) => match (n.as_u64(), n.as_i64(), n.as_f64()) {
-                (Some(u), _, _) => visitor.visit_u64(u),
-                (_, Some(i), _) => visitor.visit_i64(i),
-                (_, _, Some(f)) => visitor.visit_f64(f),
-                _ => Err(Error::custom("a number no f64 holds")),
-            },
+            Value::Number(n) => de::Deserializer::deserialize_any(n, visitor),
             Value::String(s) => visitor.visit_borrowed_str(s),
             Value::Array(a) => visit_array(a, visitor),
             Value::Object(m) => visit_object(m, visitor),

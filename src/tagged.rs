@@ -26,14 +26,8 @@ pub fn split<'de, D: serde::Deserializer<'de>>(
 pub fn fields<T: DeserializeOwned, E: Error>(
     fields: serde_json::Map<String, serde_json::Value>,
 ) -> Result<T, E> {
-    crate::strict_json::from_value(&serde_json::Value::Object(fields)).map_err(|e| {
-        let path = e.path().to_string();
-        if path == "." {
-            E::custom(e.into_inner())
-        } else {
-            E::custom(format!("field `{path}`: {}", e.into_inner()))
-        }
-    })
+    crate::strict_json::from_value(&serde_json::Value::Object(fields))
+        .map_err(|e| E::custom(crate::strict_json::field_message(e)))
 }
 
 /// An unknown tag value, listing the known ones.

@@ -21,7 +21,6 @@ use fit::{FitError, fit_cubic};
 use step::StepRecord;
 
 use crate::control::linearizer::Cubic;
-
 use crate::robot::Actuation;
 
 /// Why no calibration came out.

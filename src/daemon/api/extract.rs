@@ -69,15 +69,8 @@ pub fn parse_json<T: DeserializeOwned>(body: &[u8]) -> Result<T, ApiError> {
     // `strict_json`). JSON has one number type: `3.0` is the integer 3
     // (as JSON Schema says), so integral floats are made integers first.
     integral_floats_to_ints(&mut value);
-    crate::strict_json::from_value::<T>(&value).map_err(|e| {
-        let path = e.path().to_string();
-        let inner = e.into_inner();
-        if path == "." {
-            ApiError::invalid(inner.to_string())
-        } else {
-            ApiError::invalid(format!("field `{path}`: {inner}"))
-        }
-    })
+    crate::strict_json::from_value::<T>(&value)
+        .map_err(|e| ApiError::invalid(crate::strict_json::field_message(e)))
 }
 
 /// Largest integer an `f64` holds exactly.
