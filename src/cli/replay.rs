@@ -37,6 +37,10 @@ pub struct ReplayArgs {
     /// Print the report as JSON (with every tick's recorded and replayed pose).
     #[arg(long)]
     json: bool,
+    /// Replay a recording cut short by a crash up to where it ends. Without
+    /// it such a file is refused: `mwr serve` recovers it at start-up.
+    #[arg(long)]
+    partial: bool,
 }
 
 /// Runs it.
@@ -48,6 +52,16 @@ pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     );
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     let rec = read(&bytes).with_context(|| format!("{} is not a readable recording", a.file.display()))?;
+    if rec.truncated && !a.partial {
+        anyhow::bail!(
+            "{} is not a readable recording: it ends early (cut short by a crash?), whole records end at byte {} of {}; \
+             `mwr serve` recovers such a file at start-up (keeping the cut original in recordings/damaged/), \
+             or replay what it holds with --partial",
+            a.file.display(),
+            rec.readable_bytes,
+            bytes.len()
+        );
+    }
     let robot = a.robot.as_ref().map(|p| super::robot::read(p)).transpose()?;
     if rec.truncated {
         eprintln!("mwr: {} ends early (cut short by a crash?): replaying what it holds", a.file.display());

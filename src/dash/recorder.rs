@@ -132,7 +132,10 @@ fn probe(dir: &FsPath) -> std::io::Result<()> {
 /// Recovers every recording in `dir` that a crash left without a footer,
 /// and moves each one that is damaged (or that recovery could not read)
 /// into `dir/damaged/`, with one warning naming it and why: a bad file
-/// must never keep the daemon from starting.
+/// must never keep the daemon from starting. A recovered file takes the
+/// cut one's place (so its run's recording still downloads) and the cut
+/// original is kept in `damaged/` as it was: recovery keeps only whole
+/// records, and the bytes after them are evidence nothing else holds.
 pub fn recover_all(dir: &FsPath) {
     let Ok(entries) = std::fs::read_dir(dir) else { return };
     for e in entries.flatten() {
@@ -141,9 +144,10 @@ pub fn recover_all(dir: &FsPath) {
             continue;
         }
         match recover(&p) {
-            Ok(Some(n)) => {
-                tracing::warn!(file = %p.display(), messages = n, "recording cut short by a crash: recovered")
-            }
+            Ok(Some(n)) => tracing::warn!(
+                file = %p.display(), messages = n, original = %damaged_path(dir, &p).display(),
+                "recording cut short by a crash: recovered, the cut original set aside"
+            ),
             Ok(None) => {}
             Err(RecoverError::Io(e)) => {
                 tracing::warn!(file = %p.display(), error = %e, "recording could not be read")
@@ -153,10 +157,20 @@ pub fn recover_all(dir: &FsPath) {
     }
 }
 
+/// Where `p`, a file in `dir`, goes when it is set aside.
+fn damaged_path(dir: &FsPath, p: &FsPath) -> PathBuf {
+    dir.join(DAMAGED_DIR).join(p.file_name().unwrap_or_default())
+}
+
+/// Moves `p` into `dir/damaged/`.
+fn move_aside(dir: &FsPath, p: &FsPath) -> std::io::Result<()> {
+    std::fs::create_dir_all(dir.join(DAMAGED_DIR))?;
+    std::fs::rename(p, damaged_path(dir, p))
+}
+
 fn set_aside(dir: &FsPath, p: &FsPath, why: &RecoverError) {
-    let to = dir.join(DAMAGED_DIR).join(p.file_name().unwrap_or_default());
-    let moved = std::fs::create_dir_all(dir.join(DAMAGED_DIR)).and_then(|_| std::fs::rename(p, &to));
-    match moved {
+    let to = damaged_path(dir, p);
+    match move_aside(dir, p) {
         Ok(()) => {
             tracing::warn!(file = %p.display(), to = %to.display(), error = %why, "damaged recording set aside")
         }
@@ -320,8 +334,9 @@ pub enum RecoverError {
 
 /// Rewrites a recording cut short by a crash (no footer) into a complete
 /// file holding every message, attachment and metadata record that was
-/// written before it. Returns the number of messages kept, or `None` if
-/// the file was complete.
+/// written before it, in its place; the cut original is moved into
+/// `damaged/` beside it. Returns the number of messages kept, or `None`
+/// if the file was complete.
 pub fn recover(path: &FsPath) -> Result<Option<usize>, RecoverError> {
     let bytes = std::fs::read(path)?;
     let checked = super::mcap_check::check(&bytes)?;
@@ -366,6 +381,11 @@ fn rewrite(path: &FsPath, bytes: &[u8]) -> Result<usize, RecoverError> {
     }
     w.finish()?;
     drop(w);
+    let dir = path.parent().unwrap_or(FsPath::new("."));
+    if let Err(e) = move_aside(dir, path) {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(e.into());
+    }
     std::fs::rename(&tmp, path)?;
     Ok(kept)
 }
@@ -408,6 +428,7 @@ mod tests {
             .filter(|m| m.as_ref().unwrap().channel.topic == "/mwr/pose")
             .count();
         assert_eq!(poses, 60);
+        assert_eq!(std::fs::read(dir.join(DAMAGED_DIR).join("cut.mcap")).unwrap(), on_disk, "the original is kept");
         assert_eq!(recover(&path).unwrap(), None, "a complete file is left alone");
         std::fs::remove_dir_all(&dir).ok();
     }

@@ -86,15 +86,17 @@ pub struct Recording {
     pub counts: BTreeMap<String, usize>,
     /// The file ends in the middle of a record (cut short by a crash).
     pub truncated: bool,
+    /// Bytes of the file that hold whole records (all of it unless cut).
+    pub readable_bytes: usize,
 }
 
 /// Reads a recording from its bytes, through [`super::mcap_check`]: a
 /// damaged file is an error, never a panic or an allocation beyond its size.
 pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
-    super::mcap_check::read_guarded(bytes, |b, checked| read_checked(b, checked.cut))?
+    super::mcap_check::read_guarded(bytes, |b, checked| read_checked(b, checked))?
 }
 
-fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
+fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Recording, ReplayError> {
     let mut start = None;
     let mut start_ns = 0;
     let mut samples = Vec::new();
@@ -104,7 +106,7 @@ fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
     let mut counts = BTreeMap::<String, usize>::new();
     // A file cut short (a crash before the daemon recovered it) is read up
     // to where it ends.
-    let mut truncated = cut;
+    let mut truncated = checked.cut;
     for m in mcap::MessageStream::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())? {
         let Ok(m) = m else {
             truncated = true;
@@ -167,6 +169,7 @@ fn read_checked(bytes: &[u8], cut: bool) -> Result<Recording, ReplayError> {
         calibration,
         counts,
         truncated,
+        readable_bytes: checked.readable,
     })
 }
 

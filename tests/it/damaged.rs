@@ -33,14 +33,18 @@ fn hostile() -> Vec<(&'static str, Vec<u8>)> {
     vec![("ff.mcap", ff), ("huge-header.mcap", huge_header), ("long-name.mcap", long_name)]
 }
 
-/// `mwr replay FILE` under 4 GiB of address space: its exit code, stderr
-/// and how long it took.
-fn replay(file: &Path) -> (i32, String, Duration) {
+/// `mwr replay FILE [ARGS]` under 4 GiB of address space: its exit code,
+/// stderr and how long it took.
+fn replay_with(file: &Path, args: &[&str]) -> (i32, String, Duration) {
     let mut cmd = Command::new(env!("CARGO_BIN_EXE_mwr"));
     limit_address_space(&mut cmd, FOUR_GIB);
     let t = Instant::now();
-    let out = cmd.arg("replay").arg(file).output().expect("run mwr replay");
+    let out = cmd.arg("replay").arg(file).args(args).output().expect("run mwr replay");
     (out.status.code().unwrap_or(-1), String::from_utf8_lossy(&out.stderr).into_owned(), t.elapsed())
+}
+
+fn replay(file: &Path) -> (i32, String, Duration) {
+    replay_with(file, &[])
 }
 
 #[test]
@@ -68,11 +72,13 @@ fn hostile_recordings_are_set_aside_and_refused_by_replay() {
     assert_eq!(code, 200, "{runs}");
 }
 
-/// A real recording cut at every 1 kB boundary: each cut is recovered up
-/// to its last whole record or set aside; the daemon starts; `mwr replay`
-/// replays what a cut holds or refuses it, never panics.
+/// A real recording cut at every 1 kB boundary: `mwr replay` refuses each
+/// cut (exit 2, naming the file) and with `--partial` replays what it
+/// holds or refuses it; the daemon starts, moves every cut to `damaged/`
+/// as it was, and puts a complete recovered file in its place when the
+/// cut holds whole records.
 #[test]
-fn a_recording_cut_anywhere_is_recovered_or_set_aside() {
+fn a_recording_cut_anywhere_is_set_aside_and_recovered() {
     let src = temp_dir("damaged-src");
     let d = Daemon::start(&src, &["--stale-ms", "250"]);
     let path = d.line(0.0, 20.0);
@@ -89,31 +95,36 @@ fn a_recording_cut_anywhere_is_recovered_or_set_aside() {
     std::fs::create_dir_all(&dir).unwrap();
     let cuts: Vec<usize> = (1..).map(|k| k * 1024).take_while(|&n| n < whole.len()).collect();
     assert!(cuts.len() >= 20, "a recording of {} bytes", whole.len());
-    let (mut replayed, mut refused) = (0, 0);
+    let mut partial = 0;
     for &n in &cuts {
         let f = dir.join(format!("cut-{n}.mcap"));
         std::fs::write(&f, &whole[..n]).unwrap();
         let (code, err, took) = replay(&f);
-        assert!(code == 0 || code == 2, "cut at {n}: exit {code}: {err}");
+        assert_eq!(code, 2, "cut at {n}: {err}");
+        assert!(err.contains(&format!("mwr: {} is not a readable recording", f.display())), "{err}");
         assert!(took < Duration::from_secs(2), "cut at {n}: {took:?}");
-        if code == 0 { replayed += 1 } else { refused += 1 }
+        let (code, err, took) = replay_with(&f, &["--partial"]);
+        assert!(code == 0 || code == 2, "cut at {n} with --partial: exit {code}: {err}");
+        assert!(took < Duration::from_secs(2), "cut at {n} with --partial: {took:?}");
+        partial += usize::from(code == 0);
     }
     let d = Daemon::start(&data, &[]);
-    let (mut recovered, mut set_aside) = (0, 0);
+    let mut recovered = 0;
     for &n in &cuts {
         let name = format!("cut-{n}.mcap");
-        if dir.join("damaged").join(&name).exists() {
-            set_aside += 1;
-        } else {
-            let bytes = std::fs::read(dir.join(&name)).unwrap();
-            assert!(bytes.ends_with(MAGIC), "{name} neither recovered nor set aside");
+        let aside = std::fs::read(dir.join("damaged").join(&name));
+        assert_eq!(aside.ok().as_deref(), Some(&whole[..n]), "{name} was not set aside as it was");
+        if let Ok(bytes) = std::fs::read(dir.join(&name)) {
+            assert!(bytes.ends_with(MAGIC), "{name}: what took its place is not complete");
             mcap::MessageStream::new(&bytes).unwrap().for_each(|m| drop(m.unwrap()));
             recovered += 1;
         }
     }
+    assert!(recovered * 2 >= cuts.len(), "only {recovered} of {} cuts recovered", cuts.len());
     assert_eq!(d.get("/api/health").0, 200);
     eprintln!(
-        "{} cuts of a {} B recording: replay read {replayed}, refused {refused}; the daemon recovered {recovered}, set aside {set_aside}",
+        "{} cuts of a {} B recording: replay refused all, --partial replayed {partial}; \
+         the daemon set aside all and recovered {recovered}",
         cuts.len(),
         whole.len()
     );

@@ -2,7 +2,7 @@
 //! with the embedded twin, and speak plain HTTP/1.1 to it.
 #![allow(dead_code)]
 
-use std::io::{BufRead, BufReader, Read};
+use std::io::{BufRead, BufReader};
 use std::path::PathBuf;
 use std::process::{Child, Command, Stdio};
 use std::sync::{Arc, Mutex};
@@ -111,22 +111,14 @@ impl Daemon {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| format!("spawn mwr: {e}"))?;
-        let mut out = BufReader::new(child.stdout.take().unwrap());
-        let mut line = String::new();
-        if out.read_line(&mut line).unwrap_or(0) == 0 {
-            let mut err = String::new();
-            child.stderr.take().unwrap().read_to_string(&mut err).ok();
-            let _ = child.wait();
-            return Err(err);
-        }
-        let addr =
-            line.trim().trim_start_matches("mwr listening on http://").trim_end_matches('/').to_string();
-        // Keep draining stdout and stderr so the child never blocks on a full pipe.
-        std::thread::spawn(move || for _ in out.lines() {});
+        // Drain stderr from the start: a daemon that logs more than a pipe
+        // holds (64 kB) before it listens would otherwise block on it, and
+        // the test on the line it never prints (a start-up that sets aside
+        // hundreds of recordings logs a warning for each).
         let err = child.stderr.take().unwrap();
         let log = Arc::new(Mutex::new(String::new()));
         let sink = log.clone();
-        std::thread::spawn(move || {
+        let drain = std::thread::spawn(move || {
             for line in BufReader::new(err).lines().map_while(Result::ok) {
                 if let Ok(mut l) = sink.lock() {
                     l.push_str(&line);
@@ -134,6 +126,17 @@ impl Daemon {
                 }
             }
         });
+        let mut out = BufReader::new(child.stdout.take().unwrap());
+        let mut line = String::new();
+        if out.read_line(&mut line).unwrap_or(0) == 0 {
+            let _ = child.wait();
+            let _ = drain.join();
+            return Err(log.lock().map(|l| l.clone()).unwrap_or_default());
+        }
+        let addr =
+            line.trim().trim_start_matches("mwr listening on http://").trim_end_matches('/').to_string();
+        // Keep draining stdout so the child never blocks on a full pipe.
+        std::thread::spawn(move || for _ in out.lines() {});
         let token =
             extra.iter().position(|a| *a == "--token").and_then(|i| extra.get(i + 1)).map(|t| t.to_string());
         let d = Daemon { child, addr, data: data.to_path_buf(), token, log };
