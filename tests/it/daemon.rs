@@ -189,6 +189,8 @@ fn kill_9_mid_run_is_found_interrupted_with_its_telemetry() {
     assert!(ticks + 17 >= rows, "{ticks} recorded ticks, {rows} telemetry rows");
     let again = mwr::dash::replay::replay(&rec, None).unwrap();
     assert!(again.max_position_diff_mm <= 1e-9, "{}", again.max_position_diff_mm);
+    let aside = std::fs::read_dir(data.join("recordings").join("damaged")).map(|d| d.count()).unwrap_or(0);
+    assert_eq!(aside, 1, "the cut original is kept in recordings/damaged/");
 }
 
 #[test]
