@@ -59,7 +59,21 @@ fs=$(date +%s)
 ) >target/firmware-build.log 2>&1 &
 firmware=$!
 
+# Firmware in the loop, as soon as the RP2040 build and the npm tools are
+# there: its emulated Pico runs in real time beside cargo test.
+rm -f target/tools.done target/check-firmware_in_the_loop.result
+(
+    c0=$(date +%s)
+    while kill -0 $firmware 2>/dev/null || [ ! -f target/tools.done ]; do sleep 1; done
+    if [ "$(tail -n 1 target/firmware-build.log)" != built ]; then
+        echo "tests/firmware_in_the_loop.sh: SKIPPED: the RP2040 firmware did not build" >target/check-firmware_in_the_loop.log
+        r=ok
+    elif sh tests/firmware_in_the_loop.sh >target/check-firmware_in_the_loop.log 2>&1; then r=ok; else r=FAILED; fi
+    echo "$r $(($(date +%s) - c0))" >target/check-firmware_in_the_loop.result
+) &
+
 wait $tools || true
+touch target/tools.done
 cat target/tools.log
 step "npm and PyPI tools (beside the host build)" "$t0"
 
@@ -118,6 +132,14 @@ case "$(tail -n 1 target/firmware-build.log)" in
 esac
 step "firmware builds (beside the tests; waited)" "$s"
 step "firmware builds (started after the host build)" "$fs"
+
+s=$(date +%s)
+while [ ! -f target/check-firmware_in_the_loop.result ]; do sleep 1; done
+cat target/check-firmware_in_the_loop.log
+read -r r took <target/check-firmware_in_the_loop.result
+printf 'tests/run.sh: %-44s %4d s %s\n' "firmware_in_the_loop" "$took" "$r"
+[ "$r" = ok ] || failed="$failed firmware_in_the_loop"
+step "firmware in the loop (waited)" "$s"
 if [ -n "$failed" ]; then
     echo "tests/run.sh: FAILED:$failed"
     exit 1

@@ -18,6 +18,11 @@ pub struct SimArgs {
     /// UART speed to model, baud (overrides the file).
     #[arg(long)]
     baud: Option<u32>,
+    /// Only the plant and the mice, stepped over stdin/stdout by a firmware
+    /// emulated at its pins (`tests/firmware/`): four duties in, the mice's
+    /// counts and the true pose out, one line per physics step.
+    #[arg(long)]
+    plant: bool,
 }
 
 /// Loads a twin configuration from JSON (laid over its `preset`), or the
@@ -53,6 +58,11 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
     if let Some(b) = args.baud {
         anyhow::ensure!(b >= 1200, "--baud must be at least 1200, got {b}");
         cfg.baud = b;
+    }
+    if args.plant {
+        let steps = mwr::sim::at_pins::AtPins::new(&cfg).serve(std::io::stdin().lock(), std::io::stdout().lock())?;
+        tracing::info!(steps, "plant: input ended");
+        return Ok(());
     }
     let twin = PtyTwin::spawn(cfg).context("opening a pseudo-terminal for the twin")?;
     let mut out = std::io::stdout().lock();

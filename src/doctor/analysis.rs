@@ -99,7 +99,38 @@ fn residual(obs: &[Observed], sig: &[[Vec2; 2]; 4], w: &Wiring, a: [&Mat; 2], us
 
 /// Judges `evidence` against `robot`; `um_per_count` is the mice's
 /// resolution as the MCU reports it.
+///
+/// The two mice may also be on each other's pins (or cables): no wiring of
+/// wheels or mounting explains that well, but the best of them may still
+/// look like a wheel swap, since exchanging the mice mirrors what a turn
+/// does to them. So the evidence is judged both ways, and the mice are
+/// called swapped when that fits far better.
 pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64) -> Diagnosis {
+    let straight = diagnose_as_wired(evidence, robot, um_per_count);
+    let crossed = diagnose_as_wired(&evidence.with_mice_swapped(), robot, um_per_count);
+    match (straight.fit_residual, crossed.fit_residual) {
+        (Some(a), Some(b)) if 3.0 * b + 0.01 < a => {
+            let mut d = crossed;
+            d.findings.insert(
+                0,
+                Finding {
+                    severity: Severity::Fault,
+                    text: format!(
+                        "mouse 1 and mouse 2 are swapped: the MCU's mouse 1 input reads the mouse described as \
+                         mouse 2 and the other way round (fit residual {:.1} % swapped, {:.0} % as wired): \
+                         exchange their cables or clock/data pins",
+                        b * 100.0,
+                        a * 100.0
+                    ),
+                },
+            );
+            d
+        }
+        _ => straight,
+    }
+}
+
+fn diagnose_as_wired(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64) -> Diagnosis {
     let mut j =
         Judgement { robot, mm_per_count: um_per_count * 1e-3, findings: Vec::new(), proposed: robot.clone() };
     j.mouse_health(evidence);
@@ -238,8 +269,37 @@ impl Judgement<'_> {
                 );
             }
         }
+        self.direction_lines(&obs, &moved, used);
         let obs = obs.into_iter().zip(&moved).filter(|(_, m)| **m).map(|(o, _)| o).collect();
         (obs, used)
+    }
+
+    /// A wheel that moves the robot the same way when driven forward and
+    /// backward: its driver never sees its direction line change. No
+    /// wiring of wheels explains that (the search's hypotheses are signed
+    /// permutations), so it is said here, by name, as a fault.
+    fn direction_lines(&mut self, obs: &[Observed], moved: &[bool], used: [bool; 2]) {
+        let motion = |o: &Observed| (0..2).filter(|&i| used[i]).fold(Vec2::ZERO, |a, i| a + o.m[i]);
+        for wheel in 0..4 {
+            let way = |sign: f64| {
+                (0..obs.len())
+                    .filter(|&t| moved[t] && obs[t].wheel == wheel && obs[t].sign == sign)
+                    .fold(Vec2::ZERO, |a, t| a + motion(&obs[t]))
+            };
+            let (fwd, back) = (way(1.0), way(-1.0));
+            if fwd.norm() > 0.0 && back.norm() > 0.0 && fwd.dot(back) > 0.5 * fwd.norm() * back.norm() {
+                self.say(
+                    Severity::Fault,
+                    format!(
+                        "wheel {} ({}) moved the robot the same way when driven forward and backward: its \
+                         driver's direction input never changes — its DIR wire is on another channel's pin or \
+                         not connected (check the DIR pins against the pin map)",
+                        wheel + 1,
+                        wheel_name(wheel)
+                    ),
+                );
+            }
+        }
     }
 
     /// The wiring and mountings that explain the motion best (the module's
@@ -497,6 +557,31 @@ mod tests {
         }
         let d = diagnose(&e, &r, 10.0);
         assert!(d.findings.iter().any(|f| f.text.starts_with("mouse 2 saw no motion")), "{:#?}", d.findings);
+    }
+
+    #[test]
+    fn mice_on_each_others_pins_are_named_not_taken_for_a_wheel_swap() {
+        let r = RobotDescription::default();
+        let d = diagnose(&evidence(&r, &r, false).with_mice_swapped(), &r, 10.0);
+        assert!(d.findings[0].text.starts_with("mouse 1 and mouse 2 are swapped"), "{:#?}", d.findings);
+        let faults = d.findings.iter().filter(|f| f.severity == Severity::Fault).count();
+        assert_eq!(faults, 1, "nothing else is wrong: {:#?}", d.findings);
+        assert!(!d.changed, "the description is right; the cables are not: {}", d.diff);
+    }
+
+    #[test]
+    fn a_wheel_whose_direction_never_changes_is_a_fault() {
+        let r = RobotDescription::default();
+        let mut e = evidence(&r, &r, false);
+        let forward = e.tests.iter().find(|t| t.test.wheel == 1 && t.test.sign() > 0.0).unwrap().counts;
+        for t in e.tests.iter_mut().filter(|t| t.test.wheel == 1) {
+            t.counts = forward;
+        }
+        let d = diagnose(&e, &r, 10.0);
+        let said = |d: &Diagnosis| d.findings.iter().any(|f| f.severity == Severity::Fault && f.text.contains("the same way"));
+        assert!(said(&d), "{:#?}", d.findings);
+        assert!(d.findings[0].text.starts_with("wheel 1 (front-right) moved the robot the same way"), "{:#?}", d.findings);
+        assert!(!said(&diagnose(&evidence(&r, &r, false), &r, 10.0)), "a robot as described has no such fault");
     }
 
     #[test]

@@ -139,6 +139,20 @@ pub struct Evidence {
     pub mouse_silent: [bool; 2],
 }
 
+impl Evidence {
+    /// The same evidence as if the two mice's inputs were exchanged.
+    pub fn with_mice_swapped(&self) -> Self {
+        let swap = |c: [[i64; 2]; 2]| [c[1], c[0]];
+        Self {
+            pwm: self.pwm,
+            quiet: swap(self.quiet),
+            tests: self.tests.iter().map(|t| TestRecord { counts: swap(t.counts), ..t.clone() }).collect(),
+            hand_turn: self.hand_turn.map(swap),
+            mouse_silent: [self.mouse_silent[1], self.mouse_silent[0]],
+        }
+    }
+}
+
 /// Where the procedure is, for the status.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
 #[serde(tag = "step", rename_all = "snake_case")]

@@ -86,6 +86,18 @@ impl MouseSim {
         self.position_counts[1] += sy * k;
     }
 
+    /// What the encoders read now, in counts since power-up (read noise
+    /// included): for a PS/2 mouse emulated elsewhere, which reports the
+    /// difference between two reads.
+    pub fn encoder_counts(&mut self) -> [i64; 2] {
+        let mut read = [0i64; 2];
+        for (axis, r) in read.iter_mut().enumerate() {
+            let noise = if self.noise_counts > 0.0 { self.noise_counts * self.rng.normal() } else { 0.0 };
+            *r = floor_i64(self.position_counts[axis] + noise);
+        }
+        read
+    }
+
     /// When the next report is due, µs.
     pub fn next_report_us(&self) -> u64 {
         self.next_report_us
@@ -111,13 +123,9 @@ impl MouseSim {
         if std::mem::take(&mut self.replugged) {
             self.last_read = self.position_counts.map(floor_i64);
         }
-        let mut delta = [0i64; 2];
-        for (axis, d) in delta.iter_mut().enumerate() {
-            let noise = if self.noise_counts > 0.0 { self.noise_counts * self.rng.normal() } else { 0.0 };
-            let read = floor_i64(self.position_counts[axis] + noise);
-            *d = read - self.last_read[axis];
-            self.last_read[axis] = read;
-        }
+        let read = self.encoder_counts();
+        let delta = [read[0] - self.last_read[0], read[1] - self.last_read[1]];
+        self.last_read = read;
         let ovf = |d: i64| !(-256..=255).contains(&d);
         Some(Ps2Packet {
             dx: delta[0].clamp(-256, 255) as i16,

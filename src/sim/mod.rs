@@ -7,7 +7,9 @@
 //! - [`line`]: UART timing and line faults.
 //! - [`twin`]: all of it around the firmware core.
 //! - [`pty`]: the twin in real time behind a pseudo-terminal.
+//! - [`at_pins`]: the plant and mice alone, for a firmware emulated elsewhere.
 
+pub mod at_pins;
 pub mod config;
 pub mod line;
 pub mod mice;

@@ -8,9 +8,11 @@
 //! - [`uart`]: the host link at 115200 baud, never blocking.
 //! - [`battery`]: the battery voltage through a divider on ADC0.
 //!
-//! The main loop spins: it feeds the hardware watchdog (a hung core resets
-//! the chip, and a reset boots with the motors off), moves UART bytes,
-//! polls the mice and the core. The pin map is in `README.md`.
+//! The main loop feeds the hardware watchdog (a hung core resets the chip,
+//! and a reset boots with the motors off), moves UART bytes, polls the
+//! mice and the core, then sleeps (WFI) until the next interrupt: a clock
+//! edge of a mouse, or the [`tick`] every 250 µs. The pin map is in
+//! `README.md`.
 #![no_std]
 #![no_main]
 #![warn(missing_docs)]
@@ -18,6 +20,7 @@
 mod battery;
 mod mice;
 mod motors;
+mod tick;
 mod uart;
 
 use firmware_proto::mcu::Firmware;
@@ -36,7 +39,7 @@ pub static BOOT2: [u8; 256] = rp2040_boot2::BOOT_LOADER_W25Q080;
 const XTAL_FREQ_HZ: u32 = 12_000_000;
 
 /// The hardware watchdog resets the chip if the main loop stops for this
-/// long (the loop runs every few microseconds).
+/// long (the loop runs at least every [`tick::PERIOD_US`]).
 const HARDWARE_WATCHDOG_MS: u32 = 200;
 
 /// The RP2040's 1 MHz timer as the core's clock.
@@ -63,7 +66,7 @@ fn main() -> ! {
         &mut watchdog,
     )
     .expect("the Pico's clocks start");
-    let timer = hal::Timer::new(pac.TIMER, &mut pac.RESETS, &clocks);
+    let mut timer = hal::Timer::new(pac.TIMER, &mut pac.RESETS, &clocks);
     let sio = hal::Sio::new(pac.SIO);
     let pins = hal::gpio::Pins::new(pac.IO_BANK0, pac.PADS_BANK0, sio.gpio_bank0, &mut pac.RESETS);
 
@@ -92,6 +95,7 @@ fn main() -> ! {
     fw.set_um_per_count(firmware_proto::mcu::ps2_host::UM_PER_COUNT);
     watchdog.start(HARDWARE_WATCHDOG_MS.millis());
 
+    tick::start(&mut timer);
     let mut rx = [0u8; 32];
     loop {
         watchdog.feed();
@@ -110,5 +114,6 @@ fn main() -> ! {
         // Lit: both mice initialised. Blinking at 2 Hz: waiting for them.
         let on = ready || (now / 250_000).is_multiple_of(2);
         let _ = embedded_hal::digital::OutputPin::set_state(&mut led, on.into());
+        cortex_m::asm::wfi();
     }
 }
