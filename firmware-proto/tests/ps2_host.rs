@@ -303,6 +303,21 @@ fn an_absent_mouse_leaves_the_lines_released_and_is_retried() {
 }
 
 #[test]
+fn a_mouse_that_stops_answering_is_not_ready_until_it_answers_again() {
+    let mut bus = Bus::new();
+    bus.run_us(700_000, |_| {});
+    assert!(bus.host.ready());
+    bus.mouse.present = false;
+    bus.run_us(30_000, |_| {});
+    assert!(bus.host.ready(), "one poll missed is not yet an absent mouse");
+    bus.run_us(120_000, |_| {});
+    assert!(!bus.host.ready(), "{:?}", bus.host.stats());
+    bus.mouse.present = true;
+    bus.run_us(50_000, |_| {});
+    assert!(bus.host.ready(), "{:?}", bus.host.stats());
+}
+
+#[test]
 fn a_replugged_mouse_is_set_up_again() {
     let mut bus = Bus::new();
     bus.run_us(700_000, |_| {});

@@ -60,7 +60,8 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         cfg.baud = b;
     }
     if args.plant {
-        let steps = mwr::sim::at_pins::AtPins::new(&cfg).serve(std::io::stdin().lock(), std::io::stdout().lock())?;
+        let steps =
+            mwr::sim::at_pins::AtPins::new(&cfg).serve(std::io::stdin().lock(), std::io::stdout().lock())?;
         tracing::info!(steps, "plant: input ended");
         return Ok(());
     }

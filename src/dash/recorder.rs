@@ -428,7 +428,11 @@ mod tests {
             .filter(|m| m.as_ref().unwrap().channel.topic == "/mwr/pose")
             .count();
         assert_eq!(poses, 60);
-        assert_eq!(std::fs::read(dir.join(DAMAGED_DIR).join("cut.mcap")).unwrap(), on_disk, "the original is kept");
+        assert_eq!(
+            std::fs::read(dir.join(DAMAGED_DIR).join("cut.mcap")).unwrap(),
+            on_disk,
+            "the original is kept"
+        );
         assert_eq!(recover(&path).unwrap(), None, "a complete file is left alone");
         std::fs::remove_dir_all(&dir).ok();
     }

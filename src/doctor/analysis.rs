@@ -578,10 +578,19 @@ mod tests {
             t.counts = forward;
         }
         let d = diagnose(&e, &r, 10.0);
-        let said = |d: &Diagnosis| d.findings.iter().any(|f| f.severity == Severity::Fault && f.text.contains("the same way"));
+        let said = |d: &Diagnosis| {
+            d.findings.iter().any(|f| f.severity == Severity::Fault && f.text.contains("the same way"))
+        };
         assert!(said(&d), "{:#?}", d.findings);
-        assert!(d.findings[0].text.starts_with("wheel 1 (front-right) moved the robot the same way"), "{:#?}", d.findings);
-        assert!(!said(&diagnose(&evidence(&r, &r, false), &r, 10.0)), "a robot as described has no such fault");
+        assert!(
+            d.findings[0].text.starts_with("wheel 1 (front-right) moved the robot the same way"),
+            "{:#?}",
+            d.findings
+        );
+        assert!(
+            !said(&diagnose(&evidence(&r, &r, false), &r, 10.0)),
+            "a robot as described has no such fault"
+        );
     }
 
     #[test]

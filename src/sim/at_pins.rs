@@ -83,7 +83,10 @@ impl AtPins {
         let motion = self.plant.step(channel_duty);
         self.mice[0].roll(motion.mouse1_mm);
         self.mice[1].roll(motion.mouse2_mm);
-        PinsStep { counts: [self.mice[0].encoder_counts(), self.mice[1].encoder_counts()], pose: self.plant.pose() }
+        PinsStep {
+            counts: [self.mice[0].encoder_counts(), self.mice[1].encoder_counts()],
+            pose: self.plant.pose(),
+        }
     }
 
     /// Serves the line protocol until `input` ends; returns the steps run.
@@ -136,7 +139,11 @@ mod tests {
         let cfg = crate::sim::TwinPreset::Ideal.config();
         let mut p = AtPins::new(&cfg);
         let mut last = p.step([0; 4]);
-        assert!(last.counts.iter().flatten().all(|c| c.abs() <= 1), "at rest, read noise only: {:?}", last.counts);
+        assert!(
+            last.counts.iter().flatten().all(|c| c.abs() <= 1),
+            "at rest, read noise only: {:?}",
+            last.counts
+        );
         for _ in 0..1000 {
             last = p.step([150, 150, 150, 150]);
         }
@@ -144,7 +151,12 @@ mod tests {
         for m in 0..2 {
             // 8 counts per mm, the resolution the firmware sets.
             let want = last.pose.pos.y * 8.0;
-            assert!((last.counts[m][1] as f64 - want).abs() < 0.05 * want, "mouse {m}: {:?} {:?}", last.counts, last.pose);
+            assert!(
+                (last.counts[m][1] as f64 - want).abs() < 0.05 * want,
+                "mouse {m}: {:?} {:?}",
+                last.counts,
+                last.pose
+            );
             assert!(last.counts[m][0].abs() * 10 < last.counts[m][1], "mouse {m}: {:?}", last.counts);
         }
     }
@@ -159,9 +171,11 @@ mod tests {
         let lines: Vec<_> = text.lines().collect();
         assert_eq!(lines[0], "mwr-plant step_us 1000");
         assert_eq!(lines[1].split(' ').count(), 7, "{}", lines[1]);
-        for (bad, says) in [("1 2 3", "3 duties"), ("1 2 3 300", "duty 4 is \"300\""), ("1 2 3 4 5", "more than four")]
+        for (bad, says) in
+            [("1 2 3", "3 duties"), ("1 2 3 300", "duty 4 is \"300\""), ("1 2 3 4 5", "more than four")]
         {
-            let err = AtPins::new(&cfg).serve(format!("0 0 0 0\n{bad}\n").as_bytes(), Vec::new()).unwrap_err();
+            let err =
+                AtPins::new(&cfg).serve(format!("0 0 0 0\n{bad}\n").as_bytes(), Vec::new()).unwrap_err();
             assert!(err.to_string().starts_with("line 2: "), "{err}");
             assert!(err.to_string().contains(says), "{err}");
         }

@@ -270,10 +270,23 @@ def main():
         s = d.wait(lambda s: s["mice"]["mouse2"]["timeout"], 5, "mouse 2 timeout after unplug")
         t_unplug = time.monotonic()
         check(True, f"mouse 2 unplugged: the daemon reports its timeout; faults {s['faults']}")
+        time.sleep(1.5)
         board.send("plug 2")
         t = time.monotonic()
         s = d.wait(lambda s: not s["mice"]["mouse2"]["timeout"], 5, "mouse 2 back after re-plug")
         check(True, f"mouse 2 plugged in again: back {time.monotonic() - t:.1f} s later")
+        time.sleep(1.0)
+        # The README's LED: lit with both mice up, blinking at 2 Hz while one is missing.
+        led = [(float(m.group(1)), m.group(2)) for l in board.lines()
+               if (m := re.match(r"rp2040js: t ([\d.]+) ms led (on|off)", l))]
+        t_un = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: unplug 2", l)))
+        t_pl = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: plug 2", l)))
+        blinks = [t for t, _ in led if t_un < t < t_pl]
+        gaps = [b - a for a, b in zip(blinks, blinks[1:])]
+        steady = [v for t, v in led if t > t_pl + 1000]
+        check(len(gaps) >= 3 and all(abs(g - 250) < 5 for g in gaps) and led[-1][1] == "on" and not steady,
+              f"LED while mouse 2 was out: {len(blinks)} changes {min(gaps, default=0):.0f}–{max(gaps, default=0):.0f} ms apart "
+              f"(2 Hz blinking); lit again and steady after: {led[-1][1]}")
         d.stop()
     finally:
         board.stop()

@@ -30,8 +30,8 @@
 // (mouse N's cable), `garble N` (mouse N's next byte has a wrong parity bit).
 //
 // On stderr, lines starting `rp2040js:` — a report every 5 s
-// (virtual_per_wall), every change of the motor duties (LOG_PWM=1), every
-// reset and fault.
+// (virtual_per_wall), every change of the motor duties and of the LED
+// (LOG_PWM=1), every reset and fault.
 import { readFileSync, openSync, closeSync, writeSync, readSync, existsSync, unlinkSync, mkdtempSync } from 'node:fs';
 import { execFileSync, spawn } from 'node:child_process';
 import { tmpdir } from 'node:os';
@@ -160,12 +160,18 @@ function stepPlant() {
 }
 
 let lastMotors = '';
+let lastLed = null;
 let lastRxNs = 0;
 function watchMotors() {
   const m = motors().join(' ');
   if (m !== lastMotors) {
     log(`motors ${m} (last byte in at ${(lastRxNs / 1e6).toFixed(2)} ms)`);
     lastMotors = m;
+  }
+  const led = mcu.gpio[PINS.led].outputValue;
+  if (led !== lastLed) {
+    log(`led ${led ? 'on' : 'off'}`);
+    lastLed = led;
   }
 }
 

@@ -43,6 +43,10 @@ pub const RETRY_US: u32 = 500_000;
 /// Read Data every 10 ms: a poll is ~4 ms of wire time (one command, four
 /// bytes back), and the firmware's 25 ms mouse timeout needs a margin.
 pub const POLL_PERIOD_US: u32 = 10_000;
+/// After this many polls in a row given up, the mouse is no longer called
+/// ready (it is still polled, and answers again as soon as it is back): a
+/// mouse unplugged after it came up leaves the host polling, not resetting.
+pub const MISSED_POLLS_DOWN: u8 = 2;
 /// A packet is asked for again this many times before the poll is given up.
 pub const MAX_RESENDS: u8 = 3;
 /// After a garbled byte, the rest of the device's packet is let pass: the
@@ -164,6 +168,8 @@ pub struct Ps2Host {
     /// A byte that was about to go out when the device began a frame.
     pending_after_frame: Option<(u8, u32)>,
     poll_started_us: u32,
+    /// Polls given up since the last packet.
+    missed_polls: u8,
     stats: Ps2Stats,
 }
 
@@ -184,6 +190,7 @@ impl Ps2Host {
             last_edge_us: 0,
             pending_after_frame: None,
             poll_started_us: 0,
+            missed_polls: 0,
             stats: Ps2Stats {
                 bytes_ok: 0,
                 frame_errors: 0,
@@ -201,10 +208,11 @@ impl Ps2Host {
         self.drive
     }
 
-    /// Whether the mouse is initialised and being polled.
+    /// Whether the mouse is initialised, being polled and answering.
     pub const fn ready(&self) -> bool {
-        matches!(self.wait, Await::Ready { .. } | Await::Packet { .. })
-            || matches!(self.wait, Await::Ack { then: Then::Packet, .. })
+        (matches!(self.wait, Await::Ready { .. } | Await::Packet { .. })
+            || matches!(self.wait, Await::Ack { then: Then::Packet, .. }))
+            && self.missed_polls < MISSED_POLLS_DOWN
     }
 
     /// The counters.
@@ -375,6 +383,7 @@ impl Ps2Host {
         self.wait = match self.wait {
             Await::Packet { .. } | Await::Ack { then: Then::Packet, .. } => {
                 self.stats.lost_packets += 1;
+                self.missed_polls = self.missed_polls.saturating_add(1);
                 Await::Ready { at_us: now_us.wrapping_add(POLL_PERIOD_US) }
             }
             _ => Await::Backoff { until_us: now_us.wrapping_add(RETRY_US) },
@@ -429,6 +438,7 @@ impl Ps2Host {
                     return None;
                 }
                 self.resends = 0;
+                self.missed_polls = 0;
                 self.stats.packets += 1;
                 // Polls keep their rhythm whatever a transaction took.
                 let next = self.poll_started_us.wrapping_add(POLL_PERIOD_US);
