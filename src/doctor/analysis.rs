@@ -131,8 +131,13 @@ pub fn diagnose(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64
 }
 
 fn diagnose_as_wired(evidence: &Evidence, robot: &RobotDescription, um_per_count: f64) -> Diagnosis {
-    let mut j =
-        Judgement { robot, mm_per_count: um_per_count * 1e-3, findings: Vec::new(), proposed: robot.clone() };
+    let mut j = Judgement {
+        robot,
+        mm_per_count: um_per_count * 1e-3,
+        findings: Vec::new(),
+        proposed: robot.clone(),
+        direction_fault: false,
+    };
     j.mouse_health(evidence);
     let (obs, used) = j.observations(evidence);
     let (mut fit_residual, mut best_mice) = (None, [0usize; 2]);
@@ -171,6 +176,9 @@ struct Judgement<'a> {
     mm_per_count: f64,
     findings: Vec<Finding>,
     proposed: RobotDescription,
+    /// A wheel's direction line was found not to work: the wiring search
+    /// cannot then call the motors fine.
+    direction_fault: bool,
 }
 
 impl Judgement<'_> {
@@ -288,6 +296,7 @@ impl Judgement<'_> {
             };
             let (fwd, back) = (way(1.0), way(-1.0));
             if fwd.norm() > 0.0 && back.norm() > 0.0 && fwd.dot(back) > 0.5 * fwd.norm() * back.norm() {
+                self.direction_fault = true;
                 self.say(
                     Severity::Fault,
                     format!(
@@ -345,6 +354,9 @@ impl Judgement<'_> {
         }
         self.proposed.motors = rewire(&robot.motors, &best.wiring);
         wiring_findings(&robot.motors, &self.proposed.motors, &best.wiring, &mut self.findings);
+        if self.direction_fault {
+            self.findings.retain(|f| !(f.severity == Severity::Ok && f.text.starts_with("motors:")));
+        }
         for i in 0..2 {
             if !used[i] {
                 continue;
@@ -585,6 +597,11 @@ mod tests {
         assert!(
             d.findings[0].text.starts_with("wheel 1 (front-right) moved the robot the same way"),
             "{:#?}",
+            d.findings
+        );
+        assert!(
+            !d.findings.iter().any(|f| f.text.starts_with("motors:")),
+            "the motors are not fine: {:#?}",
             d.findings
         );
         assert!(

@@ -282,10 +282,13 @@ def main():
         t_un = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: unplug 2", l)))
         t_pl = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: plug 2", l)))
         blinks = [t for t, _ in led if t_un < t < t_pl]
-        gaps = [b - a for a, b in zip(blinks, blinks[1:])]
+        # The first change comes when the firmware gives the mouse up and the
+        # last when it is back, each at any phase of the blinking: the 2 Hz
+        # rhythm is in the changes between them.
+        gaps = [b - a for a, b in zip(blinks, blinks[1:])][1:-1]
         steady = [v for t, v in led if t > t_pl + 1000]
-        check(len(gaps) >= 3 and all(abs(g - 250) < 5 for g in gaps) and led[-1][1] == "on" and not steady,
-              f"LED while mouse 2 was out: {len(blinks)} changes {min(gaps, default=0):.0f}–{max(gaps, default=0):.0f} ms apart "
+        check(len(gaps) >= 2 and all(abs(g - 250) < 5 for g in gaps) and led[-1][1] == "on" and not steady,
+              f"LED while mouse 2 was out: {len(blinks)} changes, those between {min(gaps, default=0):.0f}–{max(gaps, default=0):.0f} ms apart "
               f"(2 Hz blinking); lit again and steady after: {led[-1][1]}")
         d.stop()
     finally:
@@ -322,7 +325,7 @@ def free_run_speed(work, pins):
     env = dict(os.environ, PINS=json.dumps(pins), FREE_RUN="1", PLANT=f"{MWR} sim --plant")
     p = subprocess.Popen(["node", os.path.join(HERE, "emulator.mjs"), ELF], env=env,
                          stdin=subprocess.PIPE, stdout=subprocess.DEVNULL, stderr=open(log, "w"))
-    time.sleep(10.5)
+    time.sleep(5.5)  # the emulator reports every 5 s
     p.terminate()
     p.wait()
     v = [float(m.group(1)) for l in open(log) if (m := re.search(r"virtual_per_wall ([\d.]+)", l))]
