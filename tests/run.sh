@@ -36,10 +36,14 @@ fs=$(date +%s)
 sh tests/tools.sh >target/tools.log 2>&1 &
 tools=$!
 
+# The host build gets both cores: it is the longest step.
+s=$(date +%s)
+cargo test --workspace --release --no-run
+step "cargo test --no-run (host build)" "$s"
+
 # The firmware for Cortex-M0 (the paper's MCU class) and for the Raspberry
-# Pi Pico (its own workspace) builds at a low priority beside the host
-# build, on what the host build leaves idle (its link steps use one core),
-# so that the firmware-in-the-loop check can start with the tests.
+# Pi Pico (its own workspace) builds beside the tests, which spend most of
+# their time waiting on the twin's real-time runs.
 fs=$(date +%s)
 (
     if rustup target list --installed 2>/dev/null | grep -q thumbv6m-none-eabi \
@@ -47,30 +51,20 @@ fs=$(date +%s)
         # Its own target directory: cargo locks a build directory for the
         # whole of a command, and `cargo test` holds the host's meanwhile.
         CARGO_TARGET_DIR=target/firmware-core \
-            nice -n 10 cargo build -q -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release \
-            && (cd firmware-proto/rp2040 && nice -n 10 cargo build -q --release) && echo built
+            cargo build -q -p firmware-proto --no-default-features --target thumbv6m-none-eabi --release \
+            && (cd firmware-proto/rp2040 && cargo build -q --release) && echo built
     else
         echo "rustup could not add the target"
     fi
 ) >target/firmware-build.log 2>&1 &
 firmware=$!
 
-# The host build gets both cores (the firmware only what it leaves): it is
-# the longest step.
-s=$(date +%s)
-rm -f target/host-build.done
-cargo test --workspace --release --no-run
-touch target/host-build.done
-step "cargo test --no-run (host build)" "$s"
-
 # Firmware in the loop, as soon as the RP2040 build and the npm tools are
 # there: its emulated Pico runs in real time beside cargo test.
 rm -f target/tools.done target/check-firmware_in_the_loop.result
 (
     c0=$(date +%s)
-    while kill -0 $firmware 2>/dev/null || [ ! -f target/tools.done ] || [ ! -f target/host-build.done ]; do
-        sleep 1
-    done
+    while kill -0 $firmware 2>/dev/null || [ ! -f target/tools.done ]; do sleep 1; done
     if [ "$(tail -n 1 target/firmware-build.log)" != built ]; then
         echo "tests/firmware_in_the_loop.sh: SKIPPED: the RP2040 firmware did not build" >target/check-firmware_in_the_loop.log
         r=ok
@@ -137,7 +131,7 @@ case "$(tail -n 1 target/firmware-build.log)" in
         ;;
 esac
 step "firmware builds (beside the tests; waited)" "$s"
-step "firmware builds (started with the host build)" "$fs"
+step "firmware builds (started after the host build)" "$fs"
 
 s=$(date +%s)
 while [ ! -f target/check-firmware_in_the_loop.result ]; do sleep 1; done

@@ -77,6 +77,12 @@ class Board:
                 break
             time.sleep(0.05)
         self.pty = open(path_file).read().strip()
+        # The emulator starts running once the ELF is loaded and the plant
+        # answered; on a busy host that can take seconds.
+        for _ in range(600):
+            if "starting at the vector table" in open(self.log).read():
+                break
+            time.sleep(0.05)
 
     def lines(self):
         return open(self.log).read().splitlines()
@@ -114,8 +120,12 @@ class Daemon:
         self.log = os.path.join(work, f"daemon-{board.name}.log")
         self.t_open = time.monotonic()
         self.proc = subprocess.Popen(
+            # --stale-ms 1000: on a busy host the emulated Pico falls behind
+            # the wall clock now and then (its virtual time slips, and 100 ms
+            # of wall time can pass without a sample); the firmware's own
+            # 100 ms command watchdog, in its time, is what is checked here.
             [MWR, "serve", "--serial", board.pty, "--data", self.data, "--bind", "127.0.0.1:0",
-             "--no-foxglove"],
+             "--no-foxglove", "--stale-ms", "1000"],
             cwd=self.data, stdout=subprocess.PIPE, stderr=open(self.log, "w"), text=True,
             env=dict(os.environ, RUST_LOG="mwr=info"))
         atexit.register(lambda: self.proc.poll() is None and self.proc.kill())
@@ -311,8 +321,9 @@ def main():
         finally:
             b.stop()
         found = [l for l in out.stdout.splitlines() if re.match(r"(ok|warn|FAULT)\s", l)]
+        said = "; ".join(found) or out.stderr.strip().splitlines()[-1:]
         check(out.returncode == want and any(says in l for l in found),
-              f"mwr doctor, board {name} (exit {out.returncode}): " + "; ".join(found))
+              f"mwr doctor, board {name} (exit {out.returncode}): {said}")
     print(f"firmware-in-the-loop: the emulator's speed: {speed}")
     if failures:
         print(f"firmware-in-the-loop: FAILED: {len(failures)} checks")
