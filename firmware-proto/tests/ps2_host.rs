@@ -302,11 +302,17 @@ fn an_absent_mouse_leaves_the_lines_released_and_is_retried() {
     assert!(bus.host.ready(), "{:?}", bus.host.stats());
 }
 
-#[test]
-fn a_mouse_that_stops_answering_is_not_ready_until_it_answers_again() {
+/// A bus whose mouse has come up.
+fn mouse_up() -> Bus {
     let mut bus = Bus::new();
     bus.run_us(700_000, |_| {});
-    assert!(bus.host.ready());
+    assert!(bus.host.ready(), "{:?}", bus.host.stats());
+    bus
+}
+
+#[test]
+fn a_mouse_that_stops_answering_is_not_ready_until_it_answers_again() {
+    let mut bus = mouse_up();
     bus.mouse.present = false;
     bus.run_us(30_000, |_| {});
     assert!(bus.host.ready(), "one poll missed is not yet an absent mouse");
@@ -319,9 +325,7 @@ fn a_mouse_that_stops_answering_is_not_ready_until_it_answers_again() {
 
 #[test]
 fn a_replugged_mouse_is_set_up_again() {
-    let mut bus = Bus::new();
-    bus.run_us(700_000, |_| {});
-    assert!(bus.host.ready());
+    let mut bus = mouse_up();
     // The mouse resets itself: stream mode, then 0xAA 0x00.
     bus.mouse.remote = false;
     bus.mouse.resolution = None;

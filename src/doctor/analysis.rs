@@ -353,10 +353,13 @@ impl Judgement<'_> {
             );
         }
         self.proposed.motors = rewire(&robot.motors, &best.wiring);
-        wiring_findings(&robot.motors, &self.proposed.motors, &best.wiring, &mut self.findings);
-        if self.direction_fault {
-            self.findings.retain(|f| !(f.severity == Severity::Ok && f.text.starts_with("motors:")));
-        }
+        wiring_findings(
+            &robot.motors,
+            &self.proposed.motors,
+            &best.wiring,
+            self.direction_fault,
+            &mut self.findings,
+        );
         for i in 0..2 {
             if !used[i] {
                 continue;

@@ -16,7 +16,15 @@ pub(crate) fn rewire(motors: &Motors, w: &Wiring) -> Motors {
     Motors::from_array(new)
 }
 
-pub(crate) fn wiring_findings(old: &Motors, new: &Motors, w: &Wiring, findings: &mut Vec<Finding>) {
+/// The findings of the chosen wiring; `motor_fault_found` (a fault the
+/// wiring search cannot express, found before it) withholds the "motors ok".
+pub(crate) fn wiring_findings(
+    old: &Motors,
+    new: &Motors,
+    w: &Wiring,
+    motor_fault_found: bool,
+    findings: &mut Vec<Finding>,
+) {
     let (old, new) = (old.all(), new.all());
     let moved: Vec<usize> = (0..4).filter(|&j| w.perm[j] != j).collect();
     let fault = |text: String| Finding { severity: Severity::Fault, text };
@@ -54,7 +62,7 @@ pub(crate) fn wiring_findings(old: &Motors, new: &Motors, w: &Wiring, findings: 
             new[real].inverted
         )));
     }
-    if old == new {
+    if old == new && !motor_fault_found {
         findings.push(Finding {
             severity: Severity::Ok,
             text: "motors: every wheel is on its described channel and turns the described way".into(),

@@ -95,6 +95,11 @@ class Board:
                 out.append((float(m.group(1)), [int(d) for d in m.group(2).split()], float(m.group(3))))
         return out
 
+    def event_ms(self, what, lines=None):
+        """The virtual time of the first `rp2040js: t … ms WHAT…` line, or NaN."""
+        pattern = re.compile(r"rp2040js: t ([\d.]+) ms " + re.escape(what))
+        return next((float(m.group(1)) for l in (lines or self.lines()) if (m := pattern.match(l))), math.nan)
+
     def virtual_ms(self):
         t = [float(m.group(1)) for line in self.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms", line))]
         rows = open(self.truth).read().splitlines() if os.path.exists(self.truth) else []
@@ -237,11 +242,10 @@ def main():
         check(math.hypot(pose["x_mm"] - end[1], pose["y_mm"] - end[2]) < 10,
               f"estimated pose ({pose['x_mm']:.1f}, {pose['y_mm']:.1f}) mm vs true ({end[1]:.1f}, {end[2]:.1f}) mm")
 
-        line_ok = lambda: d.call("POST", "/api/paths", {"name": "line", "points": [[0, 0], [0, 400]]})[1]["id"]
+        new_line = lambda: d.call("POST", "/api/paths", {"name": "line", "points": [[0, 0], [0, 400]]})[1]["id"]
 
         # The core's command watchdog: the daemon frozen mid-run.
-        line = line_ok()
-        run_id = d.run(line, speed_mm_s=30)
+        run_id = d.run(new_line(), speed_mm_s=30)
         time.sleep(1.5)
         d.proc.send_signal(signal.SIGSTOP)
         time.sleep(0.6)
@@ -254,14 +258,13 @@ def main():
 
         # The hardware watchdog: the main loop hung mid-run.
         d.wait(lambda s: s["link"]["state"] == "ready", 10, "ready again")
-        run_id = d.run(line_ok(), speed_mm_s=30)
+        run_id = d.run(new_line(), speed_mm_s=30)
         time.sleep(1.5)
         before = len(board.lines())
         board.send("hang")
         time.sleep(1.0)
         after = board.lines()[before:]
-        t_hang = next((float(m.group(1)) for l in after if (m := re.match(r"rp2040js: t ([\d.]+) ms control: hang", l))), math.nan)
-        t_reset = next((float(m.group(1)) for l in after if (m := re.match(r"rp2040js: t ([\d.]+) ms watchdog reset", l))), math.nan)
+        t_hang, t_reset = board.event_ms("control: hang", after), board.event_ms("watchdog reset", after)
         t_zero = next((e[0] for e in board.motor_events() if e[0] >= t_hang and e[1] == [0, 0, 0, 0]), math.nan)
         check(190 <= t_reset - t_hang <= 215 and t_zero - t_reset < 1,
               f"hang → reset after {t_reset - t_hang:.1f} ms (hardware watchdog: 200 ms) → duty 0 {t_zero - t_reset:.2f} ms later")
@@ -278,19 +281,18 @@ def main():
               f"mouse 1: {st[0]['garbled']} byte garbled at the pins, {st[0]['resends']} Resend from the firmware")
         board.send("unplug 2")
         s = d.wait(lambda s: s["mice"]["mouse2"]["timeout"], 5, "mouse 2 timeout after unplug")
-        t_unplug = time.monotonic()
-        check(True, f"mouse 2 unplugged: the daemon reports its timeout; faults {s['faults']}")
+        check(s["mice"]["mouse2"]["timeout"],
+              f"mouse 2 unplugged: the daemon reports its timeout; faults {s['faults']}")
         time.sleep(1.5)
         board.send("plug 2")
         t = time.monotonic()
         s = d.wait(lambda s: not s["mice"]["mouse2"]["timeout"], 5, "mouse 2 back after re-plug")
-        check(True, f"mouse 2 plugged in again: back {time.monotonic() - t:.1f} s later")
+        check(not s["mice"]["mouse2"]["timeout"], f"mouse 2 plugged in again: back {time.monotonic() - t:.1f} s later")
         time.sleep(1.0)
         # The README's LED: lit with both mice up, blinking at 2 Hz while one is missing.
         led = [(float(m.group(1)), m.group(2)) for l in board.lines()
                if (m := re.match(r"rp2040js: t ([\d.]+) ms led (on|off)", l))]
-        t_un = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: unplug 2", l)))
-        t_pl = next(float(m.group(1)) for l in board.lines() if (m := re.match(r"rp2040js: t ([\d.]+) ms control: plug 2", l)))
+        t_un, t_pl = board.event_ms("control: unplug 2"), board.event_ms("control: plug 2")
         blinks = [t for t, _ in led if t_un < t < t_pl]
         # The first change comes when the firmware gives the mouse up and the
         # last when it is back, each at any phase of the blinking: the 2 Hz
