@@ -197,7 +197,15 @@ mod live {
         twin_cfg: TwinConfig,
         robot: RobotDescription,
     ) -> anyhow::Result<(CalibrationFile, f64)> {
-        let live = Live::start(args.serial.as_deref(), args.baud, twin_cfg, robot, active, "calibrate")?;
+        let live = Live::start(
+            args.serial.as_deref(),
+            args.baud,
+            mwr::supervisor::STALE_AFTER_MS,
+            twin_cfg,
+            robot,
+            active,
+            "calibrate",
+        )?;
         let t0 = std::time::Instant::now();
         live.wait_ready(Duration::from_secs(10)).await?;
         let handle = &live.handle;

@@ -26,6 +26,10 @@ pub struct DoctorArgs {
     /// Baud rate for --serial.
     #[arg(long, default_value_t = firmware_proto::BAUD)]
     baud: u32,
+    /// No sample from the robot for this long stops the bring-up, ms
+    /// (10..10000; as `mwr serve --stale-ms`).
+    #[arg(long, default_value_t = mwr::supervisor::STALE_AFTER_MS)]
+    stale_ms: f64,
     /// The description to check (robot.toml); default ./robot.toml, else the paper's robot.
     #[arg(long)]
     robot: Option<PathBuf>,
@@ -53,6 +57,11 @@ pub struct DoctorArgs {
 /// [`super::FOUND_FAULTS`] when one is a FAULT, an error when the bring-up
 /// could not run.
 pub fn run(args: DoctorArgs) -> anyhow::Result<std::process::ExitCode> {
+    anyhow::ensure!(
+        args.stale_ms.is_finite() && (10.0..=10_000.0).contains(&args.stale_ms),
+        "--stale-ms must be in 10..10000, got {}",
+        args.stale_ms
+    );
     let cfg = DoctorConfig { pwm: args.pwm, hand_turn: !args.no_hand_turn, ..DoctorConfig::default() };
     cfg.validate().map_err(|e| anyhow::anyhow!("--pwm: {e}"))?;
     let (robot, source, _) = super::robot::resolve(args.robot.as_ref(), None)?;
@@ -86,7 +95,7 @@ async fn drive(
     twin: mwr::sim::TwinConfig,
 ) -> anyhow::Result<Diagnosis> {
     let paper = ("paper eqs. 9-12".to_string(), Linearizer::paper());
-    let live = Live::start(args.serial.as_deref(), args.baud, twin, robot, paper, "doctor")?;
+    let live = Live::start(args.serial.as_deref(), args.baud, args.stale_ms, twin, robot, paper, "doctor")?;
     live.wait_ready(Duration::from_secs(5)).await?;
     tokio::time::sleep(Duration::from_millis(600)).await;
     let s = live.handle.status();

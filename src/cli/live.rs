@@ -33,10 +33,12 @@ pub struct Live {
 impl Live {
     /// Opens `serial` (checking first that it opens, in words a user can act
     /// on) or, without it, starts the twin `twin` behind a pty; then starts
-    /// the loop with `robot` and `linearizer`.
+    /// the loop with `robot` and `linearizer`; no sample for `stale_ms` is
+    /// a link fault.
     pub fn start(
         serial: Option<&Path>,
         baud: u32,
+        stale_ms: f64,
         twin: TwinConfig,
         robot: RobotDescription,
         linearizer: (String, Linearizer),
@@ -62,7 +64,11 @@ impl Live {
             period: Duration::from_millis(15),
             serial_path: port.clone(),
             baud,
-            supervisor: SupervisorConfig { robot, ..SupervisorConfig::default() },
+            supervisor: SupervisorConfig {
+                robot,
+                stale_after_s: stale_ms / 1e3,
+                ..SupervisorConfig::default()
+            },
             linearizer,
         };
         let (handle, thread) = robot_loop::spawn(cfg, db.clone(), driver, None)?;

@@ -318,7 +318,7 @@ def main():
     for name, p, want, says in boards:
         b = Board(work, p, name)
         try:
-            out = subprocess.run([MWR, "doctor", "--serial", b.pty, "--yes", "--no-hand-turn"],
+            out = subprocess.run([MWR, "doctor", "--serial", b.pty, "--yes", "--no-hand-turn", "--stale-ms", "1000"],
                                  capture_output=True, text=True, timeout=120, env=dict(os.environ, RUST_LOG="warn"))
         finally:
             b.stop()
