@@ -157,6 +157,12 @@ tick! {
     /// Cross-track error of the estimated pose from the run's path, mm.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     error_mm: Option<f64>,
+    /// The run's heading reference, degrees, counter-clockwise, 0 = facing world +y.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    ref_heading_deg: Option<f64>,
+    /// Heading error from that reference, degrees, counter-clockwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    heading_error_deg: Option<f64>,
     /// Velocity command of wheel 1 (45° pair velocity), mm/s.
     v1_mm_s: f64,
     /// Velocity command of wheel 2, mm/s.
@@ -200,6 +206,8 @@ impl Tick {
             ref_x_mm: None,
             ref_y_mm: None,
             error_mm: None,
+            ref_heading_deg: None,
+            heading_error_deg: None,
             v1_mm_s: 0.0,
             v2_mm_s: 0.0,
             v3_mm_s: 0.0,
@@ -247,6 +255,8 @@ mod tests {
             ref_x_mm: Some(-2.5),
             ref_y_mm: Some(3.0),
             error_mm: Some(0.1),
+            ref_heading_deg: Some(0.5),
+            heading_error_deg: Some(0.0),
             v1_mm_s: 10.0,
             v2_mm_s: -10.0,
             v3_mm_s: -10.0,

@@ -57,11 +57,11 @@ impl TickWork {
                 pos: Vec2::new(5.0, 20.0),
                 vel: Vec2::new(0.0, 20.0),
                 s_mm: 20.0,
-                at_end: false,
+                ..RefPoint::at(Vec2::ZERO, 0.0)
             },
             path: &self.path,
             progress,
-            heading_setpoint_rad: 0.0,
+            steering: false,
             linearizer: &self.lin,
             gains: Gains::default(),
         };

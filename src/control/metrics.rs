@@ -58,9 +58,25 @@ pub struct TrackingMetrics {
     /// How a completed run came to rest; absent unless completed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settled: Option<Settled>,
+    /// Integral of the absolute heading error from the heading reference,
+    /// degree·s, from the first tick the robot faced it (`docs/method.md` §4.6).
+    #[serde(default)]
+    pub heading_iae_deg_s: f64,
+    /// Largest heading error over that time, degrees.
+    #[serde(default)]
+    pub heading_max_error_deg: f64,
 }
 
 impl TrackingMetrics {
+    /// Adds one tick's heading error, degrees, held for `dt_s`.
+    pub fn add_heading(&mut self, e_deg: f64, dt_s: f64) {
+        if !(e_deg.is_finite() && dt_s.is_finite() && dt_s >= 0.0) {
+            return;
+        }
+        self.heading_iae_deg_s += e_deg.abs() * dt_s;
+        self.heading_max_error_deg = self.heading_max_error_deg.max(e_deg.abs());
+    }
+
     /// Adds one tick: error `e_mm` held for `dt_s`.
     pub fn add(&mut self, e_mm: f64, dt_s: f64) {
         if !(e_mm.is_finite() && dt_s.is_finite() && dt_s >= 0.0) {
@@ -102,6 +118,13 @@ pub struct MetricsJson {
     /// How a completed run came to rest; absent unless completed.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub settled: Option<Settled>,
+    /// Integral of the absolute heading error from the heading reference,
+    /// degree·s, from the first tick the robot faced it.
+    #[serde(default)]
+    pub heading_iae_deg_s: f64,
+    /// Largest heading error over that time, degrees.
+    #[serde(default)]
+    pub heading_max_error_deg: f64,
     /// Deprecated: the same as `iae_mm_s` (removed in mwr 0.3).
     #[schema(deprecated)]
     pub iae: f64,
@@ -120,6 +143,8 @@ impl From<TrackingMetrics> for MetricsJson {
             duration_s: m.duration_s,
             final_error_mm: m.final_error_mm,
             settled: m.settled,
+            heading_iae_deg_s: m.heading_iae_deg_s,
+            heading_max_error_deg: m.heading_max_error_deg,
             iae: m.iae_mm_s,
             ise: m.ise_mm2_s,
         }

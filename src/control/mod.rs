@@ -6,6 +6,9 @@
 //! - [`angle_gain`]: the LA-G map θ → pair gains (§4.1–4.3).
 //! - [`heading`]: heading P control with priority (§4.4).
 //! - [`path`], [`reference`]: what to track (§4.5, §5).
+//! - [`steering`]: where the robot faces along a path (§4.6).
+//! - [`spline`], [`profile`]: smooth paths and the speed they allow (§4.7–4.8).
+//! - [`route`]: a path as users give it (waypoints, smoothing, heading).
 //! - [`controller`]: `lag`, `ik`, `lag_plus` behind one trait.
 //! - [`metrics`]: IAE, ISE, max, RMS.
 //! - [`ending`]: how a run ends (arrival deadband, settled, stalled).
@@ -20,5 +23,9 @@ pub mod linearizer;
 pub mod localization;
 pub mod metrics;
 pub mod path;
+pub mod profile;
 pub mod reference;
+pub mod route;
 pub mod run;
+pub mod spline;
+pub mod steering;

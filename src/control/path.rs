@@ -3,6 +3,7 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::steering::{HeadingProfile, TANGENT_WINDOW_MM};
 use crate::geometry::Vec2;
 
 /// Most points a path may have.
@@ -34,6 +35,8 @@ pub struct Path {
     cum_mm: Vec<f64>,
     /// Bounding boxes of runs of [`CHUNK`] segments, for nearest-point search.
     chunks: Vec<(Vec2, Vec2)>,
+    /// Where the robot faces along it.
+    heading: HeadingProfile,
 }
 
 /// Segments per bounding box: the nearest-point search skips whole chunks
@@ -91,7 +94,37 @@ impl Path {
                 (lo, hi)
             })
             .collect();
-        Ok(Path { points: pts, cum_mm: cum, chunks })
+        Ok(Path { points: pts, cum_mm: cum, chunks, heading: HeadingProfile::Hold })
+    }
+
+    /// The same path, faced along as `heading` says.
+    pub fn with_heading(mut self, heading: HeadingProfile) -> Self {
+        self.heading = heading;
+        self
+    }
+
+    /// Where the robot faces along the path.
+    pub fn heading(&self) -> &HeadingProfile {
+        &self.heading
+    }
+
+    /// The heading reference at arc length `s_mm` and its change per mm,
+    /// rad/mm, for a run that started facing `start_rad`.
+    pub fn heading_at(&self, s_mm: f64, start_rad: f64) -> (f64, f64) {
+        self.heading.at(s_mm, |s| self.direction_at(s), start_rad)
+    }
+
+    /// Arc length of each vertex, mm.
+    pub fn vertex_s_mm(&self) -> &[f64] {
+        &self.cum_mm
+    }
+
+    /// Direction of travel at `s_mm`, smoothed over ±[`TANGENT_WINDOW_MM`]
+    /// (a polyline's own tangent steps at every vertex).
+    pub fn direction_at(&self, s_mm: f64) -> Vec2 {
+        let w = TANGENT_WINDOW_MM;
+        let d = self.point_at(s_mm + w) - self.point_at(s_mm - w);
+        if d.norm() > 1e-9 { d.scale(1.0 / d.norm()) } else { self.tangent_at(s_mm) }
     }
 
     /// The vertices.

@@ -19,9 +19,11 @@ use super::ending::{Ending, EndingConfig};
 use super::linearizer::Linearizer;
 use super::metrics::TrackingMetrics;
 use super::path::Path;
+use super::profile::{ProfileLimits, SpeedProfile};
 use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
-use crate::geometry::{Pose, Vec2};
-use crate::robot::WheelGeometry;
+use crate::geometry::{Pose, Vec2, wrap_deg_180};
+use crate::robot::{RobotDescription, WheelGeometry};
+
 
 /// How a run is driven: `POST /api/runs` takes these fields (each
 /// optional, the rest from `/api/config`), `/api/config` is this shape, and
@@ -176,6 +178,8 @@ pub struct RunTick {
     pub pwm: [i16; 4],
     /// Heading priority active.
     pub rotating: bool,
+    /// Heading error from the reference, degrees counter-clockwise.
+    pub heading_error_deg: f64,
 }
 
 /// A run in progress (or finished).
@@ -186,7 +190,9 @@ pub struct Run {
     reference: Reference,
     start_s: Option<f64>,
     last_s: f64,
-    heading_setpoint_rad: f64,
+    /// The heading metrics count from the first tick the robot faces its
+    /// reference (a path that starts facing elsewhere begins with a turn).
+    heading_aligned: bool,
     progress_s: f64,
     metrics: TrackingMetrics,
     ending: Ending,
@@ -195,12 +201,26 @@ pub struct Run {
 }
 
 impl Run {
-    /// A run of `path`, not yet started (the first tick starts it).
-    pub fn new(path: Arc<Path>, cfg: RunConfig, geometry: WheelGeometry) -> Self {
+    /// A run of `path` by the robot `robot` describes, not yet started
+    /// (the first tick starts it).
+    pub fn new(path: Arc<Path>, cfg: RunConfig, robot: &RobotDescription) -> Self {
+        let geometry = robot.geometry();
         let expected_s = match cfg.reference {
-            ReferenceKind::Ramp => path.length_mm() / cfg.speed_mm_s.max(1.0),
+            ReferenceKind::Ramp | ReferenceKind::Profile => path.length_mm() / cfg.speed_mm_s.max(1.0),
             ReferenceKind::Step => path.length_mm() / 10.0,
         };
+        let mut reference = Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm);
+        if cfg.reference == ReferenceKind::Profile {
+            let limits = ProfileLimits {
+                speed_mm_s: cfg.speed_mm_s,
+                accel_mm_s2: robot.motion.accel_mm_s2,
+                lateral_accel_mm_s2: robot.motion.lateral_accel_mm_s2,
+                v_max_mm_s: robot.v_max_mm_s,
+                lever_mm: geometry.lever_mm(),
+            };
+            let rate = |s: f64| path.heading_at(s, 0.0).1;
+            reference = reference.with_profile(SpeedProfile::new(&path, limits, rate));
+        }
         let ending = Ending::new(EndingConfig {
             tolerance_mm: cfg.tolerance_mm,
             settle_s: cfg.settle_s,
@@ -210,13 +230,13 @@ impl Run {
         });
         Self {
             controller: cfg.controller.build(geometry),
-            reference: Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm),
+            reference,
             ending,
             path,
             cfg,
             start_s: None,
             last_s: 0.0,
-            heading_setpoint_rad: 0.0,
+            heading_aligned: false,
             progress_s: 0.0,
             metrics: TrackingMetrics::default(),
             last_pos: Vec2::ZERO,
@@ -298,7 +318,6 @@ impl Run {
         battery_mv: Option<f64>,
     ) -> RunTick {
         let start = *self.start_s.get_or_insert_with(|| {
-            self.heading_setpoint_rad = pose.heading_rad;
             self.last_s = now_s;
             self.last_pos = pose.pos;
             now_s
@@ -307,14 +326,19 @@ impl Run {
         let dt = (now_s - self.last_s).max(0.0);
         self.last_s = now_s;
 
-        let target = self.reference.update(&self.path, t, pose.pos);
+        let target = self.reference.update(&self.path, t, pose);
         let error_mm = self.path.nearest(pose.pos).distance_mm;
+        let heading_error_deg = wrap_deg_180((target.heading_rad - pose.heading_rad).to_degrees());
         let progress = self.path.nearest_around(pose.pos, self.progress_s, 40.0);
         self.progress_s = progress.s_mm;
 
         let mut out = ControlOutput::default();
         if self.outcome.is_none() {
             self.metrics.add(error_mm, dt);
+            self.heading_aligned |= heading_error_deg.abs() <= ALIGNED_DEG;
+            if self.heading_aligned {
+                self.metrics.add_heading(heading_error_deg, dt);
+            }
             self.last_pos = pose.pos;
             let end = self.path.end();
             if self.ending.hold(pose.pos, end, target.at_end) {
@@ -326,7 +350,7 @@ impl Run {
                     target,
                     path: &self.path,
                     progress,
-                    heading_setpoint_rad: self.heading_setpoint_rad,
+                    steering: self.path.heading().steers(),
                     linearizer,
                     gains: self.cfg.gains(),
                 };
@@ -350,6 +374,11 @@ impl Run {
                 linearizer.pwm4(out.wheel_v_mm_s)
             },
             rotating: out.rotating,
+            heading_error_deg,
         }
     }
 }
+
+/// The heading counts as facing its reference within this, degrees (the
+/// heading priority's deadband entry).
+pub const ALIGNED_DEG: f64 = 1.0;

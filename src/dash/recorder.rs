@@ -276,6 +276,7 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64, dropped: u64) -> Result<Open, 
     };
     attach("robot.json", json(&r.robot))?;
     attach("path.json", json(&r.path.points()))?;
+    attach("heading.json", json(r.path.heading()))?;
     let calibration = CalibrationAttachment {
         name: r.calibration.clone(),
         v_max_mm_s: r.v_max_mm_s,

@@ -138,6 +138,10 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
         }
     }
     let (mut robot, mut path, mut run, mut calibration) = (None, None, None, None);
+    // Recordings made before paths could turn the robot have no
+    // heading.json: their paths held the heading. One that does not parse
+    // leaves the path unknown (replay then says which attachment is missing).
+    let mut heading = Some(crate::control::steering::HeadingProfile::Hold);
     for rec in mcap::read::LinearReader::new_with_options(bytes, mcap::read::Options::IgnoreEndMagic.into())?
         .map_while(Result::ok)
     {
@@ -146,9 +150,9 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
                 "robot.json" => robot = serde_json::from_slice(&data).ok(),
                 "path.json" => {
                     let points: Option<Vec<crate::geometry::Vec2>> = serde_json::from_slice(&data).ok();
-                    path =
-                        points.and_then(|p| crate::control::path::Path::new(p).ok()).map(std::sync::Arc::new);
+                    path = points.and_then(|p| crate::control::path::Path::new(p).ok());
                 }
+                "heading.json" => heading = serde_json::from_slice(&data).ok(),
                 "run.json" => run = serde_json::from_slice(&data).ok(),
                 "calibration.json" => calibration = serde_json::from_slice(&data).ok(),
                 _ => {}
@@ -156,6 +160,7 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
         }
     }
     let start = start.ok_or(ReplayError::NoStart)?;
+    let path = path.zip(heading).map(|(p, h)| std::sync::Arc::new(p.with_heading(h)));
     Ok(Recording {
         start,
         start_ns,

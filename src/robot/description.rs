@@ -118,6 +118,25 @@ impl Default for Wheels {
     }
 }
 
+/// How hard the robot may be driven along a path: the limits of the
+/// `profile` reference (`docs/method.md` §4.8).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct Motion {
+    /// Acceleration and braking along the path, mm/s². Default 40.
+    #[schema(minimum = 1.0, maximum = 10000.0)]
+    pub accel_mm_s2: f64,
+    /// Centripetal acceleration in curves, mm/s². Default 20.
+    #[schema(minimum = 1.0, maximum = 10000.0)]
+    pub lateral_accel_mm_s2: f64,
+}
+
+impl Default for Motion {
+    fn default() -> Self {
+        Self { accel_mm_s2: 40.0, lateral_accel_mm_s2: 20.0 }
+    }
+}
+
 /// How one wheel's motor is wired to the MCU.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
@@ -188,6 +207,8 @@ pub struct RobotDescription {
     pub motors: Motors,
     /// Mouse mounting.
     pub mice: Mice,
+    /// Acceleration limits of profiled paths.
+    pub motion: Motion,
 }
 
 impl Default for RobotDescription {
@@ -200,6 +221,7 @@ impl Default for RobotDescription {
             wheels: Wheels::default(),
             motors: Motors::default(),
             mice: Mice::default(),
+            motion: Motion::default(),
         }
     }
 }
@@ -214,7 +236,7 @@ pub const V_MAX_LIMIT_MM_S: f64 = 500.0;
 
 /// The bounds of a description's numbers, named as in `robot.toml` and
 /// `PUT /api/robot` (a test holds the OpenAPI schema to them).
-pub const ROBOT_BOUNDS: [Bound; 14] = [
+pub const ROBOT_BOUNDS: [Bound; 16] = [
     Bound::closed("mouse_spacing_mm", 10.0, 2000.0),
     Bound::closed("pwm_limit", 1.0, 255.0),
     Bound::closed("v_max_mm_s", 1.0, V_MAX_LIMIT_MM_S),
@@ -229,6 +251,8 @@ pub const ROBOT_BOUNDS: [Bound; 14] = [
     Bound::closed("mice.mouse1.counts_scale", 0.5, 2.0),
     Bound::closed("mice.mouse2.rotation_deg", -360.0, 360.0),
     Bound::closed("mice.mouse2.counts_scale", 0.5, 2.0),
+    Bound::closed("motion.accel_mm_s2", 1.0, 10000.0),
+    Bound::closed("motion.lateral_accel_mm_s2", 1.0, 10000.0),
 ];
 
 /// A robot description that cannot be used, naming the field.
@@ -285,7 +309,8 @@ impl RobotDescription {
         {
             return Err(DescriptionError::Name);
         }
-        let [spacing, pwm, v_max, wheelbase, track, diameter, channels @ .., r1, s1, r2, s2] = &ROBOT_BOUNDS;
+        let [spacing, pwm, v_max, wheelbase, track, diameter, channels @ .., r1, s1, r2, s2, accel, lateral] =
+            &ROBOT_BOUNDS;
         spacing.check(self.mouse_spacing_mm)?;
         pwm.check(self.pwm_limit as f64)?;
         v_max.check(self.v_max_mm_s)?;
@@ -309,6 +334,8 @@ impl RobotDescription {
             rotation.check(m.rotation_deg)?;
             scale.check(m.counts_scale)?;
         }
+        accel.check(self.motion.accel_mm_s2)?;
+        lateral.check(self.motion.lateral_accel_mm_s2)?;
         Ok(())
     }
 

@@ -170,7 +170,7 @@ impl Supervisor {
         self.job = Some(Job::Run {
             id: r.id,
             path_id: r.path_id,
-            run: Box::new(Run::new(r.path.clone(), r.cfg, self.cfg.robot.geometry())),
+            run: Box::new(Run::new(r.path.clone(), r.cfg, &self.cfg.robot)),
             first_seq: self.session.next_seq(),
             lost_at_start: self.session.stats().samples_lost,
             degraded: false,
@@ -420,6 +420,8 @@ impl Supervisor {
             ref_x_mm: k.map(|k| k.target.pos.x),
             ref_y_mm: k.map(|k| k.target.pos.y),
             error_mm: k.map(|k| k.error_mm),
+            ref_heading_deg: k.map(|k| crate::geometry::wrap_deg_180(k.target.heading_rad.to_degrees())),
+            heading_error_deg: k.map(|k| k.heading_error_deg),
             v1_mm_s,
             v2_mm_s,
             v3_mm_s,

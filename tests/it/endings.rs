@@ -49,7 +49,7 @@ fn on(
 fn nominal_s(preset: &Preset, cfg: &RunConfig) -> f64 {
     let len = preset.build().unwrap().length_mm();
     match cfg.reference {
-        ReferenceKind::Ramp => len / cfg.speed_mm_s,
+        ReferenceKind::Ramp | ReferenceKind::Profile => len / cfg.speed_mm_s,
         ReferenceKind::Step => len / 10.0,
     }
 }

@@ -26,9 +26,10 @@ impl Controller for Ik {
         let v_max = input.v_max();
         let e = input.target.pos - input.pose.pos;
         let v_world = e.scale(input.gains.pos_kp).clamped(v_max);
-        // head_kp·err is a 45° wheel velocity; its surface speed √2× that turns
-        // the robot at ω = √2·h / L.
-        let h = input.gains.head_kp * input.heading_error_deg();
+        // The rotation command is a 45° wheel velocity (P on the heading
+        // error plus the reference's turn rate); its surface speed √2× that
+        // turns the robot at ω = √2·h / L.
+        let h = input.rotation_command(self.geometry);
         let omega = SQRT_2 * h / self.geometry.lever_mm();
         let twist = Twist { v_mm_s: input.pose.to_robot(v_world), omega_rad_s: omega };
         let surface = self.geometry.inverse(twist);
@@ -55,10 +56,10 @@ mod tests {
         let input = ControlInput {
             dt_s: 0.015,
             pose: Pose::ORIGIN,
-            target: RefPoint { pos: Vec2::new(5.0, 0.0), vel: Vec2::ZERO, s_mm: 0.0, at_end: false },
+            target: RefPoint::at(Vec2::new(5.0, 0.0), 0.0),
             path: &path,
             progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
-            heading_setpoint_rad: 0.0,
+            steering: false,
             linearizer: &lin,
             gains: Gains::default(),
         };

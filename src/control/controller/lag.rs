@@ -7,31 +7,60 @@
 //! PosCO saturates at the linearizer's limit (37 mm/s): the gains' ratio is
 //! what sets the direction of motion, and clamping each pair separately
 //! would turn every long step into a 45° or axis-aligned dash.
+//!
+//! On a path that turns the robot (`steering`, §4.6) stopping to rotate at
+//! every degree would make it crawl, so the rotation command (P plus the
+//! reference's turn rate) is added to the pairs' translation — which LA-G
+//! still computes in the body frame, unchanged, within the wheel speed the
+//! rotation leaves — and the priority takes over only beyond
+//! [`STEERING_PRIORITY_DEG`]. A `hold` path is driven exactly as published.
 
 use super::{ControlInput, ControlOutput, Controller};
 use crate::control::angle_gain::{gains, theta_deg};
 use crate::control::heading::{HeadingPriority, rotation_wheels};
+use crate::robot::WheelGeometry;
+
+/// On a turning path, heading errors above this stop translation, degrees.
+pub const STEERING_PRIORITY_DEG: f64 = 5.0;
 
 /// LA-G with P position control and P heading control with priority.
 #[derive(Debug, Clone, Default)]
 pub struct Lag {
     heading: HeadingPriority,
+    geometry: WheelGeometry,
+}
+
+impl Lag {
+    /// With the described geometry (for a turning path's feed-forward).
+    pub fn new(geometry: WheelGeometry) -> Self {
+        Self { geometry, ..Self::default() }
+    }
 }
 
 impl Controller for Lag {
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let v_max = input.v_max();
         let err_deg = input.heading_error_deg();
-        let head_co = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
-        if self.heading.update(err_deg, head_co, input.v_min_all()) {
-            return ControlOutput { wheel_v_mm_s: rotation_wheels(head_co), rotating: true };
-        }
+        let (rot, budget) = if input.steering {
+            let h = input.rotation_command(self.geometry);
+            if err_deg.abs() > STEERING_PRIORITY_DEG {
+                return ControlOutput { wheel_v_mm_s: rotation_wheels(h), rotating: true };
+            }
+            (h, v_max - h.abs())
+        } else {
+            let head_co = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
+            if self.heading.update(err_deg, head_co, input.v_min_all()) {
+                return ControlOutput { wheel_v_mm_s: rotation_wheels(head_co), rotating: true };
+            }
+            (0.0, v_max)
+        };
         let robot = input.pose.pos;
         let target = input.target.pos;
         let g = gains(theta_deg(robot, target, input.pose.psi_deg()));
-        let pos_co = (input.gains.pos_kp * (robot - target).norm()).min(v_max);
+        let pos_co = (input.gains.pos_kp * (robot - target).norm()).min(budget.max(0.0));
         let (m14, m23) = (pos_co * g.g14, pos_co * g.g23);
-        ControlOutput { wheel_v_mm_s: [m14, m23, m23, m14], rotating: false }
+        let r = rotation_wheels(rot);
+        ControlOutput { wheel_v_mm_s: [m14 + r[0], m23 + r[1], m23 + r[2], m14 + r[3]], rotating: false }
     }
 }
 
@@ -49,10 +78,10 @@ mod tests {
         ControlInput {
             dt_s: 0.015,
             pose,
-            target: RefPoint { pos: target, vel: Vec2::ZERO, s_mm: 0.0, at_end: false },
+            target: RefPoint::at(target, pose.heading_rad),
             path,
             progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
-            heading_setpoint_rad: pose.heading_rad,
+            steering: false,
             linearizer: lin,
             gains: Gains::default(),
         }
@@ -76,7 +105,7 @@ mod tests {
         let lin = Linearizer::paper();
         let pose = Pose { pos: Vec2::ZERO, heading_rad: 0.0 };
         let mut inp = input(&path, &lin, pose, Vec2::new(0.0, 50.0));
-        inp.heading_setpoint_rad = 5f64.to_radians();
+        inp.target.heading_rad = 5f64.to_radians();
         let out = Lag::default().update(&inp);
         assert!(out.rotating);
         assert_eq!(out.wheel_v_mm_s, [5.0, -5.0, 5.0, -5.0]);

@@ -23,7 +23,8 @@
 //!    correction back onto the path.
 //! 5. **Blended heading control**: the rotation command is added to the
 //!    translation (the wheels can do both); exclusive priority only for large
-//!    errors.
+//!    errors. On a turning path the command carries the feed-forward of the
+//!    reference's turn rate (§4.6), through the described lever.
 //! 6. **Dead-zone compensation**: a wheel command between a small threshold
 //!    and the actuation's dead-zone speed is raised to that speed, so small
 //!    corrections and small pair differences actually move the motors.
@@ -40,7 +41,7 @@ use serde::{Deserialize, Serialize};
 use super::{ControlInput, ControlOutput, Controller};
 use crate::control::heading::rotation_wheels;
 use crate::geometry::Vec2;
-use crate::robot::{Actuation, Pair};
+use crate::robot::{Actuation, Pair, WheelGeometry};
 
 /// Tuning of `lag_plus` beyond the two paper gains.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -86,15 +87,16 @@ impl Default for LagPlusConfig {
 #[derive(Debug, Clone, Default)]
 pub struct LagPlus {
     cfg: LagPlusConfig,
+    geometry: WheelGeometry,
     ct_integral_mm_s: f64,
     end_integral_mm_s: Vec2,
     last_saturated: bool,
 }
 
 impl LagPlus {
-    /// With a custom configuration.
-    pub fn new(cfg: LagPlusConfig) -> Self {
-        Self { cfg, ..Self::default() }
+    /// With a configuration and the described geometry.
+    pub fn new(cfg: LagPlusConfig, geometry: WheelGeometry) -> Self {
+        Self { cfg, geometry, ..Self::default() }
     }
 }
 
@@ -103,7 +105,7 @@ impl Controller for LagPlus {
         let c = self.cfg;
         let v_max = input.v_max();
         let err_deg = input.heading_error_deg();
-        let h = (input.gains.head_kp * err_deg).clamp(-v_max, v_max);
+        let h = input.rotation_command(self.geometry);
         if err_deg.abs() > c.heading_priority_deg {
             return ControlOutput { wheel_v_mm_s: rotation_wheels(h), rotating: true };
         }

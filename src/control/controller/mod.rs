@@ -66,12 +66,14 @@ impl ControllerKind {
         Self::ALL.into_iter().find(|k| k.name() == s)
     }
 
-    /// A fresh controller of this kind. `geometry` is used by `ik` only.
+    /// A fresh controller of this kind. `geometry` (the description's) is
+    /// `ik`'s kinematics; `lag` and `lag_plus` use it only for the
+    /// feed-forward of a turning path's rotation.
     pub fn build(self, geometry: WheelGeometry) -> Box<dyn Controller> {
         match self {
-            ControllerKind::Lag => Box::new(lag::Lag::default()),
+            ControllerKind::Lag => Box::new(lag::Lag::new(geometry)),
             ControllerKind::Ik => Box::new(ik::Ik::new(geometry)),
-            ControllerKind::LagPlus => Box::new(lag_plus::LagPlus::default()),
+            ControllerKind::LagPlus => Box::new(lag_plus::LagPlus::new(lag_plus::LagPlusConfig::default(), geometry)),
         }
     }
 }
@@ -106,8 +108,9 @@ pub struct ControlInput<'a> {
     /// The robot's projection onto the path (local search, so it follows
     /// progress through self-crossings).
     pub progress: Nearest,
-    /// Heading to hold, radians (counter-clockwise).
-    pub heading_setpoint_rad: f64,
+    /// The path's heading changes along it (not `hold`): controllers turn
+    /// while they translate instead of stopping to turn.
+    pub steering: bool,
     /// The run's linearizer (its limit and dead zones).
     pub linearizer: &'a Linearizer,
     /// Gains.
@@ -115,9 +118,20 @@ pub struct ControlInput<'a> {
 }
 
 impl ControlInput<'_> {
-    /// Heading error, degrees, counter-clockwise positive, in [−180°, 180°).
+    /// Heading error from the reference, degrees, counter-clockwise
+    /// positive, in [−180°, 180°).
     pub fn heading_error_deg(&self) -> f64 {
-        wrap_deg_180((self.heading_setpoint_rad - self.pose.heading_rad).to_degrees())
+        wrap_deg_180((self.target.heading_rad - self.pose.heading_rad).to_degrees())
+    }
+
+    /// The rotation command (45° wheel mm/s, counter-clockwise positive):
+    /// P on the heading error plus the feed-forward of the reference's turn
+    /// rate, ω·L/√2 with the lever L of the described geometry, within the
+    /// wheel limit (`docs/method.md` §4.6).
+    pub fn rotation_command(&self, geometry: WheelGeometry) -> f64 {
+        let ff = self.target.heading_rate_rad_s * geometry.lever_mm() / crate::robot::SQRT_2;
+        let v_max = self.v_max();
+        (self.gains.head_kp * self.heading_error_deg() + ff).clamp(-v_max, v_max)
     }
 
     /// Largest wheel command, mm/s.

@@ -248,6 +248,7 @@ mod tests {
                     ("MotorWiring", "motors.wheel4."),
                     ("MouseMount", "mice.mouse1."),
                     ("MouseMount", "mice.mouse2."),
+                    ("Motion", "motion."),
                 ],
                 &ROBOT_BOUNDS,
                 robot,

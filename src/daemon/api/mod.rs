@@ -82,6 +82,7 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(status::status))
         .routes(routes!(status::metrics))
         .routes(routes!(paths::list, paths::create))
+        .routes(routes!(paths::preview))
         .routes(routes!(paths::get_one, paths::delete))
         .routes(routes!(runs::list, runs::create))
         .routes(routes!(runs::get_one))

@@ -1,4 +1,4 @@
-//! `/api/paths`: upload, list, fetch, delete.
+//! `/api/paths`: upload, preview, list, fetch, delete.
 
 use axum::Json;
 use axum::extract::State;
@@ -9,6 +9,7 @@ use utoipa::ToSchema;
 use super::extract::{ApiPath, RawBody, check_name, parse_json};
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::path::{MAX_POINTS, Path, Preset};
+use crate::control::route::{HeadingSpec, Shape, heading_marks};
 use crate::daemon::storage::{self, PathRecord, StorageMsg};
 use crate::geometry::Vec2;
 
@@ -27,6 +28,13 @@ pub struct PointsPath {
     /// all coincide is a target to drive to.
     #[schema(min_items = 1, max_items = 100000)]
     pub points: Vec<Coord>,
+    /// Follow a smooth curve through the points (centripetal Catmull-Rom)
+    /// instead of straight segments. Default false.
+    #[serde(default)]
+    pub smooth: bool,
+    /// Where the robot faces. Default `{"mode": "hold"}`.
+    #[serde(default)]
+    pub heading: HeadingSpec,
 }
 
 /// One vertex, `[x_mm, y_mm]`.
@@ -61,6 +69,10 @@ pub struct PresetPath {
     pub name: String,
     /// The shape.
     pub preset: Preset,
+    /// Where the robot faces (`hold` or `tangent`; a preset has no
+    /// waypoints). Default `{"mode": "hold"}`.
+    #[serde(default)]
+    pub heading: HeadingSpec,
 }
 
 /// `POST /api/paths`: either `points` or a `preset`. (Documentation only:
@@ -84,6 +96,22 @@ pub struct PathCreated {
     pub length_mm: f64,
 }
 
+/// `200` of `POST /api/paths/preview`: what a path would be, not stored.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct PathPreview {
+    /// Its length, mm.
+    pub length_mm: f64,
+    /// What the robot would follow `[x_mm, y_mm]`: the sampled curve of a
+    /// smooth path, the polyline otherwise.
+    pub curve: Vec<[f64; 2]>,
+    /// The heading reference `[x_mm, y_mm, heading_deg]` every 25 mm
+    /// (empty for `hold`).
+    pub heading_marks: Vec<[f64; 3]>,
+}
+
+/// Spacing of the heading marks, mm.
+const MARK_EVERY_MM: f64 = 25.0;
+
 /// `GET /api/paths`.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct PathList {
@@ -91,11 +119,21 @@ pub struct PathList {
     pub paths: Vec<PathRecord>,
 }
 
+/// A path as the body gives it: its name, the points storage keeps, the
+/// built path, the preset and how the points are built.
+struct Built {
+    name: String,
+    points: Vec<Vec2>,
+    path: Path,
+    preset: Option<Preset>,
+    shape: Shape,
+}
+
 /// Which of the two shapes a body holds, decided by its keys so that the
 /// error names the field at fault rather than "no variant matched".
-fn build(body: &[u8]) -> ApiResult<(String, Path, Option<Preset>)> {
+fn build(body: &[u8]) -> ApiResult<Built> {
     let keys: serde_json::Map<String, serde_json::Value> = parse_json(body)?;
-    let (path, name, preset) = match (keys.contains_key("points"), keys.contains_key("preset")) {
+    let path = match (keys.contains_key("points"), keys.contains_key("preset")) {
         (true, true) => return Err(ApiError::invalid("give either `points` or `preset`, not both")),
         (false, false) => return Err(ApiError::invalid("give `points` ([[x_mm, y_mm], …]) or a `preset`")),
         (true, false) => {
@@ -114,18 +152,22 @@ fn build(body: &[u8]) -> ApiResult<(String, Path, Option<Preset>)> {
                     "field `points[{i}]` must hold finite coordinates within ±{MAX_COORD_MM} mm"
                 )));
             }
-            let pts = p.points.iter().map(|q| Vec2::new(q.0[0], q.0[1])).collect();
-            let path = Path::new(pts).map_err(|e| ApiError::invalid(format!("field `points`: {e}")))?;
-            (path, p.name, None)
+            let pts: Vec<Vec2> = p.points.iter().map(|q| Vec2::new(q.0[0], q.0[1])).collect();
+            let shape = Shape { smooth: p.smooth, heading: p.heading };
+            let path = shape.build(&pts).map_err(|e| ApiError::invalid(format!("field `points`: {e}")))?;
+            Built { name: p.name, points: pts, path, preset: None, shape }
         }
         (false, true) => {
             let p: PresetPath = parse_json(body)?;
             check_name("name", &p.name)?;
-            let path = p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
-            (path, p.name, Some(p.preset))
+            let generated = p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
+            let points = generated.points().to_vec();
+            let shape = Shape { smooth: false, heading: p.heading };
+            let path = shape.build(&points).map_err(|e| ApiError::invalid(format!("field `heading`: {e}")))?;
+            Built { name: p.name, points, path, preset: Some(p.preset), shape }
         }
     };
-    Ok((name, path, preset))
+    Ok(path)
 }
 
 /// Store a path.
@@ -139,12 +181,37 @@ pub async fn create(
     State(state): State<Shared>,
     RawBody(body): RawBody,
 ) -> ApiResult<(StatusCode, Json<PathCreated>)> {
-    let (name, path, preset) = build(&body)?;
-    let points: Vec<[f64; 2]> = path.points().iter().map(|p| [p.x, p.y]).collect();
+    let Built { name, points, path, preset, shape } = build(&body)?;
+    let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
     let preset = preset.map(|p| serde_json::to_string(&p).unwrap_or_default());
+    let shape = serde_json::to_string(&shape).unwrap_or_default();
     let length_mm = path.length_mm();
-    let id = state.db.ask(|reply| StorageMsg::SavePath { name, points, preset, length_mm, reply }).await?;
+    let id =
+        state.db.ask(|reply| StorageMsg::SavePath { name, points, preset, shape, length_mm, reply }).await?;
     Ok((StatusCode::CREATED, Json(PathCreated { id, length_mm })))
+}
+
+/// What a path would be — its curve and heading reference — without storing it.
+#[utoipa::path(post, path = "/api/paths/preview", tag = "paths", operation_id = "preview_path",
+    request_body(content = inline(NewPath), description = "the body `POST /api/paths` takes"),
+    responses((status = 200, description = "the path as it would be driven", body = PathPreview),
+              (status = 400, description = "not a path", body = ErrorBody)))]
+pub async fn preview(RawBody(body): RawBody) -> ApiResult<Json<PathPreview>> {
+    Ok(Json(preview_of(&build(&body)?.path)))
+}
+
+fn preview_of(path: &Path) -> PathPreview {
+    PathPreview {
+        length_mm: path.length_mm(),
+        curve: path.points().iter().map(|p| [p.x, p.y]).collect(),
+        heading_marks: heading_marks(path, MARK_EVERY_MM),
+    }
+}
+
+/// Rebuilds a stored path as it was uploaded (runs drive this).
+pub fn rebuild(record: &PathRecord) -> Result<Path, crate::control::path::PathError> {
+    let pts: Vec<Vec2> = record.points.iter().flatten().map(|p| Vec2::new(p[0], p[1])).collect();
+    Shape { smooth: record.smooth, heading: record.heading.clone() }.build(&pts)
 }
 
 /// List paths (without their points).
@@ -161,7 +228,13 @@ pub async fn list(State(state): State<Shared>) -> ApiResult<Json<PathList>> {
               (status = 404, description = "no such path", body = ErrorBody)))]
 pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<PathRecord>> {
     match state.db.read(move |c| storage::get_path(c, id)).await? {
-        Some(p) => Ok(Json(p)),
+        Some(mut p) => {
+            if let Ok(path) = rebuild(&p) {
+                let v = preview_of(&path);
+                (p.curve, p.heading_marks) = (Some(v.curve), Some(v.heading_marks));
+            }
+            Ok(Json(p))
+        }
         None => Err(ApiError::not_found(format!("no path {id}"))),
     }
 }

@@ -112,13 +112,14 @@ pub async fn options() -> Json<Options> {
             },
         })
         .collect();
-    let references = [ReferenceKind::Ramp, ReferenceKind::Step]
+    let references = [ReferenceKind::Ramp, ReferenceKind::Profile, ReferenceKind::Step]
         .into_iter()
         .map(|k| Choice {
             name: k,
             label: match k {
                 ReferenceKind::Ramp => "ramp (moving target)",
                 ReferenceKind::Step => "step (end point)",
+                ReferenceKind::Profile => "profile (speed the robot allows)",
             },
         })
         .collect();

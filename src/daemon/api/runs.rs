@@ -13,11 +13,9 @@ use super::extract::{ApiPath, ApiQuery, Empty, JsonBody};
 use super::status::loop_status;
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::ControllerKind;
-use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::daemon::storage::{self, RunRecord, StorageMsg};
-use crate::geometry::Vec2;
 use crate::status::Tuning;
 use crate::supervisor::{Command, RunStart};
 use crate::telemetry::{ColumnValue, Tick};
@@ -159,11 +157,9 @@ pub async fn create(
         .read(move |c| storage::get_path(c, path_id))
         .await?
         .ok_or_else(|| ApiError::not_found(format!("field `path_id`: no path {path_id}")))?;
-    let pts = record.points.unwrap_or_default().into_iter().map(|p| Vec2::new(p[0], p[1])).collect();
-    let path =
-        Arc::new(Path::new(pts).map_err(|e| {
-            ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
-        })?);
+    let path = Arc::new(super::paths::rebuild(&record).map_err(|e| {
+        ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
+    })?);
     let calibration = status.status.calibration.name.clone();
     let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
     let started =

@@ -102,9 +102,22 @@ pub struct PathRecord {
     pub n_points: usize,
     /// The preset it was generated from, if any.
     pub preset: Option<crate::control::path::Preset>,
-    /// Vertices `[x_mm, y_mm]` (only when asked for one path).
+    /// A curve through the points (centripetal Catmull-Rom), not straight segments.
+    pub smooth: bool,
+    /// Where the robot faces along it.
+    pub heading: crate::control::route::HeadingSpec,
+    /// Vertices `[x_mm, y_mm]` (only when asked for one path): the
+    /// waypoints of a smooth path, the polyline otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub points: Option<Vec<[f64; 2]>>,
+    /// What the robot follows (only when asked for one path): the sampled
+    /// curve of a smooth path, the polyline otherwise.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub curve: Option<Vec<[f64; 2]>>,
+    /// The heading reference `[x_mm, y_mm, heading_deg]` every 25 mm (only
+    /// when asked for one path; empty for `hold`).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub heading_marks: Option<Vec<[f64; 3]>>,
 }
 
 /// A stored calibration.
@@ -160,6 +173,8 @@ pub enum StorageMsg {
         points: Vec<[f64; 2]>,
         /// Preset JSON, if generated.
         preset: Option<String>,
+        /// How it is built from its points ([`crate::control::route::Shape`] JSON).
+        shape: String,
         /// Length.
         length_mm: f64,
         /// Answer.
@@ -394,7 +409,7 @@ fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result
     conn.execute(
         "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
                max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
-               final_error_mm = ?12, settled = ?13
+               final_error_mm = ?12, settled = ?13, heading_iae_deg_s = ?14, heading_max_error_deg = ?15
              WHERE id = ?1",
         params![
             id,
@@ -409,7 +424,9 @@ fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result
             samples_lost as i64,
             degraded,
             m.final_error_mm,
-            m.settled
+            m.settled,
+            m.heading_iae_deg_s,
+            m.heading_max_error_deg
         ],
     )
 }
@@ -443,13 +460,13 @@ fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: 
                 unfinished.push((msg, now));
             }
         },
-        StorageMsg::SavePath { name, points, preset, length_mm, reply } => {
+        StorageMsg::SavePath { name, points, preset, shape, length_mm, reply } => {
             let pts = serde_json::to_string(&points).unwrap_or_else(|_| "[]".into());
             let r = conn
                 .execute(
-                    "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
-                    params![name, now, pts, preset, length_mm, points.len() as i64],
+                    "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points, shape)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
+                    params![name, now, pts, preset, length_mm, points.len() as i64, shape],
                 )
                 .map(|_| conn.last_insert_rowid())
                 .map_err(StorageError::from);

@@ -27,7 +27,7 @@ pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
     iae_mm_s, ise_mm2_s, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
-    final_error_mm, settled FROM runs";
+    final_error_mm, settled, heading_iae_deg_s, heading_max_error_deg FROM runs";
 
 /// A JSON column, parsed: a value that does not parse is an error naming
 /// the column, never silently replaced by a default.
@@ -58,6 +58,8 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
             duration_s: r.get("duration_s")?,
             final_error_mm: r.get("final_error_mm")?,
             settled: r.get("settled")?,
+            heading_iae_deg_s: r.get("heading_iae_deg_s")?,
+            heading_max_error_deg: r.get("heading_max_error_deg")?,
         }
         .into(),
         calibration: r.get("calibration")?,
@@ -100,14 +102,14 @@ fn bad_column(i: usize) -> rusqlite::Error {
 /// All paths (without their points).
 pub fn list_paths(conn: &Connection) -> rusqlite::Result<Vec<PathRecord>> {
     let mut st =
-        conn.prepare("SELECT id, name, created_at, length_mm, n_points, preset FROM paths ORDER BY id")?;
+        conn.prepare("SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths ORDER BY id")?;
     st.query_map([], |r| path_row(r, None))?.collect()
 }
 
 /// One path with its points.
 pub fn get_path(conn: &Connection, id: i64) -> rusqlite::Result<Option<PathRecord>> {
     conn.query_row(
-        "SELECT id, name, created_at, length_mm, n_points, preset, points FROM paths WHERE id = ?1",
+        "SELECT id, name, created_at, length_mm, n_points, preset, shape, points FROM paths WHERE id = ?1",
         params![id],
         |r| path_row(r, Some(json_column(r, "points")?)),
     )
@@ -119,6 +121,11 @@ fn path_row(r: &rusqlite::Row<'_>, points: Option<Vec<[f64; 2]>>) -> rusqlite::R
         Some(_) => Some(json_column(r, "preset")?),
         None => None,
     };
+    // Paths stored before shapes existed are polylines that hold their heading.
+    let shape: crate::control::route::Shape = match r.get::<_, Option<String>>("shape")? {
+        Some(_) => json_column(r, "shape")?,
+        None => Default::default(),
+    };
     Ok(PathRecord {
         id: r.get("id")?,
         name: r.get("name")?,
@@ -126,7 +133,11 @@ fn path_row(r: &rusqlite::Row<'_>, points: Option<Vec<[f64; 2]>>) -> rusqlite::R
         length_mm: r.get("length_mm")?,
         n_points: r.get::<_, i64>("n_points")? as usize,
         preset,
+        smooth: shape.smooth,
+        heading: shape.heading,
         points,
+        curve: None,
+        heading_marks: None,
     })
 }
 
@@ -215,7 +226,7 @@ mod tests {
         let id = conn.last_insert_rowid();
         conn.execute("UPDATE paths SET points = '[[0, 0], [1' WHERE id = ?1", [id]).unwrap();
         let err = get_path(&conn, id).expect_err("damaged points must not read as a path");
-        assert!(matches!(err, rusqlite::Error::FromSqlConversionFailure(6, ..)), "{err}");
+        assert!(matches!(err, rusqlite::Error::FromSqlConversionFailure(7, ..)), "{err}");
         conn.execute("UPDATE paths SET points = '[]', preset = '{\"kind\":' WHERE id = ?1", [id]).unwrap();
         assert!(list_paths(&conn).is_err(), "a damaged preset must not read as none");
         // Opening again is a no-op.

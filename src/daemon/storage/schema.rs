@@ -120,6 +120,16 @@ const MIGRATIONS: &[M<'static>] = &[
          INSERT INTO calibrations SELECT * FROM calibrations_v6;
          DROP TABLE calibrations_v6;",
     ),
+    // 8: paths that turn the robot and smooth curves: a path keeps its
+    // waypoints in `points` and how to build it (smoothing, heading) in
+    // `shape`; runs score the heading, ticks carry its reference.
+    M::up(
+        "ALTER TABLE paths ADD COLUMN shape TEXT;
+         ALTER TABLE runs ADD COLUMN heading_iae_deg_s REAL NOT NULL DEFAULT 0;
+         ALTER TABLE runs ADD COLUMN heading_max_error_deg REAL NOT NULL DEFAULT 0;
+         ALTER TABLE telemetry ADD COLUMN ref_heading_deg REAL;
+         ALTER TABLE telemetry ADD COLUMN heading_error_deg REAL;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.
