@@ -55,6 +55,10 @@ pub struct TracePoint {
     pub true_error_mm: f64,
     /// Commanded PWM.
     pub pwm: [i16; 4],
+    /// True heading, degrees counter-clockwise.
+    pub true_heading_deg: f64,
+    /// Heading reference, degrees counter-clockwise (absent without a run).
+    pub ref_heading_deg: Option<f64>,
 }
 
 /// How a trial went.
@@ -110,6 +114,7 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
     let mut last_t: Option<f64> = None;
     let mut last_pos = Vec2::ZERO;
     let mut distance = 0.0;
+    let mut aligned = false;
     let path = trial.path.clone();
     let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run };
     let end = h.run(start, TRIAL_LIMIT_S, |rec| {
@@ -119,6 +124,12 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
         let dt = last_t.map_or(0.0, |t| t_s - t);
         last_t = Some(t_s);
         truth_m.add(true_err, dt);
+        // The true heading error counts from where the run's own does: the
+        // first tick the estimate faced its reference.
+        aligned |= r.heading_error_deg.is_some_and(|e| e.abs() <= crate::control::run::ALIGNED_DEG);
+        if let (true, Some(h)) = (aligned, r.ref_heading_deg) {
+            truth_m.add_heading(crate::geometry::wrap_deg_180(h - rec.truth.pose.heading_deg()), dt);
+        }
         distance += (rec.truth.pose.pos - last_pos).norm();
         last_pos = rec.truth.pose.pos;
         if trial.keep_trace {
@@ -132,6 +143,8 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
                 est_error_mm: r.error_mm.unwrap_or_default(),
                 true_error_mm: true_err,
                 pwm: r.pwm(),
+                true_heading_deg: rec.truth.pose.heading_deg(),
+                ref_heading_deg: r.ref_heading_deg,
             });
         }
     })?;

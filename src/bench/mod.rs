@@ -2,11 +2,13 @@
 //! and the performance figures.
 //!
 //! - [`paper`]: the suite on the lockstep twin.
+//! - [`extended`]: paths as users draw them, and the geometry claim.
 //! - [`findings`]: the paper's findings beside the twin's figures.
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
 //! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
+pub mod extended;
 pub mod findings;
 pub mod paper;
 pub mod perf;

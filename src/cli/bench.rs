@@ -66,6 +66,19 @@ pub struct PaperArgs {
     /// real ones do) or `ideal` (exactly the paper's curves).
     #[arg(long, value_enum, default_value_t = TwinPreset::Realistic)]
     twin_preset: TwinPreset,
+    /// `paper` (the paper's 34 paths) or `extended` (turning, smooth and
+    /// profiled paths, and the geometry claim).
+    #[arg(long, value_enum, default_value_t = Suite::Paper)]
+    suite: Suite,
+}
+
+/// Which suite `mwr bench paper` runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Suite {
+    /// The paper's experiments.
+    Paper,
+    /// Paths as users draw them (`mwr::bench::extended`).
+    Extended,
 }
 
 /// Arguments of `mwr bench perf`.
@@ -148,6 +161,9 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
         PaperOptions { repeats: a.repeats, seed: a.seed, controllers, twin, ..PaperOptions::default() };
     if let Some(t) = a.threads {
         opts.threads = t.max(1);
+    }
+    if a.suite == Suite::Extended {
+        return super::bench_extended::run(&opts, &lin, &a.out);
     }
     let bar = ProgressBar::new(1);
     bar.set_style(

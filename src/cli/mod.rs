@@ -1,6 +1,7 @@
 //! Subcommands of `mwr`.
 
 mod bench;
+mod bench_extended;
 mod calibrate;
 mod doctor;
 mod live;

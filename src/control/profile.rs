@@ -5,7 +5,8 @@
 //! The limit is computed once per run at the path's vertices: the cruise
 //! speed, √(a_lat/κ) where the path bends, and v_max/(1 + |ψ'|·L/√2) where
 //! the heading turns (a rotation at ψ'·v takes ψ'·v·L/√2 of each wheel's
-//! speed). A vertex that turns more than [`CORNER_DEG`] is a corner: the
+//! speed; [`FEEDBACK_SHARE`] of v_max is shared out, the rest is left to
+//! the feedback). A vertex that turns more than [`CORNER_DEG`] is a corner: the
 //! robot stops there. A forward and a backward pass then bound v² to grow
 //! by at most 2·a per mm, so v² is linear in s between vertices — a
 //! trapezoid on a straight line, the curve's envelope elsewhere.
@@ -16,6 +17,10 @@ use crate::robot::SQRT_2;
 
 /// A vertex that turns the path more than this is a corner to stop at, degrees.
 pub const CORNER_DEG: f64 = 15.0;
+
+/// Share of the wheel limit the reference may use for translation and
+/// turn together: the rest is left to the feedback that corrects errors.
+pub const FEEDBACK_SHARE: f64 = 0.75;
 
 /// Vertices on each side whose curvature also bounds a vertex's speed.
 const NEIGHBOURS: usize = 3;
@@ -90,7 +95,8 @@ impl SpeedProfile {
             s.push(vs[i]);
             v.push(at_vertex(i));
         }
-        let turn_limit = |s: f64| limits.v_max_mm_s / (1.0 + heading_rate(s).abs() * limits.lever_mm / SQRT_2);
+        let turn_limit =
+            |s: f64| FEEDBACK_SHARE * limits.v_max_mm_s / (1.0 + heading_rate(s).abs() * limits.lever_mm / SQRT_2);
         for (v, s) in v.iter_mut().zip(&s) {
             *v = v.min(turn_limit(*s));
         }
@@ -183,7 +189,7 @@ mod tests {
         let line = Path::new(vec![Vec2::ZERO, Vec2::new(1000.0, 0.0)]).unwrap();
         let turning = SpeedProfile::new(&line, limits(), |_| 0.01);
         let v = turning.speed_at(500.0);
-        assert!((v - 37.0 / (1.0 + 1.5 / SQRT_2)).abs() < 1e-9, "wheel speed left by the turn: {v}");
+        assert!((v - FEEDBACK_SHARE * 37.0 / (1.0 + 1.5 / SQRT_2)).abs() < 1e-9, "wheel speed left by the turn: {v}");
     }
 
     #[test]
