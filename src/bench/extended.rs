@@ -122,6 +122,10 @@ pub struct ExtendedRun {
     pub corner_error_deg: Option<f64>,
     /// Run duration, s.
     pub duration_s: f64,
+    /// How far from the end the run ended, by the estimate (what the run
+    /// judged arrival on), mm.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub final_error_mm: Option<f64>,
 }
 
 /// The description of `twin`'s build with its geometry scaled by `g`.
@@ -161,6 +165,7 @@ pub fn one(
         heading_iae_deg_s: 0.0,
         corner_error_deg: None,
         duration_s: 0.0,
+        final_error_mm: None,
     };
     match run_trial(&trial, lin) {
         Ok(r) => {
@@ -184,6 +189,7 @@ pub fn one(
                 heading_iae_deg_s: r.truth.heading_iae_deg_s,
                 corner_error_deg,
                 duration_s: r.truth.duration_s,
+                final_error_mm: r.est.final_error_mm,
                 ..base
             }
         }

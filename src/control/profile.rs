@@ -25,8 +25,11 @@ pub const FEEDBACK_SHARE: f64 = 0.75;
 /// Vertices on each side whose curvature also bounds a vertex's speed.
 const NEIGHBOURS: usize = 3;
 
-/// Largest spacing of the profile's knots, mm.
+/// Largest spacing of the profile's knots, mm (longer paths: see [`MAX_KNOTS`]).
 const GRID_MM: f64 = 2.0;
+
+/// Knots the grid adds at most, besides the path's vertices.
+const MAX_KNOTS: f64 = 200_000.0;
 
 /// The limits a profile respects.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -83,10 +86,11 @@ impl SpeedProfile {
         };
         // A grid of at most GRID_MM between knots, so that a long segment
         // can hold the ramps of its trapezoid.
+        let grid = GRID_MM.max(path.length_mm() / MAX_KNOTS);
         let (mut s, mut v) = (Vec::with_capacity(n), Vec::with_capacity(n));
         for i in 0..n {
             if i > 0 {
-                let steps = ((vs[i] - vs[i - 1]) / GRID_MM).ceil().max(1.0) as usize;
+                let steps = ((vs[i] - vs[i - 1]) / grid).ceil().max(1.0) as usize;
                 for k in 1..steps {
                     s.push(vs[i - 1] + (vs[i] - vs[i - 1]) * k as f64 / steps as f64);
                     v.push(cruise);

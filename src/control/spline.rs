@@ -12,8 +12,9 @@ use crate::geometry::Vec2;
 /// Target spacing of the samples, mm: as fine as the preset shapes.
 pub const SAMPLE_MM: f64 = 1.0;
 
-/// Most samples per segment (a 100 m leg is not sampled at 1 mm).
-const MAX_PER_SEGMENT: usize = 2000;
+/// Most samples of a whole curve: a path's own limit, so that a long
+/// route is sampled more coarsely rather than refused.
+const MAX_SAMPLES: usize = super::path::MAX_POINTS;
 
 /// Samples the curve through `waypoints` (consecutive duplicates dropped
 /// first); returns the samples and the index of each kept waypoint among
@@ -41,12 +42,15 @@ pub fn catmull_rom(waypoints: &[Vec2]) -> (Vec<Vec2>, Vec<usize>) {
             w[i as usize]
         }
     };
+    let chords: f64 = w.windows(2).map(|s| (s[1] - s[0]).norm()).sum();
+    let budget = MAX_SAMPLES.saturating_sub(2 * n).max(n);
+    let spacing = SAMPLE_MM.max(chords / budget as f64);
     let mut out = vec![w[0]];
     let mut at = vec![0usize];
     for seg in 0..n - 1 {
         let i = seg as isize;
         let (p0, p1, p2, p3) = (ext(i - 1), ext(i), ext(i + 1), ext(i + 2));
-        let steps = (((p2 - p1).norm() / SAMPLE_MM).ceil() as usize).clamp(1, MAX_PER_SEGMENT);
+        let steps = (((p2 - p1).norm() / spacing).ceil() as usize).max(1);
         for k in 1..=steps {
             out.push(if k == steps { p2 } else { point(p0, p1, p2, p3, k as f64 / steps as f64) });
         }
@@ -99,6 +103,14 @@ mod tests {
             .fold(0.0, f64::max);
         assert!(turn < 5.0, "{turn}°");
         assert_eq!(idx, vec![0, 100, 200]);
+    }
+
+    #[test]
+    fn a_long_route_is_sampled_within_a_paths_limit() {
+        let wp: Vec<Vec2> = (0..1000).map(|i| Vec2::new(i as f64 * 1000.0, (i % 2) as f64 * 1000.0)).collect();
+        let (pts, idx) = catmull_rom(&wp);
+        assert!(pts.len() <= super::super::path::MAX_POINTS, "{}", pts.len());
+        assert_eq!(idx.len(), 1000);
     }
 
     #[test]

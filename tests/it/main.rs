@@ -22,6 +22,7 @@ mod daemon;
 mod damaged;
 mod disk_full;
 mod endings;
+mod extended;
 mod foxglove_port;
 mod hostile;
 mod layers;

@@ -111,6 +111,30 @@ mod tests {
         assert_eq!(out.wheel_v_mm_s, [5.0, -5.0, 5.0, -5.0]);
     }
 
+    #[test]
+    fn worked_example_turning_while_translating() {
+        // `docs/method.md` §4.6: robot at the origin facing +y, target at
+        // (−3, 10), heading reference 2° turning at 0.1 rad/s, L = 195 mm.
+        let path = Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap();
+        let lin = Linearizer::paper();
+        let mut inp = input(&path, &lin, Pose::ORIGIN, Vec2::new(-3.0, 10.0));
+        inp.steering = true;
+        inp.target.heading_rad = 2f64.to_radians();
+        inp.target.heading_rate_rad_s = 0.1;
+        let geometry = WheelGeometry::default();
+        assert_eq!(geometry.lever_mm(), 195.0);
+        let h = inp.rotation_command(geometry);
+        assert!((h - 15.79).abs() < 0.005, "H = 1.0·2 + 0.1·195/√2 = {h}");
+        let out = Lag::new(geometry).update(&inp);
+        let expect = [29.98, -9.10, 22.48, -1.60];
+        for (w, e) in out.wheel_v_mm_s.iter().zip(expect) {
+            assert!((w - e).abs() < 0.005, "{:?}", out.wheel_v_mm_s);
+        }
+        assert!(!out.rotating);
+        inp.target.heading_rad = 6f64.to_radians();
+        assert!(Lag::new(geometry).update(&inp).rotating, "beyond 5° the priority takes over");
+    }
+
     proptest! {
         /// Pairs share a command (M1 = M4, M2 = M3) and nothing exceeds the limit.
         #[test]
