@@ -145,7 +145,8 @@ pub fn one(
     twin: &TwinConfig,
     lin: &Linearizer,
 ) -> ExtendedRun {
-    let run = RunConfig { controller, reference: ReferenceKind::Profile, speed_mm_s: 20.0, ..RunConfig::default() };
+    let run =
+        RunConfig { controller, reference: ReferenceKind::Profile, speed_mm_s: 20.0, ..RunConfig::default() };
     let trial = Trial {
         twin: twin.clone(),
         described: Some(described(twin, g)),

@@ -18,10 +18,16 @@ pub fn run(opts: &PaperOptions, lin: &Linearizer, out: &std::path::Path) -> anyh
     let tables = format!("{}\n{}", paths_table(&runs), geometry_table(&runs));
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("extended.json");
-    std::fs::write(&json, serde_json::to_string_pretty(&runs)?).with_context(|| format!("writing {}", json.display()))?;
+    std::fs::write(&json, serde_json::to_string_pretty(&runs)?)
+        .with_context(|| format!("writing {}", json.display()))?;
     let md = out.join("extended.md");
     std::fs::write(&md, &tables).with_context(|| format!("writing {}", md.display()))?;
-    println!("{} runs in {wall:.2} s wall ({} threads), unit {}\n", runs.len(), opts.threads, opts.twin.unit_seed.unwrap_or(0));
+    println!(
+        "{} runs in {wall:.2} s wall ({} threads), unit {}\n",
+        runs.len(),
+        opts.threads,
+        opts.twin.unit_seed.unwrap_or(0)
+    );
     println!("{tables}");
     println!("wrote {}\nwrote {}", json.display(), md.display());
     Ok(())

@@ -73,7 +73,11 @@ impl SpeedProfile {
                 }
                 let (a, b) = (pts[i] - pts[i - 1], pts[i + 1] - pts[i]);
                 let turn = wrap_rad_pi(b.angle() - a.angle()).abs();
-                if turn > CORNER_DEG.to_radians() { f64::INFINITY } else { turn / (0.5 * (a.norm() + b.norm())) }
+                if turn > CORNER_DEG.to_radians() {
+                    f64::INFINITY
+                } else {
+                    turn / (0.5 * (a.norm() + b.norm()))
+                }
             })
             .collect();
         let at_vertex = |i: usize| -> f64 {
@@ -99,8 +103,9 @@ impl SpeedProfile {
             s.push(vs[i]);
             v.push(at_vertex(i));
         }
-        let turn_limit =
-            |s: f64| FEEDBACK_SHARE * limits.v_max_mm_s / (1.0 + heading_rate(s).abs() * limits.lever_mm / SQRT_2);
+        let turn_limit = |s: f64| {
+            FEEDBACK_SHARE * limits.v_max_mm_s / (1.0 + heading_rate(s).abs() * limits.lever_mm / SQRT_2)
+        };
         for (v, s) in v.iter_mut().zip(&s) {
             *v = v.min(turn_limit(*s));
         }
@@ -193,7 +198,10 @@ mod tests {
         let line = Path::new(vec![Vec2::ZERO, Vec2::new(1000.0, 0.0)]).unwrap();
         let turning = SpeedProfile::new(&line, limits(), |_| 0.01);
         let v = turning.speed_at(500.0);
-        assert!((v - FEEDBACK_SHARE * 37.0 / (1.0 + 1.5 / SQRT_2)).abs() < 1e-9, "wheel speed left by the turn: {v}");
+        assert!(
+            (v - FEEDBACK_SHARE * 37.0 / (1.0 + 1.5 / SQRT_2)).abs() < 1e-9,
+            "wheel speed left by the turn: {v}"
+        );
     }
 
     #[test]

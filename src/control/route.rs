@@ -62,7 +62,9 @@ impl<'de> Deserialize<'de> for HeadingSpec {
                 HeadingSpec::Hold
             }
             "tangent" => HeadingSpec::Tangent { offset_deg: fields::<Tangent, _>(rest)?.offset_deg },
-            "waypoints" => HeadingSpec::Waypoints { headings_deg: fields::<Waypoints, _>(rest)?.headings_deg },
+            "waypoints" => {
+                HeadingSpec::Waypoints { headings_deg: fields::<Waypoints, _>(rest)?.headings_deg }
+            }
             other => return Err(unknown("mode", other, &["hold", "tangent", "waypoints"])),
         })
     }
@@ -195,7 +197,9 @@ mod tests {
 
     #[test]
     fn waypoint_headings_sit_at_their_waypoints() {
-        let h = HeadingSpec::Waypoints { headings_deg: vec![Some(0.0), Some(90.0), Some(180.0), Some(270.0), None] };
+        let h = HeadingSpec::Waypoints {
+            headings_deg: vec![Some(0.0), Some(90.0), Some(180.0), Some(270.0), None],
+        };
         let p = from_waypoints(&square(), false, &h).unwrap();
         let (at_corner, rate) = p.heading_at(200.0, 0.0);
         assert!((at_corner.to_degrees() - 90.0).abs() < 1e-9 && (rate.to_degrees() - 0.45).abs() < 1e-9);

@@ -24,7 +24,6 @@ use super::reference::{DEFAULT_MAX_LEAD_MM, RefPoint, Reference, ReferenceKind};
 use crate::geometry::{Pose, Vec2, wrap_deg_180};
 use crate::robot::{RobotDescription, WheelGeometry};
 
-
 /// How a run is driven: `POST /api/runs` takes these fields (each
 /// optional, the rest from `/api/config`), `/api/config` is this shape, and
 /// a run's record carries the configuration it ran with.

@@ -67,7 +67,8 @@ fn point(p0: Vec2, p1: Vec2, p2: Vec2, p3: Vec2, u: f64) -> Vec2 {
     let t2 = t1 + knot(p1, p2);
     let t3 = t2 + knot(p2, p3);
     let t = t1 + u * (t2 - t1);
-    let lerp = |a: Vec2, b: Vec2, ta: f64, tb: f64| a.scale((tb - t) / (tb - ta)) + b.scale((t - ta) / (tb - ta));
+    let lerp =
+        |a: Vec2, b: Vec2, ta: f64, tb: f64| a.scale((tb - t) / (tb - ta)) + b.scale((t - ta) / (tb - ta));
     let a1 = lerp(p0, p1, t0, t1);
     let a2 = lerp(p1, p2, t1, t2);
     let a3 = lerp(p2, p3, t2, t3);
@@ -107,7 +108,8 @@ mod tests {
 
     #[test]
     fn a_long_route_is_sampled_within_a_paths_limit() {
-        let wp: Vec<Vec2> = (0..1000).map(|i| Vec2::new(i as f64 * 1000.0, (i % 2) as f64 * 1000.0)).collect();
+        let wp: Vec<Vec2> =
+            (0..1000).map(|i| Vec2::new(i as f64 * 1000.0, (i % 2) as f64 * 1000.0)).collect();
         let (pts, idx) = catmull_rom(&wp);
         assert!(pts.len() <= super::super::path::MAX_POINTS, "{}", pts.len());
         assert_eq!(idx.len(), 1000);

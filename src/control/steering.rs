@@ -118,7 +118,11 @@ mod tests {
             ],
         };
         let (h, rate) = t.at(50.0, d, 0.0);
-        assert!((h.to_degrees().abs() - 180.0).abs() < 1e-9, "through 180°, not through 0°: {}", h.to_degrees());
+        assert!(
+            (h.to_degrees().abs() - 180.0).abs() < 1e-9,
+            "through 180°, not through 0°: {}",
+            h.to_degrees()
+        );
         assert!((rate.to_degrees() - 0.2).abs() < 1e-9, "20° over 100 mm");
         assert_eq!(t.at(-5.0, d, 0.0), (170f64.to_radians(), 0.0));
         assert_eq!(t.at(500.0, d, 0.0), (-170f64.to_radians(), 0.0));

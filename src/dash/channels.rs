@@ -20,8 +20,8 @@
 use std::sync::Arc;
 
 use foxglove::messages::{
-    Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame, Quaternion, SceneEntity,
-    SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3, line_primitive,
+    ArrowPrimitive, Color, CubePrimitive, FrameTransform, LinePrimitive, Point3, Pose, PoseInFrame,
+    Quaternion, SceneEntity, SceneUpdate, SpherePrimitive, TextPrimitive, Timestamp, Vector3, line_primitive,
 };
 use foxglove::{Channel, Context, PartialMetadata, RawChannel, Schema};
 use schemars::JsonSchema;
@@ -140,13 +140,7 @@ impl Channels {
             },
             meta,
         );
-        if let Some([rx, ry]) = t.reference_mm() {
-            let dot = SpherePrimitive {
-                pose: Some(pose_at(rx * 1e-3, ry * 1e-3, 0.0)),
-                size: Some(Vector3 { x: 0.008, y: 0.008, z: 0.008 }),
-                color: Some(rgba(0.95, 0.55, 0.1, 1.0)),
-            };
-            let e = SceneEntity { spheres: vec![dot], ..entity(ts, WORLD, "reference") };
+        if let Some(e) = reference_entity(t, ts) {
             self.reference.log_with_meta(&scene(e), meta);
         }
         log_json(&self.tick, t, ns);
@@ -291,6 +285,34 @@ fn pose_at(x: f64, y: f64, heading_rad: f64) -> Pose {
     }
 }
 
+/// The run's reference: a dot where the robot should be and, once the run
+/// has a heading reference, an arrow the way it should face (an arrow
+/// points along its pose's +x; the robot's forward is its +y, a quarter
+/// turn on).
+fn reference_entity(t: &Tick, ts: Timestamp) -> Option<SceneEntity> {
+    let [rx, ry] = t.reference_mm()?;
+    let (x, y) = (rx * 1e-3, ry * 1e-3);
+    let orange = rgba(0.95, 0.55, 0.1, 1.0);
+    let dot = SpherePrimitive {
+        pose: Some(pose_at(x, y, 0.0)),
+        size: Some(Vector3 { x: 0.008, y: 0.008, z: 0.008 }),
+        color: Some(orange),
+    };
+    let arrows = t
+        .ref_heading_deg
+        .map(|h| ArrowPrimitive {
+            pose: Some(pose_at(x, y, h.to_radians() + std::f64::consts::FRAC_PI_2)),
+            shaft_length: 0.03,
+            shaft_diameter: 0.003,
+            head_length: 0.012,
+            head_diameter: 0.008,
+            color: Some(orange),
+        })
+        .into_iter()
+        .collect();
+    Some(SceneEntity { spheres: vec![dot], arrows, ..entity(ts, WORLD, "reference") })
+}
+
 fn rgba(r: f64, g: f64, b: f64, a: f64) -> Color {
     Color { r, g, b, a }
 }
@@ -395,6 +417,15 @@ mod tests {
         assert!((q.z - (0.5f64).sqrt()).abs() < 1e-12 && (q.w - (0.5f64).sqrt()).abs() < 1e-12);
         ch.tick(&t, 1);
         assert_eq!(ch.trail_run, Some(3));
+        assert!(
+            reference_entity(&t, timestamp(1)).unwrap().arrows.is_empty(),
+            "no heading reference, no arrow"
+        );
+        let facing_plus_y = Tick { ref_heading_deg: Some(0.0), ..t };
+        let e = reference_entity(&facing_plus_y, timestamp(1)).unwrap();
+        let q = e.arrows[0].pose.unwrap().orientation.unwrap();
+        // Heading 0 faces world +y: the arrow's +x turned 90° counter-clockwise.
+        assert!((q.z - (0.5f64).sqrt()).abs() < 1e-12 && (q.w - (0.5f64).sqrt()).abs() < 1e-12);
     }
 
     /// The robot's wheels are drawn where the conventions put wheel 1..4,

@@ -47,6 +47,12 @@ fn every_completed_run_ends_within_its_arrival_radius() {
     let radius = 5.0;
     for r in runs(UNITS[1]).iter().filter(|r| r.completed) {
         let end = r.final_error_mm.expect("an ended run has a final error");
-        assert!(end <= radius, "{} {} ({:?}) completed {end:.1} mm from the end", r.path, r.controller, r.geometry);
+        assert!(
+            end <= radius,
+            "{} {} ({:?}) completed {end:.1} mm from the end",
+            r.path,
+            r.controller,
+            r.geometry
+        );
     }
 }

@@ -73,7 +73,9 @@ impl ControllerKind {
         match self {
             ControllerKind::Lag => Box::new(lag::Lag::new(geometry)),
             ControllerKind::Ik => Box::new(ik::Ik::new(geometry)),
-            ControllerKind::LagPlus => Box::new(lag_plus::LagPlus::new(lag_plus::LagPlusConfig::default(), geometry)),
+            ControllerKind::LagPlus => {
+                Box::new(lag_plus::LagPlus::new(lag_plus::LagPlusConfig::default(), geometry))
+            }
         }
     }
 }

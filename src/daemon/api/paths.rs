@@ -160,10 +160,12 @@ fn build(body: &[u8]) -> ApiResult<Built> {
         (false, true) => {
             let p: PresetPath = parse_json(body)?;
             check_name("name", &p.name)?;
-            let generated = p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
+            let generated =
+                p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
             let points = generated.points().to_vec();
             let shape = Shape { smooth: false, heading: p.heading };
-            let path = shape.build(&points).map_err(|e| ApiError::invalid(format!("field `heading`: {e}")))?;
+            let path =
+                shape.build(&points).map_err(|e| ApiError::invalid(format!("field `heading`: {e}")))?;
             Built { name: p.name, points, path, preset: Some(p.preset), shape }
         }
     };

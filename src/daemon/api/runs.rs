@@ -157,9 +157,10 @@ pub async fn create(
         .read(move |c| storage::get_path(c, path_id))
         .await?
         .ok_or_else(|| ApiError::not_found(format!("field `path_id`: no path {path_id}")))?;
-    let path = Arc::new(super::paths::rebuild(&record).map_err(|e| {
-        ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
-    })?);
+    let path =
+        Arc::new(super::paths::rebuild(&record).map_err(|e| {
+            ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
+        })?);
     let calibration = status.status.calibration.name.clone();
     let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
     let started =

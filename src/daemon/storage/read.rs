@@ -101,8 +101,8 @@ fn bad_column(i: usize) -> rusqlite::Error {
 
 /// All paths (without their points).
 pub fn list_paths(conn: &Connection) -> rusqlite::Result<Vec<PathRecord>> {
-    let mut st =
-        conn.prepare("SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths ORDER BY id")?;
+    let mut st = conn
+        .prepare("SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths ORDER BY id")?;
     st.query_map([], |r| path_row(r, None))?.collect()
 }
 
