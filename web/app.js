@@ -60,6 +60,7 @@ document.addEventListener('keydown', e => {
 // ---- live telemetry ----
 let messages = 0, frames = 0, received = 0;
 let lastMsg = null;
+let headingRef = '';
 let ws = null, wsBackoff = 250, wsDownSince = null;
 
 function connect() {
@@ -77,7 +78,8 @@ function connect() {
     // One message per control tick: the fields of a telemetry row (`Tick`).
     lastMsg = m;
     field.setPose(m);
-    if (!runs.replay) field.setTarget(m.ref_x_mm != null ? { x: m.ref_x_mm, y: m.ref_y_mm } : null);
+    if (!runs.replay) field.setTarget(m.ref_x_mm != null ? { x: m.ref_x_mm, y: m.ref_y_mm, heading_deg: m.ref_heading_deg } : null);
+    headingRef = m.ref_heading_deg != null ? `heading reference ${m.ref_heading_deg.toFixed(1)}° · error ${m.heading_error_deg.toFixed(1)}°` : '';
     field.pushTrail({ x: m.x_mm, y: m.y_mm });
     errChart.push(m.t_s, [m.error_mm ?? NaN]);
     pwmChart.push(m.t_s, [m.pwm1, m.pwm2, m.pwm3, m.pwm4]);
@@ -100,6 +102,7 @@ function frame() {
   field.draw();
   errChart.draw();
   pwmChart.draw();
+  $('run-heading').textContent = headingRef;
   // During a replay the header shows the replayed pose, marked as such.
   const shown = runs.replayPose ?? lastMsg;
   if (shown) {

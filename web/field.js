@@ -1,11 +1,22 @@
 // The field view: world millimetres (x right, y up) on a canvas, with zoom,
 // pan, a grid, the robot to scale (its geometry from GET /api/robot), its
 // trail, the reference and the path editor. Other modules use its methods.
+// Headings are degrees counter-clockwise from world +y, as everywhere.
 
 const TRAIL_MAX = 6000;
+/// Screen distance of a waypoint's heading handle from the waypoint, px.
+const HANDLE_PX = 30;
+
+/// The unit vector the robot faces at heading `deg`.
+const facing = deg => ({ x: -Math.sin(deg * Math.PI / 180), y: Math.cos(deg * Math.PI / 180) });
+/// The heading that faces along world vector `d`.
+const headingOf = d => {
+  const h = Math.atan2(d.y, d.x) * 180 / Math.PI - 90;
+  return ((h + 540) % 360) - 180;
+};
 
 export class Field {
-  #layers = { editor: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
+  #layers = { editor: [], headings: null, curve: null, marks: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
   #shape = null; // robot outline, wheels and mice, robot frame (mm)
 
   constructor(canvas) {
@@ -37,7 +48,18 @@ export class Field {
   setPose(pose) { this.#layers.robot = pose; }
   setTarget(p) { this.#layers.target = p; }
   setReference(points) { this.#layers.reference = points; }
-  setEditor(points) { this.#layers.editor = points; }
+  /// The editor's waypoints; `headings` (one per point, a number or null)
+  /// shows a heading handle on each, or pass null for none.
+  setEditor(points, headings = null) { this.#layers.editor = points; this.#layers.headings = headings; }
+  /// What the daemon says the path will be: the `curve` the robot follows
+  /// (null: the waypoints' polyline) and heading `marks` [[x, y, deg], …].
+  setPreview(curve, marks) { this.#layers.curve = curve; this.#layers.marks = marks || []; }
+  /// Where the heading handle of waypoint `i` is drawn, screen px.
+  handleAt(i) {
+    const p = this.#layers.editor[i], h = this.#layers.headings?.[i];
+    const s = this.worldToScreen(p), f = facing(h ?? 0);
+    return { x: s.x + f.x * HANDLE_PX, y: s.y - f.y * HANDLE_PX };
+  }
   clearTrail() { this.#layers.trail = []; }
   lastTrail() { return this.#layers.trail.slice(-1); }
   reference() { return this.#layers.reference || []; }
@@ -92,6 +114,17 @@ export class Field {
     return best;
   }
 
+  _nearestHandle(s) {
+    if (!this.#layers.headings) return -1;
+    let best = -1, bd = 9;
+    this.#layers.editor.forEach((_, i) => {
+      const q = this.handleAt(i);
+      const d = Math.hypot(q.x - s.x, q.y - s.y);
+      if (d < bd) { bd = d; best = i; }
+    });
+    return best;
+  }
+
   _bind() {
     const c = this.c;
     c.addEventListener('contextmenu', e => e.preventDefault());
@@ -113,7 +146,9 @@ export class Field {
         return;
       }
       c.setPointerCapture(e.pointerId);
-      if (this.editing && v >= 0 && e.button === 0) this._drag = { kind: 'vertex', index: v, moved: false };
+      const hd = this.editing && e.button === 0 ? this._nearestHandle(s) : -1;
+      if (hd >= 0) this._drag = { kind: 'heading', index: hd, moved: false };
+      else if (this.editing && v >= 0 && e.button === 0) this._drag = { kind: 'vertex', index: v, moved: false };
       else this._drag = { kind: 'pan', start: s, center: { ...this.center }, moved: false, world: w, button: e.button };
     });
     c.addEventListener('pointermove', e => {
@@ -124,6 +159,13 @@ export class Field {
       if (d.kind === 'vertex') {
         d.moved = true;
         this.handlers.move?.(d.index, w);
+      } else if (d.kind === 'heading') {
+        const p = this.#layers.editor[d.index];
+        const to = { x: w.x - p.x, y: w.y - p.y };
+        if (Math.hypot(to.x, to.y) * this.scale > 4) {
+          d.moved = true;
+          this.handlers.heading?.(d.index, Math.round(headingOf(to)));
+        }
       } else {
         const dx = s.x - d.start.x, dy = s.y - d.start.y;
         if (Math.hypot(dx, dy) > 4) d.moved = true;
@@ -138,7 +180,7 @@ export class Field {
       this._drag = null;
       if (!d) return;
       if (d.kind === 'pan' && !d.moved && d.button === 0 && this.editing) this.handlers.add?.(d.world);
-      if (d.kind === 'vertex' && d.moved) this.handlers.moved?.();
+      if ((d.kind === 'vertex' || d.kind === 'heading') && d.moved) this.handlers.moved?.();
     });
   }
 
@@ -159,7 +201,14 @@ export class Field {
     if (L.editor.length) {
       // Behind a trail the path is drawn lighter, so the trail reads over it.
       const behind = L.trail.length > 1 || L.replay;
-      this._poly(g, L.editor, behind ? '#1f6feb55' : '#1f6feb', 2);
+      if (L.curve) {
+        // A smooth path: the waypoints' polyline faint, the curve the robot follows.
+        this._poly(g, L.editor, '#1f6feb33', 1, [3, 3]);
+        this._poly(g, L.curve, behind ? '#1f6feb55' : '#1f6feb', 2);
+      } else {
+        this._poly(g, L.editor, behind ? '#1f6feb55' : '#1f6feb', 2);
+      }
+      for (const [x, y, h] of L.marks) this._arrow(g, { x, y }, h, 12, '#8e44ad');
       // Handles for waypoints a user places; a generated path of hundreds
       // of vertices shows only its start (and the vertex under the mouse).
       const handles = L.editor.length <= 60;
@@ -170,6 +219,17 @@ export class Field {
         g.beginPath(); g.arc(s.x, s.y, i === L.hover ? 6 : 4, 0, 7); g.fill();
         if (handles) { g.fillStyle = '#335'; g.font = '10px sans-serif'; g.fillText(String(i + 1), s.x + 6, s.y - 6); }
       });
+      // Heading handles: filled where the waypoint has a heading, hollow
+      // (pointing at 0°) where the heading is interpolated.
+      if (L.headings && handles) {
+        L.editor.forEach((p, i) => {
+          const s = this.worldToScreen(p), q = this.handleAt(i), set = L.headings[i] != null;
+          g.strokeStyle = set ? '#8e44ad' : '#8e44ad66'; g.lineWidth = 1.5; g.setLineDash(set ? [] : [2, 2]);
+          g.beginPath(); g.moveTo(s.x, s.y); g.lineTo(q.x, q.y); g.stroke(); g.setLineDash([]);
+          g.beginPath(); g.arc(q.x, q.y, 5, 0, 7);
+          if (set) { g.fillStyle = '#8e44ad'; g.fill(); } else { g.fillStyle = '#fff'; g.fill(); g.stroke(); }
+        });
+      }
     }
     // The robot under its trail, so the trail stays readable at any zoom.
     const robot = L.replay?.robot || L.robot;
@@ -183,7 +243,22 @@ export class Field {
       const s = this.worldToScreen(L.target);
       g.strokeStyle = '#2ca02c'; g.lineWidth = 2;
       g.beginPath(); g.arc(s.x, s.y, 6, 0, 7); g.moveTo(s.x - 9, s.y); g.lineTo(s.x + 9, s.y); g.moveTo(s.x, s.y - 9); g.lineTo(s.x, s.y + 9); g.stroke();
+      // The heading reference: the way the robot should face.
+      if (L.target.heading_deg != null) this._arrow(g, L.target, L.target.heading_deg, 40, '#2ca02c');
     }
+  }
+
+  /// An arrow at world point `p` facing heading `deg`, `px` long on screen.
+  _arrow(g, p, deg, px, color) {
+    const s = this.worldToScreen(p), f = facing(deg);
+    const e = { x: s.x + f.x * px, y: s.y - f.y * px };
+    g.strokeStyle = color; g.fillStyle = color; g.lineWidth = 1.5;
+    g.beginPath(); g.moveTo(s.x, s.y); g.lineTo(e.x, e.y); g.stroke();
+    const a = Math.atan2(e.y - s.y, e.x - s.x);
+    g.beginPath(); g.moveTo(e.x, e.y);
+    g.lineTo(e.x - 6 * Math.cos(a - 0.45), e.y - 6 * Math.sin(a - 0.45));
+    g.lineTo(e.x - 6 * Math.cos(a + 0.45), e.y - 6 * Math.sin(a + 0.45));
+    g.closePath(); g.fill();
   }
 
   _grid(g, w, h) {

@@ -112,7 +112,7 @@ export class RunPanel {
     this.referenceOf = id;
     const r = await attempt('reading the run', () => api('GET', `/api/runs/${id}`));
     const p = r && await attempt('loading the run path', () => api('GET', `/api/paths/${r.path_id}`));
-    if (p) this.field.setReference(p.points.map(([x, y]) => ({ x, y })));
+    if (p) this.field.setReference((p.curve ?? p.points).map(([x, y]) => ({ x, y })));
   }
 
   async finished(id) {
@@ -161,7 +161,7 @@ export class RunPanel {
     const path = await attempt('loading the run path', () => api('GET', `/api/paths/${run.path_id}`));
     this.replay = {
       run, rows,
-      reference: path ? path.points.map(([x, y]) => ({ x, y })) : null,
+      reference: path ? (path.curve ?? path.points).map(([x, y]) => ({ x, y })) : null,
     };
     $('replay-bar').classList.remove('hidden');
     $('replay-label').textContent = `replay run #${run.id} (${run.controller}, ${run.state})`;
@@ -181,7 +181,7 @@ export class RunPanel {
       reference,
       robot: { x_mm: last.x_mm, y_mm: last.y_mm, heading_deg: last.heading_deg },
     });
-    this.field.setTarget({ x: last.ref_x_mm, y: last.ref_y_mm });
+    this.field.setTarget({ x: last.ref_x_mm, y: last.ref_y_mm, heading_deg: last.ref_heading_deg });
     $('replay-time').textContent = `${(last.run_t_s ?? 0).toFixed(2)} s · e ${(last.error_mm ?? 0).toFixed(2)} mm`;
     this.replayPose = last;
   }

@@ -92,7 +92,7 @@ impl Shape {
 /// turns the robot (none for `hold`, whose heading is the run's start):
 /// `[x_mm, y_mm, heading_deg]`, the ends included — what the web UI draws.
 pub fn heading_marks(path: &Path, every_mm: f64) -> Vec<[f64; 3]> {
-    if !path.heading().steers() || !(every_mm > 0.0) {
+    if !path.heading().steers() || every_mm.is_nan() || every_mm <= 0.0 {
         return Vec::new();
     }
     let len = path.length_mm();

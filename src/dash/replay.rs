@@ -93,7 +93,7 @@ pub struct Recording {
 /// Reads a recording from its bytes, through [`super::mcap_check`]: a
 /// damaged file is an error, never a panic or an allocation beyond its size.
 pub fn read(bytes: &[u8]) -> Result<Recording, ReplayError> {
-    super::mcap_check::read_guarded(bytes, |b, checked| read_checked(b, checked))?
+    super::mcap_check::read_guarded(bytes, read_checked)?
 }
 
 fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Recording, ReplayError> {

@@ -146,7 +146,7 @@ impl Evidence {
         Self {
             pwm: self.pwm,
             quiet: swap(self.quiet),
-            tests: self.tests.iter().map(|t| TestRecord { counts: swap(t.counts), ..t.clone() }).collect(),
+            tests: self.tests.iter().map(|t| TestRecord { counts: swap(t.counts), ..*t }).collect(),
             hand_turn: self.hand_turn.map(swap),
             mouse_silent: [self.mouse_silent[1], self.mouse_silent[0]],
         }

@@ -130,6 +130,26 @@ impl Driver {
         self.s("POST", "/actions", Some(actions));
     }
 
+    /// A left-button drag from (x0, y0) to (x1, y1) CSS pixels from the
+    /// element's centre, in small steps as a hand moves.
+    fn drag(&self, css: &str, (x0, y0): (i64, i64), (x1, y1): (i64, i64)) {
+        let e = self.find(css);
+        let mut steps = vec![
+            json!({ "type": "pointerMove", "duration": 0, "origin": { ELEMENT: &e }, "x": x0, "y": y0 }),
+            json!({ "type": "pointerDown", "button": 0 }),
+        ];
+        for k in 1..=8 {
+            let (x, y) = (x0 + (x1 - x0) * k / 8, y0 + (y1 - y0) * k / 8);
+            steps.push(
+                json!({ "type": "pointerMove", "duration": 20, "origin": { ELEMENT: &e }, "x": x, "y": y }),
+            );
+        }
+        steps.push(json!({ "type": "pointerUp", "button": 0 }));
+        let actions = json!({ "actions": [{ "type": "pointer", "id": "mouse",
+            "parameters": { "pointerType": "mouse" }, "actions": steps }] });
+        self.s("POST", "/actions", Some(actions));
+    }
+
     fn wait_text(&self, css: &str, within: Duration, pred: impl Fn(&str) -> bool) -> String {
         let t = Instant::now();
         loop {
@@ -279,6 +299,60 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
         browser.script("return window.__xss === undefined && !document.querySelector('img[src=x]');"),
         json!(true)
     );
+}
+
+/// The Path tab's heading handle: drag it to turn the robot at a waypoint,
+/// see the smooth curve, save, run, and read the heading reference live.
+#[test]
+fn a_heading_handle_turns_the_robot_at_its_waypoint_and_the_run_shows_it() {
+    let daemon = Daemon::start(&temp_dir("web-heading"), &["--stale-ms", "250"]);
+    let browser = Driver::start(&temp_dir("chromium-heading"));
+    browser.goto(&format!("http://{}/", daemon.addr));
+    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+
+    browser.click("#path-heading option[value=waypoints]");
+    for (dx, dy) in [(-100, 60), (0, -60), (100, 60)] {
+        browser.click_at("#field", dx, dy);
+    }
+    // Waypoint 2's handle starts 30 px above it (0°, facing +y); dragged to
+    // its right, the robot is to face +x there: −90°.
+    browser.drag("#field", (0, -90), (40, -60));
+    browser.click("#path-smooth");
+    browser.wait_text("#path-preview-note", Duration::from_secs(5), |s| s.starts_with("curve"));
+    browser.screenshot("8-heading-handle.png");
+    browser.type_into("#path-name", "e2e heading");
+    browser.click("#path-save");
+    browser.wait_text("#paths-body", Duration::from_secs(5), |s| s.contains("e2e heading"));
+    let (_, paths) = daemon.get("/api/paths");
+    let id =
+        paths["paths"].as_array().unwrap().iter().find(|p| p["name"] == "e2e heading").unwrap()["id"].clone();
+    let (_, path) = daemon.get(&format!("/api/paths/{id}"));
+    assert_eq!(path["smooth"], true, "{path}");
+    assert_eq!(path["heading"]["mode"], "waypoints", "{path}");
+    let h = &path["heading"]["headings_deg"];
+    assert!(h[0].is_null() && h[2].is_null(), "only waypoint 2 was given a heading: {h}");
+    let turned = h[1].as_f64().expect("waypoint 2 has a heading");
+    assert!((turned + 90.0).abs() <= 3.0, "dragged to the right of the waypoint: {turned}°");
+    assert!(path["curve"].as_array().unwrap().len() > 3, "the stored path is a sampled curve");
+
+    // Run it: the live view shows the heading reference the run follows.
+    browser.click("[data-tab=run]");
+    browser.click("#run-start");
+    browser.wait_text("#run-state", Duration::from_secs(5), |s| s.contains("running"));
+    let shown =
+        browser.wait_text("#run-heading", Duration::from_secs(10), |s| s.starts_with("heading reference"));
+    let deg: f64 = shown
+        .trim_start_matches("heading reference ")
+        .split('°')
+        .next()
+        .and_then(|n| n.parse().ok())
+        .unwrap_or_else(|| panic!("not a heading: {shown:?}"));
+    assert!((deg - turned).abs() < 0.05, "the live view shows {deg}°, the path says {turned}°");
+    let (_, tick) = daemon.get("/api/status");
+    assert_eq!(tick["run"]["state"], "running", "{tick}");
+    browser.screenshot("9-heading-live.png");
+    browser.click("#estop");
+    browser.wait_text("#run-live", Duration::from_secs(5), |s| s.contains("aborted"));
 }
 
 /// The Robot tab on a twin whose mouse 2 is mounted turned 90°: the user
