@@ -82,7 +82,7 @@ def main(path, run_json, rows_ndjson):
         if len(seqs) + lost != span:
             fail(f"/mcu/sample: {len(seqs)} samples + {lost} lost for a sequence of {span}")
         attachments = sorted(a.name for a in reader.iter_attachments())
-        if attachments != ["calibration.json", "path.json", "robot.json", "run.json"]:
+        if attachments != ["calibration.json", "heading.json", "path.json", "robot.json", "run.json"]:
             fail(f"attachments {attachments}")
         robot = json.loads(next(a for a in reader.iter_attachments() if a.name == "robot.json").data)
         metadata = {m.name: m.metadata for m in reader.iter_metadata()}

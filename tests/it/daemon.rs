@@ -98,6 +98,81 @@ fn upload_run_stream_complete_and_download() {
     assert_eq!(list["runs"][0]["id"], id);
 }
 
+/// A smooth path facing along itself, through the API: stored as given,
+/// previewed, refused with the field named when its headings do not fit,
+/// driven with the profile reference to completion, its heading reference
+/// in the telemetry and its heading error in the metrics.
+#[test]
+fn a_smooth_path_that_turns_the_robot_through_the_api() {
+    let d = Daemon::start(&temp_dir("turning"), &STALE);
+    let body = json!({ "name": "turning", "points": [[0, 0], [0, 80], [80, 120]], "smooth": true,
+        "heading": { "mode": "tangent" } });
+    let (code, preview) = d.send("POST", "/api/paths/preview", &body.to_string());
+    assert_eq!(code, 200, "{preview}");
+    let (code, v) = d.send("POST", "/api/paths", &body.to_string());
+    assert_eq!(code, 201, "{v}");
+    let id = v["id"].as_i64().unwrap();
+    let (_, p) = d.get(&format!("/api/paths/{id}"));
+    assert_eq!(
+        (&p["smooth"], &p["heading"]["mode"], p["n_points"].as_u64()),
+        (&json!(true), &json!("tangent"), Some(3))
+    );
+    assert_eq!(p["curve"], preview["curve"], "the stored path is rebuilt as previewed");
+    let marks = p["heading_marks"].as_array().unwrap();
+    assert!(marks.len() > 5 && marks[0][2].as_f64().unwrap().abs() < 1.0, "starts facing +y: {:?}", marks[0]);
+
+    for (bad, names) in [
+        (
+            json!({ "name": "x", "points": [[0, 0], [0, 9]], "heading": { "mode": "waypoints", "headings_deg": [90] } }),
+            "1 entries for 2 points",
+        ),
+        (
+            json!({ "name": "x", "points": [[0, 0], [0, 9]], "heading": { "mode": "waypoints", "headings_deg": [null, 400] } }),
+            "heading.headings_deg[1]",
+        ),
+        (
+            json!({ "name": "x", "preset": { "kind": "eight" }, "heading": { "mode": "waypoints", "headings_deg": [] } }),
+            "needs `points`",
+        ),
+        (
+            json!({ "name": "x", "points": [[0, 0], [0, 9]], "heading": { "mode": "spin" } }),
+            "unknown mode `spin`",
+        ),
+    ] {
+        for at in ["/api/paths", "/api/paths/preview"] {
+            let (code, e) = d.send("POST", at, &bad.to_string());
+            assert_eq!(code, 422, "{at} {bad}: {e}");
+            assert!(
+                e["error"].as_str().unwrap_or_default().contains(names),
+                "{at}: {e} should name {names:?}"
+            );
+        }
+    }
+
+    let (code, v) = d.send(
+        "POST",
+        "/api/runs",
+        &json!({ "path_id": id, "controller": "lag_plus", "reference": "profile" }).to_string(),
+    );
+    assert_eq!(code, 201, "{v}");
+    let run = v["id"].as_i64().unwrap();
+    let done = d.wait_for(&format!("/api/runs/{run}"), Duration::from_secs(60), |r| r["state"] != "running");
+    assert_eq!(done["state"], "completed", "{done}");
+    let m = &done["metrics"];
+    assert!(m["heading_max_error_deg"].as_f64().unwrap() < 5.0, "{m}");
+    assert!(m["heading_iae_deg_s"].as_f64().unwrap() > 0.0, "{m}");
+    let (_, csv) = d.get_raw(&format!("/api/runs/{run}/telemetry?format=csv"));
+    let csv = String::from_utf8(csv).unwrap();
+    let header: Vec<&str> = csv.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|c| *c == "ref_heading_deg").expect("a ref_heading_deg column");
+    let turned = csv
+        .lines()
+        .skip(1)
+        .filter_map(|l| l.split(',').nth(col)?.parse::<f64>().ok())
+        .fold(0.0f64, |a, h| a.max(-h));
+    assert!(turned > 30.0, "the reference turned the robot clockwise toward +x: at most {turned:.1}°");
+}
+
 #[test]
 fn no_subcommand_starts_the_daemon_with_the_twin() {
     let d = Daemon::start_without_subcommand(&temp_dir("plain"), &STALE);

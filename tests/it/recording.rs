@@ -13,8 +13,13 @@ use support::{Daemon, temp_dir};
 /// Runs an 8 on the twin and returns its recording and the run's record
 /// and telemetry rows (what the run itself recorded).
 fn recorded_eight(d: &Daemon) -> (Vec<u8>, serde_json::Value, usize) {
-    let (code, p) =
-        d.send("POST", "/api/paths", r#"{"name":"eight","preset":{"kind":"eight","size_mm":100}}"#);
+    recorded(d, r#"{"name":"eight","preset":{"kind":"eight","size_mm":100}}"#)
+}
+
+/// Runs the path of `body` (a `POST /api/paths` body) on the twin, as
+/// [`recorded_eight`] does.
+fn recorded(d: &Daemon, body: &str) -> (Vec<u8>, serde_json::Value, usize) {
+    let (code, p) = d.send("POST", "/api/paths", body);
     assert_eq!(code, 201, "{p}");
     let body = format!(r#"{{"path_id":{},"speed_mm_s":30}}"#, p["id"]);
     let (code, v) = d.send("POST", "/api/runs", &body);
@@ -81,7 +86,7 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
     let lost = run["samples_lost"].as_u64().unwrap();
     assert_eq!(seqs.len() as u64 + lost, span, "{} samples, {lost} lost, a sequence of {span}", seqs.len());
     let names: Vec<_> = summary.attachment_indexes.iter().map(|a| a.name.clone()).collect();
-    for a in ["robot.json", "calibration.json", "path.json", "run.json"] {
+    for a in ["robot.json", "calibration.json", "path.json", "heading.json", "run.json"] {
         assert!(names.iter().any(|n| n == a), "{a} attached: {names:?}");
     }
     assert!(summary.metadata_indexes.iter().any(|m| m.name == "mwr.run"));
@@ -110,6 +115,25 @@ fn an_eight_is_recorded_and_replayed_exactly_and_another_spacing_scales_the_head
         assert!((p.replayed[2] - want).abs() < 1e-6, "at {} s: {} vs {want}", p.t_s, p.replayed[2]);
     }
     assert!(other.max_position_diff_mm > 0.0);
+}
+
+/// A smooth path facing along itself: its recording carries where the
+/// robot faces (`heading.json`), so the replay drives the same run.
+#[test]
+fn a_turning_path_is_replayed_exactly_with_its_heading() {
+    let d = Daemon::start(&temp_dir("recording-turn"), &["--stale-ms", "250"]);
+    let body =
+        r#"{"name":"turn","points":[[0,0],[0,60],[60,90]],"smooth":true,"heading":{"mode":"tangent"}}"#;
+    let (bytes, _, rows) = recorded(&d, body);
+    let rec = read(&bytes).unwrap();
+    let path = rec.path.as_ref().expect("the path is attached");
+    assert!(path.heading().steers(), "heading.json read back: {:?}", path.heading());
+    let exact = replay(&rec, None).unwrap();
+    assert_eq!(exact.ticks, rows);
+    assert_eq!(exact.max_pwm_diff, 0, "the replayed run commands what the recorded one did");
+    assert_eq!(exact.same_end(), Some(true), "{:?} vs {:?}", exact.replayed_end, exact.recorded_end);
+    let swing = exact.poses.iter().map(|p| p.recorded[2].abs()).fold(0.0, f64::max);
+    assert!(swing > 30.0, "the run turned the robot: {swing}°");
 }
 
 #[test]

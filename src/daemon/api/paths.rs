@@ -9,7 +9,7 @@ use utoipa::ToSchema;
 use super::extract::{ApiPath, RawBody, check_name, parse_json};
 use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::path::{MAX_POINTS, Path, Preset};
-use crate::control::route::{HeadingSpec, Shape, heading_marks};
+use crate::control::route::{HeadingSpec, Shape, heading_marks, with_heading};
 use crate::daemon::storage::{self, PathRecord, StorageMsg};
 use crate::geometry::Vec2;
 
@@ -163,9 +163,9 @@ fn build(body: &[u8]) -> ApiResult<Built> {
             let generated =
                 p.preset.build().map_err(|e| ApiError::invalid(format!("field `preset`: {e}")))?;
             let points = generated.points().to_vec();
+            let path = with_heading(generated, &p.heading)
+                .map_err(|e| ApiError::invalid(format!("field `heading`: {e}")))?;
             let shape = Shape { smooth: false, heading: p.heading };
-            let path =
-                shape.build(&points).map_err(|e| ApiError::invalid(format!("field `heading`: {e}")))?;
             Built { name: p.name, points, path, preset: Some(p.preset), shape }
         }
     };
