@@ -152,9 +152,18 @@ export class PathEditor {
     const reader = new FileReader();
     reader.onload = () => {
       try {
-        const pts = parsePoints(String(reader.result), file.name);
+        const text = String(reader.result);
+        const pts = parsePoints(text, file.name);
         if (pts.length < 2) throw new Error('fewer than two points');
-        this.setPoints(pts);
+        // An exported path also says how it is built: smooth, and where the robot faces.
+        const shape = shapeOf(text);
+        $('path-smooth').checked = Boolean(shape.smooth);
+        $('path-heading').value = shape.heading?.mode ?? 'hold';
+        if (shape.heading?.mode === 'tangent') $('path-heading-offset').value = shape.heading.offset_deg ?? 0;
+        const headings = shape.heading?.mode === 'waypoints' && shape.heading.headings_deg?.length === pts.length
+          ? shape.heading.headings_deg : null;
+        if (shape.heading?.mode === 'waypoints' && !headings) $('path-heading').value = 'hold';
+        this.setPoints(pts, null, headings);
         this.field.fit(this.points);
         $('path-name').value = file.name.replace(/\.(json|csv)$/i, '');
         alertUser(`imported ${pts.length} points from ${file.name}`, 'info', 3000);
@@ -204,6 +213,14 @@ export class PathEditor {
     $('path-export-json').onclick = () => this.exportAs('json');
     $('path-export-csv').onclick = () => this.exportAs('csv');
   }
+}
+
+/// The `smooth` and `heading` of an exported JSON path, or `{}`.
+function shapeOf(text) {
+  try {
+    const v = JSON.parse(text);
+    return v && !Array.isArray(v) ? { smooth: v.smooth, heading: v.heading } : {};
+  } catch { return {}; }
 }
 
 function round(p) { return { x: Math.round(p.x * 10) / 10, y: Math.round(p.y * 10) / 10 }; }

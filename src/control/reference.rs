@@ -141,7 +141,10 @@ impl Reference {
         let v_prev = self.v_mm_s;
         self.v_mm_s = match (&self.profile, moving) {
             (_, false) => 0.0,
-            (Some(p), true) if self.kind == ReferenceKind::Profile => p.next_speed(self.s_mm, v_prev, dt),
+            // Live tuning can lower the cruise speed the profile was made for.
+            (Some(p), true) if self.kind == ReferenceKind::Profile => {
+                p.next_speed(self.s_mm, v_prev, dt).min(self.speed_mm_s)
+            }
             (_, true) => self.speed_mm_s,
         };
         if moving {
@@ -195,6 +198,20 @@ mod tests {
         assert!(q.s_mm < 25.5 && q.s_mm >= 25.0, "held at the leash: {}", q.s_mm);
         let q = r.update(&p, t + 0.1, Pose { pos: Vec2::new(20.0, 0.0), heading_rad: 0.0 });
         assert!(q.s_mm > 26.0, "resumes once the robot catches up");
+    }
+
+    #[test]
+    fn the_target_waits_for_the_robot_to_face_its_heading() {
+        use crate::control::steering::{HeadingProfile, HeadingTarget};
+        let turned = HeadingTarget { s_mm: 0.0, heading_rad: 90f64.to_radians() };
+        let p = line().with_heading(HeadingProfile::Targets { targets: vec![turned] });
+        let mut r = Reference::new(ReferenceKind::Ramp, 20.0, 25.0);
+        r.update(&p, 0.0, Pose::ORIGIN);
+        let q = r.update(&p, 1.0, Pose::ORIGIN);
+        assert_eq!(q.s_mm, 0.0, "90° off: the target waits");
+        assert!((q.heading_rad - turned.heading_rad).abs() < 1e-12);
+        let q = r.update(&p, 2.0, Pose { pos: Vec2::ZERO, heading_rad: 85f64.to_radians() });
+        assert!(q.s_mm > 0.0, "within 10°: it moves on");
     }
 
     #[test]

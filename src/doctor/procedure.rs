@@ -73,6 +73,13 @@ impl DoctorConfig {
 /// Standing still before the first test, s: the mice's noise floor.
 pub const QUIET_S: f64 = 0.5;
 
+/// How long the procedure waits, standing still, for a mouse the MCU does
+/// not report yet, s: a PS/2 mouse answers its reset after a self-test of
+/// up to half a second, and the firmware brings it up after its own boot —
+/// a doctor started right after the board (re)boots would otherwise call a
+/// mouse that is still starting silent.
+pub const MICE_UP_S: f64 = 3.0;
+
 /// One wheel driven alone, one way.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema)]
 pub struct MotionTest {
@@ -200,6 +207,7 @@ pub enum Step {
 
 #[derive(Debug, Clone, Copy)]
 enum Phase {
+    MiceUp { until_s: f64 },
     Quiet { until_s: f64 },
     Drive { i: usize, until_s: f64 },
     Coast { i: usize, until_s: f64 },
@@ -237,17 +245,23 @@ impl BringUp {
     /// `silent` says which mice the MCU reports as timed out.
     pub fn tick(&mut self, t_s: f64, counts: [[i64; 2]; 2], silent: [bool; 2]) -> Step {
         self.last_t_s = t_s;
-        for (s, now) in self.evidence.mouse_silent.iter_mut().zip(silent) {
-            *s |= now;
-        }
         let phase = match self.phase {
-            None => {
+            None => Phase::MiceUp { until_s: t_s + MICE_UP_S },
+            Some(p) => p,
+        };
+        let up = silent == [false; 2];
+        let starting = matches!(phase, Phase::MiceUp { until_s } if !up && t_s < until_s);
+        if !starting {
+            for (s, now) in self.evidence.mouse_silent.iter_mut().zip(silent) {
+                *s |= now;
+            }
+        }
+        let next = match phase {
+            Phase::MiceUp { .. } if starting => phase,
+            Phase::MiceUp { .. } => {
                 self.mark = counts;
                 Phase::Quiet { until_s: t_s + QUIET_S }
             }
-            Some(p) => p,
-        };
-        let next = match phase {
             Phase::Quiet { until_s } if t_s >= until_s => {
                 self.evidence.quiet = minus(counts, self.mark);
                 if silent.iter().any(|s| *s) {
@@ -303,7 +317,7 @@ impl BringUp {
     /// Where it is.
     pub fn stage(&self) -> Stage {
         match self.phase {
-            None | Some(Phase::Quiet { .. }) => Stage::Quiet,
+            None | Some(Phase::MiceUp { .. } | Phase::Quiet { .. }) => Stage::Quiet,
             Some(Phase::Drive { i, .. } | Phase::Coast { i, .. }) => {
                 Stage::Motion { test: i + 1, of: MotionTest::ALL.len(), label: MotionTest::ALL[i].label() }
             }
@@ -363,9 +377,29 @@ mod tests {
     fn a_silent_mouse_ends_it_before_anything_moves() {
         let mut b = BringUp::new(DoctorConfig::default());
         assert_eq!(b.tick(0.0, [[0; 2]; 2], [false, true]), Step::Drive([0; 4]));
-        assert_eq!(b.tick(1.0, [[0; 2]; 2], [false, true]), Step::Done);
+        assert_eq!(b.tick(1.0, [[0; 2]; 2], [false, true]), Step::Drive([0; 4]), "still waiting for it");
+        assert_eq!(b.evidence().mouse_silent, [false, false]);
+        assert_eq!(b.tick(MICE_UP_S, [[0; 2]; 2], [false, true]), Step::Drive([0; 4]));
+        assert_eq!(b.tick(MICE_UP_S + 1.0, [[0; 2]; 2], [false, true]), Step::Done);
         assert!(b.evidence().tests.is_empty());
         assert_eq!(b.evidence().mouse_silent, [false, true]);
+    }
+
+    #[test]
+    fn a_mouse_still_starting_is_waited_for() {
+        let mut b = BringUp::new(DoctorConfig::default());
+        assert_eq!(b.tick(0.0, [[0; 2]; 2], [true, true]), Step::Drive([0; 4]));
+        assert_eq!(b.tick(0.6, [[0; 2]; 2], [false, true]), Step::Drive([0; 4]));
+        // Up at 0.9 s: the quiet phase starts then, and the tests after it.
+        assert_eq!(b.tick(0.9, [[0; 2]; 2], [false, false]), Step::Drive([0; 4]));
+        assert_eq!(
+            b.tick(0.9 + QUIET_S, [[0; 2]; 2], [false, false]),
+            Step::Drive(MotionTest::ALL[0].duties(150))
+        );
+        assert_eq!(b.evidence().mouse_silent, [false, false], "not silent: starting");
+        // Silence after that is a fault.
+        b.tick(1.5, [[0; 2]; 2], [true, false]);
+        assert_eq!(b.evidence().mouse_silent, [true, false]);
     }
 
     #[test]
