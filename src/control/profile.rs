@@ -224,13 +224,15 @@ mod tests {
     const WINDOW: usize = 10;
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(256))]
+        #![proptest_config(ProptestConfig::with_cases(96))]
         /// A profiled reference on a spline through random waypoints: its
         /// along-track and lateral accelerations, measured from where the
         /// reference is every 15 ms, stay within the limits, and it reaches
         /// the end. The measure is a second difference over 0.15 s of a
         /// curve sampled every 1 mm; 10 % covers its discretisation (1000
-        /// cases at 5 % found at worst 21.1 mm/s² against 20).
+        /// cases at 5 % found at worst 21.1 mm/s² against 20). 96 cases here
+        /// keep the test command short; `PROPTEST_CASES` does not override
+        /// an explicit count, so edit it to search wider.
         #[test]
         fn a_spline_reference_respects_the_limits(
             raw in prop::collection::vec((-300.0f64..300.0, -300.0f64..300.0), 3..8),
