@@ -104,26 +104,21 @@ export class Field {
     return { s, w: this.screenToWorld(s) };
   }
 
-  _nearestVertex(s) {
-    let best = -1, bd = 10;
-    this.#layers.editor.forEach((p, i) => {
-      const q = this.worldToScreen(p);
+  /// The editor point whose screen position `at(i)` is nearest to `s`
+  /// within `px`, or -1.
+  _nearest(s, at, px) {
+    let best = -1, bd = px;
+    this.#layers.editor.forEach((_, i) => {
+      const q = at(i);
       const d = Math.hypot(q.x - s.x, q.y - s.y);
       if (d < bd) { bd = d; best = i; }
     });
     return best;
   }
 
-  _nearestHandle(s) {
-    if (!this.#layers.headings) return -1;
-    let best = -1, bd = 9;
-    this.#layers.editor.forEach((_, i) => {
-      const q = this.handleAt(i);
-      const d = Math.hypot(q.x - s.x, q.y - s.y);
-      if (d < bd) { bd = d; best = i; }
-    });
-    return best;
-  }
+  _nearestVertex(s) { return this._nearest(s, i => this.worldToScreen(this.#layers.editor[i]), 10); }
+
+  _nearestHandle(s) { return this.#layers.headings ? this._nearest(s, i => this.handleAt(i), 9) : -1; }
 
   _bind() {
     const c = this.c;

@@ -224,28 +224,12 @@ pub fn run_suite(
             }
         }
     }
-    let next = std::sync::atomic::AtomicUsize::new(0);
-    let done = std::sync::atomic::AtomicUsize::new(0);
-    let out = std::sync::Mutex::new(Vec::with_capacity(jobs.len()));
-    std::thread::scope(|s| {
-        for _ in 0..threads.max(1) {
-            s.spawn(|| {
-                use std::sync::atomic::Ordering::Relaxed;
-                while let Some(&(pi, p, c, gi, r)) = jobs.get(next.fetch_add(1, Relaxed)) {
-                    let seed = twin.seed + 1000 * r as u64 + pi as u64;
-                    let g = if gi == 0 { Geometry::TRUE } else { Geometry::OFF[gi - 1] };
-                    let run = one(p, c, g, &TwinConfig { seed, ..twin.clone() }, lin);
-                    if let Ok(mut o) = out.lock() {
-                        o.push((pi, c, gi, r, run));
-                    }
-                    progress(done.fetch_add(1, Relaxed) + 1, jobs.len());
-                }
-            });
-        }
-    });
-    let mut v = out.into_inner().unwrap_or_default();
-    let ci = |c: ControllerKind| ControllerKind::ALL.iter().position(|x| *x == c).unwrap_or(0);
     // Report order: path, controller, geometry, repeat.
-    v.sort_by_key(|(pi, c, gi, r, _)| (*pi, ci(*c), *gi, *r));
-    v.into_iter().map(|(.., run)| run).collect()
+    let ci = |c: ControllerKind| ControllerKind::ALL.iter().position(|x| *x == c).unwrap_or(0);
+    jobs.sort_by_key(|&(pi, _, c, gi, r)| (pi, ci(c), gi, r));
+    super::pool::run_all(&jobs, threads, progress, |&(pi, p, c, gi, r)| {
+        let seed = twin.seed + 1000 * r as u64 + pi as u64;
+        let g = if gi == 0 { Geometry::TRUE } else { Geometry::OFF[gi - 1] };
+        one(p, c, g, &TwinConfig { seed, ..twin.clone() }, lin)
+    })
 }

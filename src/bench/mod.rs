@@ -5,6 +5,7 @@
 //! - [`extended`]: paths as users draw them, and the geometry claim.
 //! - [`findings`]: the paper's findings beside the twin's figures.
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
+//! - [`pool`]: the suites' worker pool.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
 //! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
@@ -12,6 +13,7 @@ pub mod extended;
 pub mod findings;
 pub mod paper;
 pub mod perf;
+pub mod pool;
 pub mod report;
 pub mod resources;
 pub mod stats;

@@ -7,9 +7,6 @@
 //! the paper's was — while the noise (`seed`: slip, mice, timing) differs
 //! per path and repeat, shared across controllers.
 
-use std::sync::Mutex;
-use std::sync::atomic::{AtomicUsize, Ordering};
-
 use serde::Serialize;
 
 use crate::control::controller::ControllerKind;
@@ -152,29 +149,10 @@ pub fn run_suite(
     }
     // Long runs first, so the workers finish together.
     jobs.sort_by_key(|j| j.1.alpha0_deg.is_some());
-    let next = AtomicUsize::new(0);
-    let done = AtomicUsize::new(0);
-    let out = Mutex::new(Vec::with_capacity(jobs.len()));
-    std::thread::scope(|s| {
-        for _ in 0..opts.threads.max(1) {
-            s.spawn(|| {
-                loop {
-                    let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(pi, p, r, c)) = jobs.get(i) else { break };
-                    let p = p.clone();
-                    let seed = opts.seed + 1000 * r as u64 + pi as u64;
-                    let run = one(p, r, c, &TwinConfig { seed, ..opts.twin.clone() }, linearizer);
-                    if let Ok(mut o) = out.lock() {
-                        o.push((i, run));
-                    }
-                    progress(done.fetch_add(1, Ordering::Relaxed) + 1, jobs.len());
-                }
-            });
-        }
+    let mut runs = super::pool::run_all(&jobs, opts.threads, progress, |&(pi, p, r, c)| {
+        let seed = opts.seed + 1000 * r as u64 + pi as u64;
+        one(p.clone(), r, c, &TwinConfig { seed, ..opts.twin.clone() }, linearizer)
     });
-    let mut v = out.into_inner().unwrap_or_default();
-    v.sort_by_key(|(i, _)| *i);
-    let mut runs: Vec<BenchRun> = v.into_iter().map(|(_, r)| r).collect();
     // Report order: path (suite order), then repeat, then controller.
     let order = |r: &BenchRun| {
         let pi = paths.iter().position(|p| p.name == r.path).unwrap_or(0);

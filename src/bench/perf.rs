@@ -61,7 +61,6 @@ impl TickWork {
             },
             path: &self.path,
             progress,
-            steering: false,
             linearizer: &self.lin,
             gains: Gains::default(),
         };

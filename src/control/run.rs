@@ -349,7 +349,6 @@ impl Run {
                     target,
                     path: &self.path,
                     progress,
-                    steering: self.path.heading().steers(),
                     linearizer,
                     gains: self.cfg.gains(),
                 };

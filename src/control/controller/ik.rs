@@ -59,7 +59,6 @@ mod tests {
             target: RefPoint::at(Vec2::new(5.0, 0.0), 0.0),
             path: &path,
             progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
-            steering: false,
             linearizer: &lin,
             gains: Gains::default(),
         };

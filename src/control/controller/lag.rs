@@ -41,7 +41,7 @@ impl Controller for Lag {
     fn update(&mut self, input: &ControlInput<'_>) -> ControlOutput {
         let v_max = input.v_max();
         let err_deg = input.heading_error_deg();
-        let (rot, budget) = if input.steering {
+        let (rot, budget) = if input.steering() {
             let h = input.rotation_command(self.geometry);
             if err_deg.abs() > STEERING_PRIORITY_DEG {
                 return ControlOutput { wheel_v_mm_s: rotation_wheels(h), rotating: true };
@@ -81,7 +81,6 @@ mod tests {
             target: RefPoint::at(target, pose.heading_rad),
             path,
             progress: Nearest { distance_mm: 0.0, s_mm: 0.0, point: Vec2::ZERO },
-            steering: false,
             linearizer: lin,
             gains: Gains::default(),
         }
@@ -115,10 +114,10 @@ mod tests {
     fn worked_example_turning_while_translating() {
         // `docs/method.md` §4.6: robot at the origin facing +y, target at
         // (−3, 10), heading reference 2° turning at 0.1 rad/s, L = 195 mm.
-        let path = Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap();
+        let tangent = crate::control::steering::HeadingProfile::Tangent { offset_rad: 0.0 };
+        let path = Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap().with_heading(tangent);
         let lin = Linearizer::paper();
         let mut inp = input(&path, &lin, Pose::ORIGIN, Vec2::new(-3.0, 10.0));
-        inp.steering = true;
         inp.target.heading_rad = 2f64.to_radians();
         inp.target.heading_rate_rad_s = 0.1;
         let geometry = WheelGeometry::default();

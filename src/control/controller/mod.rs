@@ -110,9 +110,6 @@ pub struct ControlInput<'a> {
     /// The robot's projection onto the path (local search, so it follows
     /// progress through self-crossings).
     pub progress: Nearest,
-    /// The path's heading changes along it (not `hold`): controllers turn
-    /// while they translate instead of stopping to turn.
-    pub steering: bool,
     /// The run's linearizer (its limit and dead zones).
     pub linearizer: &'a Linearizer,
     /// Gains.
@@ -120,6 +117,12 @@ pub struct ControlInput<'a> {
 }
 
 impl ControlInput<'_> {
+    /// The path's heading changes along it (not `hold`): controllers turn
+    /// while they translate instead of stopping to turn.
+    pub fn steering(&self) -> bool {
+        self.path.heading().steers()
+    }
+
     /// Heading error from the reference, degrees, counter-clockwise
     /// positive, in [−180°, 180°).
     pub fn heading_error_deg(&self) -> f64 {
