@@ -21,6 +21,7 @@
 //! - [`dash`]: Foxglove live, every run recorded as MCAP, and replay.
 //! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
 //! - [`bench`]: the paper's experiments and the performance figures.
+//! - [`tune`]: a controller's gains searched on the fitted twin (`mwr tune`).
 
 pub mod access;
 pub mod bench;
@@ -42,5 +43,6 @@ pub mod supervisor;
 pub mod svg;
 pub mod tagged;
 pub mod telemetry;
+pub mod tune;
 pub mod wire;
 pub mod write_health;

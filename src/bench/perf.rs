@@ -39,7 +39,7 @@ impl TickWork {
             path: Preset::Eight { size_mm: 200.0 }.build().expect("valid preset"),
             lin: Linearizer::paper(),
             loc: Localizer::new(LocalizerConfig::default()),
-            ctl: kind.build(WheelGeometry::default()),
+            ctl: kind.build(WheelGeometry::default(), Default::default()),
             k: 0,
         }
     }

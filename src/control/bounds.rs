@@ -32,6 +32,24 @@ pub const MAX_LEAD_MM: Bound = Bound::open("max_lead_mm", 0.0, 1000.0);
 pub const RUN_CONFIG: [Bound; 9] =
     [SPEED_MM_S, POS_KP, HEAD_KP, TOLERANCE_MM, SETTLE_S, STALL_S, STALL_ACCEPT_MM, TIMEOUT_S, MAX_LEAD_MM];
 
+/// `lag_plus`'s cross-track P gain, 1/s.
+pub const CT_KP: Bound = Bound::open("lag_plus.ct_kp", 0.0, 20.0);
+/// `lag_plus`'s cross-track I gain, 1/s²; 0 turns the integral off.
+pub const CT_KI: Bound = Bound::closed("lag_plus.ct_ki", 0.0, 20.0);
+/// `lag_plus`'s feed-forward preview, s.
+pub const PREVIEW_S: Bound = Bound::closed("lag_plus.preview_s", 0.0, 1.0);
+
+/// Every bound of `lag_plus`'s gains (a run configuration's `lag_plus`).
+pub const LAG_PLUS: [Bound; 3] = [CT_KP, CT_KI, PREVIEW_S];
+
+/// `lag_plus`'s gains against their bounds.
+pub fn check_lag_plus(g: &crate::control::controller::lag_plus::LagPlusGains) -> Result<(), SettingError> {
+    CT_KP.check(g.ct_kp)?;
+    CT_KI.check(g.ct_ki)?;
+    PREVIEW_S.check(g.preview_s)?;
+    Ok(())
+}
+
 /// The tuning of a running run (speed and gains) against its bounds and
 /// the active calibration's limit.
 pub fn check_tuning(speed_mm_s: f64, pos_kp: f64, head_kp: f64, v_max_mm_s: f64) -> Result<(), SettingError> {

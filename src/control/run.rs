@@ -13,6 +13,7 @@ use std::sync::Arc;
 use serde::{Deserialize, Serialize};
 
 use super::bounds::{self, SettingError};
+use super::controller::lag_plus::LagPlusGains;
 use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
 pub use super::ending::Outcome;
 use super::ending::{Ending, EndingConfig};
@@ -68,6 +69,8 @@ pub struct RunConfig {
     /// Scale the commands by the calibration's battery voltage over the
     /// voltage now (when the calibration recorded one). Default true.
     pub battery_compensation: bool,
+    /// `lag_plus`'s own gains (the other controllers ignore them).
+    pub lag_plus: LagPlusGains,
 }
 
 impl RunConfig {
@@ -83,7 +86,7 @@ impl RunConfig {
         if let Some(t) = self.timeout_s {
             bounds::TIMEOUT_S.check(t)?;
         }
-        Ok(())
+        bounds::check_lag_plus(&self.lag_plus)
     }
 
     /// The two gains, as the controllers take them.
@@ -107,6 +110,7 @@ impl Default for RunConfig {
             timeout_s: None,
             max_lead_mm: DEFAULT_MAX_LEAD_MM,
             battery_compensation: true,
+            lag_plus: LagPlusGains::default(),
         }
     }
 }
@@ -228,7 +232,7 @@ impl Run {
             timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
         });
         Self {
-            controller: cfg.controller.build(geometry),
+            controller: cfg.controller.build(geometry, cfg.lag_plus),
             reference,
             ending,
             path,
@@ -273,7 +277,7 @@ impl Run {
     pub fn set_controller(&mut self, kind: ControllerKind, geometry: WheelGeometry) {
         if kind != self.cfg.controller {
             self.cfg.controller = kind;
-            self.controller = kind.build(geometry);
+            self.controller = kind.build(geometry, self.cfg.lag_plus);
         }
     }
 

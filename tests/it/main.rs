@@ -29,5 +29,6 @@ mod layers;
 mod recording;
 mod resources;
 mod sim_pty;
+mod tune;
 mod twin;
 mod web_ui;

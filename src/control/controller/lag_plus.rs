@@ -67,6 +67,37 @@ pub struct LagPlusConfig {
     pub end_i_max_mm_s: f64,
 }
 
+/// The gains of `lag_plus` a user (or `mwr tune`) may set, in a run's
+/// configuration as `lag_plus`; the rest of [`LagPlusConfig`] keeps its
+/// defaults. Bounds: [`crate::control::bounds::LAG_PLUS`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
+#[serde(default, deny_unknown_fields)]
+pub struct LagPlusGains {
+    /// Cross-track P gain, 1/s. Default 3.0.
+    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
+    pub ct_kp: f64,
+    /// Cross-track I gain, 1/s²; 0 turns the integral off. Default 1.5.
+    #[schema(minimum = 0.0, maximum = 20.0)]
+    pub ct_ki: f64,
+    /// Feed-forward preview, s (about dead time + motor lag). Default 0.12.
+    #[schema(minimum = 0.0, maximum = 1.0)]
+    pub preview_s: f64,
+}
+
+impl Default for LagPlusGains {
+    fn default() -> Self {
+        let c = LagPlusConfig::default();
+        Self { ct_kp: c.ct_kp, ct_ki: c.ct_ki, preview_s: c.preview_s }
+    }
+}
+
+impl LagPlusConfig {
+    /// The defaults with `g`'s gains.
+    pub fn with_gains(g: LagPlusGains) -> Self {
+        Self { ct_kp: g.ct_kp, ct_ki: g.ct_ki, preview_s: g.preview_s, ..Self::default() }
+    }
+}
+
 impl Default for LagPlusConfig {
     fn default() -> Self {
         Self {

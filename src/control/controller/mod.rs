@@ -68,13 +68,14 @@ impl ControllerKind {
 
     /// A fresh controller of this kind. `geometry` (the description's) is
     /// `ik`'s kinematics; `lag` and `lag_plus` use it only for the
-    /// feed-forward of a turning path's rotation.
-    pub fn build(self, geometry: WheelGeometry) -> Box<dyn Controller> {
+    /// feed-forward of a turning path's rotation. `lag_plus` takes its own
+    /// `gains`; the others ignore them.
+    pub fn build(self, geometry: WheelGeometry, gains: lag_plus::LagPlusGains) -> Box<dyn Controller> {
         match self {
             ControllerKind::Lag => Box::new(lag::Lag::new(geometry)),
             ControllerKind::Ik => Box::new(ik::Ik::new(geometry)),
             ControllerKind::LagPlus => {
-                Box::new(lag_plus::LagPlus::new(lag_plus::LagPlusConfig::default(), geometry))
+                Box::new(lag_plus::LagPlus::new(lag_plus::LagPlusConfig::with_gains(gains), geometry))
             }
         }
     }

@@ -196,7 +196,7 @@ mod tests {
     #[test]
     fn documented_bounds_are_the_enforced_ones() {
         use crate::calibrate::procedure::{CALIBRATION_BOUNDS, CalibrationConfig};
-        use crate::control::bounds::{Bound, RUN_CONFIG};
+        use crate::control::bounds::{Bound, LAG_PLUS, RUN_CONFIG};
         use crate::control::run::RunConfig;
         use crate::doctor::procedure::{DOCTOR_BOUNDS, DoctorConfig};
         use crate::robot::RobotDescription;
@@ -234,8 +234,9 @@ mod tests {
         };
         // Each schema with the prefix its properties take in the bounds' names.
         type Schemas<'a> = &'a [(&'a str, &'a str)];
-        let sets: [(Schemas, &[Bound], Validates); 4] = [
+        let sets: [(Schemas, &[Bound], Validates); 5] = [
             (&[("RunConfig", ""), ("NewRun", ""), ("TuningChange", "")], &RUN_CONFIG, run),
+            (&[("LagPlusGains", "lag_plus.")], &LAG_PLUS, run),
             (&[("CalibrationConfig", "")], &CALIBRATION_BOUNDS, cal),
             (&[("DoctorConfig", "")], &DOCTOR_BOUNDS, doc_),
             (
@@ -301,7 +302,12 @@ mod tests {
                 assert!(!validates(b.field, past_lo), "{} accepts below its minimum", b.field);
             }
         }
-        let all = RUN_CONFIG.len() + 3 + CALIBRATION_BOUNDS.len() + DOCTOR_BOUNDS.len() + ROBOT_BOUNDS.len();
+        let all = RUN_CONFIG.len()
+            + LAG_PLUS.len()
+            + 3
+            + CALIBRATION_BOUNDS.len()
+            + DOCTOR_BOUNDS.len()
+            + ROBOT_BOUNDS.len();
         assert!(seen >= all, "only {seen} of {all} bounds documented");
         // The name's length, documented and enforced.
         let name = &props("RobotDescription")["name"];

@@ -64,6 +64,8 @@ pub struct NewRun {
     /// Scale the commands by the calibration's battery voltage over the
     /// voltage now (if the calibration recorded one). Default true.
     pub battery_compensation: Option<bool>,
+    /// `lag_plus`'s own gains (all three; unset: `/api/config`'s).
+    pub lag_plus: Option<crate::control::controller::lag_plus::LagPlusGains>,
 }
 
 impl NewRun {
@@ -83,6 +85,7 @@ impl NewRun {
             timeout_s: self.timeout_s.or(d.timeout_s),
             max_lead_mm: self.max_lead_mm.unwrap_or(d.max_lead_mm),
             battery_compensation: self.battery_compensation.unwrap_or(d.battery_compensation),
+            lag_plus: self.lag_plus.unwrap_or(d.lag_plus),
         }
     }
 }
