@@ -130,6 +130,10 @@ pub struct CalibrationFile {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 1000.0, maximum = 60000.0)]
     pub battery_mv: Option<f64>,
+    /// What `mwr tune` found on the twin fitted from these steps, the
+    /// latest per controller: gains tuned for this calibration stay with it.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub tunes: Vec<crate::tune::TuneResult>,
 }
 
 /// The schema of a list of PWM values (0..=255).
@@ -186,7 +190,15 @@ impl CalibrationFile {
             steps: Vec::new(),
             complete: true,
             battery_mv: lin.battery_ref_mv(),
+            tunes: Vec::new(),
         }
+    }
+
+    /// Keeps `tune` as this calibration's tune of its controller (the
+    /// latest replaces an earlier one).
+    pub fn keep_tune(&mut self, tune: crate::tune::TuneResult) {
+        self.tunes.retain(|t| t.controller != tune.controller);
+        self.tunes.push(tune);
     }
 
     /// JSON for people: the summary indented, each raw step on one line

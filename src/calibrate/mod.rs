@@ -93,6 +93,7 @@ pub fn build_file(
         steps,
         complete,
         battery_mv,
+        tunes: Vec::new(),
     })
 }
 

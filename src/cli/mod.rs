@@ -10,6 +10,7 @@ mod replay;
 mod robot;
 mod serve;
 mod sim;
+mod tune;
 
 use std::process::ExitCode;
 
@@ -49,6 +50,9 @@ enum Command {
     /// Re-run localization and the fault judgement over a run's recording
     /// (MCAP); optionally with another robot description, or to Foxglove.
     Replay(replay::ReplayArgs),
+    /// Search a controller's gains on the twin fitted from a calibration,
+    /// before the robot moves; optionally make them the daemon's defaults.
+    Tune(tune::TuneArgs),
     /// Reproduce the paper's experiments, and measure performance.
     #[command(subcommand)]
     Bench(bench::BenchCommand),
@@ -102,7 +106,7 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
 impl Cli {
     /// Whether the chosen command's output is a report that INFO lines would bury.
     pub fn quiet(&self) -> bool {
-        matches!(self.command, Some(Command::Bench(_)))
+        matches!(self.command, Some(Command::Bench(_) | Command::Tune(_)))
     }
 }
 
@@ -147,6 +151,7 @@ pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<ExitCode> {
         Some(Command::Doctor(a)) => doctor::run(a),
         Some(Command::Ports) => done(ports::run()),
         Some(Command::Replay(a)) => done(replay::run(a)),
+        Some(Command::Tune(a)) => done(tune::run(a)),
         Some(Command::Bench(c)) => done(bench::run(c)),
     }
 }

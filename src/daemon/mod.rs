@@ -221,6 +221,7 @@ pub async fn serve(
         foxglove_url,
         ws_clients: Default::default(),
         foxglove_clients,
+        tunes: Default::default(),
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);

@@ -36,6 +36,7 @@ struct Shared {
 /// A running real-time twin.
 pub struct PtyTwin {
     path: PathBuf,
+    cfg: TwinConfig,
     stop: Arc<AtomicBool>,
     shared: Arc<Mutex<Shared>>,
     thread: Option<JoinHandle<()>>,
@@ -66,7 +67,7 @@ impl PtyTwin {
         let shared = Arc::new(Mutex::new(Shared::default()));
         let now = Instant::now();
         let driver = TwinDriver {
-            twin: Twin::new(cfg),
+            twin: Twin::new(cfg.clone()),
             master,
             _slave: slave,
             shared: shared.clone(),
@@ -77,7 +78,13 @@ impl PtyTwin {
             tx: Vec::with_capacity(4096),
             iterations: 0,
         };
-        Ok((PtyTwin { path, stop, shared, thread: None }, driver))
+        Ok((PtyTwin { path, cfg, stop, shared, thread: None }, driver))
+    }
+
+    /// What the twin was built from (`mwr tune` tunes on a copy of it when
+    /// no calibration with steps is active).
+    pub fn config(&self) -> &TwinConfig {
+        &self.cfg
     }
 
     /// The device path to open, e.g. `/dev/pts/7`.

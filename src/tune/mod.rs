@@ -88,6 +88,56 @@ pub struct TuneResult {
     pub seeds: Vec<u64>,
     /// Whether the search was stopped before its end.
     pub stopped: bool,
+    /// The twin it was tuned on (`fitted from calibration "…"`).
+    #[serde(default)]
+    pub tuned_on: String,
+}
+
+impl TuneResult {
+    /// `defaults` with this tune's controller and gains (what `--apply`
+    /// and `"apply": true` make the defaults for new runs); the rest of
+    /// `defaults` — speed, tolerances — stays.
+    pub fn applied_to(&self, defaults: RunConfig) -> RunConfig {
+        let mut c = RunConfig { controller: self.controller, ..defaults };
+        for p in space::params(self.controller) {
+            (p.set)(&mut c, (p.get)(&self.config));
+        }
+        c
+    }
+
+    /// The report as a table for people.
+    pub fn table(&self) -> String {
+        let mut s = format!(
+            "{} tuned on {} ({} candidates × {} paths × {} seeds; cost {:.3}, the start's 1)\n",
+            self.controller.name(),
+            self.tuned_on,
+            self.evaluations,
+            self.paths.len(),
+            self.seeds.len(),
+            self.cost
+        );
+        for g in &self.gains {
+            s += &format!("  {:<20} {:>8.3} → {:>8.3}\n", g.name, g.from, g.to);
+        }
+        s += &format!(
+            "  {:<12} {:>22} {:>22} {:>16}\n",
+            "path", "IAE mm·s (start → tuned)", "final mm", "time s"
+        );
+        for p in &self.paths {
+            s += &format!(
+                "  {:<12} {:>9.2} → {:>7.2} ({:+4.0} %) {:>6.2} → {:>5.2} {:>7.1} → {:>6.1}\n",
+                p.path,
+                p.default.iae_mm_s,
+                p.tuned.iae_mm_s,
+                p.iae_change_pct,
+                p.default.final_error_mm,
+                p.tuned.final_error_mm,
+                p.default.duration_s,
+                p.tuned.duration_s
+            );
+        }
+        s
+    }
 }
 
 /// Why a search could not run.
@@ -107,6 +157,26 @@ pub enum TuneError {
     /// The defaults did not complete a single run on the twin.
     #[error("with the starting gains no run completed on the twin: {0}")]
     DefaultsFail(String),
+    /// The calibration does not make a twin.
+    #[error("the calibration cannot be fitted into a twin: {0}")]
+    Fit(#[from] crate::calibrate::plant_fit::PlantFitError),
+}
+
+/// A bench on the twin fitted from `file` (the robot as `robot` describes
+/// it), driven with `file`'s linearizer, with noise seeds 1..=`seeds`.
+pub fn fitted_bench(
+    file: &crate::calibrate::file::CalibrationFile,
+    robot: &crate::robot::RobotDescription,
+    paths: Vec<SuitePath>,
+    seeds: usize,
+    threads: usize,
+) -> Result<(Bench, crate::calibrate::plant_fit::PlantFit), TuneError> {
+    use crate::calibrate::plant_fit::{PlantFitError, fit_plant};
+    let fit = fit_plant(file, robot)?;
+    let linearizer = file.linearizer().map_err(PlantFitError::File)?;
+    let bench =
+        Bench { twin: fit.twin.clone(), linearizer, paths, seeds: (1..=seeds as u64).collect(), threads };
+    Ok((bench, fit))
 }
 
 /// The suite's paths by name.
@@ -283,6 +353,7 @@ fn report(
         evaluations,
         seeds: bench.seeds.clone(),
         stopped,
+        tuned_on: String::new(),
     }
 }
 

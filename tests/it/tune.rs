@@ -93,3 +93,72 @@ fn tuned_gains_beat_the_defaults_on_the_true_robot() {
         "units improved by 20 % on the 8 and the ∞ (lag, lag_plus): {improved:?}"
     );
 }
+
+/// `POST /api/tune` on a daemon: on the embedded twin while no calibration
+/// is stored; then on the twin fitted from an uploaded calibration, the
+/// result kept with that calibration and applied to `/api/config`; one tune
+/// at a time, a stop answers with the best so far, bad fields are named.
+#[test]
+fn the_daemon_tunes_keeps_the_result_with_its_calibration_and_applies_it() {
+    use crate::support::{Daemon, temp_dir};
+    use serde_json::json;
+    use std::time::Duration;
+    let d = Daemon::start(&temp_dir("tune"), &["--stale-ms", "250"]);
+    let done =
+        |d: &Daemon| d.wait_for("/api/tune", Duration::from_secs(120), |v| v["job"]["state"] != "running");
+
+    let (code, v) =
+        d.send("POST", "/api/tune", &json!({ "paths": ["line_0"], "evaluations": 3 }).to_string());
+    assert_eq!(code, 202, "{v}");
+    assert!(v["tuned_on"].as_str().unwrap().contains("embedded twin"), "{v}");
+    let j = done(&d)["job"].clone();
+    assert_eq!((j["state"].as_str(), j["calibration_id"].as_i64()), (Some("done"), None), "{j}");
+    assert_eq!(j["result"]["paths"][0]["path"], "line_0");
+
+    let truth = TwinConfig { seed: 4, unit_seed: Some(4), ..TwinConfig::default() };
+    let file = calibrate_twin(truth, CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
+    let (code, v) = d.send("PUT", "/api/calibration", &serde_json::to_string(&file).unwrap());
+    assert_eq!(code, 200, "{v}");
+    let cal = v["id"].as_i64().unwrap();
+    let body = json!({ "controller": "lag", "paths": ["eight", "line_0"], "evaluations": 8, "apply": true });
+    let (code, v) = d.send("POST", "/api/tune", &body.to_string());
+    assert_eq!(code, 202, "{v}");
+    let j = done(&d)["job"].clone();
+    assert_eq!(
+        (j["state"].as_str(), j["calibration_id"].as_i64(), j["applied"].as_bool()),
+        (Some("done"), Some(cal), Some(true)),
+        "{j}"
+    );
+    assert!(j["tuned_on"].as_str().unwrap().contains("fitted from calibration"), "{j}");
+    let tuned_kp = j["result"]["config"]["pos_kp"].as_f64().unwrap();
+    let (_, config) = d.get("/api/config");
+    assert_eq!(
+        (config["controller"].as_str(), config["pos_kp"].as_f64()),
+        (Some("lag"), Some(tuned_kp)),
+        "{config}"
+    );
+    let (_, stored) = d.get(&format!("/api/calibrations/{cal}"));
+    let tunes = stored["tunes"].as_array().expect("the calibration keeps its tune");
+    assert_eq!((tunes.len(), &tunes[0]["config"]["pos_kp"]), (1, &json!(tuned_kp)), "{tunes:?}");
+
+    let (code, _) = d.send("POST", "/api/tune", &json!({ "evaluations": 500, "seeds": 8 }).to_string());
+    assert_eq!(code, 202);
+    let (code, e) = d.send("POST", "/api/tune", "{}");
+    assert_eq!(code, 409, "{e}");
+    let (_, s) = d.send("POST", "/api/tune/stop", "{}");
+    assert_eq!(s["stopping"], true);
+    let j = done(&d)["job"].clone();
+    assert_eq!((j["state"].as_str(), j["result"]["stopped"].as_bool()), (Some("stopped"), Some(true)), "{j}");
+
+    for (bad, names) in [
+        (json!({ "paths": ["line_7"] }), "line_7"),
+        (json!({ "seeds": 0 }), "seeds"),
+        (json!({ "evaluations": 501 }), "evaluations"),
+        (json!({ "paths": [] }), "paths"),
+        (json!({ "controller": "pid" }), "controller"),
+    ] {
+        let (code, e) = d.send("POST", "/api/tune", &bad.to_string());
+        assert!(code == 422 || code == 400, "{bad}: {code} {e}");
+        assert!(e["error"].as_str().unwrap_or_default().contains(names), "{bad}: {e}");
+    }
+}

@@ -34,6 +34,7 @@ use crate::telemetry::Tick;
         (name = "robot", description = "The robot description, e-stop, run defaults, pose"),
         (name = "doctor", description = "Bring-up: the mice judge the wiring against the description"),
         (name = "calibration", description = "The linearizer and the calibration procedure"),
+        (name = "tune", description = "Gains searched on a twin of the robot (`mwr tune`)"),
         (name = "sim", description = "The embedded twin (only without --serial)"),
         (name = "docs", description = "This document")
     )

@@ -23,6 +23,7 @@ pub mod robot;
 mod runs;
 mod sim;
 mod status;
+mod tune;
 mod ws;
 
 use std::sync::Arc;
@@ -70,6 +71,8 @@ pub struct AppState {
     pub ws_clients: Arc<std::sync::atomic::AtomicUsize>,
     /// Foxglove clients connected now.
     pub foxglove_clients: Arc<std::sync::atomic::AtomicUsize>,
+    /// The gain search (`/api/tune`).
+    pub tunes: tune::Tunes,
 }
 
 /// Shared state as handlers receive it.
@@ -107,6 +110,8 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(calibration::get_one))
         .routes(routes!(calibration::activate))
         .routes(routes!(calibration::plot))
+        .routes(routes!(tune::job, tune::start))
+        .routes(routes!(tune::stop))
         .routes(routes!(sim::truth))
         .routes(routes!(sim::inject))
         .routes(routes!(sim::clear))

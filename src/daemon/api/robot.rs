@@ -71,12 +71,18 @@ pub async fn put_config(
     State(state): State<Shared>,
     JsonBody(d): JsonBody<RunConfig>,
 ) -> ApiResult<Json<RunConfig>> {
-    let v_max = loop_status(&state)?.status.calibration.v_max_mm_s;
+    set_defaults(&state, d).await.map(Json)
+}
+
+/// Validates `d` against the active calibration, makes it the defaults for
+/// new runs and stores it (`PUT /api/config`, and a tune's `apply`).
+pub async fn set_defaults(state: &Shared, d: RunConfig) -> ApiResult<RunConfig> {
+    let v_max = loop_status(state)?.status.calibration.v_max_mm_s;
     d.validate(v_max)?;
     *state.defaults.write().await = d;
     let json = serde_json::to_string(&d).map_err(|e| ApiError::internal(e.to_string()))?;
     state.db.send(StorageMsg::SetSetting("defaults".into(), json));
-    Ok(Json(d))
+    Ok(d)
 }
 
 /// One choice the UI offers.

@@ -195,6 +195,16 @@ pub enum StorageMsg {
     },
     /// Make a stored calibration the active one; replies whether it exists.
     ActivateCalibration(i64, oneshot::Sender<Result<bool, StorageError>>),
+    /// Replace a stored calibration's file (a tune kept with it); replies
+    /// whether it exists.
+    UpdateCalibration {
+        /// Its id.
+        id: i64,
+        /// The file, JSON.
+        json: String,
+        /// Answer.
+        reply: oneshot::Sender<Result<bool, StorageError>>,
+    },
     /// Store a setting.
     SetSetting(String, String),
     /// Commit everything queued so far, then reply.
@@ -501,6 +511,10 @@ fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: 
                 Ok(true)
             })();
             let _ = reply.send(r.map_err(StorageError::from));
+        }
+        StorageMsg::UpdateCalibration { id, json, reply } => {
+            let r = conn.execute("UPDATE calibrations SET json = ?2 WHERE id = ?1", params![id, json]);
+            let _ = reply.send(r.map(|n| n > 0).map_err(StorageError::from));
         }
         StorageMsg::SetSetting(k, v) => log(conn.execute(
             "INSERT INTO settings (key, value) VALUES (?1, ?2) ON CONFLICT(key) DO UPDATE SET value = ?2",

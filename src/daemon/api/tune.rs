@@ -1,0 +1,332 @@
+//! `/api/tune`: `mwr tune` run by the daemon, on the twin fitted from the
+//! active calibration, with progress; its result is kept with that
+//! calibration and, if asked, made the defaults for new runs.
+//!
+//! One tune at a time. The search runs on threads of its own at the lowest
+//! CPU priority (nice 19), so the control loop keeps its 15 ms period while
+//! the robot drives.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+
+use axum::Json;
+use axum::extract::State;
+use axum::http::StatusCode;
+use serde::{Deserialize, Serialize};
+use utoipa::ToSchema;
+
+use super::extract::{Empty, JsonBody};
+use super::status::loop_status;
+use super::{ApiError, ApiResult, ErrorBody, Shared};
+use crate::calibrate::file::CalibrationFile;
+use crate::control::controller::ControllerKind;
+use crate::daemon::storage::{self, StorageMsg};
+use crate::tune::{
+    Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, TuneProgress, TuneRequest, TuneResult,
+    fitted_bench, paths_named, tune,
+};
+
+/// `POST /api/tune`: what to tune; unset fields take the defaults.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct TuneStart {
+    /// The controller; default: `/api/config`'s. The search starts from
+    /// `/api/config`'s gains.
+    pub controller: Option<ControllerKind>,
+    /// Paths: `eight`, `infinity`, `line_<α0>`; default the 8, the ∞,
+    /// `line_22.5` and `line_84.375`.
+    #[schema(min_items = 1, max_items = 34)]
+    pub paths: Option<Vec<String>>,
+    /// Noise seeds per candidate. Default 2.
+    #[schema(minimum = 1, maximum = 8)]
+    pub seeds: Option<u32>,
+    /// Candidates to evaluate at most. Default 40.
+    #[schema(minimum = 1, maximum = 500)]
+    pub evaluations: Option<u32>,
+    /// Make the tuned gains the defaults for new runs when done. Default false.
+    pub apply: Option<bool>,
+}
+
+/// Where a tune stands.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum TuneState {
+    /// Searching.
+    Running,
+    /// Finished.
+    Done,
+    /// Stopped by `POST /api/tune/stop`; the result is the best so far.
+    Stopped,
+    /// Could not run (`error` says why).
+    Failed,
+}
+
+/// A tune and how far it has come.
+#[derive(Debug, Clone, Serialize, ToSchema)]
+pub struct TuneJob {
+    /// Counts up from 1 for each tune since the daemon started.
+    pub id: u64,
+    /// Where it stands.
+    pub state: TuneState,
+    /// The controller being tuned.
+    pub controller: ControllerKind,
+    /// The twin it runs on.
+    pub tuned_on: String,
+    /// Progress.
+    pub progress: TuneProgress,
+    /// The result, once done or stopped.
+    pub result: Option<TuneResult>,
+    /// Why it failed.
+    pub error: Option<String>,
+    /// The stored calibration the result is kept with (`null`: none, the
+    /// embedded twin was tuned on).
+    pub calibration_id: Option<i64>,
+    /// Whether the tuned gains became the defaults for new runs.
+    pub applied: bool,
+    /// Wall time so far, s.
+    pub wall_s: f64,
+}
+
+/// `GET /api/tune`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TuneJobState {
+    /// The current or last tune; `null` when none has run since the daemon started.
+    pub job: Option<TuneJob>,
+}
+
+/// The daemon's one tune.
+#[derive(Default)]
+pub struct Tunes {
+    job: Mutex<Option<TuneJob>>,
+    stop: Arc<AtomicBool>,
+}
+
+impl Tunes {
+    fn with<R>(&self, f: impl FnOnce(&mut Option<TuneJob>) -> R) -> R {
+        match self.job.lock() {
+            Ok(mut g) => f(&mut g),
+            Err(p) => f(&mut p.into_inner()),
+        }
+    }
+}
+
+/// The current or last tune.
+#[utoipa::path(get, path = "/api/tune", tag = "tune", operation_id = "tune_job",
+    responses((status = 200, description = "the tune's state", body = TuneJobState)))]
+pub async fn job(State(state): State<Shared>) -> Json<TuneJobState> {
+    Json(TuneJobState { job: state.tunes.with(|j| j.clone()) })
+}
+
+/// Start a tune; poll `GET /api/tune` for its progress and result.
+#[utoipa::path(post, path = "/api/tune", tag = "tune", operation_id = "start_tune", request_body = TuneStart,
+    responses((status = 202, description = "started", body = TuneJob),
+              (status = 409, description = "a tune is running, or there is no twin to tune on", body = ErrorBody),
+              (status = 422, description = "an unknown path or a setting out of range", body = ErrorBody)))]
+pub async fn start(
+    State(state): State<Shared>,
+    JsonBody(req): JsonBody<TuneStart>,
+) -> ApiResult<(StatusCode, Json<TuneJob>)> {
+    let names: Vec<String> = req.paths.clone().unwrap_or_else(|| DEFAULT_PATHS.map(String::from).to_vec());
+    if names.is_empty() || names.len() > 34 {
+        return Err(ApiError::invalid(format!("field `paths` must hold 1 to 34 paths, got {}", names.len())));
+    }
+    let paths = paths_named(&names).map_err(|e| ApiError::invalid(format!("field `paths`: {e}")))?;
+    let seeds = req.seeds.unwrap_or(DEFAULT_SEEDS as u32);
+    if !(1..=8).contains(&seeds) {
+        return Err(ApiError::invalid(format!("field `seeds` must be in 1..=8, got {seeds}")));
+    }
+    let evaluations = req.evaluations.unwrap_or(DEFAULT_EVALUATIONS as u32);
+    if !(1..=500).contains(&evaluations) {
+        return Err(ApiError::invalid(format!("field `evaluations` must be in 1..=500, got {evaluations}")));
+    }
+    let defaults = *state.defaults.read().await;
+    let controller = req.controller.unwrap_or(defaults.controller);
+    let robot = loop_status(&state)?.robot.clone();
+    let threads = std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1));
+
+    // The twin: fitted from the active calibration; the embedded twin
+    // itself when no calibration with steps is active.
+    let stored = state.db.read(|c| storage::calibration_json(c, None)).await?;
+    let (id, file) = match stored.and_then(|(id, j)| CalibrationFile::from_json(&j).ok().map(|f| (id, f))) {
+        Some((id, f)) => (Some(id), f),
+        None => (None, CalibrationFile::paper()),
+    };
+    let (bench, tuned_on, calibration_id) =
+        match fitted_bench(&file, &robot, paths.clone(), seeds as usize, threads) {
+            Ok((bench, _)) => {
+                let name = if file.name.is_empty() {
+                    "the active calibration".to_string()
+                } else {
+                    format!("\"{}\"", file.name)
+                };
+                (bench, format!("the twin fitted from calibration {name}"), id)
+            }
+            Err(fit_error) => match &state.twin {
+                Some(twin) if id.is_none() => {
+                    let linearizer = file
+                        .linearizer()
+                        .map_err(|e| ApiError::conflict(format!("the active calibration: {e}")))?;
+                    let bench = Bench {
+                        twin: twin.config().clone(),
+                        linearizer,
+                        paths: paths.clone(),
+                        seeds: (1..=seeds as u64).collect(),
+                        threads,
+                    };
+                    (
+                        bench,
+                        "the embedded twin itself (no calibration with steps is active)".to_string(),
+                        None,
+                    )
+                }
+                _ => {
+                    return Err(ApiError::conflict(format!(
+                        "{fit_error}: calibrate first (the Calibration tab, or `mwr calibrate`)"
+                    )));
+                }
+            },
+        };
+
+    let job = state.tunes.with(|slot| {
+        if slot.as_ref().is_some_and(|j| j.state == TuneState::Running) {
+            return Err(ApiError::conflict("a tune is running: wait for it, or POST /api/tune/stop"));
+        }
+        let job = TuneJob {
+            id: slot.as_ref().map_or(1, |j| j.id + 1),
+            state: TuneState::Running,
+            controller,
+            tuned_on: tuned_on.clone(),
+            progress: TuneProgress {
+                evaluations: 0,
+                max_evaluations: evaluations as usize + 1,
+                best_cost: 1.0,
+            },
+            result: None,
+            error: None,
+            calibration_id,
+            applied: false,
+            wall_s: 0.0,
+        };
+        *slot = Some(job.clone());
+        Ok(job)
+    })?;
+    state.tunes.stop.store(false, Ordering::Relaxed);
+    let request = TuneRequest {
+        base: crate::control::run::RunConfig { controller, ..defaults },
+        max_evaluations: evaluations as usize,
+    };
+    let st = state.clone();
+    let apply = req.apply.unwrap_or(false);
+    tokio::spawn(async move { finish(st, bench, request, file, calibration_id, tuned_on, apply).await });
+    Ok((StatusCode::ACCEPTED, Json(job)))
+}
+
+/// Runs the search on a thread of its own, then keeps and applies the result.
+async fn finish(
+    state: Shared,
+    bench: Bench,
+    request: TuneRequest,
+    mut file: CalibrationFile,
+    calibration_id: Option<i64>,
+    tuned_on: String,
+    apply: bool,
+) {
+    let t0 = std::time::Instant::now();
+    let (tx, rx) = tokio::sync::oneshot::channel();
+    let st = state.clone();
+    let spawned = std::thread::Builder::new().name("tune".into()).spawn(move || {
+        lowest_priority();
+        let stop = st.tunes.stop.clone();
+        let r = tune(&bench, &request, &mut |p| {
+            st.tunes.with(|j| {
+                if let Some(j) = j {
+                    j.progress = *p;
+                    j.wall_s = t0.elapsed().as_secs_f64();
+                }
+            });
+            !stop.load(Ordering::Relaxed)
+        });
+        let _ = tx.send(r);
+    });
+    let outcome = match spawned {
+        Ok(_) => rx.await.unwrap_or_else(|_| Err(crate::tune::TuneError::Empty)),
+        Err(e) => {
+            tracing::warn!(error = %e, "could not start the tune's thread");
+            Err(crate::tune::TuneError::Empty)
+        }
+    };
+    let (mut applied, mut error) = (false, None);
+    let result = match outcome {
+        Ok(mut r) => {
+            r.tuned_on = tuned_on;
+            if let Some(id) = calibration_id {
+                file.keep_tune(r.clone());
+                let json = serde_json::to_string(&file).unwrap_or_default();
+                if let Err(e) = state.db.ask(|reply| StorageMsg::UpdateCalibration { id, json, reply }).await
+                {
+                    tracing::warn!(error = %e, "the tune could not be kept with its calibration");
+                }
+            }
+            if apply && !r.stopped {
+                let d = r.applied_to(*state.defaults.read().await);
+                match super::robot::set_defaults(&state, d).await {
+                    Ok(_) => applied = true,
+                    Err(e) => error = Some(format!("not applied: {}", e.1)),
+                }
+            }
+            Some(r)
+        }
+        Err(e) => {
+            error = Some(e.to_string());
+            None
+        }
+    };
+    tracing::info!(
+        cost = result.as_ref().map(|r| r.cost),
+        applied,
+        wall_s = t0.elapsed().as_secs_f64(),
+        "tune ended"
+    );
+    state.tunes.with(|j| {
+        if let Some(j) = j {
+            j.state = match &result {
+                None => TuneState::Failed,
+                Some(r) if r.stopped => TuneState::Stopped,
+                Some(_) => TuneState::Done,
+            };
+            j.result = result;
+            j.error = error;
+            j.applied = applied;
+            j.wall_s = t0.elapsed().as_secs_f64();
+        }
+    });
+}
+
+/// Nice 19 for the calling thread and the workers it starts (Linux: a
+/// thread's nice value is its own and is inherited).
+fn lowest_priority() {
+    // SAFETY: setpriority only reads its arguments; 0 names the calling thread.
+    let r = unsafe { libc::setpriority(libc::PRIO_PROCESS, 0, 19) };
+    if r != 0 {
+        tracing::debug!("could not lower the tune's priority");
+    }
+}
+
+/// `POST /api/tune/stop`.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct TuneStopping {
+    /// Whether a tune was running (it ends with the best gains so far).
+    pub stopping: bool,
+}
+
+/// Stop the running tune; it answers with the best gains so far.
+#[utoipa::path(post, path = "/api/tune/stop", tag = "tune", operation_id = "stop_tune",
+    request_body(content = Empty, description = "`{}`"),
+    responses((status = 200, description = "stopping, or nothing to stop", body = TuneStopping)))]
+pub async fn stop(State(state): State<Shared>, JsonBody(Empty {}): JsonBody<Empty>) -> Json<TuneStopping> {
+    let running = state.tunes.with(|j| j.as_ref().is_some_and(|j| j.state == TuneState::Running));
+    if running {
+        state.tunes.stop.store(true, Ordering::Relaxed);
+    }
+    Json(TuneStopping { stopping: running })
+}
