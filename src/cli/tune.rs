@@ -74,11 +74,9 @@ pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     };
     let request = TuneRequest { base: RunConfig { controller, ..start }, max_evaluations: args.evaluations };
     let bar = ProgressBar::new((args.evaluations + 1) as u64);
-    bar.set_style(
-        ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} candidates {msg}")
-            .expect("valid template")
-            .progress_chars("=> "),
-    );
+    if let Ok(style) = ProgressStyle::with_template("{spinner} [{bar:40}] {pos}/{len} candidates {msg}") {
+        bar.set_style(style.progress_chars("=> "));
+    }
     let t0 = Instant::now();
     let mut result = tune(&bench, &request, &mut |p| {
         bar.set_length(p.max_evaluations as u64);

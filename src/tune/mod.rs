@@ -157,6 +157,9 @@ pub enum TuneError {
     /// The defaults did not complete a single run on the twin.
     #[error("with the starting gains no run completed on the twin: {0}")]
     DefaultsFail(String),
+    /// The search's thread could not start, or ended without an answer.
+    #[error("the search ended without an answer: {0}")]
+    Lost(String),
     /// The calibration does not make a twin.
     #[error("the calibration cannot be fitted into a twin: {0}")]
     Fit(#[from] crate::calibrate::plant_fit::PlantFitError),

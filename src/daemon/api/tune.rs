@@ -22,8 +22,8 @@ use crate::calibrate::file::CalibrationFile;
 use crate::control::controller::ControllerKind;
 use crate::daemon::storage::{self, StorageMsg};
 use crate::tune::{
-    Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, TuneProgress, TuneRequest, TuneResult,
-    fitted_bench, paths_named, tune,
+    Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, TuneError, TuneProgress, TuneRequest,
+    TuneResult, fitted_bench, paths_named, tune,
 };
 
 /// `POST /api/tune`: what to tune; unset fields take the defaults.
@@ -249,11 +249,8 @@ async fn finish(
         let _ = tx.send(r);
     });
     let outcome = match spawned {
-        Ok(_) => rx.await.unwrap_or_else(|_| Err(crate::tune::TuneError::Empty)),
-        Err(e) => {
-            tracing::warn!(error = %e, "could not start the tune's thread");
-            Err(crate::tune::TuneError::Empty)
-        }
+        Ok(_) => rx.await.unwrap_or(Err(TuneError::Lost("its thread panicked".into()))),
+        Err(e) => Err(TuneError::Lost(format!("its thread could not start: {e}"))),
     };
     let (mut applied, mut error) = (false, None);
     let result = match outcome {
