@@ -29,6 +29,8 @@ export class RunPanel {
   async loadDefaults() {
     const c = await attempt('reading the run defaults', () => api('GET', '/api/config'));
     if (!c) return;
+    // What the form does not show (tolerances, lag_plus's gains) is kept as loaded.
+    this.loaded = c;
     $('cfg-controller').value = c.controller;
     $('cfg-reference').value = c.reference;
     $('cfg-speed').value = c.speed_mm_s;
@@ -38,6 +40,7 @@ export class RunPanel {
 
   config() {
     return {
+      ...(this.loaded ?? {}),
       controller: $('cfg-controller').value,
       reference: $('cfg-reference').value,
       speed_mm_s: Number($('cfg-speed').value),

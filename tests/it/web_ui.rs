@@ -359,6 +359,36 @@ fn a_heading_handle_turns_the_robot_at_its_waypoint_and_the_run_shows_it() {
 /// starts the motion test, turns the robot (the twin's "simulate" button),
 /// reads the finding and the diff, applies it; the page then describes the
 /// corrected robot.
+/// The Run tab's *tune* button: the search runs for the form's controller,
+/// its progress and then the twin's prediction per path appear, and the
+/// tuned gains (used when done) are the form's and `/api/config`'s.
+#[test]
+fn the_tune_button_tunes_the_chosen_controller_and_the_form_takes_the_gains() {
+    let daemon = Daemon::start(&temp_dir("web-tune"), &["--stale-ms", "250"]);
+    let browser = Driver::start(&temp_dir("chromium-tune"));
+    browser.goto(&format!("http://{}/", daemon.addr));
+    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.click("[data-tab=run]");
+    browser.script("document.getElementById('cfg-controller').value = 'lag';");
+    browser.click("#tune-start");
+    let status = browser.wait_text("#tune-status", Duration::from_secs(120), |s| s.contains("tune of lag done"));
+    assert!(status.contains("embedded twin"), "{status}");
+    browser.screenshot("10-tune.png");
+    let rows = browser.script("return [...document.querySelectorAll('#tune-body tr')].map(r => r.cells[0].textContent);");
+    assert_eq!(rows, json!(["eight", "infinity", "line_22.5", "line_84.375"]));
+    let (_, job) = daemon.get("/api/tune");
+    assert_eq!(job["job"]["applied"], true, "{job}");
+    let tuned = job["job"]["result"]["config"]["pos_kp"].as_f64().unwrap();
+    let (_, config) = daemon.get("/api/config");
+    assert_eq!(config["pos_kp"].as_f64(), Some(tuned), "{config}");
+    let t = Instant::now();
+    while browser.script("return Number(document.getElementById('cfg-poskp').value);").as_f64() != Some(tuned) {
+        assert!(t.elapsed() < Duration::from_secs(5), "the form did not take the tuned PosKp {tuned}");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert!(browser.text("#tune-gains").contains("pos_kp 2.00 →"), "{}", browser.text("#tune-gains"));
+}
+
 #[test]
 fn the_robot_tab_finds_a_turned_mouse_and_applies_the_fix() {
     let data = temp_dir("web-doctor");

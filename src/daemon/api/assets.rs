@@ -26,6 +26,7 @@ assets! {
     "runs.js" => "text/javascript; charset=utf-8",
     "calibration.js" => "text/javascript; charset=utf-8",
     "robot.js" => "text/javascript; charset=utf-8",
+    "tune.js" => "text/javascript; charset=utf-8",
 }
 
 /// Looks an asset up by its URL path (`/` is `index.html`).
