@@ -7,6 +7,7 @@
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
 //! - [`pool`]: the suites' worker pool.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
+//! - [`tune`]: `mwr tune` judged on the unit it was tuned for.
 //! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
 pub mod extended;
@@ -17,3 +18,4 @@ pub mod pool;
 pub mod report;
 pub mod resources;
 pub mod stats;
+pub mod tune;

@@ -27,6 +27,26 @@ pub enum BenchCommand {
     Perf(PerfArgs),
     /// Lockstep speed only: the twin alone and with the host session, median of `--runs`.
     Lockstep(LockstepArgs),
+    /// `mwr tune` judged: units of the realistic twin calibrated, tuned on
+    /// their fitted twins, then run on themselves; wall time per tune.
+    Tune(TuneBenchArgs),
+}
+
+/// Arguments of `mwr bench tune`.
+#[derive(Debug, clap::Args)]
+pub struct TuneBenchArgs {
+    /// Units (`unit_seed`s) of the realistic twin, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "2,5,8")]
+    units: Vec<u64>,
+    /// Controllers, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "lag,lag_plus")]
+    controllers: Vec<String>,
+    /// Candidates per tune.
+    #[arg(long, default_value_t = mwr::tune::DEFAULT_EVALUATIONS)]
+    evaluations: usize,
+    /// Worker threads (default: one per CPU).
+    #[arg(long)]
+    threads: Option<usize>,
 }
 
 /// Arguments of `mwr bench lockstep`.
@@ -110,7 +130,55 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Paper(a) => paper(a),
         BenchCommand::Perf(a) => perf_cmd(a),
         BenchCommand::Lockstep(a) => lockstep_cmd(a),
+        BenchCommand::Tune(a) => tune_cmd(a),
     }
+}
+
+fn tune_cmd(a: TuneBenchArgs) -> anyhow::Result<()> {
+    let controllers = a
+        .controllers
+        .iter()
+        .map(|c| ControllerKind::from_name(c.trim()).with_context(|| format!("unknown controller {c:?}")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let threads = a.threads.unwrap_or_else(|| std::thread::available_parallelism().map_or(2, |n| n.get()));
+    println!(
+        "{:<5} {:<9} {:>7} {:>6} {:>14} {:>14} {:>14} {:>14} {:>12}",
+        "unit", "ctrl", "wall s", "cands", "8 twin", "∞ twin", "8 true", "∞ true", "worst path"
+    );
+    let mut walls = Vec::new();
+    for &u in &a.units {
+        let t = Instant::now();
+        let unit = mwr::bench::tune::unit(u, threads)?;
+        let cal_s = t.elapsed().as_secs_f64();
+        for &c in &controllers {
+            let t = Instant::now();
+            let j = mwr::bench::tune::judge(&unit, c, a.evaluations)?;
+            // The search alone (judging runs the unit twice more).
+            let wall = t.elapsed().as_secs_f64();
+            walls.push(wall);
+            let pct = |i: usize| 100.0 * j.true_change(i);
+            let twin = |i: usize| j.tune.paths[i].iae_change_pct;
+            let worst = (0..j.tune.paths.len()).map(pct).fold(f64::NEG_INFINITY, f64::max);
+            println!(
+                "{u:<5} {:<9} {wall:>7.2} {:>6} {:>13.0}% {:>13.0}% {:>13.0}% {:>13.0}% {:>11.0}%",
+                c.name(),
+                j.tune.evaluations,
+                twin(0),
+                twin(1),
+                pct(0),
+                pct(1),
+                worst
+            );
+        }
+        println!("      (unit {u} calibrated and fitted in {cal_s:.2} s)");
+    }
+    walls.sort_by(f64::total_cmp);
+    println!(
+        "tune + judge wall: median {:.2} s, max {:.2} s on {threads} threads (IAE change: negative is better; `twin` as predicted, `true` on the unit)",
+        walls[walls.len() / 2],
+        walls[walls.len() - 1]
+    );
+    Ok(())
 }
 
 fn lockstep_cmd(a: LockstepArgs) -> anyhow::Result<()> {

@@ -371,10 +371,12 @@ fn the_tune_button_tunes_the_chosen_controller_and_the_form_takes_the_gains() {
     browser.click("[data-tab=run]");
     browser.script("document.getElementById('cfg-controller').value = 'lag';");
     browser.click("#tune-start");
-    let status = browser.wait_text("#tune-status", Duration::from_secs(120), |s| s.contains("tune of lag done"));
+    let status =
+        browser.wait_text("#tune-status", Duration::from_secs(120), |s| s.contains("tune of lag done"));
     assert!(status.contains("embedded twin"), "{status}");
     browser.screenshot("10-tune.png");
-    let rows = browser.script("return [...document.querySelectorAll('#tune-body tr')].map(r => r.cells[0].textContent);");
+    let rows = browser
+        .script("return [...document.querySelectorAll('#tune-body tr')].map(r => r.cells[0].textContent);");
     assert_eq!(rows, json!(["eight", "infinity", "line_22.5", "line_84.375"]));
     let (_, job) = daemon.get("/api/tune");
     assert_eq!(job["job"]["applied"], true, "{job}");
@@ -382,7 +384,8 @@ fn the_tune_button_tunes_the_chosen_controller_and_the_form_takes_the_gains() {
     let (_, config) = daemon.get("/api/config");
     assert_eq!(config["pos_kp"].as_f64(), Some(tuned), "{config}");
     let t = Instant::now();
-    while browser.script("return Number(document.getElementById('cfg-poskp').value);").as_f64() != Some(tuned) {
+    while browser.script("return Number(document.getElementById('cfg-poskp').value);").as_f64() != Some(tuned)
+    {
         assert!(t.elapsed() < Duration::from_secs(5), "the form did not take the tuned PosKp {tuned}");
         std::thread::sleep(Duration::from_millis(100));
     }
