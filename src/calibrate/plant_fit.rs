@@ -18,8 +18,15 @@
 //!   so that its chord points ω·T/2 off the diagonal; from ω and the pair's
 //!   speed follows the imbalance ε (one wheel at 1 + ε, its partner at 1 − ε).
 //!
+//! - **the measured speeds themselves**: the linearizer inverts the cubic
+//!   fitted through the steps, and on the robot it meets the motors'
+//!   departures from that cubic. A twin built from the cubic alone would be
+//!   inverted perfectly (and predicted `lag_plus`'s IAE at a third of the
+//!   robot's), so the twin runs at each step's measured speed, interpolated
+//!   between the PWMs measured.
+//!
 //! The result is an ideal-preset twin (no effects beyond those it measured)
-//! with the calibrated curves, lag, dead time and imbalance.
+//! with the calibrated curves, the measured speeds, lag, dead time and imbalance.
 
 use serde::Serialize;
 
@@ -106,6 +113,7 @@ pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<Pla
     twin.actuators.dead_time_ms = dead_time_ms;
     twin.actuators.motor_tau_ms = tau * 1e3;
     twin.actuators.pair_imbalance_fixed = Some(pair_imbalance);
+    twin.actuators.measured_v_mm_s = Some(measured_speeds(file));
     if let Some(mv) = file.battery_mv {
         twin.battery.nominal_mv = mv;
     }
@@ -116,6 +124,20 @@ pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<Pla
         pair_imbalance,
         steps: usable.len(),
         twin,
+    })
+}
+
+/// Per actuation, the mean steady speed of the moving steps at each PWM,
+/// sorted by PWM (the refinement repeats some PWMs).
+fn measured_speeds(file: &CalibrationFile) -> [Vec<[f64; 2]>; 4] {
+    Actuation::ALL.map(|a| {
+        let mut by_pwm: std::collections::BTreeMap<u8, (f64, usize)> = Default::default();
+        for s in file.steps.iter().filter(|s| s.actuation == a && s.moved && !s.outlier && s.v_mm_s > 0.0) {
+            let e = by_pwm.entry(s.pwm).or_default();
+            e.0 += s.v_mm_s;
+            e.1 += 1;
+        }
+        by_pwm.into_iter().map(|(p, (v, n))| [f64::from(p), v / n as f64]).collect()
     })
 }
 

@@ -273,6 +273,14 @@ pub struct ActuatorConfig {
     /// decelerating, the robot slides on by as much). Default 1e-4: 4.6 %
     /// at the start of a full-duty step (≈ 460 mm/s²).
     pub accel_slip_s2_per_mm: f64,
+    /// Measured steady speeds per actuation (same order as `cubics`), each
+    /// a list of `[pwm, v_mm_s]` sorted by PWM: where given, the twin's
+    /// speed at a PWM is the cubic's times the measured-over-cubic ratio
+    /// interpolated between the nearest measured PWMs. A twin fitted from a
+    /// calibration is built so: what the steps measured, not only the
+    /// curve fitted through them, whose misfit a controller then meets as
+    /// on the robot. Default null.
+    pub measured_v_mm_s: Option<[Vec<[f64; 2]>; 4]>,
 }
 
 impl Default for ActuatorConfig {
@@ -294,6 +302,7 @@ impl Default for ActuatorConfig {
             side_imbalance: 0.04,
             roller_breakaway_mm_s: 5.0,
             accel_slip_s2_per_mm: 1e-4,
+            measured_v_mm_s: None,
         }
     }
 }

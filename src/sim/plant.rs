@@ -26,14 +26,32 @@ fn actuation_table(cfg: &TwinConfig, i: usize, offset_pwm: i32) -> SpeedTable {
     let a = &cfg.actuators;
     let mut t = [0.0; 256];
     let dz = a.dead_zone_pwm[i] as i32 + offset_pwm;
+    let cubic = |p: f64| a.cubics[i].solve_v(p, 80.0).unwrap_or(0.0);
+    // Measured over cubic at each measured PWM (where the cubic moves).
+    let ratios: Vec<(f64, f64)> = a.measured_v_mm_s.as_ref().map_or_else(Vec::new, |m| {
+        m[i].iter().filter_map(|&[p, v]| (cubic(p) > 0.5 && v > 0.0).then(|| (p, v / cubic(p)))).collect()
+    });
     for (pwm, v) in t.iter_mut().enumerate() {
         if pwm as i32 >= dz {
             // Above the cubic's top (PWM 255 at ~37–40 mm/s) the motor is saturated.
             let p = (pwm as i32 - offset_pwm) as f64;
-            *v = a.cubics[i].solve_v(p, 80.0).unwrap_or(0.0) * a.speed_scale;
+            *v = cubic(p) * interpolate(&ratios, p) * a.speed_scale;
         }
     }
     t
+}
+
+/// The ratio at `p` between the nearest measured points (the end ones
+/// beyond them); 1 with none.
+fn interpolate(ratios: &[(f64, f64)], p: f64) -> f64 {
+    match ratios.iter().position(|&(q, _)| q >= p) {
+        None => ratios.last().map_or(1.0, |r| r.1),
+        Some(0) => ratios[0].1,
+        Some(k) => {
+            let ((p0, r0), (p1, r1)) = (ratios[k - 1], ratios[k]);
+            if p1 > p0 { r0 + (r1 - r0) * (p - p0) / (p1 - p0) } else { r1 }
+        }
+    }
 }
 
 /// A motor's own characteristic: the actuation's curve with this motor's
