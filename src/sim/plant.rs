@@ -29,7 +29,7 @@ fn actuation_table(cfg: &TwinConfig, i: usize, offset_pwm: i32) -> SpeedTable {
     let cubic = |p: f64| a.cubics[i].solve_v(p, 80.0).unwrap_or(0.0);
     // Measured over cubic at each measured PWM (where the cubic moves).
     let ratios: Vec<(f64, f64)> = a.measured_v_mm_s.as_ref().map_or_else(Vec::new, |m| {
-        m[i].iter().filter_map(|&[p, v]| (cubic(p) > 0.5 && v > 0.0).then(|| (p, v / cubic(p)))).collect()
+        m[i].iter().filter(|&&[p, v]| cubic(p) > 0.5 && v > 0.0).map(|&[p, v]| (p, v / cubic(p))).collect()
     });
     for (pwm, v) in t.iter_mut().enumerate() {
         if pwm as i32 >= dz {
