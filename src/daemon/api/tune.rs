@@ -35,7 +35,7 @@ pub struct TuneStart {
     pub controller: Option<ControllerKind>,
     /// Paths: `eight`, `infinity`, `line_<α0>`; default the 8, the ∞,
     /// `line_22.5` and `line_84.375`.
-    #[schema(min_items = 1, max_items = 34)]
+    #[schema(schema_with = path_names)]
     pub paths: Option<Vec<String>>,
     /// Noise seeds per candidate. Default 2.
     #[schema(minimum = 1, maximum = 8)]
@@ -45,6 +45,19 @@ pub struct TuneStart {
     pub evaluations: Option<u32>,
     /// Make the tuned gains the defaults for new runs when done. Default false.
     pub apply: Option<bool>,
+}
+
+/// The schema of `paths`: 1 to 34 of the suite's path names.
+fn path_names() -> utoipa::openapi::schema::Array {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
+    let names: Vec<String> = crate::bench::paper::suite().into_iter().map(|p| p.name).collect();
+    ArrayBuilder::new()
+        .schema_type(SchemaType::from_iter([Type::Array, Type::Null]))
+        .items(ObjectBuilder::new().schema_type(Type::String).enum_values(Some(names)))
+        .min_items(Some(1))
+        .max_items(Some(34))
+        .description(Some("Paths to tune over; default the 8, the ∞, `line_22.5` and `line_84.375`."))
+        .build()
 }
 
 /// Where a tune stands.
