@@ -361,3 +361,24 @@ impl Plant {
         self.gain
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn measured_speeds_scale_the_curve_between_their_pwms() {
+        let mut cfg = TwinConfig::ideal();
+        let plain = actuation_table(&cfg, 0, 0);
+        // 10 % faster at PWM 100, 20 % slower at 200, nothing said of the others.
+        let v = |p: usize| plain[p];
+        cfg.actuators.measured_v_mm_s =
+            Some([vec![[100.0, 1.1 * v(100)], [200.0, 0.8 * v(200)]], vec![], vec![], vec![]]);
+        let t = actuation_table(&cfg, 0, 0);
+        assert!((t[100] / v(100) - 1.1).abs() < 1e-9 && (t[200] / v(200) - 0.8).abs() < 1e-9);
+        assert!((t[150] / v(150) - 0.95).abs() < 1e-9, "halfway between: {}", t[150] / v(150));
+        assert!((t[250] / v(250) - 0.8).abs() < 1e-9 && (t[60] / v(60) - 1.1).abs() < 1e-9, "the ends hold");
+        assert_eq!(t[30], 0.0, "the dead zone stays");
+        assert_eq!(actuation_table(&cfg, 1, 0), actuation_table(&TwinConfig::ideal(), 1, 0));
+    }
+}
