@@ -23,7 +23,8 @@
 //!   departures from that cubic. A twin built from the cubic alone would be
 //!   inverted perfectly (and predicted `lag_plus`'s IAE at a third of the
 //!   robot's), so the twin runs at each step's measured speed, interpolated
-//!   between the PWMs measured.
+//!   between the PWMs measured. (Each motor's own dead zone, which a pair's
+//!   steps cannot separate, is what it still lacks: `docs/twin.md`.)
 //!
 //! The result is an ideal-preset twin (no effects beyond those it measured)
 //! with the calibrated curves, the measured speeds, lag, dead time and imbalance.

@@ -146,8 +146,8 @@ fn the_estimate_and_the_step_count_hold_from_start_to_end() {
 /// A twin fitted from a calibration of a robot unlike the paper's (the
 /// realistic twin with slower, laggier motors and moved dead zones) predicts
 /// that robot's IAE on the 8 with `lag` within 25 %. (`lag_plus`'s is
-/// reported: it tracks so closely that what steps from rest cannot show —
-/// the wheels' static friction above all — dominates its error, and the
+/// reported: it tracks so closely that what steps of a pair cannot show —
+/// each motor's own dead zone above all — dominates its error, and the
 /// fitted twin predicts about half of it; see `docs/twin.md`.)
 #[test]
 fn a_twin_fitted_from_a_calibration_predicts_the_robot() {

@@ -25,7 +25,7 @@ const WORSE: f64 = 0.05;
 /// the 8 and the ∞ by 20 % on at least two units and never make either more
 /// than 5 % worse; every run of every path must complete. (The lines are
 /// printed, not judged: `lag_plus`'s line near 90° sits at 1–3 mm·s, where
-/// the static friction the fitted twin lacks decides, and one unit's
+/// the per-motor dead zones the fitted twin lacks decide, and one unit's
 /// tuned gains lose 0.3 mm·s there.)
 #[test]
 fn tuned_gains_beat_the_defaults_on_the_true_robot() {
