@@ -290,7 +290,7 @@ def main():
         s = d.wait(lambda s: s["mice"]["mouse2"]["timeout"], 5, "mouse 2 timeout after unplug")
         check(s["mice"]["mouse2"]["timeout"],
               f"mouse 2 unplugged: the daemon reports its timeout; faults {s['faults']}")
-        # Out long enough for the blinking to show: five LED changes in
+        # Out long enough for the blinking to show: six LED changes in
         # virtual time (a busy host runs the emulator slower than real time,
         # so a wall-clock wait would see fewer).
         t_un = board.event_ms("control: unplug 2")
@@ -298,7 +298,7 @@ def main():
         while time.monotonic() < deadline:
             changes = [l for l in board.lines()
                        if (m := re.match(r"rp2040js: t ([\d.]+) ms led (on|off)", l)) and float(m.group(1)) > t_un]
-            if len(changes) >= 5:
+            if len(changes) >= 6:
                 break
             time.sleep(0.1)
         board.send("plug 2")
