@@ -34,6 +34,10 @@ pub const DEFAULT_PATHS: [&str; 4] = ["eight", "infinity", "line_22.5", "line_84
 pub const DEFAULT_SEEDS: usize = 2;
 /// Candidates evaluated unless told.
 pub const DEFAULT_EVALUATIONS: usize = 40;
+/// Noise seeds per candidate a daemon accepts (`POST /api/tune`).
+pub const SEEDS: crate::bound::Bound = crate::bound::Bound::closed("seeds", 1.0, 8.0);
+/// Candidates per search a daemon accepts (`POST /api/tune`).
+pub const EVALUATIONS: crate::bound::Bound = crate::bound::Bound::closed("evaluations", 1.0, 500.0);
 /// The initial simplex: each gain in turn ×1.65 (e^0.5) from the start.
 const SIMPLEX_STEP: f64 = 0.5;
 
@@ -95,9 +99,7 @@ pub fn fitted_bench(
     use crate::calibrate::plant_fit::{PlantFitError, fit_plant};
     let fit = fit_plant(file, robot)?;
     let linearizer = file.linearizer().map_err(PlantFitError::File)?;
-    let bench =
-        Bench { twin: fit.twin.clone(), linearizer, paths, seeds: (1..=seeds as u64).collect(), threads };
-    Ok((bench, fit))
+    Ok((Bench::new(fit.twin.clone(), linearizer, paths, seeds, threads), fit))
 }
 
 /// The suite's paths by name.

@@ -65,6 +65,17 @@ fn score_one(bench: &Bench, path: &SuitePath, seed: u64, cfg: &RunConfig) -> Opt
 }
 
 impl Bench {
+    /// A bench with noise seeds 1..=`seeds`.
+    pub fn new(
+        twin: TwinConfig,
+        linearizer: Linearizer,
+        paths: Vec<SuitePath>,
+        seeds: usize,
+        threads: usize,
+    ) -> Self {
+        Self { twin, linearizer, paths, seeds: (1..=seeds as u64).collect(), threads }
+    }
+
     /// Every path of `cfg`, each run once per seed: the per-path means of
     /// the runs that completed, and the per-run results for the cost.
     pub fn evaluate(&self, cfg: &RunConfig) -> Evaluation {

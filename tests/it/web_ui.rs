@@ -93,6 +93,12 @@ impl Driver {
         self.s("POST", "/url", Some(json!({ "url": url })));
     }
 
+    /// Opens the daemon's UI and waits until its link is ready.
+    fn open(&self, daemon: &Daemon) {
+        self.goto(&format!("http://{}/", daemon.addr));
+        self.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    }
+
     fn find(&self, css: &str) -> String {
         let v = self.s("POST", "/element", Some(json!({ "using": "css selector", "value": css })));
         v[ELEMENT].as_str().unwrap().to_string()
@@ -188,8 +194,7 @@ impl Driver {
 fn draw_save_run_estop_and_review_in_a_real_browser() {
     let daemon = Daemon::start(&temp_dir("web"), &["--stale-ms", "250"]);
     let browser = Driver::start(&temp_dir("chromium"));
-    browser.goto(&format!("http://{}/", daemon.addr));
-    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.open(&daemon);
 
     // Draw a closed-ish pentagon by clicking the field, name it, save it.
     for (dx, dy) in [(-120, -120), (120, -120), (120, 120), (-120, 120), (-160, 0)] {
@@ -307,8 +312,7 @@ fn draw_save_run_estop_and_review_in_a_real_browser() {
 fn a_heading_handle_turns_the_robot_at_its_waypoint_and_the_run_shows_it() {
     let daemon = Daemon::start(&temp_dir("web-heading"), &["--stale-ms", "250"]);
     let browser = Driver::start(&temp_dir("chromium-heading"));
-    browser.goto(&format!("http://{}/", daemon.addr));
-    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.open(&daemon);
 
     browser.click("#path-heading option[value=waypoints]");
     for (dx, dy) in [(-100, 60), (0, -60), (100, 60)] {
@@ -366,8 +370,7 @@ fn a_heading_handle_turns_the_robot_at_its_waypoint_and_the_run_shows_it() {
 fn the_tune_button_tunes_the_chosen_controller_and_the_form_takes_the_gains() {
     let daemon = Daemon::start(&temp_dir("web-tune"), &["--stale-ms", "250"]);
     let browser = Driver::start(&temp_dir("chromium-tune"));
-    browser.goto(&format!("http://{}/", daemon.addr));
-    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.open(&daemon);
     browser.click("[data-tab=run]");
     browser.script("document.getElementById('cfg-controller').value = 'lag';");
     browser.click("#tune-start");
@@ -399,8 +402,7 @@ fn the_robot_tab_finds_a_turned_mouse_and_applies_the_fix() {
     std::fs::write(&truth, "[mice.mouse2]\nrotation_deg = 90.0\n").unwrap();
     let daemon = Daemon::start(&data, &["--stale-ms", "250", "--twin-robot", truth.to_str().unwrap()]);
     let browser = Driver::start(&temp_dir("chromium-doctor"));
-    browser.goto(&format!("http://{}/", daemon.addr));
-    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.open(&daemon);
     browser.click("[data-tab=robot]");
     browser.wait_text("#robot-desc", Duration::from_secs(5), |s| s.contains("mouse 2 (ahead) 0°"));
     browser.wait_text("#robot-firmware", Duration::from_secs(5), |s| s.contains('.'));
@@ -433,8 +435,7 @@ fn every_tab_fits_from_800_px_and_generate_saves_once() {
     let daemon = Daemon::start(&temp_dir("web-tabs"), &["--stale-ms", "250"]);
     let browser = Driver::start(&temp_dir("chromium-tabs"));
     browser.viewport(1400, 900);
-    browser.goto(&format!("http://{}/", daemon.addr));
-    browser.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
+    browser.open(&daemon);
 
     let paths = || daemon.get("/api/paths").1["paths"].as_array().unwrap().len();
     let before = paths();

@@ -22,8 +22,8 @@ use crate::calibrate::file::CalibrationFile;
 use crate::control::controller::ControllerKind;
 use crate::daemon::storage::{self, StorageMsg};
 use crate::tune::{
-    Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, TuneError, TuneProgress, TuneRequest,
-    TuneResult, fitted_bench, paths_named, tune,
+    Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, EVALUATIONS, SEEDS, TuneError, TuneProgress,
+    TuneRequest, TuneResult, fitted_bench, paths_named, tune,
 };
 
 /// `POST /api/tune`: what to tune; unset fields take the defaults.
@@ -37,10 +37,10 @@ pub struct TuneStart {
     /// `line_22.5` and `line_84.375`.
     #[schema(schema_with = path_names)]
     pub paths: Option<Vec<String>>,
-    /// Noise seeds per candidate. Default 2.
+    /// Noise seeds per candidate. Default 2. (Bounds: [`crate::tune::SEEDS`].)
     #[schema(minimum = 1, maximum = 8)]
     pub seeds: Option<u32>,
-    /// Candidates to evaluate at most. Default 40.
+    /// Candidates to evaluate at most. Default 40. (Bounds: [`crate::tune::EVALUATIONS`].)
     #[schema(minimum = 1, maximum = 500)]
     pub evaluations: Option<u32>,
     /// Make the tuned gains the defaults for new runs when done. Default false.
@@ -145,13 +145,9 @@ pub async fn start(
     }
     let paths = paths_named(&names).map_err(|e| ApiError::invalid(format!("field `paths`: {e}")))?;
     let seeds = req.seeds.unwrap_or(DEFAULT_SEEDS as u32);
-    if !(1..=8).contains(&seeds) {
-        return Err(ApiError::invalid(format!("field `seeds` must be in 1..=8, got {seeds}")));
-    }
+    SEEDS.check(f64::from(seeds))?;
     let evaluations = req.evaluations.unwrap_or(DEFAULT_EVALUATIONS as u32);
-    if !(1..=500).contains(&evaluations) {
-        return Err(ApiError::invalid(format!("field `evaluations` must be in 1..=500, got {evaluations}")));
-    }
+    EVALUATIONS.check(f64::from(evaluations))?;
     let defaults = *state.defaults.read().await;
     let controller = req.controller.unwrap_or(defaults.controller);
     let robot = loop_status(&state)?.robot.clone();
@@ -179,13 +175,7 @@ pub async fn start(
                     let linearizer = file
                         .linearizer()
                         .map_err(|e| ApiError::conflict(format!("the active calibration: {e}")))?;
-                    let bench = Bench {
-                        twin: twin.config().clone(),
-                        linearizer,
-                        paths: paths.clone(),
-                        seeds: (1..=seeds as u64).collect(),
-                        threads,
-                    };
+                    let bench = Bench::new(twin.config().clone(), linearizer, paths, seeds as usize, threads);
                     (
                         bench,
                         "the embedded twin itself (no calibration with steps is active)".to_string(),
