@@ -14,19 +14,14 @@ use crate::calibrate::procedure::{CalibrationConfig, Progress};
 use crate::calibrate::step::StepRecord;
 use crate::calibrate::{CalibrateError, build_file};
 use crate::control::linearizer::Linearizer;
-use crate::control::metrics::TrackingMetrics;
-use crate::control::run::RunState;
-use crate::doctor::{DoctorConfig, Stage};
+use crate::doctor::{DoctorConfig, DoctorJob, Stage};
 use crate::geometry::Pose;
 use crate::session::encode_into;
 use crate::sim::{FaultKind, Truth, Twin, TwinConfig};
 use crate::supervisor::{
-    Actions, Command, DoctorJob, Event, LinkPhase, Record, Refused, RunStart, Supervisor, SupervisorConfig,
+    Actions, Command, Event, Record, Refused, RunEnded, RunStart, Supervisor, SupervisorConfig,
 };
-use crate::telemetry::Tick;
-
-/// Control period of the daemon, µs (the supervisor's, the paper's 15 ms).
-pub const CONTROL_PERIOD_US: u64 = (crate::supervisor::CONTROL_PERIOD_MS * 1e3) as u64;
+use crate::telemetry::{LinkPhase, Tick};
 
 /// One control tick of a run as the harness saw it.
 #[derive(Debug, Clone, Copy)]
@@ -39,21 +34,6 @@ pub struct TickRecord {
     /// The true pose when the MCU stamped the latest sample the estimate
     /// is made from (the estimate's own instant).
     pub truth_at_sample: Option<Pose>,
-}
-
-/// How a run ended.
-#[derive(Debug, Clone, PartialEq)]
-pub struct RunResult {
-    /// Final state.
-    pub state: RunState,
-    /// Why, unless completed.
-    pub reason: Option<String>,
-    /// Metrics of the estimated pose.
-    pub metrics: TrackingMetrics,
-    /// Samples lost on the link during the run.
-    pub samples_lost: u64,
-    /// Localization was degraded at some point.
-    pub degraded: bool,
 }
 
 /// Why the harness could not do what was asked.
@@ -95,6 +75,8 @@ pub struct Harness {
     rx: Vec<u8>,
     tx: Vec<u8>,
     next_tick_us: u64,
+    /// The supervisor's control period, µs: the ticks come this often.
+    period_us: u64,
 }
 
 impl Harness {
@@ -105,12 +87,14 @@ impl Harness {
         cfg: SupervisorConfig,
         linearizer: Linearizer,
     ) -> Result<Self, HarnessError> {
+        let period_us = (cfg.period_s * 1e6).round().max(1.0) as u64;
         let mut h = Self {
             twin: Twin::new(twin),
             sup: Supervisor::new(cfg, ("harness".into(), linearizer)),
             rx: Vec::with_capacity(512),
             tx: Vec::with_capacity(64),
-            next_tick_us: CONTROL_PERIOD_US,
+            next_tick_us: period_us,
+            period_us,
         };
         let a = h.sup.on_event(0.0, Event::PortOpened);
         h.apply(&a);
@@ -171,7 +155,7 @@ impl Harness {
             out.store.extend(a.store);
         }
         if self.twin.time_us() >= self.next_tick_us {
-            self.next_tick_us += CONTROL_PERIOD_US;
+            self.next_tick_us += self.period_us;
             let a = self.sup.tick(now);
             self.apply(&a);
             out.send = a.send;
@@ -211,7 +195,7 @@ impl Harness {
         run: RunStart,
         limit_s: f64,
         mut observe: impl FnMut(&TickRecord),
-    ) -> Result<RunResult, HarnessError> {
+    ) -> Result<RunEnded, HarnessError> {
         let id = run.id;
         self.command(Command::StartRun(Box::new(run)))?;
         let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
@@ -224,12 +208,10 @@ impl Harness {
                         let truth_at_sample = at.and_then(|t| self.twin.pose_at(t));
                         observe(&TickRecord { tick, truth: self.twin.truth(), truth_at_sample });
                     }
-                    Record::RunEnded { id: ended, state, reason, metrics, samples_lost, degraded }
-                        if ended == id =>
-                    {
+                    Record::RunEnded(end) if end.id == id => {
                         // One more period for the Stop to reach the motors.
-                        self.run_for_us(CONTROL_PERIOD_US);
-                        return Ok(RunResult { state, reason, metrics, samples_lost, degraded });
+                        self.run_for_us(self.period_us);
+                        return Ok(end);
                     }
                     _ => {}
                 }
@@ -280,7 +262,7 @@ impl Harness {
         while self.twin.time_us() < end_us {
             for r in self.step().store {
                 if let Record::CalibrationEnded { records, stopped_because, .. } = r {
-                    self.run_for_us(CONTROL_PERIOD_US);
+                    self.run_for_us(self.period_us);
                     return Ok((records, stopped_because));
                 }
             }

@@ -2,26 +2,28 @@
 //! linearized actuation and LA-G path tracking. The method is written down
 //! in `docs/method.md`.
 //!
-//! - [`geometry`], [`robot`]: conventions and kinematics, written once.
-//! - [`access`]: who may talk to the daemon (Host, Origin, token), for every port.
-//! - [`control`]: the method, sans-IO.
-//! - [`session`]: the host side of the wire protocol, sans-IO.
-//! - [`supervisor`]: every decision about faults, jobs and the link, sans-IO.
-//! - [`status`]: the daemon's published state, defined once (`/api/status`, Foxglove, MCAP).
-//! - [`telemetry`]: one control tick, defined once (`/api/ws`, a run's rows, Foxglove, MCAP).
-//! - [`wire`]: the protocol's messages as recordings hold them.
-//! - [`write_health`]: whether writes to disk succeed (a full disk stops the run).
-//! - [`sim`]: the twin, a simulated robot running the real firmware core.
-//! - [`harness`]: the twin under the supervisor, in lockstep.
-//! - [`experiment`]: one tracking trial on the twin, scored against the truth.
-//! - [`calibrate`]: the linearizer from open-loop step responses.
-//! - [`doctor`]: bring-up — the mice judge the wiring against the robot description.
-//! - [`svg`]: the figures.
-//! - [`tagged`], [`strict_json`]: request bodies read as their JSON Schema says.
-//! - [`dash`]: Foxglove live, every run recorded as MCAP, and replay.
-//! - [`daemon`]: `mwr serve` — the supervisor's I/O: serial link, loop, storage, HTTP/WebSocket API.
-//! - [`bench`]: the paper's experiments and the performance figures.
-//! - [`tune`]: a controller's gains searched on the fitted twin (`mwr tune`).
+//! ## Floors
+//!
+//! Each module stands on the floors below it: it imports from them and from
+//! its own floor, never from above, and no files import each other in a
+//! loop of any length. `tests/it/layers.rs` reads this table and holds the
+//! code to it, naming the file and line of an import that breaks it.
+//!
+//! | floor | modules | what |
+//! |---|---|---|
+//! | 0 | [`geometry`], [`bound`], [`tagged`], [`strict_json`], [`partial`], [`wire`], [`svg`], [`access`], [`write_health`] | conventions, input rules (a body read as its schema says, some of a type's fields laid over it), the recorded wire messages, figures, who may talk to the daemon, whether disk writes succeed |
+//! | 1 | [`robot`] | the robot description and its kinematics |
+//! | 2 | [`control`] | the method, sans-IO: localization, linearizer, LA-G, paths, references, controllers, metrics, a run |
+//! | 3 | [`session`], [`doctor`], [`calibrate`] | the protocol's host side, the bring-up, the calibration — sans-IO |
+//! | 4 | [`telemetry`], [`status`] | one control tick and the daemon's published state, each defined once |
+//! | 5 | [`supervisor`] | every decision about faults, jobs and the link, sans-IO |
+//! | 6 | [`sim`] | the twin: a simulated robot running the real firmware core, and the twin fitted from a calibration |
+//! | 7 | [`harness`] | the twin under the supervisor, in lockstep |
+//! | 8 | [`experiment`], [`tune`] | trials on the twin scored against the truth, the suites' paths; gains searched on the fitted twin |
+//! | 9 | [`dash`] | Foxglove live, every run recorded as MCAP, and replay |
+//! | 10 | [`daemon`] | `mwr serve`: the supervisor's I/O — serial link, loop, storage, HTTP/WebSocket API |
+//! | 11 | [`bench`] | the paper's experiments and the performance figures |
+//! | 12 | `cli` | the subcommands (the binary) |
 
 pub mod access;
 pub mod bench;
@@ -34,6 +36,7 @@ pub mod doctor;
 pub mod experiment;
 pub mod geometry;
 pub mod harness;
+pub mod partial;
 pub mod robot;
 pub mod session;
 pub mod sim;

@@ -24,7 +24,7 @@ use crate::control::controller::{ControllerKind, Gains};
 use crate::control::metrics::MetricsJson;
 use crate::control::run::RunState;
 use crate::geometry::Pose;
-use crate::supervisor::LinkPhase;
+use crate::telemetry::LinkPhase;
 use crate::telemetry::Tick;
 
 /// Everything the daemon says about itself.
@@ -433,7 +433,7 @@ pub struct LoopStatus {
     /// The running run's path (for the dashboards' scene).
     pub run_path: Option<Arc<crate::control::path::Path>>,
     /// The bring-up's whole state (`GET /api/doctor`).
-    pub doctor: Option<crate::supervisor::DoctorJob>,
+    pub doctor: Option<crate::doctor::DoctorJob>,
     /// The last loop periods, ms (refreshed about once a second).
     pub periods_ms: Arc<Vec<f32>>,
     /// The loop's jitter histogram.

@@ -122,17 +122,25 @@ impl Plot {
 
     fn draw(&self, out: &mut String, ox: f64, oy: f64) {
         let (x0, x1, y0, y1) = self.bounds();
-        let (pw, ph) = (W - ML - MR, H - MT - MB);
-        let sx = |x: f64| ox + ML + (x - x0) / (x1 - x0) * pw;
-        let sy = |y: f64| oy + MT + ph - (y - y0) / (y1 - y0) * ph;
+        let f = Frame { ox, oy, x0, x1, y0, y1, pw: W - ML - MR, ph: H - MT - MB };
+        self.draw_axes(out, &f);
+        self.draw_series(out, &f);
+        if self.legend {
+            self.draw_legend(out, &f);
+        }
+    }
+
+    /// The frame, the grid with its tick labels, the title and the axis labels.
+    fn draw_axes(&self, out: &mut String, f: &Frame) {
+        let (ox, oy, pw, ph) = (f.ox, f.oy, f.pw, f.ph);
         let _ = writeln!(
             out,
             r##"<rect x="{:.1}" y="{:.1}" width="{pw:.1}" height="{ph:.1}" fill="#fff" stroke="#444"/>"##,
             ox + ML,
             oy + MT
         );
-        for t in ticks(x0, x1) {
-            let x = sx(t);
+        for t in ticks(f.x0, f.x1) {
+            let x = f.sx(t);
             let _ = writeln!(
                 out,
                 r##"<line x1="{x:.1}" y1="{:.1}" x2="{x:.1}" y2="{:.1}" stroke="#e4e4e4"/>"##,
@@ -146,8 +154,8 @@ impl Plot {
                 fmt_tick(t)
             );
         }
-        for t in ticks(y0, y1) {
-            let y = sy(t);
+        for t in ticks(f.y0, f.y1) {
+            let y = f.sy(t);
             let _ = writeln!(
                 out,
                 r##"<line x1="{:.1}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#e4e4e4"/>"##,
@@ -182,11 +190,18 @@ impl Plot {
             r#"<text x="{lx:.1}" y="{ly:.1}" text-anchor="middle" transform="rotate(-90 {lx:.1} {ly:.1})">{}</text>"#,
             esc(&self.y_label)
         );
+    }
+
+    /// Every series, clipped to the frame.
+    fn draw_series(&self, out: &mut String, f: &Frame) {
+        let (ox, oy) = (f.ox, f.oy);
         let _ = writeln!(
             out,
-            r#"<clipPath id="c{ox:.0}_{oy:.0}"><rect x="{:.1}" y="{:.1}" width="{pw:.1}" height="{ph:.1}"/></clipPath>"#,
+            r#"<clipPath id="c{ox:.0}_{oy:.0}"><rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}"/></clipPath>"#,
             ox + ML,
-            oy + MT
+            oy + MT,
+            f.pw,
+            f.ph
         );
         let _ = writeln!(out, r#"<g clip-path="url(#c{ox:.0}_{oy:.0})">"#);
         for s in &self.series {
@@ -194,7 +209,7 @@ impl Plot {
                 .points
                 .iter()
                 .filter(|p| p.0.is_finite() && p.1.is_finite())
-                .map(|&(x, y)| (sx(x), sy(y)))
+                .map(|&(x, y)| (f.sx(x), f.sy(y)))
                 .collect();
             match s.style {
                 Style::Line | Style::Dashed => {
@@ -221,29 +236,52 @@ impl Plot {
             }
         }
         let _ = writeln!(out, "</g>");
-        if self.legend {
-            for (i, s) in self.series.iter().enumerate().filter(|(_, s)| !s.name.is_empty()) {
-                let y = oy + MT + 12.0 + i as f64 * 14.0;
-                let x = ox + ML + 8.0;
-                let (c, ly) = (&s.color, y - 4.0);
-                let key = match s.style {
-                    Style::Markers => format!(
-                        r#"<circle cx="{:.1}" cy="{ly:.1}" r="2.6" fill="none" stroke="{c}"/>"#,
-                        x + 8.0
-                    ),
-                    Style::Line => format!(
-                        r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2"/>"#,
-                        x + 16.0
-                    ),
-                    Style::Dashed => format!(
-                        r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2" stroke-dasharray="5,4"/>"#,
-                        x + 16.0
-                    ),
-                };
-                let _ = writeln!(out, "{key}");
-                let _ = writeln!(out, r#"<text x="{:.1}" y="{y:.1}">{}</text>"#, x + 20.0, esc(&s.name));
-            }
+    }
+
+    /// A key per named series, top left inside the frame.
+    fn draw_legend(&self, out: &mut String, f: &Frame) {
+        for (i, s) in self.series.iter().enumerate().filter(|(_, s)| !s.name.is_empty()) {
+            let y = f.oy + MT + 12.0 + i as f64 * 14.0;
+            let x = f.ox + ML + 8.0;
+            let (c, ly) = (&s.color, y - 4.0);
+            let key = match s.style {
+                Style::Markers => {
+                    format!(r#"<circle cx="{:.1}" cy="{ly:.1}" r="2.6" fill="none" stroke="{c}"/>"#, x + 8.0)
+                }
+                Style::Line => format!(
+                    r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2"/>"#,
+                    x + 16.0
+                ),
+                Style::Dashed => format!(
+                    r#"<line x1="{x:.1}" y1="{ly:.1}" x2="{:.1}" y2="{ly:.1}" stroke="{c}" stroke-width="2" stroke-dasharray="5,4"/>"#,
+                    x + 16.0
+                ),
+            };
+            let _ = writeln!(out, "{key}");
+            let _ = writeln!(out, r#"<text x="{:.1}" y="{y:.1}">{}</text>"#, x + 20.0, esc(&s.name));
         }
+    }
+}
+
+/// Where a plot sits on the page and the data range it shows.
+struct Frame {
+    ox: f64,
+    oy: f64,
+    x0: f64,
+    x1: f64,
+    y0: f64,
+    y1: f64,
+    pw: f64,
+    ph: f64,
+}
+
+impl Frame {
+    fn sx(&self, x: f64) -> f64 {
+        self.ox + ML + (x - self.x0) / (self.x1 - self.x0) * self.pw
+    }
+
+    fn sy(&self, y: f64) -> f64 {
+        self.oy + MT + self.ph - (y - self.y0) / (self.y1 - self.y0) * self.ph
     }
 }
 

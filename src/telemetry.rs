@@ -13,7 +13,42 @@ use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use crate::supervisor::LinkPhase;
+/// Where the link to the robot stands (the supervisor moves it,
+/// `supervisor::link`; every tick and the status carry it).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, schemars::JsonSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum LinkPhase {
+    /// No port open; the adapter retries with backoff.
+    Disconnected,
+    /// Port open, `Hello` sent, no acceptable reply yet.
+    Handshaking,
+    /// Handshake done, samples flowing: jobs may run.
+    Ready,
+    /// Port open but samples stopped; a sample that arrives starts a new handshake.
+    Stale,
+    /// The robot speaks another protocol version; nothing is driven.
+    Mismatch,
+}
+
+impl LinkPhase {
+    /// The API name.
+    pub const fn name(self) -> &'static str {
+        match self {
+            LinkPhase::Disconnected => "disconnected",
+            LinkPhase::Handshaking => "handshaking",
+            LinkPhase::Ready => "ready",
+            LinkPhase::Stale => "stale",
+            LinkPhase::Mismatch => "mismatch",
+        }
+    }
+
+    /// Parses the API name.
+    pub fn from_name(s: &str) -> Option<Self> {
+        [Self::Disconnected, Self::Handshaking, Self::Ready, Self::Stale, Self::Mismatch]
+            .into_iter()
+            .find(|p| p.name() == s)
+    }
+}
 
 /// A value of one telemetry column, as storage sees it.
 #[derive(Debug, Clone, PartialEq)]

@@ -227,7 +227,7 @@ pub fn run_suite(
     // Report order: path, controller, geometry, repeat.
     let ci = |c: ControllerKind| ControllerKind::ALL.iter().position(|x| *x == c).unwrap_or(0);
     jobs.sort_by_key(|&(pi, _, c, gi, r)| (pi, ci(c), gi, r));
-    super::pool::run_all(&jobs, threads, progress, |&(pi, p, c, gi, r)| {
+    crate::experiment::pool::run_all(&jobs, threads, progress, |&(pi, p, c, gi, r)| {
         let seed = twin.seed + 1000 * r as u64 + pi as u64;
         let g = if gi == 0 { Geometry::TRUE } else { Geometry::OFF[gi - 1] };
         one(p, c, g, &TwinConfig { seed, ..twin.clone() }, lin)

@@ -5,10 +5,11 @@
 
 use serde::Serialize;
 
-use super::paper::{BenchRun, NEAR_90_270, PaperOptions, SuitePath, one, suite};
+use super::paper::{BenchRun, PaperOptions, one};
 use super::stats::stat;
 use crate::control::controller::ControllerKind;
 use crate::control::linearizer::Linearizer;
+use crate::experiment::suite::{NEAR_90_270, SuitePath, suite};
 use crate::robot::Actuation;
 
 /// How much wider than the calibration says the ∞ check makes the

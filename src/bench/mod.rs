@@ -14,7 +14,6 @@ pub mod extended;
 pub mod findings;
 pub mod paper;
 pub mod perf;
-pub mod pool;
 pub mod report;
 pub mod resources;
 pub mod stats;

@@ -7,10 +7,11 @@ use std::path::{Path, PathBuf};
 use serde_json::json;
 
 use super::findings::{self, PaperClaim};
-use super::paper::{BenchRun, NEAR_90_270, PaperOptions, suite};
+use super::paper::{BenchRun, PaperOptions};
 pub use super::stats::{Stat, stat};
 use crate::control::controller::ControllerKind;
 use crate::control::path::Preset;
+use crate::experiment::suite::{NEAR_90_270, suite};
 use crate::svg::{COLORS, Plot, Series, Style, grid};
 
 fn of<'a>(runs: &'a [BenchRun], controller: &str, path: &str) -> impl Iterator<Item = &'a BenchRun> {

@@ -133,7 +133,7 @@ pub struct CalibrationFile {
     /// What `mwr tune` found on the twin fitted from these steps, the
     /// latest per controller: gains tuned for this calibration stay with it.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
-    pub tunes: Vec<crate::tune::result::TuneResult>,
+    pub tunes: Vec<super::tunes::TuneResult>,
 }
 
 /// The schema of a list of PWM values (0..=255).
@@ -196,7 +196,7 @@ impl CalibrationFile {
 
     /// Keeps `tune` as this calibration's tune of its controller (the
     /// latest replaces an earlier one).
-    pub fn keep_tune(&mut self, tune: crate::tune::result::TuneResult) {
+    pub fn keep_tune(&mut self, tune: super::tunes::TuneResult) {
         self.tunes.retain(|t| t.controller != tune.controller);
         self.tunes.push(tune);
     }

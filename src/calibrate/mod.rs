@@ -11,10 +11,10 @@
 
 pub mod file;
 pub mod fit;
-pub mod plant_fit;
 pub mod plots;
 pub mod procedure;
 pub mod step;
+pub mod tunes;
 
 use file::{ActuationFit, Actuations, CALIBRATION_VERSION, CalibrationFile};
 use fit::{FitError, fit_cubic};

@@ -8,11 +8,12 @@ use std::time::{Duration, Instant};
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use mwr::bench::findings;
-use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
+use mwr::bench::paper::{PaperOptions, run_suite};
 use mwr::bench::report::{self, stat};
 use mwr::bench::{perf, resources};
 use mwr::control::controller::ControllerKind;
 use mwr::daemon::loop_stats::PeriodSummary;
+use mwr::experiment::suite::NEAR_90_270;
 
 use mwr::sim::TwinPreset;
 
@@ -182,7 +183,8 @@ fn tune_cmd(a: TuneBenchArgs) -> anyhow::Result<()> {
 }
 
 fn lockstep_cmd(a: LockstepArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.runs >= 1 && a.sim_s > 0.0, "--runs ≥ 1 and --sim-s > 0");
+    super::bounds::flag(super::bounds::RUNS, a.runs as f64)?;
+    super::bounds::flag(super::bounds::SIM_S, a.sim_s)?;
     let (mut alone, mut session): (Vec<f64>, Vec<f64>) =
         (0..a.runs).map(|_| perf::lockstep_speed(a.sim_s)).unzip();
     let show = |name: &str, v: &mut Vec<f64>| {
@@ -209,7 +211,7 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
                 .with_context(|| format!("unknown controller {c:?} (lag, ik, lag_plus)"))
         })
         .collect::<anyhow::Result<Vec<_>>>()?;
-    anyhow::ensure!(a.repeats >= 1, "--repeats must be at least 1");
+    super::bounds::flag(super::bounds::REPEATS, a.repeats as f64)?;
     let twin = mwr::sim::TwinConfig { seed: a.seed, unit_seed: Some(a.seed), ..a.twin_preset.config() };
     let lin = match &a.calibration {
         Some(_) => load_linearizer(a.calibration.as_ref())?.1,
@@ -253,11 +255,33 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
     let files = report::write_all(&a.out, &runs, &opts, wall, &found)
         .with_context(|| format!("writing {}", a.out.display()))?;
     println!("{} runs in {wall:.2} s wall ({} threads)\n", runs.len(), opts.threads);
+    print_summary(&runs, &opts.controllers);
+    println!("\n(IAE in mm·s of the true pose, means over repeats)");
+    if !found.is_empty() {
+        println!("\nthe paper's findings, on this twin ({:?}, unit {}), `lag`:", a.twin_preset, a.seed);
+        for f in &found {
+            println!(
+                "  [{}] {}\n        twin: {}",
+                if f.reproduced { "yes" } else { " no" },
+                f.paper,
+                f.twin
+            );
+        }
+    }
+    for f in files {
+        println!("wrote {}", f.display());
+    }
+    Ok(())
+}
+
+/// One line per controller: completed runs, the lines' IAE, the lines near
+/// 90°/270°, and the 8 and the ∞.
+fn print_summary(runs: &[mwr::bench::paper::BenchRun], controllers: &[ControllerKind]) {
     println!(
         "{:<9} {:>9} {:>14} {:>14} {:>16} {:>16}",
         "", "completed", "lines IAE", "near 90/270", "8 IAE (max mm)", "∞ IAE (max mm)"
     );
-    for k in &opts.controllers {
+    for k in controllers {
         let mine: Vec<_> = runs.iter().filter(|r| r.controller == k.name()).collect();
         let ok = mine.iter().filter(|r| r.completed).count();
         let lines = stat(
@@ -288,22 +312,6 @@ fn paper(a: PaperArgs) -> anyhow::Result<()> {
             shape("infinity")
         );
     }
-    println!("\n(IAE in mm·s of the true pose, means over repeats)");
-    if !found.is_empty() {
-        println!("\nthe paper's findings, on this twin ({:?}, unit {}), `lag`:", a.twin_preset, a.seed);
-        for f in &found {
-            println!(
-                "  [{}] {}\n        twin: {}",
-                if f.reproduced { "yes" } else { " no" },
-                f.paper,
-                f.twin
-            );
-        }
-    }
-    for f in files {
-        println!("wrote {}", f.display());
-    }
-    Ok(())
 }
 
 fn row(name: &str, s: &PeriodSummary, extra: &str) {
@@ -311,7 +319,8 @@ fn row(name: &str, s: &PeriodSummary, extra: &str) {
 }
 
 fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(a.duration_s > 0.0 && a.baseline_s > 0.0, "durations must be positive");
+    super::bounds::flag(super::bounds::DURATION_S, a.duration_s)?;
+    super::bounds::flag(super::bounds::BASELINE_S, a.baseline_s)?;
     println!("control tick (localization + controller + linearizer):");
     for k in ControllerKind::ALL {
         println!("  {:<9} {:>8.0} ns", k.name(), perf::tick_cost_ns(k, 200_000));
@@ -319,7 +328,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     let (alone, session) = perf::lockstep_speed(200.0);
     println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with session + supervisor + run\n");
 
-    let period = Duration::from_millis(15);
+    let period = mwr::supervisor::SupervisorConfig::default().period();
     println!("{:<56} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
     let (base, base_over) = perf::timer_baseline(period, Duration::from_secs_f64(a.baseline_s));
     let expected = (a.baseline_s / period.as_secs_f64()) as u64;

@@ -272,7 +272,7 @@ pub fn finish(file: &CalibrationFile, args: &CalibrateArgs, wall_s: Option<f64>)
     }
     if let Some(path) = &args.twin_out {
         let (robot, _, _) = super::robot::resolve(args.robot.as_ref(), None)?;
-        let fit = mwr::calibrate::plant_fit::fit_plant(file, &robot).context("fitting the plant")?;
+        let fit = mwr::sim::fit::fit_plant(file, &robot).context("fitting the plant")?;
         println!("{}", plant_summary(&fit));
         std::fs::write(path, serde_json::to_string_pretty(&fit.twin)?)
             .with_context(|| format!("writing {}", path.display()))?;
@@ -282,7 +282,7 @@ pub fn finish(file: &CalibrationFile, args: &CalibrateArgs, wall_s: Option<f64>)
 }
 
 /// One line of what a plant fit found.
-pub fn plant_summary(fit: &mwr::calibrate::plant_fit::PlantFit) -> String {
+pub fn plant_summary(fit: &mwr::sim::fit::PlantFit) -> String {
     format!(
         "plant: dead time {:.1} ms, motor lag {:.1} ms (fit RMS {:.3} mm over {} steps), pair imbalance W1W4 {:+.2} %, W2W3 {:+.2} %",
         fit.dead_time_ms,

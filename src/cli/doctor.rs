@@ -8,10 +8,11 @@ use std::time::{Duration, Instant};
 
 use anyhow::Context;
 use mwr::control::linearizer::Linearizer;
+use mwr::doctor::DoctorJob;
 use mwr::doctor::{Diagnosis, DoctorConfig, Severity, Stage};
 use mwr::robot::RobotDescription;
 use mwr::sim::FaultKind;
-use mwr::supervisor::{Command, DoctorJob};
+use mwr::supervisor::Command;
 
 use super::live::Live;
 use super::sim::load_twin_config;
@@ -54,14 +55,10 @@ pub struct DoctorArgs {
 }
 
 /// Runs `mwr doctor`: exit 0 when every finding is ok or a warning,
-/// [`super::FOUND_FAULTS`] when one is a FAULT, an error when the bring-up
+/// [`super::exit::FOUND_FAULTS`] when one is a FAULT, an error when the bring-up
 /// could not run.
 pub fn run(args: DoctorArgs) -> anyhow::Result<std::process::ExitCode> {
-    anyhow::ensure!(
-        args.stale_ms.is_finite() && (10.0..=10_000.0).contains(&args.stale_ms),
-        "--stale-ms must be in 10..10000, got {}",
-        args.stale_ms
-    );
+    super::bounds::flag(super::bounds::STALE_MS, args.stale_ms)?;
     let cfg = DoctorConfig { pwm: args.pwm, hand_turn: !args.no_hand_turn, ..DoctorConfig::default() };
     cfg.validate().map_err(|e| anyhow::anyhow!("--pwm: {e}"))?;
     let (robot, source, _) = super::robot::resolve(args.robot.as_ref(), None)?;
@@ -81,7 +78,7 @@ pub fn run(args: DoctorArgs) -> anyhow::Result<std::process::ExitCode> {
         println!("to save it: add --write robot.toml (or apply it from the web UI's Robot tab)");
     }
     Ok(if diagnosis.findings.iter().any(|f| f.severity == Severity::Fault) {
-        std::process::ExitCode::from(super::FOUND_FAULTS)
+        std::process::ExitCode::from(super::exit::FOUND_FAULTS)
     } else {
         std::process::ExitCode::SUCCESS
     })

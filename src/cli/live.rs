@@ -13,7 +13,8 @@ use mwr::daemon::robot_loop::{self, LoopConfig, LoopHandle};
 use mwr::daemon::storage::Db;
 use mwr::robot::RobotDescription;
 use mwr::sim::{PtyTwin, TwinConfig};
-use mwr::supervisor::{Command, LinkPhase, SupervisorConfig};
+use mwr::supervisor::{Command, SupervisorConfig};
+use mwr::telemetry::LinkPhase;
 use tokio_serial::SerialPortBuilderExt;
 
 /// A running loop on a robot (a serial port, or the twin behind a pty).
@@ -61,7 +62,6 @@ impl Live {
             }
         };
         let cfg = LoopConfig {
-            period: Duration::from_millis(15),
             serial_path: port.clone(),
             baud,
             supervisor: SupervisorConfig {

@@ -2,9 +2,12 @@
 
 mod bench;
 mod bench_extended;
+mod bounds;
 mod calibrate;
 mod doctor;
+mod exit;
 mod live;
+mod logging;
 mod ports;
 mod replay;
 mod robot;
@@ -15,6 +18,8 @@ mod tune;
 use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
+pub use exit::{COULD_NOT_RUN, error_line};
+pub use logging::init_tracing;
 
 /// Host daemon for a Mecanum-wheeled robot: ball-mouse localization,
 /// linearized actuation and LA-G path tracking.
@@ -58,51 +63,6 @@ enum Command {
     Bench(bench::BenchCommand),
 }
 
-/// Logs to stderr; `RUST_LOG` (`target=level` directives, e.g.
-/// `mwr=debug,info`) wins over `-v`. Colour only when stderr is a terminal
-/// and `NO_COLOR` is unset: a log file, a pipe or the journal gets plain
-/// text.
-///
-/// `quiet` commands (the benchmarks, whose output is their report) log
-/// warnings only unless `-v` asks for more.
-pub fn init_tracing(verbose: u8, quiet: bool) {
-    use std::io::IsTerminal;
-    use tracing_subscriber::filter::{LevelFilter, Targets};
-    use tracing_subscriber::prelude::*;
-
-    let default = match (verbose, quiet) {
-        (0, true) => LevelFilter::WARN,
-        (0, false) => LevelFilter::INFO,
-        (1, _) => LevelFilter::DEBUG,
-        _ => LevelFilter::TRACE,
-    };
-    let filter = std::env::var("RUST_LOG")
-        .ok()
-        .filter(|v| !v.trim().is_empty())
-        .and_then(|v| match v.parse::<Targets>() {
-            Ok(t) => Some(t),
-            Err(e) => {
-                eprintln!("mwr: ignoring RUST_LOG={v:?}: {e}");
-                None
-            }
-        })
-        .unwrap_or_else(|| {
-            // The SDK's server sits behind the Foxglove front door on a
-            // private port; its INFO lines name that port, which nobody
-            // can use. Its warnings still show.
-            let sdk = if default == LevelFilter::INFO { LevelFilter::WARN } else { default };
-            Targets::new().with_default(default).with_target("foxglove", sdk)
-        });
-    let colour = std::io::stderr().is_terminal() && std::env::var_os("NO_COLOR").is_none_or(|v| v.is_empty());
-    let fmt = tracing_subscriber::fmt::layer().with_writer(std::io::stderr).with_ansi(colour);
-    // A client can make the SDK's server log a line per message it sends:
-    // those lines have a budget (mwr::dash::log_budget).
-    let budget = mwr::dash::log_budget::SdkBudget;
-    // The budget after the level filter: only lines that would be written spend it.
-    use tracing_subscriber::filter::FilterExt;
-    tracing_subscriber::registry().with(fmt.with_filter(filter.and(budget))).init();
-}
-
 impl Cli {
     /// Whether the chosen command's output is a report that INFO lines would bury.
     pub fn quiet(&self) -> bool {
@@ -110,32 +70,8 @@ impl Cli {
     }
 }
 
-/// The exit code of a command that ran and found a fault.
-pub const FOUND_FAULTS: u8 = 1;
-/// The exit code of a command that could not run.
-pub const COULD_NOT_RUN: u8 = 2;
-
-/// An error and its causes on one line, as `{:#}` prints them, but a cause
-/// whose words the line already holds is not said again: a library error
-/// that names its source in its own message (thiserror's `"damaged: {0}"`
-/// with `#[from]`) would otherwise print the source twice.
-pub fn error_line(e: &anyhow::Error) -> String {
-    let mut line = String::new();
-    for cause in e.chain() {
-        let text = cause.to_string();
-        if line.contains(&text) {
-            continue;
-        }
-        if !line.is_empty() {
-            line.push_str(": ");
-        }
-        line.push_str(&text);
-    }
-    line
-}
-
 /// Runs the chosen subcommand: `Ok` with the exit code of a command that
-/// ran (0, or [`FOUND_FAULTS`]); `Err` when it could not run. `matches`
+/// ran (0, or [`exit::FOUND_FAULTS`]); `Err` when it could not run. `matches`
 /// tell which of `serve`'s options were given, to lay them over its
 /// `--config` file.
 pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<ExitCode> {
@@ -153,24 +89,5 @@ pub fn run(cli: Cli, matches: &clap::ArgMatches) -> anyhow::Result<ExitCode> {
         Some(Command::Replay(a)) => done(replay::run(a)),
         Some(Command::Tune(a)) => done(tune::run(a)),
         Some(Command::Bench(c)) => done(bench::run(c)),
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    #[test]
-    fn a_cause_already_in_the_message_is_said_once() {
-        #[derive(Debug, thiserror::Error)]
-        #[error("damaged: {0}")]
-        struct Outer(#[from] std::io::Error);
-        let io = std::io::Error::other("no MCAP magic at byte 0");
-        let e = anyhow::Error::new(Outer(io)).context("x.mcap is not a readable recording");
-        assert_eq!(format!("{e:#}").matches("no MCAP magic").count(), 2, "anyhow alone repeats it");
-        assert_eq!(
-            super::error_line(&e),
-            "x.mcap is not a readable recording: damaged: no MCAP magic at byte 0"
-        );
-        let plain = anyhow::anyhow!("port taken").context("the Foxglove server did not start");
-        assert_eq!(super::error_line(&plain), "the Foxglove server did not start: port taken");
     }
 }

@@ -45,11 +45,7 @@ pub struct ReplayArgs {
 
 /// Runs it.
 pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(
-        a.speed.is_finite() && (0.01..=1000.0).contains(&a.speed),
-        "--speed must be from 0.01 to 1000, got {}",
-        a.speed
-    );
+    super::bounds::flag(super::bounds::REPLAY_SPEED, a.speed)?;
     let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
     let rec = read(&bytes).with_context(|| format!("{} is not a readable recording", a.file.display()))?;
     if rec.truncated && !a.partial {

@@ -8,7 +8,6 @@
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
-use std::time::Duration;
 
 use anyhow::Context;
 use clap::parser::ValueSource;
@@ -18,6 +17,7 @@ use mwr::robot::RobotDescription;
 use mwr::supervisor::{CONTROL_PERIOD_MS, STALE_AFTER_MS, SupervisorConfig};
 use serde::{Deserialize, Serialize};
 
+use super::bounds;
 use super::sim::load_twin;
 use mwr::sim::{TwinConfig, TwinPreset};
 
@@ -180,17 +180,9 @@ impl ServeOptions {
 }
 
 fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
-    anyhow::ensure!(
-        a.period_ms.is_finite() && (1.0..=1000.0).contains(&a.period_ms),
-        "--period-ms must be in 1..1000, got {}",
-        a.period_ms
-    );
-    anyhow::ensure!(
-        a.stale_ms.is_finite() && (10.0..=10_000.0).contains(&a.stale_ms),
-        "--stale-ms must be in 10..10000, got {}",
-        a.stale_ms
-    );
-    anyhow::ensure!(a.baud >= 1200, "--baud must be at least 1200, got {}", a.baud);
+    bounds::flag(bounds::PERIOD_MS, a.period_ms)?;
+    bounds::flag(bounds::STALE_MS, a.stale_ms)?;
+    bounds::flag(bounds::BAUD, a.baud as f64)?;
     let (flag, inline) = match a.robot {
         Some(RobotSource::File(p)) => (Some(p), None),
         Some(RobotSource::Inline(d)) => (None, Some(*d)),
@@ -207,7 +199,7 @@ fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
         let text = std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
         let file = mwr::calibrate::file::CalibrationFile::from_json(&text)
             .map_err(|e| anyhow::anyhow!("{}: {e}", p.display()))?;
-        let fit = mwr::calibrate::plant_fit::fit_plant(&file, &twin.robot)
+        let fit = mwr::sim::fit::fit_plant(&file, &twin.robot)
             .with_context(|| format!("fitting a twin from {}", p.display()))?;
         tracing::info!(from = %p.display(), "{}", super::calibrate::plant_summary(&fit));
         twin = TwinConfig { seed: twin.seed, ..fit.twin };
@@ -218,7 +210,6 @@ fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
         data_dir: a.data,
         serial: a.serial,
         baud: a.baud,
-        period: Duration::from_secs_f64(a.period_ms / 1e3),
         calibration: a.calibration,
         supervisor: SupervisorConfig {
             period_s: a.period_ms / 1e3,

@@ -56,7 +56,7 @@ pub fn run(args: SimArgs) -> anyhow::Result<()> {
         cfg.seed = s;
     }
     if let Some(b) = args.baud {
-        anyhow::ensure!(b >= 1200, "--baud must be at least 1200, got {b}");
+        super::bounds::flag(super::bounds::BAUD, b as f64)?;
         cfg.baud = b;
     }
     if args.plant {

@@ -58,6 +58,8 @@ pub struct TuneArgs {
 pub fn run(args: TuneArgs) -> anyhow::Result<()> {
     let controller = ControllerKind::from_name(&args.controller)
         .with_context(|| format!("unknown controller `{}`: use lag, ik or lag_plus", args.controller))?;
+    super::bounds::flag(mwr::tune::SEEDS, args.seeds as f64)?;
+    super::bounds::flag(mwr::tune::EVALUATIONS, args.evaluations as f64)?;
     let text = std::fs::read_to_string(&args.calibration)
         .with_context(|| format!("reading {}", args.calibration.display()))?;
     let mut file = CalibrationFile::from_json(&text)

@@ -94,60 +94,37 @@ impl TrackingMetrics {
 
 /// A run's metrics as the API reports them: the fields of
 /// [`TrackingMetrics`], and for one release (until mwr 0.3) the old names
-/// of the two integrals, which carried no unit. (Written out rather than
-/// flattened: `TrackingMetrics` reads the old names as aliases, which a
-/// flattened sibling field of the same name would make ambiguous.)
+/// of the two integrals, which carried no unit. Reading one, the old names
+/// are this struct's own fields, so the metrics' aliases for them never
+/// see a second copy.
 #[derive(
     Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
 )]
 pub struct MetricsJson {
-    /// Integral of absolute error, mm·s: Σ|e|·Δt.
-    pub iae_mm_s: f64,
-    /// Integral of squared error, mm²·s: Σe²·Δt.
-    pub ise_mm2_s: f64,
-    /// Largest error, mm.
-    pub max_error_mm: f64,
-    /// Root mean square error over time, mm: √(ISE / duration).
-    pub rms_error_mm: f64,
-    /// Time covered, s.
-    pub duration_s: f64,
-    /// Distance of the estimated position from the path's end point when
-    /// the run ended, mm; absent while it runs.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub final_error_mm: Option<f64>,
-    /// How a completed run came to rest; absent unless completed.
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub settled: Option<Settled>,
-    /// Integral of the absolute heading error from the heading reference,
-    /// degree·s, from the first tick the robot faced it.
-    #[serde(default)]
-    pub heading_iae_deg_s: f64,
-    /// Largest heading error over that time, degrees.
-    #[serde(default)]
-    pub heading_max_error_deg: f64,
+    /// The metrics.
+    #[serde(flatten)]
+    pub metrics: TrackingMetrics,
     /// Deprecated: the same as `iae_mm_s` (removed in mwr 0.3).
     #[schema(deprecated)]
+    #[serde(default)]
     pub iae: f64,
     /// Deprecated: the same as `ise_mm2_s` (removed in mwr 0.3).
     #[schema(deprecated)]
+    #[serde(default)]
     pub ise: f64,
+}
+
+impl std::ops::Deref for MetricsJson {
+    type Target = TrackingMetrics;
+
+    fn deref(&self) -> &TrackingMetrics {
+        &self.metrics
+    }
 }
 
 impl From<TrackingMetrics> for MetricsJson {
     fn from(m: TrackingMetrics) -> Self {
-        MetricsJson {
-            iae_mm_s: m.iae_mm_s,
-            ise_mm2_s: m.ise_mm2_s,
-            max_error_mm: m.max_error_mm,
-            rms_error_mm: m.rms_error_mm,
-            duration_s: m.duration_s,
-            final_error_mm: m.final_error_mm,
-            settled: m.settled,
-            heading_iae_deg_s: m.heading_iae_deg_s,
-            heading_max_error_deg: m.heading_max_error_deg,
-            iae: m.iae_mm_s,
-            ise: m.ise_mm2_s,
-        }
+        MetricsJson { metrics: m, iae: m.iae_mm_s, ise: m.ise_mm2_s }
     }
 }
 
@@ -164,5 +141,23 @@ mod tests {
         assert!((m.rms_error_mm - 10f64.sqrt()).abs() < 1e-12);
         m.add(f64::NAN, 1.0);
         assert_eq!(m.duration_s, 1.0, "non-finite samples are ignored");
+    }
+
+    #[test]
+    fn the_api_shape_is_the_metrics_and_the_old_names_beside_them() {
+        let mut m = TrackingMetrics::default();
+        m.add(2.0, 0.5);
+        let json = serde_json::to_value(MetricsJson::from(m)).unwrap();
+        assert_eq!(json["iae_mm_s"], 1.0);
+        assert_eq!(json["iae"], 1.0);
+        assert_eq!(json["ise"], json["ise_mm2_s"]);
+        let back: MetricsJson = serde_json::from_value(json).unwrap();
+        assert_eq!(back, MetricsJson::from(m), "reads back what it wrote");
+        assert!(json_is_flat(&schemars::schema_for!(MetricsJson).to_value()));
+    }
+
+    /// The dashboards' parsers want one object of properties, no `allOf`.
+    fn json_is_flat(schema: &serde_json::Value) -> bool {
+        schema.get("allOf").is_none() && schema["properties"].get("iae_mm_s").is_some()
     }
 }

@@ -18,6 +18,7 @@ pub mod angle_gain;
 pub mod bounds;
 pub mod controller;
 pub mod ending;
+pub mod gain_space;
 pub mod heading;
 pub mod linearizer;
 pub mod localization;

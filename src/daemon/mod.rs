@@ -22,7 +22,6 @@ pub mod ticker;
 use std::net::SocketAddr;
 use std::path::PathBuf;
 use std::sync::Arc;
-use std::time::Duration;
 
 use tokio::net::TcpListener;
 use tokio::sync::RwLock;
@@ -48,8 +47,6 @@ pub struct ServeConfig {
     pub serial: Option<PathBuf>,
     /// Baud rate.
     pub baud: u32,
-    /// Control period.
-    pub period: Duration,
     /// Calibration file to load and activate at start.
     pub calibration: Option<PathBuf>,
     /// The embedded twin's configuration.
@@ -174,14 +171,9 @@ pub async fn serve(
         }
     };
     let loop_cfg = LoopConfig {
-        period: cfg.period,
         serial_path: serial,
         baud: cfg.baud,
-        supervisor: SupervisorConfig {
-            period_s: cfg.period.as_secs_f64(),
-            record_samples: true,
-            ..cfg.supervisor.clone()
-        },
+        supervisor: SupervisorConfig { record_samples: true, ..cfg.supervisor.clone() },
         linearizer,
     };
     let (recorder, recorder_thread) = crate::dash::recorder::spawn(recordings_dir(&cfg.data_dir))

@@ -36,8 +36,6 @@ use crate::supervisor::{
 /// Static configuration of the loop.
 #[derive(Debug, Clone)]
 pub struct LoopConfig {
-    /// Control period.
-    pub period: Duration,
     /// Serial device.
     pub serial_path: std::path::PathBuf,
     /// Baud rate.
@@ -193,7 +191,7 @@ impl RobotLoop {
         mut cmd_rx: mpsc::Receiver<Request>,
         mut estop_rx: mpsc::Receiver<oneshot::Sender<()>>,
     ) {
-        let mut ticker = match Ticker::new(self.cfg.period) {
+        let mut ticker = match Ticker::new(self.cfg.supervisor.period()) {
             Ok(t) => t,
             Err(e) => {
                 tracing::error!(error = %e, "no timerfd: the control loop cannot run");
@@ -202,7 +200,7 @@ impl RobotLoop {
         };
         tracing::info!(
             port = %self.port.path().display(),
-            period_ms = self.cfg.period.as_secs_f64() * 1e3,
+            period_ms = self.cfg.supervisor.period_s * 1e3,
             realtime = self.realtime,
             "control loop started"
         );
@@ -267,7 +265,7 @@ impl RobotLoop {
 
     fn tick(&mut self, missed: u64) {
         let now = Instant::now();
-        let nominal_ms = self.cfg.period.as_secs_f64() * 1e3;
+        let nominal_ms = self.cfg.supervisor.period_s * 1e3;
         if let Some(last) = self.last_tick {
             self.stats.record((now - last).as_secs_f64() * 1e3, nominal_ms);
         }
@@ -295,9 +293,9 @@ impl RobotLoop {
         let a = self.sup.tick(self.now_s());
         self.apply(a);
         if self.stats.ticks.is_multiple_of(64) {
-            self.window = Window::of(&self.stats, self.cfg.period);
+            self.window = Window::of(&self.stats, self.cfg.supervisor.period());
         }
-        if now.elapsed() > self.cfg.period {
+        if now.elapsed() > self.cfg.supervisor.period() {
             self.stats.overruns += 1;
         }
     }
@@ -332,7 +330,7 @@ impl RobotLoop {
                 }
                 Record::Sample { sample, .. } => self.record(ns, || RecorderMsg::Sample(sample)),
                 Record::Telemetry(tick) => self.db.send(StorageMsg::Telemetry(tick)),
-                Record::RunEnded { id, state, reason, metrics, samples_lost, degraded } => {
+                Record::RunEnded(end) => {
                     // The recording's last status is the run's outcome, as
                     // /api/status shows it from now on.
                     self.record_status(&loop_status(
@@ -343,9 +341,9 @@ impl RobotLoop {
                         self.realtime,
                         &self.window,
                     ));
-                    self.record(ns, || RecorderMsg::End { state, reason: reason.clone() });
+                    self.record(ns, || RecorderMsg::End { state: end.state, reason: end.reason.clone() });
                     self.recording = None;
-                    self.db.send(StorageMsg::FinishRun { id, state, reason, metrics, samples_lost, degraded })
+                    self.db.send(StorageMsg::FinishRun(end))
                 }
                 Record::CalibrationEnded { records, stopped_because, activate } => {
                     self.fit(records, stopped_because, activate)
@@ -489,7 +487,7 @@ fn loop_status(
         missed_ticks: stats.missed,
         window: window.periods_ms.len() as u64,
         period_ms: Periods {
-            nominal: cfg.period.as_secs_f64() * 1e3,
+            nominal: cfg.supervisor.period_s * 1e3,
             p50: p.p50,
             p99: p.p99,
             max: p.max,

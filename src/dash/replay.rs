@@ -276,12 +276,12 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
     let mut ended: Option<ReplayedEnd> = None;
     let mut note = |sup: &Supervisor, a: &Actions, now_s: f64| {
         for r in &a.store {
-            if let Record::RunEnded { state, reason, .. } = r
+            if let Record::RunEnded(end) = r
                 && ended.is_none()
             {
                 ended = Some(ReplayedEnd {
-                    state: *state,
-                    reason: reason.clone(),
+                    state: end.state,
+                    reason: end.reason.clone(),
                     sample_seq: sup.session().last_sample().map(|s| s.seq),
                     after_s: now_s - t_start,
                 });

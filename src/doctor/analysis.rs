@@ -27,9 +27,9 @@ pub use super::finding::{Finding, Severity};
 use super::fix::{mount_finding, remount, rewire, wiring_findings};
 use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
 use super::procedure::Evidence;
-use super::wheel_name;
 use crate::geometry::Vec2;
 use crate::robot::RobotDescription;
+use crate::robot::wheel_name;
 
 /// The result of a bring-up.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]
@@ -165,7 +165,7 @@ fn diagnose_as_wired(evidence: &Evidence, robot: &RobotDescription, um_per_count
         Severity::Warning => 1,
         Severity::Ok => 2,
     });
-    let diff = super::toml_diff(robot, &proposed);
+    let diff = crate::robot::toml_diff(robot, &proposed);
     Diagnosis { changed: proposed != *robot, findings, proposed, diff, fit_residual, measured_spacing_mm }
 }
 

@@ -3,8 +3,8 @@
 
 use super::finding::{Finding, Severity};
 use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
-use super::wheel_name;
 use crate::robot::description::{MotorWiring, Motors, MouseMount};
+use crate::robot::wheel_name;
 
 pub(crate) fn rewire(motors: &Motors, w: &Wiring) -> Motors {
     let old = motors.all();

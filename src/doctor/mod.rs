@@ -17,41 +17,9 @@ pub mod analysis;
 mod finding;
 mod fix;
 mod hypothesis;
+pub mod job;
 pub mod procedure;
 
 pub use analysis::{Diagnosis, Finding, Severity, diagnose};
+pub use job::DoctorJob;
 pub use procedure::{BringUp, DoctorConfig, Evidence, MotionTest, Stage};
-
-use crate::robot::RobotDescription;
-
-/// Wheel names by 0-based index.
-pub fn wheel_name(index: usize) -> &'static str {
-    ["front-right", "front-left", "rear-right", "rear-left"][index & 3]
-}
-
-/// The lines of `new`'s TOML that differ from `old`'s, each under its
-/// table header: `-` the line now, `+` the proposed one. Empty if equal.
-///
-/// Both are the same struct serialized the same way, so their lines pair
-/// up one to one.
-pub fn toml_diff(old: &RobotDescription, new: &RobotDescription) -> String {
-    let (a, b) = (old.to_toml(), new.to_toml());
-    let mut out = String::new();
-    let mut table = "";
-    let mut shown = "";
-    for (x, y) in a.lines().zip(b.lines()) {
-        if x.starts_with('[') {
-            table = x;
-            continue;
-        }
-        if x != y {
-            if table != shown && !table.is_empty() {
-                out += table;
-                out.push('\n');
-                shown = table;
-            }
-            out += &format!("-{x}\n+{y}\n");
-        }
-    }
-    out
-}

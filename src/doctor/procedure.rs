@@ -115,7 +115,7 @@ impl MotionTest {
         format!(
             "wheel {} ({}) {}",
             self.wheel,
-            super::wheel_name(self.wheel as usize - 1),
+            crate::robot::wheel_name(self.wheel as usize - 1),
             if self.forward { "forward" } else { "backward" }
         )
     }

@@ -29,7 +29,7 @@
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::WheelGeometry;
+use super::kinematics::WheelGeometry;
 use crate::bound::{Bound, SettingError};
 use crate::geometry::Vec2;
 

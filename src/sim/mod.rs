@@ -11,6 +11,7 @@
 
 pub mod at_pins;
 pub mod config;
+pub mod fit;
 pub mod line;
 pub mod mice;
 pub mod plant;

@@ -261,6 +261,31 @@ impl Plant {
             return StepMotion::default();
         }
 
+        let ground = self.wheels_on_ground(effective, volt);
+        let [g1, g2, g3, g4] = ground;
+        let mut t = Twist {
+            v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
+            omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l + self.pushed_omega_rad_s,
+        };
+        if self.roller_breakaway_mm_s > 0.0 {
+            // Sideways motion turns the rollers; resting rollers stick until
+            // the sideways command overcomes their friction, and the wheels
+            // scrub instead.
+            let vx = t.v_mm_s.x.abs();
+            self.rollers_turning =
+                if self.rollers_turning { vx > AT_REST_MM_S } else { vx >= self.roller_breakaway_mm_s };
+            if !self.rollers_turning {
+                t.v_mm_s.x = 0.0;
+            }
+        }
+        self.twist = t;
+        self.integrate(t)
+    }
+
+    /// Each wheel's speed after this step's command (motor lag, static
+    /// friction) and what reaches the ground of it (slip), mm/s.
+    #[inline]
+    fn wheels_on_ground(&mut self, effective: [i16; 4], volt: f64) -> [f64; 4] {
         let mut ground = [0.0; 4];
         for j in 0..4 {
             let d = effective[j];
@@ -286,23 +311,13 @@ impl Plant {
             }
             ground[j] = w * factor;
         }
-        let [g1, g2, g3, g4] = ground;
-        let mut t = Twist {
-            v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
-            omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l + self.pushed_omega_rad_s,
-        };
-        if self.roller_breakaway_mm_s > 0.0 {
-            // Sideways motion turns the rollers; resting rollers stick until
-            // the sideways command overcomes their friction, and the wheels
-            // scrub instead.
-            let vx = t.v_mm_s.x.abs();
-            self.rollers_turning =
-                if self.rollers_turning { vx > AT_REST_MM_S } else { vx >= self.roller_breakaway_mm_s };
-            if !self.rollers_turning {
-                t.v_mm_s.x = 0.0;
-            }
-        }
-        self.twist = t;
+        ground
+    }
+
+    /// Moves the true pose by the body twist `t` over one step; what each
+    /// mouse travels.
+    #[inline]
+    fn integrate(&mut self, t: Twist) -> StepMotion {
         let dt = self.dt_s;
         let d_body = t.v_mm_s.scale(dt);
         let dphi = t.omega_rad_s * dt;

@@ -1,43 +1,7 @@
-//! The link phase — owned here and nowhere else — and the timing that moves it.
+//! The link phase's bookkeeping — owned here and nowhere else — and the
+//! timing that moves it.
 
-use serde::{Deserialize, Serialize};
-use utoipa::ToSchema;
-
-/// Where the link to the robot stands.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, ToSchema, schemars::JsonSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum LinkPhase {
-    /// No port open; the adapter retries with backoff.
-    Disconnected,
-    /// Port open, `Hello` sent, no acceptable reply yet.
-    Handshaking,
-    /// Handshake done, samples flowing: jobs may run.
-    Ready,
-    /// Port open but samples stopped; a sample that arrives starts a new handshake.
-    Stale,
-    /// The robot speaks another protocol version; nothing is driven.
-    Mismatch,
-}
-
-impl LinkPhase {
-    /// The API name.
-    pub const fn name(self) -> &'static str {
-        match self {
-            LinkPhase::Disconnected => "disconnected",
-            LinkPhase::Handshaking => "handshaking",
-            LinkPhase::Ready => "ready",
-            LinkPhase::Stale => "stale",
-            LinkPhase::Mismatch => "mismatch",
-        }
-    }
-
-    /// Parses the API name.
-    pub fn from_name(s: &str) -> Option<Self> {
-        [Self::Disconnected, Self::Handshaking, Self::Ready, Self::Stale, Self::Mismatch]
-            .into_iter()
-            .find(|p| p.name() == s)
-    }
-}
+use crate::telemetry::LinkPhase;
 
 /// `Hello` is repeated this often while no reply comes.
 pub const HELLO_RETRY_S: f64 = 0.25;

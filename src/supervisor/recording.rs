@@ -55,19 +55,19 @@ pub struct ReplayStart {
     pub prev_sample: Option<SampleJson>,
     /// The run's first `SetPwm` sequence number (for the watchdog judgement).
     pub first_seq: u32,
-    /// [`SupervisorConfig::max_gap_samples`](super::SupervisorConfig::max_gap_samples) in effect.
+    /// [`SupervisorConfig::max_gap_samples`](super::config::SupervisorConfig::max_gap_samples) in effect.
     pub max_gap_samples: u32,
     /// The session's robot clock when the run started, µs (runs are timed
     /// by it); recordings without it start it at 0.
     #[serde(default)]
     pub robot_time_us: u64,
-    /// [`SupervisorConfig::abort_error_mm`](super::SupervisorConfig::abort_error_mm) in effect.
+    /// [`SupervisorConfig::abort_error_mm`](super::config::SupervisorConfig::abort_error_mm) in effect.
     #[serde(default = "default_abort_error_mm")]
     pub abort_error_mm: f64,
-    /// [`SupervisorConfig::max_pwm_step`](super::SupervisorConfig::max_pwm_step) in effect.
+    /// [`SupervisorConfig::max_pwm_step`](super::config::SupervisorConfig::max_pwm_step) in effect.
     #[serde(default = "default_max_pwm_step")]
     pub max_pwm_step: u16,
-    /// [`SupervisorConfig::degraded_loss`](super::SupervisorConfig::degraded_loss) in effect.
+    /// [`SupervisorConfig::degraded_loss`](super::config::SupervisorConfig::degraded_loss) in effect.
     #[serde(default = "default_degraded_loss")]
     pub degraded_loss: f64,
     /// The control period, s.
@@ -80,7 +80,7 @@ pub struct ReplayStart {
 
 /// Recordings older than the `period_s` field ran at the default period.
 fn default_period_s() -> f64 {
-    super::CONTROL_PERIOD_MS / 1e3
+    super::config::CONTROL_PERIOD_MS / 1e3
 }
 
 /// Recordings older than the `stale_after_s` field were made with the stale
@@ -91,13 +91,13 @@ fn default_stale_after_s() -> f64 {
 
 /// Recordings without these fields were made with the defaults of that time.
 fn default_abort_error_mm() -> f64 {
-    super::SupervisorConfig::default().abort_error_mm
+    super::config::SupervisorConfig::default().abort_error_mm
 }
 
 fn default_max_pwm_step() -> u16 {
-    super::DEFAULT_MAX_PWM_STEP
+    super::config::DEFAULT_MAX_PWM_STEP
 }
 
 fn default_degraded_loss() -> f64 {
-    super::SupervisorConfig::default().degraded_loss
+    super::config::SupervisorConfig::default().degraded_loss
 }

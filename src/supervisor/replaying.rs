@@ -12,12 +12,13 @@ use std::sync::Arc;
 
 use firmware_proto::Sample;
 
-use super::{LinkPhase, ReplayStart, RunStart, Supervisor, SupervisorConfig};
+use super::{ReplayStart, RunStart, Supervisor, SupervisorConfig};
 use crate::control::linearizer::Linearizer;
 use crate::control::localization::Localizer;
 use crate::control::path::Path;
 use crate::control::run::RunConfig;
 use crate::robot::RobotDescription;
+use crate::telemetry::LinkPhase;
 
 impl SupervisorConfig {
     /// The configuration a recorded run was driven with, on `robot`.

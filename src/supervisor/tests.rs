@@ -10,6 +10,8 @@ use firmware_proto::{
 use super::*;
 use crate::control::path::Path;
 use crate::control::reference::ReferenceKind;
+use crate::control::run::{RunConfig, RunState};
+use crate::doctor::DoctorConfig;
 use crate::geometry::Vec2;
 use crate::status::{CalJob, JobState};
 
@@ -152,7 +154,7 @@ impl Rig {
 /// The run ended with this state and a reason containing `why`.
 fn ended(a: &Actions, state: RunState, why: &str) {
     let r = a.store.iter().find_map(|r| match r {
-        Record::RunEnded { state, reason, .. } => Some((*state, reason.clone())),
+        Record::RunEnded(e) => Some((e.state, e.reason.clone())),
         _ => None,
     });
     let (s, reason) = r.unwrap_or_else(|| panic!("no run ended: {:?}", a.store));
@@ -332,7 +334,7 @@ fn the_watchdog_flag_counts_only_after_the_jobs_first_command() {
     assert_eq!(res, Ok(()));
     assert!(!r.sample().stops(), "a flag from before the run is not this run's trip");
     let a = r.period();
-    assert!(!a.store.iter().any(|x| matches!(x, Record::RunEnded { .. })));
+    assert!(!a.store.iter().any(|x| matches!(x, Record::RunEnded(_))));
     // Now a command of this run was applied and the flag is still up: a trip.
     let a = r.period();
     stops(&a);
@@ -432,7 +434,7 @@ fn a_finished_run_stops_the_motors_and_is_recorded_completed() {
     let mut end = None;
     for _ in 0..100 {
         let a = r.period();
-        if a.store.iter().any(|x| matches!(x, Record::RunEnded { .. })) {
+        if a.store.iter().any(|x| matches!(x, Record::RunEnded(_))) {
             end = Some(a);
             break;
         }

@@ -1,17 +1,15 @@
 //! `mwr tune`: a controller's gains searched on a twin of *your* robot,
 //! before the robot moves.
 //!
-//! The twin is the one the calibration fitted ([`crate::calibrate::plant_fit`]),
+//! The twin is the one the calibration fitted ([`crate::sim::fit`]),
 //! driven with the calibration's linearizer. Each candidate runs every
 //! path once per noise seed ([`objective`]); Nelder–Mead (`argmin`)
-//! searches the gains' logarithms ([`space`]) from the current defaults.
+//! searches the gains' logarithms ([`gain_space`](crate::control::gain_space)) from the current defaults.
 //! The report gives, per path, what the twin predicts for the defaults and
 //! for the tuned gains. Sans-IO: no clock, no files; the caller reports
 //! progress and may stop the search from the progress callback.
 
 pub mod objective;
-pub mod result;
-pub mod space;
 
 use std::cell::RefCell;
 use std::collections::HashMap;
@@ -20,12 +18,13 @@ use argmin::core::{CostFunction, Executor};
 use argmin::solver::neldermead::NelderMead;
 use serde::Serialize;
 
-use crate::bench::paper::{SuitePath, suite};
+pub use crate::calibrate::tunes::{PathPrediction, PathScore, TuneResult};
 use crate::control::controller::ControllerKind;
+use crate::control::gain_space;
+pub use crate::control::gain_space::GainChange;
 use crate::control::run::RunConfig;
-pub use objective::{Bench, PathScore};
-pub use result::{PathPrediction, TuneResult};
-pub use space::GainChange;
+use crate::experiment::suite::{SuitePath, suite};
+pub use objective::Bench;
 
 /// The paths a tune runs unless told: the paper's two shapes and two
 /// lines, one of them near 90° where LA-G needs a small pair difference.
@@ -84,7 +83,7 @@ pub enum TuneError {
     Lost(String),
     /// The calibration does not make a twin.
     #[error("the calibration cannot be fitted into a twin: {0}")]
-    Fit(#[from] crate::calibrate::plant_fit::PlantFitError),
+    Fit(#[from] crate::sim::fit::PlantFitError),
 }
 
 /// A bench on the twin fitted from `file` (the robot as `robot` describes
@@ -95,8 +94,8 @@ pub fn fitted_bench(
     paths: Vec<SuitePath>,
     seeds: usize,
     threads: usize,
-) -> Result<(Bench, crate::calibrate::plant_fit::PlantFit), TuneError> {
-    use crate::calibrate::plant_fit::{PlantFitError, fit_plant};
+) -> Result<(Bench, crate::sim::fit::PlantFit), TuneError> {
+    use crate::sim::fit::{PlantFitError, fit_plant};
     let fit = fit_plant(file, robot)?;
     let linearizer = file.linearizer().map_err(PlantFitError::File)?;
     Ok((Bench::new(fit.twin.clone(), linearizer, paths, seeds, threads), fit))
@@ -136,7 +135,7 @@ struct SearchState {
 
 /// A candidate's identity: its gains' bits.
 fn key_of(kind: ControllerKind, cfg: &RunConfig) -> Vec<u64> {
-    space::params(kind).iter().map(|p| (p.get)(cfg).to_bits()).collect()
+    gain_space::params(kind).iter().map(|p| (p.get)(cfg).to_bits()).collect()
 }
 
 impl CostFunction for Problem<'_> {
@@ -145,7 +144,7 @@ impl CostFunction for Problem<'_> {
 
     fn cost(&self, z: &Vec<f64>) -> Result<f64, argmin::core::Error> {
         let kind = self.request.base.controller;
-        let cfg = space::from_coords(kind, &self.request.base, z);
+        let cfg = gain_space::from_coords(kind, &self.request.base, z);
         let key = key_of(kind, &cfg);
         if let Some(&c) = self.state.borrow().seen.get(&key) {
             return Ok(c);
@@ -214,7 +213,7 @@ pub fn tune(
             true,
         ));
     }
-    let z0 = space::to_coords(kind, &request.base);
+    let z0 = gain_space::to_coords(kind, &request.base);
     let mut simplex = vec![z0.clone()];
     for i in 0..z0.len() {
         let mut z = z0.clone();
@@ -259,7 +258,7 @@ fn report(
     let kind = request.base.controller;
     TuneResult {
         controller: kind,
-        gains: space::changes(kind, &request.base, &config),
+        gains: gain_space::changes(kind, &request.base, &config),
         config,
         paths: bench
             .paths

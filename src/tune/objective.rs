@@ -8,11 +8,11 @@
 //! divide by nearly 0). The defaults therefore cost 1 per path. A run that
 //! does not complete costs [`FAILED_COST`]: no IAE makes up for it.
 
-use serde::{Deserialize, Serialize};
-
-use crate::bench::paper::SuitePath;
+use crate::calibrate::tunes::PathScore;
 use crate::control::linearizer::Linearizer;
 use crate::control::run::RunConfig;
+use crate::experiment::pool::run_all;
+use crate::experiment::suite::SuitePath;
 use crate::experiment::{paper_run_config, paper_trial, run_trial};
 use crate::sim::TwinConfig;
 
@@ -20,19 +20,6 @@ use crate::sim::TwinConfig;
 pub const FAILED_COST: f64 = 10.0;
 /// Weight of the time and of the final error against the IAE.
 const SIDE_WEIGHT: f64 = 0.25;
-
-/// One path's scores, the mean over the seeds (true pose of the twin run on).
-#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
-pub struct PathScore {
-    /// Integral of absolute cross-track error, mm·s.
-    pub iae_mm_s: f64,
-    /// Distance from the end when the run ended, mm.
-    pub final_error_mm: f64,
-    /// Run duration, s.
-    pub duration_s: f64,
-    /// Share of the seeds' runs that completed, 0–1.
-    pub completed: f64,
-}
 
 /// Where candidates are run: the twin, the linearizer it is driven with,
 /// the paths and the noise seeds.
@@ -81,12 +68,7 @@ impl Bench {
     pub fn evaluate(&self, cfg: &RunConfig) -> Evaluation {
         let jobs: Vec<(usize, u64)> =
             (0..self.paths.len()).flat_map(|p| self.seeds.iter().map(move |&s| (p, s))).collect();
-        let runs = crate::bench::pool::run_all(
-            &jobs,
-            self.threads,
-            |_, _| {},
-            |&(p, s)| score_one(self, &self.paths[p], s, cfg),
-        );
+        let runs = run_all(&jobs, self.threads, |_, _| {}, |&(p, s)| score_one(self, &self.paths[p], s, cfg));
         let mut paths = vec![PathScore::default(); self.paths.len()];
         let mut counts = vec![0usize; self.paths.len()];
         for (&(p, _), r) in jobs.iter().zip(&runs) {

@@ -3,9 +3,10 @@
 //! realistic default twin (calibrated first, as `mwr bench paper` does).
 
 use mwr::bench::findings::{judge, widened_dead_zone_runs};
-use mwr::bench::paper::{NEAR_90_270, PaperOptions, run_suite};
+use mwr::bench::paper::{PaperOptions, run_suite};
 use mwr::bench::report::{figures, results_json, tables_md};
 use mwr::experiment::calibrated;
+use mwr::experiment::suite::NEAR_90_270;
 use serde_json::Value;
 
 #[test]

@@ -12,13 +12,14 @@ use mwr::calibrate::procedure::CalibrationConfig;
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::Preset;
 use mwr::control::run::RunState;
+use mwr::doctor::DoctorJob;
 use mwr::doctor::{Diagnosis, DoctorConfig, Severity};
 use mwr::experiment::{Trial, TrialResult, paper_run_config, run_trial};
 use mwr::harness::{Harness, calibrate_twin};
 use mwr::robot::RobotDescription;
 use mwr::robot::description::MotorWiring;
 use mwr::sim::TwinConfig;
-use mwr::supervisor::{DoctorJob, SupervisorConfig};
+use mwr::supervisor::SupervisorConfig;
 use support::{Daemon, temp_dir};
 
 /// A twin built as `truth`.

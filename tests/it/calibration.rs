@@ -161,7 +161,7 @@ fn a_twin_fitted_from_a_calibration_predicts_the_robot() {
     }
     let file =
         calibrate_twin(truth.clone(), CalibrationConfig::default(), Linearizer::paper(), |_| {}).unwrap();
-    let fit = mwr::calibrate::plant_fit::fit_plant(&file, &truth.robot).unwrap();
+    let fit = mwr::sim::fit::fit_plant(&file, &truth.robot).unwrap();
     eprintln!(
         "fitted: dead time {:.1} ms (true 55), τ {:.1} ms (true 110), imbalance {:?}, rms {:.3} mm over {} steps",
         fit.dead_time_ms, fit.motor_tau_ms, fit.pair_imbalance, fit.response_rms_mm, fit.steps

@@ -5,7 +5,7 @@
 //! controlled together (no priority). Gains mean the same as for `lag`:
 //! `pos_kp` in mm/s per mm, `head_kp` in mm/s of wheel command per degree.
 
-use super::{ControlInput, ControlOutput, Controller, scale_to_limit};
+use super::contract::{ControlInput, ControlOutput, Controller, scale_to_limit};
 use crate::robot::{SQRT_2, Twist, WheelGeometry};
 
 /// Velocity P control through inverse kinematics.

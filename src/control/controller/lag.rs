@@ -15,7 +15,7 @@
 //! rotation leaves — and the priority takes over only beyond
 //! [`STEERING_PRIORITY_DEG`]. A `hold` path is driven exactly as published.
 
-use super::{ControlInput, ControlOutput, Controller};
+use super::contract::{ControlInput, ControlOutput, Controller};
 use crate::control::angle_gain::{gains, theta_deg};
 use crate::control::heading::{HeadingPriority, rotation_wheels};
 use crate::robot::WheelGeometry;

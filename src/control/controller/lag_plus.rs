@@ -38,7 +38,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::{ControlInput, ControlOutput, Controller};
+use super::contract::{ControlInput, ControlOutput, Controller};
 use crate::control::heading::rotation_wheels;
 use crate::geometry::Vec2;
 use crate::robot::{Actuation, Pair, WheelGeometry};

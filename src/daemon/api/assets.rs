@@ -41,15 +41,18 @@ pub(crate) fn find(path: &str) -> Option<(&'static str, &'static [u8])> {
 pub async fn serve(method: Method, uri: Uri) -> Response {
     let path = uri.path();
     if path.starts_with("/api/") {
-        return super::ApiError::not_found(format!("no endpoint {path}; see /api/docs")).into_response();
+        return super::error::ApiError::not_found(format!("no endpoint {path}; see /api/docs"))
+            .into_response();
     }
     match find(path) {
         Some((mime, body)) if method == Method::GET || method == Method::HEAD => {
             ([(header::CONTENT_TYPE, mime), (header::CACHE_CONTROL, "no-cache")], body).into_response()
         }
-        Some(_) => super::ApiError(StatusCode::METHOD_NOT_ALLOWED, format!("{method} {path}: only GET"))
-            .into_response(),
-        None => super::ApiError::not_found(format!("no page {path}")).into_response(),
+        Some(_) => {
+            super::error::ApiError(StatusCode::METHOD_NOT_ALLOWED, format!("{method} {path}: only GET"))
+                .into_response()
+        }
+        None => super::error::ApiError::not_found(format!("no page {path}")).into_response(),
     }
 }
 

@@ -10,7 +10,8 @@ use axum::http::{StatusCode, header};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 
-use super::{ApiError, Shared};
+use super::error::ApiError;
+use super::state::Shared;
 
 /// Whether `path` is behind the token.
 fn guarded(path: &str) -> bool {
@@ -42,6 +43,14 @@ pub async fn auth(State(state): State<Shared>, req: Request, next: Next) -> Resp
     } else {
         ApiError(StatusCode::UNAUTHORIZED, "missing or wrong bearer token (Authorization: Bearer …)".into())
             .into_response()
+    }
+}
+
+/// The Host and Origin checks ([`super::guard`]) as middleware.
+pub async fn guard(State(state): State<Shared>, req: Request, next: Next) -> Response {
+    match state.guard.check(req.headers()) {
+        Ok(()) => next.run(req).await,
+        Err(e) => e.into_response(),
     }
 }
 

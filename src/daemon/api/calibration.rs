@@ -8,10 +8,11 @@ use axum::response::IntoResponse;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::Empty;
 use super::extract::{ApiPath, JsonBody, check_name};
+use super::state::Shared;
 use super::status::loop_status;
-use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::calibrate::file::CalibrationFile;
 use crate::calibrate::plots;
 use crate::calibrate::procedure::CalibrationConfig;

@@ -189,6 +189,109 @@ mod tests {
         assert!(!doc.to_string().contains("\"allOf\":[{\"$ref\":\"#/components/schemas/Status\""));
     }
 
+    use crate::control::bounds::Bound;
+
+    /// Whether a settings type accepts `v` in `field`.
+    type Validates = fn(&str, f64) -> bool;
+    /// Each schema with the prefix its properties take in the bounds' names.
+    type Schemas<'a> = &'a [(&'a str, &'a str)];
+
+    /// `{"a": {"b": v}}` for the field `a.b`.
+    fn nested(field: &str, v: serde_json::Value) -> serde_json::Value {
+        field.rsplit('.').fold(v, |inner, key| serde_json::json!({ key: inner }))
+    }
+
+    /// Whole numbers go as JSON integers so integer fields can read them; a
+    /// value its type cannot hold (a u8 past 255) is refused.
+    fn read<T: serde::de::DeserializeOwned>(field: &str, v: f64) -> Option<T> {
+        let n = if v.fract() == 0.0 { serde_json::json!(v as i64) } else { serde_json::json!(v) };
+        serde_json::from_value::<T>(nested(field, n)).ok()
+    }
+
+    fn accepts<T: serde::de::DeserializeOwned>(field: &str, v: f64, ok: fn(&T) -> bool) -> bool {
+        read::<T>(field, v).is_some_and(|c| ok(&c))
+    }
+
+    /// A robot description with `field` at `v` validates.
+    fn robot_accepts(f: &str, v: f64) -> bool {
+        use crate::robot::RobotDescription;
+        let Some(mut d) = read::<RobotDescription>(f, v) else { return false };
+        // A wheel probed onto another's channel: that wheel takes this
+        // one's, so only the bound is judged.
+        if let Some(i) = f.strip_prefix("motors.wheel").and_then(|r| r[..1].parse::<usize>().ok()) {
+            let mut all = d.motors.all();
+            let i = i - 1;
+            if let Some(j) = (0..4).find(|&j| j != i && all[j].channel == all[i].channel) {
+                all[j].channel = i as u8;
+            }
+            d.motors = crate::robot::description::Motors::from_array(all);
+        }
+        d.validate().is_ok()
+    }
+
+    fn props(doc: &serde_json::Value, schema: &str) -> serde_json::Map<String, serde_json::Value> {
+        let p = doc["components"]["schemas"][schema]["properties"].as_object().cloned();
+        p.unwrap_or_else(|| panic!("{schema} is not in the document"))
+    }
+
+    /// Every `minimum`/`maximum` the schemas document is a bound of the
+    /// table; returns how many were seen.
+    fn documented_are_in_the_table(doc: &serde_json::Value, schemas: Schemas, bounds: &[Bound]) -> usize {
+        let mut seen = 0;
+        for (schema, prefix) in schemas {
+            for (field, p) in props(doc, schema) {
+                let field = format!("{prefix}{field}");
+                let (min, xmin, max) = (p.get("minimum"), p.get("exclusiveMinimum"), p.get("maximum"));
+                let b = bounds.iter().find(|b| b.field == field);
+                if b.is_some() && min.is_none() && xmin.is_none() && max.is_none() {
+                    panic!("{schema}.{field} is bounded by the checks but documents no bound");
+                }
+                // An integer without a bound of its own is bounded by its type.
+                if (min.is_none() && xmin.is_none() && max.is_none())
+                    || (b.is_none() && p.to_string().contains("\"integer\""))
+                {
+                    continue;
+                }
+                let b =
+                    b.unwrap_or_else(|| panic!("{schema}.{field} documents a bound the checks do not know"));
+                let lo = min.or(xmin).and_then(|v| v.as_f64());
+                assert_eq!(lo, Some(b.lo), "{schema}.{field}: lower bound");
+                assert_eq!(min.is_some(), b.lo_inclusive, "{schema}.{field}: lower bound inclusive");
+                assert_eq!(max.and_then(|v| v.as_f64()), Some(b.hi), "{schema}.{field}: upper bound");
+                seen += 1;
+            }
+        }
+        seen
+    }
+
+    /// Every bound of the table is documented, and `validates` accepts its
+    /// ends and refuses just past them.
+    fn table_is_documented_and_enforced(
+        doc: &serde_json::Value,
+        schemas: Schemas,
+        bounds: &[Bound],
+        validates: Validates,
+    ) {
+        for b in bounds {
+            let p = schemas
+                .iter()
+                .find_map(|(schema, prefix)| {
+                    b.field.strip_prefix(prefix).and_then(|f| props(doc, schema).get(f).cloned())
+                })
+                .unwrap_or_else(|| panic!("{} is not documented", b.field));
+            // Just past an end: the next integer, or a hair for a real.
+            let (past_hi, past_lo) = if p.to_string().contains("\"integer\"") {
+                (b.hi + 1.0, b.lo - 1.0)
+            } else {
+                (b.hi + b.hi.abs().max(1.0) * 1e-9, b.lo - b.lo.abs().max(1.0) * 1e-9)
+            };
+            assert!(validates(b.field, b.hi), "{} refuses its documented maximum", b.field);
+            assert!(!validates(b.field, past_hi), "{} accepts past its maximum", b.field);
+            assert_eq!(validates(b.field, b.lo), b.lo_inclusive, "{} at its lower end", b.field);
+            assert!(!validates(b.field, past_lo), "{} accepts below its minimum", b.field);
+        }
+    }
+
     /// Every documented bound of a command's settings (and of a robot
     /// description) is the one the supervisor enforces, in both
     /// directions: each `minimum`/`maximum` in the schema is a bound of the
@@ -197,111 +300,37 @@ mod tests {
     #[test]
     fn documented_bounds_are_the_enforced_ones() {
         use crate::calibrate::procedure::{CALIBRATION_BOUNDS, CalibrationConfig};
-        use crate::control::bounds::{Bound, LAG_PLUS, RUN_CONFIG};
+        use crate::control::bounds::{LAG_PLUS, RUN_CONFIG};
         use crate::control::run::RunConfig;
         use crate::doctor::procedure::{DOCTOR_BOUNDS, DoctorConfig};
         use crate::robot::RobotDescription;
         use crate::robot::description::{NAME_MAX_CHARS, ROBOT_BOUNDS};
-        type Validates = fn(&str, f64) -> bool;
-        /// `{"a": {"b": v}}` for the field `a.b`.
-        fn nested(field: &str, v: serde_json::Value) -> serde_json::Value {
-            field.rsplit('.').fold(v, |inner, key| serde_json::json!({ key: inner }))
-        }
-        /// Whole numbers go as JSON integers so integer fields can read
-        /// them; a value its type cannot hold (a u8 past 255) is refused.
-        fn read<T: serde::de::DeserializeOwned>(field: &str, v: f64) -> Option<T> {
-            let n = if v.fract() == 0.0 { serde_json::json!(v as i64) } else { serde_json::json!(v) };
-            serde_json::from_value::<T>(nested(field, n)).ok()
-        }
-        fn accepts<T: serde::de::DeserializeOwned>(field: &str, v: f64, ok: fn(&T) -> bool) -> bool {
-            read::<T>(field, v).is_some_and(|c| ok(&c))
-        }
         let run: Validates = |f, v| accepts::<RunConfig>(f, v, |c| c.validate(f64::INFINITY).is_ok());
         let cal: Validates = |f, v| accepts::<CalibrationConfig>(f, v, |c| c.validate().is_ok());
         let doc_: Validates = |f, v| accepts::<DoctorConfig>(f, v, |c| c.validate().is_ok());
-        let robot: Validates = |f, v| {
-            let Some(mut d) = read::<RobotDescription>(f, v) else { return false };
-            // A wheel probed onto another's channel: that wheel takes this
-            // one's, so only the bound is judged.
-            if let Some(i) = f.strip_prefix("motors.wheel").and_then(|r| r[..1].parse::<usize>().ok()) {
-                let mut all = d.motors.all();
-                let i = i - 1;
-                if let Some(j) = (0..4).find(|&j| j != i && all[j].channel == all[i].channel) {
-                    all[j].channel = i as u8;
-                }
-                d.motors = crate::robot::description::Motors::from_array(all);
-            }
-            d.validate().is_ok()
-        };
-        // Each schema with the prefix its properties take in the bounds' names.
-        type Schemas<'a> = &'a [(&'a str, &'a str)];
+        let robot_schemas: Schemas = &[
+            ("RobotDescription", ""),
+            ("Wheels", "wheels."),
+            ("MotorWiring", "motors.wheel1."),
+            ("MotorWiring", "motors.wheel2."),
+            ("MotorWiring", "motors.wheel3."),
+            ("MotorWiring", "motors.wheel4."),
+            ("MouseMount", "mice.mouse1."),
+            ("MouseMount", "mice.mouse2."),
+            ("Motion", "motion."),
+        ];
         let sets: [(Schemas, &[Bound], Validates); 5] = [
             (&[("RunConfig", ""), ("NewRun", ""), ("TuningChange", "")], &RUN_CONFIG, run),
             (&[("LagPlusGains", "lag_plus.")], &LAG_PLUS, run),
             (&[("CalibrationConfig", "")], &CALIBRATION_BOUNDS, cal),
             (&[("DoctorConfig", "")], &DOCTOR_BOUNDS, doc_),
-            (
-                &[
-                    ("RobotDescription", ""),
-                    ("Wheels", "wheels."),
-                    ("MotorWiring", "motors.wheel1."),
-                    ("MotorWiring", "motors.wheel2."),
-                    ("MotorWiring", "motors.wheel3."),
-                    ("MotorWiring", "motors.wheel4."),
-                    ("MouseMount", "mice.mouse1."),
-                    ("MouseMount", "mice.mouse2."),
-                    ("Motion", "motion."),
-                ],
-                &ROBOT_BOUNDS,
-                robot,
-            ),
+            (robot_schemas, &ROBOT_BOUNDS, robot_accepts),
         ];
         let doc = crate::daemon::api::openapi_document();
-        let props = |schema: &str| {
-            let p = doc["components"]["schemas"][schema]["properties"].as_object().cloned();
-            p.unwrap_or_else(|| panic!("{schema} is not in the document"))
-        };
         let mut seen = 0;
         for (schemas, bounds, validates) in sets {
-            for (schema, prefix) in schemas {
-                for (field, p) in props(schema) {
-                    let field = format!("{prefix}{field}");
-                    let (min, xmin, max) = (p.get("minimum"), p.get("exclusiveMinimum"), p.get("maximum"));
-                    let b = bounds.iter().find(|b| b.field == field);
-                    // An integer without a bound of its own is bounded by its type.
-                    if (min.is_none() && xmin.is_none() && max.is_none())
-                        || (b.is_none() && p.to_string().contains("\"integer\""))
-                    {
-                        continue;
-                    }
-                    let b = b.unwrap_or_else(|| {
-                        panic!("{schema}.{field} documents a bound the checks do not know")
-                    });
-                    let lo = min.or(xmin).and_then(|v| v.as_f64());
-                    assert_eq!(lo, Some(b.lo), "{schema}.{field}: lower bound");
-                    assert_eq!(min.is_some(), b.lo_inclusive, "{schema}.{field}: lower bound inclusive");
-                    assert_eq!(max.and_then(|v| v.as_f64()), Some(b.hi), "{schema}.{field}: upper bound");
-                    seen += 1;
-                }
-            }
-            for b in bounds {
-                let p = schemas
-                    .iter()
-                    .find_map(|(schema, prefix)| {
-                        b.field.strip_prefix(prefix).and_then(|f| props(schema).get(f).cloned())
-                    })
-                    .unwrap_or_else(|| panic!("{} is not documented", b.field));
-                // Just past an end: the next integer, or a hair for a real.
-                let (past_hi, past_lo) = if p.to_string().contains("\"integer\"") {
-                    (b.hi + 1.0, b.lo - 1.0)
-                } else {
-                    (b.hi + b.hi.abs().max(1.0) * 1e-9, b.lo - b.lo.abs().max(1.0) * 1e-9)
-                };
-                assert!(validates(b.field, b.hi), "{} refuses its documented maximum", b.field);
-                assert!(!validates(b.field, past_hi), "{} accepts past its maximum", b.field);
-                assert_eq!(validates(b.field, b.lo), b.lo_inclusive, "{} at its lower end", b.field);
-                assert!(!validates(b.field, past_lo), "{} accepts below its minimum", b.field);
-            }
+            seen += documented_are_in_the_table(&doc, schemas, bounds);
+            table_is_documented_and_enforced(&doc, schemas, bounds, validates);
         }
         let all = RUN_CONFIG.len()
             + LAG_PLUS.len()
@@ -311,7 +340,7 @@ mod tests {
             + ROBOT_BOUNDS.len();
         assert!(seen >= all, "only {seen} of {all} bounds documented");
         // The name's length, documented and enforced.
-        let name = &props("RobotDescription")["name"];
+        let name = &props(&doc, "RobotDescription")["name"];
         assert_eq!(name["maxLength"].as_u64(), Some(NAME_MAX_CHARS as u64), "{name}");
         assert_eq!(name["minLength"].as_u64(), Some(1), "{name}");
         let named =

@@ -8,12 +8,14 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiResult, ErrorBody};
 use super::extract::Empty;
 use super::extract::JsonBody;
+use super::state::Shared;
 use super::status::loop_status;
-use super::{ApiResult, ErrorBody, Shared};
 use crate::doctor::DoctorConfig;
-use crate::supervisor::{Command, DoctorJob};
+use crate::doctor::DoctorJob;
+use crate::supervisor::Command;
 
 /// `GET /api/doctor`.
 #[derive(Debug, Serialize, ToSchema)]

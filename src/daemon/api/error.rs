@@ -102,7 +102,7 @@ pub type ApiResult<T> = Result<T, ApiError>;
 /// limit, …) are rewritten as `{"error": …}`, keeping status and headers.
 pub async fn json_errors(req: Request, next: Next) -> Response {
     if let Some(len) = declared_length(&req)
-        && len > super::BODY_LIMIT as u64
+        && len > super::limits::BODY_LIMIT as u64
     {
         return too_large(req, len).await;
     }
@@ -153,7 +153,8 @@ async fn too_large(req: Request, len: u64) -> Response {
         let drain = async { while let Some(Ok(_)) = body.next().await {} };
         let _ = tokio::time::timeout(DRAIN_FOR, drain).await;
     }
-    let msg = format!("request body too large: {len} bytes declared, at most {} bytes", super::BODY_LIMIT);
+    let msg =
+        format!("request body too large: {len} bytes declared, at most {} bytes", super::limits::BODY_LIMIT);
     let mut res = ApiError(StatusCode::PAYLOAD_TOO_LARGE, msg).into_response();
     res.headers_mut().insert(header::CONNECTION, header::HeaderValue::from_static("close"));
     res

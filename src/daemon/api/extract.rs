@@ -23,7 +23,7 @@ pub struct RawBody(pub Bytes);
 fn body_error(e: BytesRejection) -> ApiError {
     let status = e.status();
     if status == StatusCode::PAYLOAD_TOO_LARGE {
-        ApiError(status, format!("request body too large: at most {} bytes", super::BODY_LIMIT))
+        ApiError(status, format!("request body too large: at most {} bytes", super::limits::BODY_LIMIT))
     } else {
         ApiError(status, format!("request body: {}", e.body_text()))
     }

@@ -19,12 +19,9 @@
 
 use std::net::SocketAddr;
 
-use axum::extract::{Request, State};
 use axum::http::{HeaderMap, Method, StatusCode, header};
-use axum::middleware::Next;
-use axum::response::{IntoResponse, Response};
 
-use super::{ApiError, Shared};
+use super::error::ApiError;
 use crate::access::Access;
 pub use crate::access::Allowed;
 
@@ -79,14 +76,6 @@ pub fn content_type(method: &Method, headers: &HeaderMap) -> Result<(), ApiError
             "{method} needs `Content-Type: application/json` (got {got}); send `{{}}` when there is nothing to say"
         ),
     ))
-}
-
-/// The middleware.
-pub async fn guard(State(state): State<Shared>, req: Request, next: Next) -> Response {
-    match state.guard.check(req.headers()) {
-        Ok(()) => next.run(req).await,
-        Err(e) => e.into_response(),
-    }
 }
 
 #[cfg(test)]

@@ -18,12 +18,15 @@ mod doctor;
 pub mod error;
 pub mod extract;
 pub mod guard;
+mod limits;
 mod paths;
 pub mod robot;
 mod runs;
 mod sim;
+mod state;
 mod status;
 mod tune;
+mod tune_job;
 mod ws;
 
 use std::sync::Arc;
@@ -31,52 +34,13 @@ use std::sync::Arc;
 use axum::Router;
 use axum::extract::DefaultBodyLimit;
 use axum::middleware;
-use tokio::sync::RwLock;
 use utoipa::OpenApi;
 use utoipa_axum::router::OpenApiRouter;
 use utoipa_axum::routes;
 
-use super::robot_loop::LoopHandle;
-use super::storage::Db;
-use crate::sim::PtyTwin;
 pub use error::{ApiError, ApiResult, ErrorBody};
-
-/// Largest request body: 100,000 path points with realistic decimals fit
-/// (`[-12345.678,98765.432],` is 23 bytes a point).
-pub const BODY_LIMIT: usize = 4 << 20;
-
-/// Shared by every handler.
-pub struct AppState {
-    /// The robot loop (`daemon::robot_loop`): the one thread that drives
-    /// the supervisor.
-    pub robot_loop: LoopHandle,
-    /// Storage.
-    pub db: Db,
-    /// The embedded twin, when no serial port was given.
-    pub twin: Option<Arc<PtyTwin>>,
-    /// Bearer token required for mutating requests, if set.
-    pub token: Option<String>,
-    /// Defaults for new runs (`/api/config`).
-    pub defaults: RwLock<crate::control::run::RunConfig>,
-    /// Host, Origin and Content-Type checks.
-    pub guard: guard::Guard,
-    /// Where a changed robot description is written, if anywhere.
-    pub robot_file: Option<std::path::PathBuf>,
-    /// Where the run recordings are.
-    pub recordings: std::path::PathBuf,
-    /// The Foxglove server's address for clients, and a link opening
-    /// Foxglove on it, if it runs.
-    pub foxglove_url: Option<(String, String)>,
-    /// `/api/ws` clients connected now.
-    pub ws_clients: Arc<std::sync::atomic::AtomicUsize>,
-    /// Foxglove clients connected now.
-    pub foxglove_clients: Arc<std::sync::atomic::AtomicUsize>,
-    /// The gain search (`/api/tune`).
-    pub tunes: tune::Tunes,
-}
-
-/// Shared state as handlers receive it.
-pub type Shared = Arc<AppState>;
+pub use limits::BODY_LIMIT;
+pub use state::{AppState, Shared};
 
 /// Every documented route, with its OpenAPI description.
 fn routes() -> OpenApiRouter<Shared> {
@@ -127,7 +91,7 @@ pub fn router(state: Shared) -> Router {
     api.fallback(assets::serve)
         .layer(axum::Extension(doc))
         .layer(middleware::from_fn_with_state(state.clone(), auth::auth))
-        .layer(middleware::from_fn_with_state(state.clone(), guard::guard))
+        .layer(middleware::from_fn_with_state(state.clone(), auth::guard))
         .layer(DefaultBodyLimit::max(BODY_LIMIT))
         .layer(middleware::from_fn(error::json_errors))
         .with_state(state)

@@ -6,8 +6,9 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiPath, RawBody, check_name, parse_json};
-use super::{ApiError, ApiResult, ErrorBody, Shared};
+use super::state::Shared;
 use crate::control::path::{MAX_POINTS, Path, Preset};
 use crate::control::route::{HeadingSpec, Shape, heading_marks, with_heading};
 use crate::daemon::storage::{self, PathRecord, StorageMsg};

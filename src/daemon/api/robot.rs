@@ -6,9 +6,10 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{Empty, JsonBody, check_range};
+use super::state::Shared;
 use super::status::loop_status;
-use super::{ApiError, ApiResult, ErrorBody, Shared};
 use crate::control::controller::ControllerKind;
 use crate::control::reference::ReferenceKind;
 use crate::control::run::RunConfig;

@@ -9,103 +9,71 @@ use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiPath, ApiQuery, Empty, JsonBody};
+use super::state::Shared;
 use super::status::loop_status;
-use super::{ApiError, ApiResult, ErrorBody, Shared};
-use crate::control::controller::ControllerKind;
-use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::daemon::storage::{self, RunRecord, StorageMsg};
+use crate::partial::Partial;
 use crate::status::Tuning;
 use crate::supervisor::{Command, RunStart};
 use crate::telemetry::{ColumnValue, Tick};
 
-/// `POST /api/runs`: what to run and how; unset fields take the defaults of
-/// `/api/config` (the same names as a run's `config`).
-#[derive(Debug, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
+/// `POST /api/runs`: the path, and any of a run's `config` fields; the
+/// rest take the defaults of `/api/config`.
+#[derive(Debug, Deserialize)]
 pub struct NewRun {
     /// The path to track.
-    #[schema(minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)]
     pub path_id: i64,
-    /// Controller.
-    pub controller: Option<ControllerKind>,
-    /// Reference.
-    pub reference: Option<ReferenceKind>,
-    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub speed_mm_s: Option<f64>,
-    /// Position gain, 1/s.
-    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
-    pub pos_kp: Option<f64>,
-    /// Heading gain, mm/s per degree.
-    #[schema(minimum = 0.0, maximum = 20.0)]
-    pub head_kp: Option<f64>,
-    /// Arrival tolerance at the end point, mm.
-    #[schema(exclusive_minimum = 0.0, maximum = 100.0)]
-    pub tolerance_mm: Option<f64>,
-    /// How long the robot must stay arrived and stopped, s.
-    #[schema(exclusive_minimum = 0.0, maximum = 60.0)]
-    pub settle_s: Option<f64>,
-    /// After the reference ends, this long without motion (commands not
-    /// growing) is a stall, s. Default 2.
-    #[schema(exclusive_minimum = 0.0, maximum = 600.0)]
-    pub stall_s: Option<f64>,
-    /// A stall within this distance (or `tolerance_mm`, if larger) of the
-    /// end is `completed` (`settled: stalled`), farther away `failed`, mm. Default 5.
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub stall_accept_mm: Option<f64>,
-    /// Give up after this long, s (default: from the path's length).
-    #[schema(exclusive_minimum = 0.0, maximum = 86400.0)]
-    pub timeout_s: Option<f64>,
-    /// Leash of the ramp target, mm.
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub max_lead_mm: Option<f64>,
-    /// Scale the commands by the calibration's battery voltage over the
-    /// voltage now (if the calibration recorded one). Default true.
-    pub battery_compensation: Option<bool>,
-    /// `lag_plus`'s own gains (all three; unset: `/api/config`'s).
-    pub lag_plus: Option<crate::control::controller::lag_plus::LagPlusGains>,
+    /// The fields of [`RunConfig`] the request sets.
+    #[serde(flatten)]
+    pub config: Partial<RunConfig>,
 }
 
-impl NewRun {
-    /// `defaults` with the fields this request sets.
-    fn config(&self, defaults: RunConfig) -> RunConfig {
-        let d = defaults;
-        RunConfig {
-            controller: self.controller.unwrap_or(d.controller),
-            reference: self.reference.unwrap_or(d.reference),
-            speed_mm_s: self.speed_mm_s.unwrap_or(d.speed_mm_s),
-            pos_kp: self.pos_kp.unwrap_or(d.pos_kp),
-            head_kp: self.head_kp.unwrap_or(d.head_kp),
-            tolerance_mm: self.tolerance_mm.unwrap_or(d.tolerance_mm),
-            settle_s: self.settle_s.unwrap_or(d.settle_s),
-            stall_s: self.stall_s.unwrap_or(d.stall_s),
-            stall_accept_mm: self.stall_accept_mm.unwrap_or(d.stall_accept_mm),
-            timeout_s: self.timeout_s.or(d.timeout_s),
-            max_lead_mm: self.max_lead_mm.unwrap_or(d.max_lead_mm),
-            battery_compensation: self.battery_compensation.unwrap_or(d.battery_compensation),
-            lag_plus: self.lag_plus.unwrap_or(d.lag_plus),
-        }
+impl utoipa::PartialSchema for NewRun {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        use utoipa::openapi::schema::{ObjectBuilder, Type};
+        let path_id = ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(utoipa::openapi::KnownFormat::Int64)))
+            .minimum(Some(i64::MIN as f64))
+            .maximum(Some(i64::MAX as f64))
+            .description(Some("The path to track."));
+        Partial::<RunConfig>::schema(
+            "`POST /api/runs`: what to run and how; the fields of a run's `config` \
+             that are left out take the defaults of `/api/config`.",
+            vec![("path_id", path_id.into())],
+        )
     }
 }
 
-/// `PUT /api/runs/{id}/tuning`: what to change while the run drives; unset
-/// fields keep their value.
-#[derive(Debug, Deserialize, ToSchema)]
-#[serde(deny_unknown_fields)]
-pub struct TuningChange {
-    /// Controller (a fresh one of this kind takes over).
-    pub controller: Option<ControllerKind>,
-    /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s` (409 above it).
-    #[schema(exclusive_minimum = 0.0, maximum = 1000.0)]
-    pub speed_mm_s: Option<f64>,
-    /// Position gain, 1/s.
-    #[schema(exclusive_minimum = 0.0, maximum = 20.0)]
-    pub pos_kp: Option<f64>,
-    /// Heading gain, mm/s per degree.
-    #[schema(minimum = 0.0, maximum = 20.0)]
-    pub head_kp: Option<f64>,
+impl ToSchema for NewRun {
+    fn schemas(schemas: &mut Vec<(String, utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>)>) {
+        schemas.push((RunConfig::name().into(), <RunConfig as utoipa::PartialSchema>::schema()));
+        RunConfig::schemas(schemas);
+    }
+}
+
+/// `PUT /api/runs/{id}/tuning`: any of the running run's [`Tuning`]
+/// fields; the rest keep their value.
+#[derive(Debug, Deserialize)]
+pub struct TuningChange(pub Partial<Tuning>);
+
+impl utoipa::PartialSchema for TuningChange {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::schema::Schema> {
+        // A run's tuning is a part of its configuration: documented as that
+        // part, with the configuration's bounds.
+        Partial::<RunConfig>::schema_of_part::<Tuning>(
+            "`PUT /api/runs/{id}/tuning`: what to change while the run drives; unset fields keep their value.",
+        )
+    }
+}
+
+impl ToSchema for TuningChange {
+    fn schemas(schemas: &mut Vec<(String, utoipa::openapi::RefOr<utoipa::openapi::schema::Schema>)>) {
+        RunConfig::schemas(schemas);
+    }
 }
 
 /// `201` of `POST /api/runs`.
@@ -151,7 +119,7 @@ pub async fn create(
     // A default speed above a new calibration's limit is lowered to it; a
     // speed asked for is checked against it.
     let defaults = RunConfig { speed_mm_s: d.speed_mm_s.min(v_max), ..d };
-    let cfg = req.config(defaults);
+    let cfg = req.config.over(&defaults).map_err(ApiError::invalid)?;
     // Settings out of bounds are refused before the path is looked up.
     cfg.validate(v_max)?;
     let path_id = req.path_id;
@@ -289,12 +257,7 @@ pub async fn tune(
             None => Err(ApiError::not_found(format!("no run {id}"))),
         };
     };
-    let t = Tuning {
-        controller: req.controller.unwrap_or(was.controller),
-        speed_mm_s: req.speed_mm_s.unwrap_or(was.speed_mm_s),
-        pos_kp: req.pos_kp.unwrap_or(was.pos_kp),
-        head_kp: req.head_kp.unwrap_or(was.head_kp),
-    };
+    let t = req.0.over(&was).map_err(ApiError::invalid)?;
     state.robot_loop.command(Command::Tune(id, t)).await??;
     Ok(Json(t))
 }

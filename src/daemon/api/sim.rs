@@ -6,9 +6,10 @@ use axum::extract::State;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::Empty;
 use super::extract::JsonBody;
-use super::{ApiError, ApiResult, ErrorBody, Shared};
+use super::state::Shared;
 use crate::sim::{FaultKind, PtyTwin};
 use crate::status::PoseJson;
 

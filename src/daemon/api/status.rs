@@ -12,11 +12,12 @@ use axum::response::IntoResponse;
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use super::{ApiError, ApiResult, Shared};
+use super::error::{ApiError, ApiResult};
+use super::state::Shared;
 use crate::daemon::loop_stats::JITTER_BUCKETS_MS;
 use crate::daemon::storage;
 use crate::status::{LoopStatus, Status};
-use crate::supervisor::LinkPhase;
+use crate::telemetry::LinkPhase;
 
 /// `GET /api/health`.
 #[derive(Debug, Serialize, ToSchema)]

@@ -6,8 +6,7 @@
 //! CPU priority (nice 19), so the control loop keeps its 15 ms period while
 //! the robot drives.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
+use std::sync::atomic::Ordering;
 
 use axum::Json;
 use axum::extract::State;
@@ -15,15 +14,17 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{Empty, JsonBody};
+use super::state::Shared;
 use super::status::loop_status;
-use super::{ApiError, ApiResult, ErrorBody, Shared};
+use super::tune_job::{TuneJob, TuneJobState, TuneState};
 use crate::calibrate::file::CalibrationFile;
 use crate::control::controller::ControllerKind;
 use crate::daemon::storage::{self, StorageMsg};
 use crate::tune::{
     Bench, DEFAULT_EVALUATIONS, DEFAULT_PATHS, DEFAULT_SEEDS, EVALUATIONS, SEEDS, TuneError, TuneProgress,
-    TuneRequest, TuneResult, fitted_bench, paths_named, tune,
+    TuneRequest, fitted_bench, paths_named, tune,
 };
 
 /// `POST /api/tune`: what to tune; unset fields take the defaults.
@@ -50,7 +51,7 @@ pub struct TuneStart {
 /// The schema of `paths`: 1 to 34 of the suite's path names.
 fn path_names() -> utoipa::openapi::schema::Array {
     use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, SchemaType, Type};
-    let names: Vec<String> = crate::bench::paper::suite().into_iter().map(|p| p.name).collect();
+    let names: Vec<String> = crate::experiment::suite::suite().into_iter().map(|p| p.name).collect();
     ArrayBuilder::new()
         .schema_type(SchemaType::from_iter([Type::Array, Type::Null]))
         .items(ObjectBuilder::new().schema_type(Type::String).enum_values(Some(names)))
@@ -58,69 +59,6 @@ fn path_names() -> utoipa::openapi::schema::Array {
         .max_items(Some(34))
         .description(Some("Paths to tune over; default the 8, the ∞, `line_22.5` and `line_84.375`."))
         .build()
-}
-
-/// Where a tune stands.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, ToSchema)]
-#[serde(rename_all = "snake_case")]
-pub enum TuneState {
-    /// Searching.
-    Running,
-    /// Finished.
-    Done,
-    /// Stopped by `POST /api/tune/stop`; the result is the best so far.
-    Stopped,
-    /// Could not run (`error` says why).
-    Failed,
-}
-
-/// A tune and how far it has come.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct TuneJob {
-    /// Counts up from 1 for each tune since the daemon started.
-    pub id: u64,
-    /// Where it stands.
-    pub state: TuneState,
-    /// The controller being tuned.
-    pub controller: ControllerKind,
-    /// The twin it runs on.
-    pub tuned_on: String,
-    /// Progress.
-    pub progress: TuneProgress,
-    /// The result, once done or stopped.
-    pub result: Option<TuneResult>,
-    /// Why it failed.
-    pub error: Option<String>,
-    /// The stored calibration the result is kept with (`null`: none, the
-    /// embedded twin was tuned on).
-    pub calibration_id: Option<i64>,
-    /// Whether the tuned gains became the defaults for new runs.
-    pub applied: bool,
-    /// Wall time so far, s.
-    pub wall_s: f64,
-}
-
-/// `GET /api/tune`.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct TuneJobState {
-    /// The current or last tune; `null` when none has run since the daemon started.
-    pub job: Option<TuneJob>,
-}
-
-/// The daemon's one tune.
-#[derive(Default)]
-pub struct Tunes {
-    job: Mutex<Option<TuneJob>>,
-    stop: Arc<AtomicBool>,
-}
-
-impl Tunes {
-    fn with<R>(&self, f: impl FnOnce(&mut Option<TuneJob>) -> R) -> R {
-        match self.job.lock() {
-            Ok(mut g) => f(&mut g),
-            Err(p) => f(&mut p.into_inner()),
-        }
-    }
 }
 
 /// The current or last tune.

@@ -21,7 +21,8 @@ use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 use tokio::sync::broadcast::error::RecvError;
 
-use super::{ApiError, ErrorBody, Shared};
+use super::error::{ApiError, ErrorBody};
+use super::state::Shared;
 use crate::daemon::http::ConnSocket;
 use crate::status::Published;
 

@@ -12,204 +12,26 @@
 
 use std::path::Path;
 use std::sync::{Arc, mpsc};
-use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
+use std::time::Duration;
 
-use rusqlite::{Connection, OptionalExtension, params};
-use serde::Serialize;
+use rusqlite::{Connection, params};
 use tokio::sync::oneshot;
-use utoipa::ToSchema;
 
-use crate::control::controller::ControllerKind;
 use crate::control::metrics::TrackingMetrics;
-use crate::control::reference::ReferenceKind;
-use crate::control::run::{RunConfig, RunState};
-use crate::telemetry::{ColumnValue, Tick};
+use crate::control::run::RunState;
 use crate::write_health::WriteHealth;
 
 pub mod lock;
 mod read;
 pub mod readers;
+pub mod records;
 pub mod schema;
+mod writer;
 
 pub use read::*;
-
-/// Telemetry is committed at least this often.
-pub const FLUSH_EVERY: Duration = Duration::from_millis(250);
-
-/// A storage failure.
-#[derive(Debug, thiserror::Error)]
-pub enum StorageError {
-    /// SQLite said no.
-    #[error("database: {0}")]
-    Sql(#[from] rusqlite::Error),
-    /// The schema could not be brought up to date.
-    #[error("database schema: {0}")]
-    Schema(String),
-    /// No reader connection could be had (the pool timed out opening one).
-    #[error("database connection: {0}")]
-    Pool(String),
-    /// The writer thread is gone (the daemon is shutting down).
-    #[error("the storage thread has stopped")]
-    Closed,
-    /// Filesystem trouble.
-    #[error("data directory: {0}")]
-    Io(#[from] std::io::Error),
-}
-
-/// A stored run.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct RunRecord {
-    /// Id.
-    pub id: i64,
-    /// Path run.
-    pub path_id: i64,
-    /// Controller.
-    pub controller: ControllerKind,
-    /// Reference.
-    pub reference: ReferenceKind,
-    /// Where it stands.
-    pub state: RunState,
-    /// Why it ended, if not completed.
-    pub reason: Option<String>,
-    /// Start, Unix seconds.
-    pub started_at_unix_s: f64,
-    /// End, Unix seconds.
-    pub ended_at_unix_s: Option<f64>,
-    /// Metrics (live while it runs, final after).
-    pub metrics: crate::control::metrics::MetricsJson,
-    /// Calibration active during the run.
-    pub calibration: String,
-    /// The full run configuration.
-    pub config: RunConfig,
-    /// Samples lost on the link during the run (their motion is bridged).
-    pub samples_lost: u64,
-    /// Localization was degraded at some point of the run.
-    pub degraded: bool,
-}
-
-/// A stored path.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct PathRecord {
-    /// Id.
-    pub id: i64,
-    /// Name.
-    pub name: String,
-    /// Creation, Unix seconds.
-    pub created_at_unix_s: f64,
-    /// Length, mm.
-    pub length_mm: f64,
-    /// Vertex count.
-    pub n_points: usize,
-    /// The preset it was generated from, if any.
-    pub preset: Option<crate::control::path::Preset>,
-    /// A curve through the points (centripetal Catmull-Rom), not straight segments.
-    pub smooth: bool,
-    /// Where the robot faces along it.
-    pub heading: crate::control::route::HeadingSpec,
-    /// Vertices `[x_mm, y_mm]` (only when asked for one path): the
-    /// waypoints of a smooth path, the polyline otherwise.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub points: Option<Vec<[f64; 2]>>,
-    /// What the robot follows (only when asked for one path): the sampled
-    /// curve of a smooth path, the polyline otherwise.
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub curve: Option<Vec<[f64; 2]>>,
-    /// The heading reference `[x_mm, y_mm, heading_deg]` every 25 mm (only
-    /// when asked for one path; empty for `hold`).
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub heading_marks: Option<Vec<[f64; 3]>>,
-}
-
-/// A stored calibration.
-#[derive(Debug, Clone, Serialize, ToSchema)]
-pub struct CalibrationRecord {
-    /// Id.
-    pub id: i64,
-    /// Name.
-    pub name: String,
-    /// Creation, Unix seconds.
-    pub created_at_unix_s: f64,
-    /// Whether the daemon is using it.
-    pub active: bool,
-}
-
-/// What the writer thread is asked to do.
-pub enum StorageMsg {
-    /// A tick of a run (its `run_id` says which; batched).
-    Telemetry(Tick),
-    /// Create a run row; replies with its id.
-    CreateRun {
-        /// Path.
-        path_id: i64,
-        /// How it is driven.
-        config: RunConfig,
-        /// Calibration name.
-        calibration: String,
-        /// Answer.
-        reply: oneshot::Sender<Result<i64, StorageError>>,
-    },
-    /// The loop refused a run created a moment ago.
-    DeleteRun(i64),
-    /// A run ended.
-    FinishRun {
-        /// Which.
-        id: i64,
-        /// Final state.
-        state: RunState,
-        /// Reason.
-        reason: Option<String>,
-        /// Final metrics.
-        metrics: TrackingMetrics,
-        /// Samples lost during the run.
-        samples_lost: u64,
-        /// Localization was degraded.
-        degraded: bool,
-    },
-    /// Store a path; replies with its id.
-    SavePath {
-        /// Name.
-        name: String,
-        /// Vertices.
-        points: Vec<[f64; 2]>,
-        /// Preset JSON, if generated.
-        preset: Option<String>,
-        /// How it is built from its points ([`crate::control::route::Shape`] JSON).
-        shape: String,
-        /// Length.
-        length_mm: f64,
-        /// Answer.
-        reply: oneshot::Sender<Result<i64, StorageError>>,
-    },
-    /// Delete a path; replies whether it existed.
-    DeletePath(i64, oneshot::Sender<Result<bool, StorageError>>),
-    /// Store a calibration (and make it active if asked); replies with its id.
-    SaveCalibration {
-        /// Name.
-        name: String,
-        /// The file, JSON.
-        json: String,
-        /// Make it the active one.
-        activate: bool,
-        /// Answer.
-        reply: oneshot::Sender<Result<i64, StorageError>>,
-    },
-    /// Make a stored calibration the active one; replies whether it exists.
-    ActivateCalibration(i64, oneshot::Sender<Result<bool, StorageError>>),
-    /// Replace a stored calibration's file (a tune kept with it); replies
-    /// whether it exists.
-    UpdateCalibration {
-        /// Its id.
-        id: i64,
-        /// The file, JSON.
-        json: String,
-        /// Answer.
-        reply: oneshot::Sender<Result<bool, StorageError>>,
-    },
-    /// Store a setting.
-    SetSetting(String, String),
-    /// Commit everything queued so far, then reply.
-    Flush(oneshot::Sender<()>),
-}
+pub use records::{CalibrationRecord, PathRecord, RunRecord, StorageError};
+use writer::writer;
+pub use writer::{FLUSH_EVERY, StorageMsg, unix_now};
 
 /// Handle to the database: the writer's channel and the file for readers.
 #[derive(Clone)]
@@ -217,11 +39,6 @@ pub struct Db {
     tx: mpsc::Sender<StorageMsg>,
     readers: readers::Readers,
     health: Arc<WriteHealth>,
-}
-
-/// Seconds since the Unix epoch.
-pub fn unix_now() -> f64 {
-    SystemTime::now().duration_since(UNIX_EPOCH).map(|d| d.as_secs_f64()).unwrap_or(0.0)
 }
 
 /// Opens `file`, brings its schema up to date and returns the connection.
@@ -308,7 +125,7 @@ impl Db {
 fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
     let ids: Vec<i64> = conn
         .prepare("SELECT id FROM runs WHERE state = ?1 AND duration_s = 0")?
-        .query_map(params![RunState::Interrupted], |r| r.get(0))?
+        .query_map(params![RunState::Interrupted], |r| r.get("id"))?
         .collect::<rusqlite::Result<_>>()?;
     for id in ids {
         let mut m = TrackingMetrics::default();
@@ -324,204 +141,4 @@ fn rescore_interrupted(conn: &Connection) -> rusqlite::Result<()> {
         )?;
     }
     Ok(())
-}
-
-/// `INSERT INTO telemetry (<every column of a tick>) VALUES (?1, ?2, …)`.
-fn telemetry_insert() -> String {
-    let cols = Tick::COLUMNS.join(", ");
-    let marks: Vec<String> = (1..=Tick::COLUMNS.len()).map(|i| format!("?{i}")).collect();
-    format!("INSERT INTO telemetry ({cols}) VALUES ({})", marks.join(", "))
-}
-
-fn sql_value(v: ColumnValue) -> rusqlite::types::Value {
-    use rusqlite::types::Value;
-    match v {
-        ColumnValue::Null => Value::Null,
-        ColumnValue::Real(x) => Value::Real(x),
-        ColumnValue::Int(i) => Value::Integer(i),
-        ColumnValue::Text(t) => Value::Text(t),
-    }
-}
-
-fn writer(mut conn: Connection, rx: mpsc::Receiver<StorageMsg>, health: &WriteHealth) {
-    let mut batch: Vec<Tick> = Vec::with_capacity(256);
-    let mut last_flush = Instant::now();
-    let insert = telemetry_insert();
-    // Runs whose end could not be stored (a full disk): retried until it is.
-    let mut unfinished: Vec<(StorageMsg, f64)> = Vec::new();
-    loop {
-        let msg = match rx.recv_timeout(FLUSH_EVERY) {
-            Ok(m) => Some(m),
-            Err(mpsc::RecvTimeoutError::Timeout) => None,
-            Err(mpsc::RecvTimeoutError::Disconnected) => {
-                flush_telemetry(&mut conn, &insert, &mut batch, health);
-                return;
-            }
-        };
-        match msg {
-            Some(StorageMsg::Telemetry(tick)) => batch.push(tick),
-            Some(other) => {
-                // Everything else is ordered after the telemetry before it.
-                flush_telemetry(&mut conn, &insert, &mut batch, health);
-                last_flush = Instant::now();
-                handle(&conn, other, health, &mut unfinished);
-            }
-            None => {}
-        }
-        if last_flush.elapsed() >= FLUSH_EVERY {
-            flush_telemetry(&mut conn, &insert, &mut batch, health);
-            last_flush = Instant::now();
-            unfinished.retain(|(msg, at)| finish_run(&conn, msg, *at).is_err());
-            if health.fault().is_some() && batch.is_empty() {
-                // Nothing else may write while the fault keeps jobs from
-                // starting: a small write finds out when space is back.
-                let dir = conn.path().map(|p| Path::new(p).parent().unwrap_or(Path::new(".")).to_path_buf());
-                let probe =
-                    crate::write_health::room_on_disk(&dir.unwrap_or_else(|| ".".into())).and_then(|()| {
-                        conn.execute(
-                            "INSERT INTO settings (key, value) VALUES ('write_probe', ?1)
-                         ON CONFLICT(key) DO UPDATE SET value = ?1",
-                            params![unix_now().to_string()],
-                        )
-                        .map_err(std::io::Error::other)
-                    });
-                health.note("a probe write", probe);
-            }
-        }
-    }
-}
-
-fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>, health: &WriteHealth) {
-    if batch.is_empty() {
-        return;
-    }
-    let result = (|| -> rusqlite::Result<()> {
-        let tx = conn.transaction()?;
-        {
-            let mut st = tx.prepare_cached(insert)?;
-            for tick in batch.iter() {
-                st.execute(rusqlite::params_from_iter(tick.values().into_iter().map(sql_value)))?;
-            }
-        }
-        tx.commit()
-    })();
-    health.note("telemetry", result);
-    batch.clear();
-}
-
-/// Stores how a run ended (`msg` is a [`StorageMsg::FinishRun`]; `now` when
-/// it ended, so that a retry keeps the time).
-fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result<usize> {
-    let StorageMsg::FinishRun { id, state, reason, metrics: m, samples_lost, degraded } = msg else {
-        return Ok(0);
-    };
-    let (samples_lost, degraded) = (*samples_lost, *degraded);
-    conn.execute(
-        "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
-               max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
-               final_error_mm = ?12, settled = ?13, heading_iae_deg_s = ?14, heading_max_error_deg = ?15
-             WHERE id = ?1",
-        params![
-            id,
-            state,
-            reason,
-            now,
-            m.iae_mm_s,
-            m.ise_mm2_s,
-            m.max_error_mm,
-            m.rms_error_mm,
-            m.duration_s,
-            samples_lost as i64,
-            degraded,
-            m.final_error_mm,
-            m.settled,
-            m.heading_iae_deg_s,
-            m.heading_max_error_deg
-        ],
-    )
-}
-
-fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: &mut Vec<(StorageMsg, f64)>) {
-    let log = |r: rusqlite::Result<usize>| {
-        health.note("a run or setting", r);
-    };
-    let now = unix_now();
-    match msg {
-        StorageMsg::Telemetry(_) => {}
-        StorageMsg::CreateRun { path_id, config, calibration, reply } => {
-            let r = serde_json::to_string(&config)
-                .map_err(|e| StorageError::Schema(e.to_string()))
-                .and_then(|json| {
-                    conn.execute(
-                        "INSERT INTO runs (path_id, controller, reference, config, state, started_at, calibration)
-                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                        params![path_id, config.controller, config.reference, json, RunState::Running, now, calibration],
-                    )
-                    .map(|_| conn.last_insert_rowid())
-                    .map_err(StorageError::from)
-                });
-            let _ = reply.send(r);
-        }
-        StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
-        StorageMsg::FinishRun { .. } => match finish_run(conn, &msg, now) {
-            Ok(_) => health.succeeded(),
-            Err(e) => {
-                health.failed("a run's end", &e);
-                unfinished.push((msg, now));
-            }
-        },
-        StorageMsg::SavePath { name, points, preset, shape, length_mm, reply } => {
-            let pts = serde_json::to_string(&points).unwrap_or_else(|_| "[]".into());
-            let r = conn
-                .execute(
-                    "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points, shape)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                    params![name, now, pts, preset, length_mm, points.len() as i64, shape],
-                )
-                .map(|_| conn.last_insert_rowid())
-                .map_err(StorageError::from);
-            let _ = reply.send(r);
-        }
-        StorageMsg::DeletePath(id, reply) => {
-            let r = conn.execute("DELETE FROM paths WHERE id = ?1", params![id]).map(|n| n > 0);
-            let _ = reply.send(r.map_err(StorageError::from));
-        }
-        StorageMsg::SaveCalibration { name, json, activate, reply } => {
-            let r = (|| -> rusqlite::Result<i64> {
-                if activate {
-                    conn.execute("UPDATE calibrations SET active = 0", [])?;
-                }
-                conn.execute(
-                    "INSERT INTO calibrations (name, created_at, json, active) VALUES (?1, ?2, ?3, ?4)",
-                    params![name, now, json, activate as i64],
-                )?;
-                Ok(conn.last_insert_rowid())
-            })();
-            let _ = reply.send(r.map_err(StorageError::from));
-        }
-        StorageMsg::ActivateCalibration(id, reply) => {
-            let r = (|| -> rusqlite::Result<bool> {
-                let exists: Option<i64> = conn
-                    .query_row("SELECT id FROM calibrations WHERE id = ?1", params![id], |r| r.get(0))
-                    .optional()?;
-                if exists.is_none() {
-                    return Ok(false);
-                }
-                conn.execute("UPDATE calibrations SET active = (id = ?1)", params![id])?;
-                Ok(true)
-            })();
-            let _ = reply.send(r.map_err(StorageError::from));
-        }
-        StorageMsg::UpdateCalibration { id, json, reply } => {
-            let r = conn.execute("UPDATE calibrations SET json = ?2 WHERE id = ?1", params![id, json]);
-            let _ = reply.send(r.map(|n| n > 0).map_err(StorageError::from));
-        }
-        StorageMsg::SetSetting(k, v) => log(conn.execute(
-            "INSERT INTO settings (key, value) VALUES (?1, ?2) ON CONFLICT(key) DO UPDATE SET value = ?2",
-            params![k, v],
-        )),
-        StorageMsg::Flush(reply) => {
-            let _ = reply.send(());
-        }
-    }
 }

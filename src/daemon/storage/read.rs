@@ -3,7 +3,7 @@
 use rusqlite::types::{FromSqlError, Value};
 use rusqlite::{Connection, OptionalExtension, params};
 
-use super::{CalibrationRecord, PathRecord, RunRecord};
+use super::records::{CalibrationRecord, PathRecord, RunRecord};
 use crate::control::metrics::TrackingMetrics;
 use crate::control::run::RunState;
 use crate::telemetry::{ColumnValue, Tick};
@@ -21,8 +21,8 @@ pub fn get_run(conn: &Connection, id: i64) -> rusqlite::Result<Option<RunRecord>
 
 /// How many runs are stored in each state.
 pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>> {
-    let mut st = conn.prepare("SELECT state, COUNT(*) FROM runs GROUP BY state")?;
-    st.query_map([], |r| Ok((r.get(0)?, r.get(1)?)))?.collect()
+    let mut st = conn.prepare("SELECT state, COUNT(*) AS n FROM runs GROUP BY state")?;
+    st.query_map([], |r| Ok((r.get("state")?, r.get("n")?)))?.collect()
 }
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
@@ -76,8 +76,8 @@ pub fn telemetry(conn: &Connection, run_id: i64) -> rusqlite::Result<Vec<Tick>> 
     let mut st = conn.prepare(&sql)?;
     st.query_map(params![run_id], |r| {
         let mut values = Vec::with_capacity(Tick::COLUMNS.len());
-        for i in 0..Tick::COLUMNS.len() {
-            values.push(match r.get::<_, Value>(i)? {
+        for (i, name) in Tick::COLUMNS.iter().enumerate() {
+            values.push(match r.get::<_, Value>(*name)? {
                 Value::Integer(n) => ColumnValue::Int(n),
                 Value::Real(x) => ColumnValue::Real(x),
                 Value::Null => ColumnValue::Null,
@@ -160,12 +160,12 @@ pub fn calibration_json(conn: &Connection, id: Option<i64>) -> rusqlite::Result<
     match id {
         Some(id) => conn
             .query_row("SELECT id, json FROM calibrations WHERE id = ?1", params![id], |r| {
-                Ok((r.get(0)?, r.get(1)?))
+                Ok((r.get("id")?, r.get("json")?))
             })
             .optional(),
         None => conn
             .query_row("SELECT id, json FROM calibrations WHERE active = 1", [], |r| {
-                Ok((r.get(0)?, r.get(1)?))
+                Ok((r.get("id")?, r.get("json")?))
             })
             .optional(),
     }
@@ -173,7 +173,7 @@ pub fn calibration_json(conn: &Connection, id: Option<i64>) -> rusqlite::Result<
 
 /// A setting.
 pub fn setting(conn: &Connection, key: &str) -> rusqlite::Result<Option<String>> {
-    conn.query_row("SELECT value FROM settings WHERE key = ?1", params![key], |r| r.get(0)).optional()
+    conn.query_row("SELECT value FROM settings WHERE key = ?1", params![key], |r| r.get("value")).optional()
 }
 
 #[cfg(test)]

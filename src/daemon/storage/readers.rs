@@ -16,7 +16,7 @@ use std::time::Duration;
 use rusqlite::{Connection, OpenFlags};
 use tokio::sync::Semaphore;
 
-use super::StorageError;
+use super::records::StorageError;
 
 /// Read connections at most. Reads are short (a row, a run's telemetry);
 /// more would only contend for the disk.

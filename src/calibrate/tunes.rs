@@ -4,10 +4,22 @@
 
 use serde::{Deserialize, Serialize};
 
-use super::objective::PathScore;
-use super::space::{self, GainChange};
 use crate::control::controller::ControllerKind;
+use crate::control::gain_space::{self, GainChange};
 use crate::control::run::RunConfig;
+
+/// One path's scores, the mean over the seeds (true pose of the twin run on).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize, utoipa::ToSchema)]
+pub struct PathScore {
+    /// Integral of absolute cross-track error, mm·s.
+    pub iae_mm_s: f64,
+    /// Distance from the end when the run ended, mm.
+    pub final_error_mm: f64,
+    /// Run duration, s.
+    pub duration_s: f64,
+    /// Share of the seeds' runs that completed, 0–1.
+    pub completed: f64,
+}
 
 /// One path: the defaults and the tuned gains, as the twin predicts them.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, utoipa::ToSchema)]
@@ -52,7 +64,7 @@ impl TuneResult {
     /// `defaults` — speed, tolerances — stays.
     pub fn applied_to(&self, defaults: RunConfig) -> RunConfig {
         let mut c = RunConfig { controller: self.controller, ..defaults };
-        for p in space::params(self.controller) {
+        for p in gain_space::params(self.controller) {
             (p.set)(&mut c, (p.get)(&self.config));
         }
         c

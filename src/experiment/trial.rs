@@ -15,9 +15,9 @@ use crate::control::path::{Path, Preset};
 use crate::control::reference::ReferenceKind;
 use crate::control::run::{RunConfig, RunState};
 use crate::geometry::Vec2;
-use crate::harness::{Harness, HarnessError, RunResult};
+use crate::harness::{Harness, HarnessError};
 use crate::sim::{FaultEvent, TwinConfig};
-use crate::supervisor::RunStart;
+use crate::supervisor::{RunEnded, RunStart};
 
 /// A trial to run.
 #[derive(Debug, Clone)]
@@ -65,7 +65,7 @@ pub struct TracePoint {
 #[derive(Debug, Clone)]
 pub struct TrialResult {
     /// How the run ended.
-    pub end: RunResult,
+    pub end: RunEnded,
     /// Metrics of the estimated pose (what the robot believes).
     pub est: TrackingMetrics,
     /// Metrics of the true pose (what happened).

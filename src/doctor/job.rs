@@ -4,7 +4,8 @@
 use serde::Serialize;
 use utoipa::ToSchema;
 
-use crate::doctor::{Diagnosis, Stage};
+use super::analysis::Diagnosis;
+use super::procedure::Stage;
 
 /// The bring-up run from the API or `mwr doctor`, as it stands.
 #[derive(Debug, Clone, PartialEq, Serialize, ToSchema)]

@@ -31,11 +31,11 @@
 
 use serde::Serialize;
 
-use super::file::CalibrationFile;
-use super::step::StepRecord;
+use super::config::TwinConfig;
+use crate::calibrate::file::CalibrationFile;
+use crate::calibrate::step::StepRecord;
 use crate::geometry::Vec2;
 use crate::robot::{Actuation, Pair, RobotDescription, SQRT_2};
-use crate::sim::TwinConfig;
 
 /// Command to MCU plus the mean age of the latest mouse sample, s: part of
 /// what a step's trace shows as dead time, and added by the twin itself.
@@ -67,7 +67,7 @@ pub enum PlantFitError {
     TooFewSteps(usize),
     /// The curves do not make a linearizer.
     #[error(transparent)]
-    File(#[from] super::file::CalibrationError),
+    File(#[from] crate::calibrate::file::CalibrationError),
 }
 
 /// Fits the plant of the robot described by `robot` from `file`'s steps.
