@@ -280,12 +280,34 @@ def main():
         check(r["state"] != "completed", f"the run stopped by the reset: {r['state']}: {r.get('reason')}; handshakes {s['link']['handshakes']}")
 
         # PS/2: a garbled bit is resent; a mouse unplugged and plugged in again.
-        stats = lambda: [json.loads(x) for x in re.findall(r"\{[^}]*\}", [l for l in board.lines() if "virtual_per_wall" in l][-1])]
+        # Judged in the emulator's virtual time: when the garbled byte reached
+        # the firmware whole, and when its Resend reached the mouse (a busy
+        # host runs the emulator slower than the wall clock, so a wall-clock
+        # wait says nothing about what the firmware did in time).
         board.send("garble 1")
-        time.sleep(5.5)
-        st = stats()
-        check(st[0]["garbled"] >= 1 and st[0]["resends"] >= 1 and st[0]["parityErrors"] == 0,
-              f"mouse 1: {st[0]['garbled']} byte garbled at the pins, {st[0]['resends']} Resend from the firmware")
+        deadline = time.monotonic() + 60
+        t_g = t_r = math.nan
+        while time.monotonic() < deadline:
+            t_g = board.event_ms("mouse 1 garbled byte delivered")
+            resends = [float(m.group(1)) for l in board.lines()
+                       if (m := re.match(r"rp2040js: t ([\d.]+) ms mouse 1 Resend received", l))]
+            t_r = next((t for t in resends if t > t_g), math.nan)
+            if not math.isnan(t_r):
+                break
+            time.sleep(0.1)
+        # The mice's own counts, from the emulator's first report after the Resend.
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline:
+            reports = [(float(m.group(1)) * 1e3, l) for l in board.lines()
+                       if (m := re.match(r"rp2040js: virtual ([\d.]+) s", l))]
+            after = [l for t, l in reports if t > t_r]
+            if after:
+                break
+            time.sleep(0.2)
+        st = [json.loads(x) for x in re.findall(r"\{[^}]*\}", after[0])] if after else [{"garbled": 0, "resends": 0, "parityErrors": -1}]
+        check(t_r - t_g < 10 and st[0]["parityErrors"] == 0,
+              f"mouse 1: a garbled byte reached the firmware at {t_g:.2f} virtual ms, its Resend reached the mouse "
+              f"{t_r - t_g:.2f} ms later; {st[0]['garbled']} garbled, {st[0]['resends']} Resend in all")
         board.send("unplug 2")
         s = d.wait(lambda s: s["mice"]["mouse2"]["timeout"], 5, "mouse 2 timeout after unplug")
         check(s["mice"]["mouse2"]["timeout"],

@@ -98,7 +98,7 @@ watchdog.onWatchdogTrigger = () => {
   if (process.env.LOG_PWM) watchMotors();
 };
 
-const mice = PINS.mice.map(([clk, dat], i) => new Ps2Mouse(sim, clk, dat, `mouse ${i + 1}`));
+const mice = PINS.mice.map(([clk, dat], i) => new Ps2Mouse(sim, clk, dat, `mouse ${i + 1}`, log));
 const batteryMv = Number(process.env.BATTERY_MV || 11800);
 mcu.adc.channelValues[PINS.adc - 26] = Math.round(batteryMv * 22 / 122 / 3300 * 4095);
 

@@ -14,7 +14,9 @@ const SELF_TEST_US = 400_000;
 const BETWEEN_BYTES_US = 100;
 
 export class Ps2Mouse {
-  constructor(sim, clockPin, dataPin, name) {
+  /** `log(text)` writes a line stamped with the emulator's virtual time. */
+  constructor(sim, clockPin, dataPin, name, log = () => {}) {
+    this.log = log;
     this.clock = sim.clock;
     this.pins = { clock: sim.rp2040.gpio[clockPin], data: sim.rp2040.gpio[dataPin] };
     this.name = name;
@@ -95,7 +97,7 @@ export class Ps2Mouse {
     if (this.argFor !== null) { this.argFor = null; this.reply([0xfa]); return; }
     switch (byte) {
       case 0xff: this.reply([0xfa]); this.run([[SELF_TEST_US, () => this.reply([0xaa, 0x00])]]); break;
-      case 0xfe: this.stats.resends++; this.reply(this.last.length ? this.last : [0xfa], false); break;
+      case 0xfe: this.stats.resends++; this.log(`${this.name} Resend received`); this.reply(this.last.length ? this.last : [0xfa], false); break;
       case 0xe8: case 0xf3: this.argFor = byte; this.reply([0xfa]); break;
       case 0xeb: this.reply([0xfa, ...this.packet()]); break;
       default: this.reply([0xfa]);
@@ -125,14 +127,22 @@ export class Ps2Mouse {
     const bits = [0];
     let ones = 0;
     for (let i = 0; i < 8; i++) { const b = (byte >> i) & 1; bits.push(b); ones += b; }
-    bits.push((ones % 2 ? 0 : 1) ^ (this.garble ? 1 : 0), 1);
-    if (this.garble) { this.garble = false; this.stats.garbled++; }
+    // A garbled byte counts once it has reached the host whole: a frame the
+    // host inhibits is sent again, still garbled.
+    const garbled = this.garble;
+    bits.push((ones % 2 ? 0 : 1) ^ (garbled ? 1 : 0), 1);
     const s = [];
     bits.forEach((b, k) => {
       s.push([0, () => { if (this.hostLow('clock')) { this.abort(); } else this.pull('data', !b); }]);
       s.push([HALF_US / 2, () => this.busy && this.pull('clock', true)]);
       s.push([HALF_US, () => this.busy && this.pull('clock', false)]);
-      s.push([HALF_US / 2, () => { if (this.busy && k === 10) { this.pull('data', false); this.busy = false; this.out.shift(); this.update(); } }]);
+      s.push([HALF_US / 2, () => {
+        if (this.busy && k === 10) {
+          this.pull('data', false); this.busy = false; this.out.shift();
+          if (garbled) { this.garble = false; this.stats.garbled++; this.log(`${this.name} garbled byte delivered`); }
+          this.update();
+        }
+      }]);
     });
     this.first(s, 'tx');
   }
