@@ -12,7 +12,7 @@ import { CalibrationView } from './calibration.js';
 import { RobotView } from './robot.js';
 
 const field = new Field($('field'));
-const editor = new PathEditor(field, id => { $('run-path').value = id; });
+const editor = new PathEditor(field, id => { $('run-path').value = id; $('run-path').dispatchEvent(new Event('change')); });
 const runs = new RunPanel(field, editor);
 const tunes = new TunePanel(runs);
 const cal = new CalibrationView();

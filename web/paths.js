@@ -146,6 +146,7 @@ export class PathEditor {
     const keep = sel.value;
     sel.replaceChildren(...r.paths.slice().reverse().map(p => new Option(`#${p.id} ${p.name}`, p.id)));
     if (keep && r.paths.some(p => String(p.id) === keep)) sel.value = keep;
+    sel.dispatchEvent(new Event('change'));
   }
 
   importFile(file) {

@@ -36,6 +36,20 @@ export class RunPanel {
     $('cfg-speed').value = c.speed_mm_s;
     $('cfg-poskp').value = c.pos_kp;
     $('cfg-headkp').value = c.head_kp;
+    this.explainReference();
+  }
+
+  /// Which reference the next run will drive the chosen path with, and
+  /// why: `auto` is decided by the path's shape (the daemon says how, in
+  /// each path's `auto_reference`).
+  explainReference() {
+    const chosen = $('cfg-reference').value;
+    const path = (this.editor.paths ?? []).find(p => String(p.id) === $('run-path').value);
+    let text = '';
+    if (chosen !== 'auto') text = `reference: ${chosen}, as chosen`;
+    else if (path?.auto_reference) text = `reference: auto → ${path.auto_reference.reference} for #${path.id}: ${path.auto_reference.why}`;
+    else text = 'reference: auto → profile for a path that turns the robot or is smooth, ramp otherwise';
+    $('cfg-reference-why').textContent = text;
   }
 
   config() {
@@ -52,6 +66,7 @@ export class RunPanel {
   /// A change of the form: the run that drives takes it at once (its
   /// reference cannot change while it drives); otherwise it is for the next run.
   async changed(id) {
+    if (id === 'cfg-reference') this.explainReference();
     if (!this.activeRun) { $('cfg-note').textContent = 'settings of the next run (not saved as defaults)'; return; }
     if (id === 'cfg-reference') { $('cfg-note').textContent = 'the reference applies to the next run'; return; }
     const { controller, speed_mm_s, pos_kp, head_kp } = this.config();
@@ -200,6 +215,7 @@ export class RunPanel {
 
   _bind() {
     for (const id of ['cfg-controller', 'cfg-reference', 'cfg-speed', 'cfg-poskp', 'cfg-headkp']) $(id).onchange = () => this.changed(id);
+    $('run-path').addEventListener('change', () => this.explainReference());
     $('cfg-save').onclick = () => this.saveDefaults();
     $('cfg-reset').onclick = () => this.loadDefaults();
     $('run-start').onclick = () => this.start();

@@ -3,8 +3,10 @@
 //! and the paper's claim that LA-G needs no kinematic model, measured
 //! where the geometry matters: on paths that turn the robot.
 //!
-//! Every run uses the `profile` reference at 20 mm/s on one calibrated unit
-//! of the twin, like the paper suite. The geometry claim drives the turning
+//! Every run uses the defaults a user gets — `RunConfig::default()` with
+//! only the controller set, so the `auto` reference (`profile` on these
+//! paths) at 20 mm/s — on one calibrated unit of the twin, like the paper
+//! suite. The geometry claim drives the turning
 //! paths with a description whose wheel geometry and mouse spacing D are
 //! the twin's true build, 10 % larger, and 10 % smaller — and, to tell the
 //! controller's model from the localization's, the wheel geometry alone
@@ -18,19 +20,17 @@ use super::paper::Scores;
 use crate::control::controller::ControllerKind;
 use crate::control::linearizer::Linearizer;
 use crate::control::path::{Path, Preset};
-use crate::control::reference::ReferenceKind;
 use crate::control::route::{HeadingSpec, from_waypoints, with_heading};
 use crate::control::run::RunConfig;
-use crate::experiment::{Trial, run_trial};
+use crate::experiment::{TracePoint, Trial, run_trial};
 use crate::geometry::{Vec2, wrap_deg_180};
 use crate::robot::RobotDescription;
 use crate::sim::TwinConfig;
 
-/// The robot is "at" a corner within this of it, mm.
-pub const CORNER_RADIUS_MM: f64 = 10.0;
-
 /// Side of the square, mm.
 const SQUARE_MM: f64 = 200.0;
+/// Radius of the tight loop and of the crab path's circle, mm.
+pub const LOOP_RADIUS_MM: f64 = 80.0;
 
 /// One path of the extended suite.
 #[derive(Debug, Clone)]
@@ -44,7 +44,9 @@ pub struct ExtendedPath {
 }
 
 /// The 8 facing along the path; the square turning 90° along each side to
-/// the heading given at its next corner; a spline slalom.
+/// the heading given at its next corner; a spline slalom; a tight loop
+/// facing along it; the same loop driven sideways (facing 90° left of the
+/// direction of travel, a crab).
 pub fn suite() -> Vec<ExtendedPath> {
     let eight = Preset::Eight { size_mm: 200.0 }.build().expect("the preset builds");
     let eight = with_heading(eight, &HeadingSpec::Tangent { offset_deg: 0.0 }).expect("a valid heading");
@@ -68,7 +70,15 @@ pub fn suite() -> Vec<ExtendedPath> {
             corners: corners[1..].iter().copied().zip(headings[1..].iter().copied()).collect(),
         },
         ExtendedPath { name: "slalom_spline", path: Arc::new(slalom), corners: Vec::new() },
+        ExtendedPath { name: "loop_tangent", path: Arc::new(circle(0.0)), corners: Vec::new() },
+        ExtendedPath { name: "crab_loop", path: Arc::new(circle(90.0)), corners: Vec::new() },
     ]
+}
+
+/// The circle of [`LOOP_RADIUS_MM`] faced along its tangent plus `offset_deg`.
+fn circle(offset_deg: f64) -> Path {
+    let c = Preset::Circle { radius_mm: LOOP_RADIUS_MM }.build().expect("the preset builds");
+    with_heading(c, &HeadingSpec::Tangent { offset_deg }).expect("a valid heading")
 }
 
 /// How the description differs from the twin's build in a run: scales of
@@ -112,14 +122,23 @@ pub struct ExtendedRun {
     /// Scores of the true pose.
     #[serde(rename = "true")]
     pub truth: Scores,
-    /// Largest true heading error from the reference once aligned, degrees.
+    /// Largest true heading error from the path's heading where the true
+    /// robot is, once aligned, degrees.
     pub heading_max_error_deg: f64,
-    /// True heading IAE once aligned, degree·s.
+    /// Its IAE once aligned, degree·s.
     pub heading_iae_deg_s: f64,
-    /// The worst corner: the smallest true heading error reached within
-    /// [`CORNER_RADIUS_MM`] of a corner, largest over the corners, degrees.
+    /// The largest true heading error from the run's heading reference
+    /// once aligned, degrees (what the geometry claim shows: the robot
+    /// believes it faces its reference).
+    pub heading_vs_reference_max_deg: f64,
+    /// The worst corner: the true heading error at the robot's closest
+    /// approach to a corner's heading target, largest over the corners,
+    /// degrees.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub corner_error_deg: Option<f64>,
+    /// The longest time the true robot stood still (no translation above
+    /// 1 mm/s, no turn above 1°/s) between its start and its end, s.
+    pub longest_still_s: f64,
     /// Run duration, s.
     pub duration_s: f64,
     /// How far from the end the run ended, by the estimate (what the run
@@ -145,14 +164,13 @@ pub fn one(
     twin: &TwinConfig,
     lin: &Linearizer,
 ) -> ExtendedRun {
-    let run =
-        RunConfig { controller, reference: ReferenceKind::Profile, speed_mm_s: 20.0, ..RunConfig::default() };
+    let run = RunConfig { controller, ..RunConfig::default() };
     let trial = Trial {
         twin: twin.clone(),
         described: Some(described(twin, g)),
         path: p.path.clone(),
         run,
-        keep_trace: !p.corners.is_empty(),
+        keep_trace: true,
     };
     let base = ExtendedRun {
         path: p.name,
@@ -164,30 +182,25 @@ pub fn one(
         truth: crate::control::metrics::TrackingMetrics::default().into(),
         heading_max_error_deg: 0.0,
         heading_iae_deg_s: 0.0,
+        heading_vs_reference_max_deg: 0.0,
         corner_error_deg: None,
+        longest_still_s: 0.0,
         duration_s: 0.0,
         final_error_mm: None,
     };
     match run_trial(&trial, lin) {
         Ok(r) => {
             let corner_error_deg = (!p.corners.is_empty()).then(|| {
-                p.corners
-                    .iter()
-                    .map(|&(c, h)| {
-                        r.trace
-                            .iter()
-                            .filter(|t| (t.truth - c).norm() <= CORNER_RADIUS_MM)
-                            .map(|t| wrap_deg_180(t.true_heading_deg - h).abs())
-                            .fold(f64::INFINITY, f64::min)
-                    })
-                    .fold(0.0, f64::max)
+                p.corners.iter().map(|&(c, h)| at_closest_approach(&r.trace, c, h)).fold(0.0, f64::max)
             });
             ExtendedRun {
+                longest_still_s: longest_still_s(&r.trace, p.path.length_mm()),
                 completed: r.completed(),
                 reason: r.reason().map(str::to_string),
                 truth: r.truth.into(),
                 heading_max_error_deg: r.truth.heading_max_error_deg,
                 heading_iae_deg_s: r.truth.heading_iae_deg_s,
+                heading_vs_reference_max_deg: r.heading_vs_reference_max_deg,
                 corner_error_deg,
                 duration_s: r.truth.duration_s,
                 final_error_mm: r.est.final_error_mm,
@@ -196,6 +209,53 @@ pub fn one(
         }
         Err(e) => ExtendedRun { reason: Some(e.to_string()), ..base },
     }
+}
+
+/// The true heading error at the tick the true robot came closest to
+/// `corner`, from the heading `target_deg` asked for there, degrees.
+pub fn at_closest_approach(trace: &[TracePoint], corner: Vec2, target_deg: f64) -> f64 {
+    trace
+        .iter()
+        .min_by(|a, b| (a.truth - corner).norm().total_cmp(&(b.truth - corner).norm()))
+        .map_or(f64::INFINITY, |t| wrap_deg_180(t.true_heading_deg - target_deg).abs())
+}
+
+/// Still: slower than this, mm/s and degrees/s (the true motion over
+/// [`STILL_WINDOW_S`]).
+const STILL_MM_S: f64 = 1.0;
+const STILL_DEG_S: f64 = 1.0;
+/// The window the motion is judged over, s (a tick's motion is mostly noise).
+const STILL_WINDOW_S: f64 = 0.1;
+
+/// The longest the true robot stood still between its first motion and
+/// its arrival (its projection within 5 mm of the path's length, or the
+/// last tick), s. A turn on the spot is not standing still.
+pub fn longest_still_s(trace: &[TracePoint], length_mm: f64) -> f64 {
+    let Some(first) = trace.iter().position(|t| (t.truth - trace[0].truth).norm() > 1.0) else { return 0.0 };
+    let end = trace.iter().rposition(|t| t.true_s_mm < length_mm - 5.0).map_or(trace.len(), |i| i + 1);
+    let (mut still_since, mut longest) = (None::<f64>, 0.0f64);
+    let mut j = first;
+    for i in first..end {
+        while trace[i].t_s - trace[j].t_s > STILL_WINDOW_S {
+            j += 1;
+        }
+        let dt = trace[i].t_s - trace[j].t_s;
+        let moving = dt <= 0.0
+            || (trace[i].truth - trace[j].truth).norm() / dt > STILL_MM_S
+            || wrap_deg_180(trace[i].true_heading_deg - trace[j].true_heading_deg).abs() / dt > STILL_DEG_S;
+        match (moving, still_since) {
+            (false, None) => still_since = Some(trace[j].t_s),
+            (true, Some(t0)) => {
+                longest = longest.max(trace[i].t_s - t0);
+                still_since = None;
+            }
+            _ => {}
+        }
+    }
+    if let Some(t0) = still_since {
+        longest = longest.max(trace[end - 1].t_s - t0);
+    }
+    longest
 }
 
 /// Every run: each path by each controller with the true description,

@@ -44,8 +44,8 @@ fn worst(v: &[&ExtendedRun], f: impl Fn(&ExtendedRun) -> f64) -> f64 {
 /// Each path by each controller, description as built.
 fn paths_table(runs: &[ExtendedRun]) -> String {
     let mut s = String::from(
-        "| path | controller | completed | cross-track max, mm | IAE, mm·s | heading max, ° | worst corner, ° | time, s |\n\
-         |---|---|---|---|---|---|---|---|\n",
+        "| path | controller | completed | cross-track max, mm | IAE, mm·s | heading max, ° | worst corner, ° | longest still, s | time, s |\n\
+         |---|---|---|---|---|---|---|---|---|\n",
     );
     let mut names: Vec<&str> = runs.iter().map(|r| r.path).collect();
     names.dedup();
@@ -62,17 +62,19 @@ fn paths_table(runs: &[ExtendedRun]) -> String {
                 "–".into()
             };
             s += &format!(
-                "| {p} | {} | {ok}/{} | {:.1} | {:.1} | {:.1} | {corner} | {:.1} |\n",
+                "| {p} | {} | {ok}/{} | {:.1} | {:.1} | {:.1} | {corner} | {:.2} | {:.1} |\n",
                 c.name(),
                 v.len(),
                 worst(&v, |r| r.truth.max_error_mm),
                 stat(&v.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean,
                 worst(&v, |r| r.heading_max_error_deg),
+                worst(&v, |r| r.longest_still_s),
                 stat(&v.iter().map(|r| r.duration_s).collect::<Vec<_>>()).mean,
             );
         }
     }
-    s += "\n(true pose; maxima are the worst over the repeats, IAE and time their mean)\n";
+    s += "\n(true pose; headings against the path's heading where the true robot is; worst corner: at the \
+          closest approach to each heading target; maxima are the worst over the repeats, IAE and time their mean)\n";
     s
 }
 
@@ -90,7 +92,7 @@ fn geometry_table(runs: &[ExtendedRun]) -> String {
                 let v = of(runs, p, c, g);
                 let iae = stat(&v.iter().map(|r| r.truth.iae_mm_s).collect::<Vec<_>>()).mean;
                 let failed = v.iter().filter(|r| !r.completed).count();
-                (iae, worst(&v, |r| r.heading_max_error_deg), failed)
+                (iae, worst(&v, |r| r.heading_vs_reference_max_deg), failed)
             };
             let base = cell(Geometry::TRUE);
             let show = |x: (f64, f64, usize), ratio: bool| {
@@ -102,6 +104,7 @@ fn geometry_table(runs: &[ExtendedRun]) -> String {
             s += &format!("| {p} | {} | {} | {} |\n", c.name(), show(base, false), cells.join(" | "));
         }
     }
-    s += "\n(each cell: true IAE in mm·s, its ratio to the run as built, and the largest true heading error)\n";
+    s += "\n(each cell: true IAE in mm·s, its ratio to the run as built, and the largest true heading error \
+          from the heading reference, which the robot believes it faces)\n";
     s
 }

@@ -157,9 +157,9 @@ impl Ending {
                     return Some(Outcome::Completed(Settled::Stalled));
                 }
                 return Some(Outcome::Failed(format!(
-                    "stalled {d_end:.1} mm from the end (arrival radius {:.1} mm): the wheel commands \
-                     sit in the dead zones or a wheel does not drive — calibrate \
-                     (mwr calibrate), or check the wiring (mwr doctor)",
+                    "stalled outside the arrival radius of {:.1} mm: the wheel commands sit in the dead \
+                     zones or a wheel does not drive — calibrate (mwr calibrate), or check the wiring \
+                     (mwr doctor)",
                     self.cfg.stall_accept_mm
                 )));
             }
@@ -172,9 +172,7 @@ impl Ending {
             } else {
                 "not settled".to_string()
             };
-            return Some(Outcome::Failed(format!(
-                "timeout after {t_s:.1} s: {why}, {d_end:.1} mm from the end"
-            )));
+            return Some(Outcome::Failed(format!("timeout after {t_s:.1} s: {why}")));
         }
         None
     }
@@ -261,7 +259,7 @@ mod tests {
             out = e.update(t, 0.015, Vec2::new(182.4, 0.0), Vec2::ZERO, true, [5.0, -6.4, -6.4, 5.0]);
         }
         let Some(Outcome::Failed(why)) = out else { panic!("{out:?}") };
-        assert!(why.starts_with("stalled 182.4 mm from the end"), "{why}");
+        assert!(why.starts_with("stalled outside the arrival radius of 5.0 mm"), "{why}");
         assert!(why.contains("calibrate") && why.contains("doctor"), "{why}");
         assert!((2.0..2.1).contains(&t), "failed after {t} s, not at the stall");
     }

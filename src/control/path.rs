@@ -37,6 +37,8 @@ pub struct Path {
     chunks: Vec<(Vec2, Vec2)>,
     /// Where the robot faces along it.
     heading: HeadingProfile,
+    /// Sampled from a smooth curve through waypoints (the API's `smooth`).
+    curve: bool,
 }
 
 /// Segments per bounding box: the nearest-point search skips whole chunks
@@ -94,13 +96,25 @@ impl Path {
                 (lo, hi)
             })
             .collect();
-        Ok(Path { points: pts, cum_mm: cum, chunks, heading: HeadingProfile::Hold })
+        Ok(Path { points: pts, cum_mm: cum, chunks, heading: HeadingProfile::Hold, curve: false })
     }
 
     /// The same path, faced along as `heading` says.
     pub fn with_heading(mut self, heading: HeadingProfile) -> Self {
         self.heading = heading;
         self
+    }
+
+    /// The same path, marked as sampled from a smooth curve.
+    pub fn as_curve(mut self) -> Self {
+        self.curve = true;
+        self
+    }
+
+    /// Whether it was sampled from a smooth curve through waypoints (its
+    /// speed should follow the curvature: `ReferenceKind::Auto`).
+    pub fn is_curve(&self) -> bool {
+        self.curve
     }
 
     /// Where the robot faces along the path.

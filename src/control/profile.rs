@@ -249,8 +249,10 @@ mod tests {
             let mut pose = Pose { pos: path.start(), heading_rad: path.heading_at(0.0, 0.0).0 };
             let max_ticks = (4.0 * path.length_mm() / 1.0 / dt) as usize + 2000;
             let mut arrived = false;
+            let mut s_robot = 0.0;
             for k in 0..max_ticks {
-                let q = r.update(&path, k as f64 * dt, pose);
+                let q = r.update(&path, k as f64 * dt, pose, s_robot);
+                s_robot = q.s_mm;
                 pos.push(q.pos);
                 at.push(q.s_mm);
                 pose = Pose { pos: q.pos, heading_rad: q.heading_rad };

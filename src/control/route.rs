@@ -142,7 +142,7 @@ pub fn from_waypoints(waypoints: &[Vec2], smooth: bool, heading: &HeadingSpec) -
         let sample = if smooth { at.get(i).copied().unwrap_or(0) } else { i };
         cum.get(sample).copied().unwrap_or(0.0)
     };
-    let path = Path::new(points)?;
+    let path = if smooth { Path::new(points)?.as_curve() } else { Path::new(points)? };
     let profile = match heading {
         HeadingSpec::Waypoints { headings_deg } => {
             if headings_deg.len() != waypoints.len() {

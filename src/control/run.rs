@@ -33,7 +33,8 @@ use crate::robot::{RobotDescription, WheelGeometry};
 pub struct RunConfig {
     /// Controller. Default `lag`.
     pub controller: ControllerKind,
-    /// Reference. Default `ramp`.
+    /// Reference. Default `auto`: `profile` for a path that turns the robot
+    /// or is smooth, `ramp` otherwise; the run records the one it used.
     pub reference: ReferenceKind,
     /// Ramp speed, mm/s; at most the active calibration's `v_max_mm_s`
     /// (409 above it). Default 20.
@@ -99,7 +100,7 @@ impl Default for RunConfig {
     fn default() -> Self {
         Self {
             controller: ControllerKind::Lag,
-            reference: ReferenceKind::Ramp,
+            reference: ReferenceKind::Auto,
             speed_mm_s: 20.0,
             pos_kp: Gains::default().pos_kp,
             head_kp: Gains::default().head_kp,
@@ -208,9 +209,10 @@ impl Run {
     /// (the first tick starts it).
     pub fn new(path: Arc<Path>, cfg: RunConfig, robot: &RobotDescription) -> Self {
         let geometry = robot.geometry();
+        let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
         let expected_s = match cfg.reference {
-            ReferenceKind::Ramp | ReferenceKind::Profile => path.length_mm() / cfg.speed_mm_s.max(1.0),
             ReferenceKind::Step => path.length_mm() / 10.0,
+            _ => path.length_mm() / cfg.speed_mm_s.max(1.0),
         };
         let mut reference = Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm);
         if cfg.reference == ReferenceKind::Profile {
@@ -302,13 +304,21 @@ impl Run {
         }
     }
 
+    /// Every ending short of completion says where the robot stopped, in
+    /// the same words wherever the reason is shown (`docs/method.md` §6).
     fn finish(&mut self, outcome: Outcome) {
-        self.metrics.final_error_mm = Some((self.last_pos - self.path.end()).norm());
+        let from_end_mm = (self.last_pos - self.path.end()).norm();
+        self.metrics.final_error_mm = Some(from_end_mm);
         self.metrics.settled = match outcome {
             Outcome::Completed(s) => Some(s),
             _ => None,
         };
-        self.outcome = Some(outcome);
+        let at = where_stopped(from_end_mm, self.progress_s, self.path.length_mm());
+        self.outcome = Some(match outcome {
+            Outcome::Aborted(r) => Outcome::Aborted(format!("{r}; {at}")),
+            Outcome::Failed(r) => Outcome::Failed(format!("{r}; {at}")),
+            done => done,
+        });
     }
 
     /// One control tick at time `now_s` with the estimated `pose` and the
@@ -329,16 +339,16 @@ impl Run {
         let dt = (now_s - self.last_s).max(0.0);
         self.last_s = now_s;
 
-        let target = self.reference.update(&self.path, t, pose);
-        let error_mm = self.path.nearest(pose.pos).distance_mm;
-        let heading_error_deg = wrap_deg_180((target.heading_rad - pose.heading_rad).to_degrees());
         let progress = self.path.nearest_around(pose.pos, self.progress_s, 40.0);
         self.progress_s = progress.s_mm;
+        let target = self.reference.update(&self.path, t, pose, progress.s_mm);
+        let error_mm = self.path.nearest(pose.pos).distance_mm;
+        let heading_error_deg = wrap_deg_180((target.heading_rad - pose.heading_rad).to_degrees());
 
         let mut out = ControlOutput::default();
         if self.outcome.is_none() {
             self.metrics.add(error_mm, dt);
-            self.heading_aligned |= heading_error_deg.abs() <= ALIGNED_DEG;
+            self.heading_aligned |= heading_error_deg.abs() <= ALIGNED_DEG || progress.s_mm > UNDER_WAY_MM;
             if self.heading_aligned {
                 self.metrics.add_heading(heading_error_deg, dt);
             }
@@ -380,6 +390,18 @@ impl Run {
         }
     }
 }
+
+/// Where a run that did not complete stopped, as its reason ends:
+/// `187.3 mm from the end, 112.7 of 300.0 mm along the path`.
+pub fn where_stopped(from_end_mm: f64, along_mm: f64, length_mm: f64) -> String {
+    format!("{from_end_mm:.1} mm from the end, {along_mm:.1} of {length_mm:.1} mm along the path")
+}
+
+/// A robot this far along its path is under way: its heading metrics count
+/// from here even if it never faced its reference within
+/// [`ALIGNED_DEG`] (a heading that lags all the way round is an error,
+/// not an excuse), mm.
+pub const UNDER_WAY_MM: f64 = 5.0;
 
 /// The heading counts as facing its reference within this, degrees (the
 /// heading priority's deadband entry).

@@ -5,8 +5,9 @@
 //! hold the heading they start with; users of holonomic robots also ask it
 //! to face along the path (a camera looking ahead) or to turn to given
 //! headings at given waypoints (a gripper facing a shelf). The profile is a
-//! function of arc length, so the heading reference follows the position
-//! reference: ψ_ref(t) = ψ(s_ref(t)), and its rate is ψ'(s)·ṡ.
+//! function of arc length; the heading reference is its value where the
+//! robot is, ψ_ref(t) = ψ(s_robot(t)), and its rate ψ'(s)·ṡ_robot
+//! (`control::reference`).
 
 use std::f64::consts::FRAC_PI_2;
 

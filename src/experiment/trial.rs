@@ -57,8 +57,15 @@ pub struct TracePoint {
     pub pwm: [i16; 4],
     /// True heading, degrees counter-clockwise.
     pub true_heading_deg: f64,
+    /// Estimated heading, degrees counter-clockwise.
+    pub est_heading_deg: f64,
     /// Heading reference, degrees counter-clockwise (absent without a run).
     pub ref_heading_deg: Option<f64>,
+    /// The path's heading where the true robot is (at its projection on
+    /// the path), degrees counter-clockwise: what the path asks for there.
+    pub path_heading_deg: f64,
+    /// Arc length of the true robot's projection on the path, mm.
+    pub true_s_mm: f64,
 }
 
 /// How a trial went.
@@ -68,8 +75,14 @@ pub struct TrialResult {
     pub end: RunEnded,
     /// Metrics of the estimated pose (what the robot believes).
     pub est: TrackingMetrics,
-    /// Metrics of the true pose (what happened).
+    /// Metrics of the true pose (what happened); its heading against the
+    /// path's heading where the true robot is.
     pub truth: TrackingMetrics,
+    /// The largest true heading error from the run's heading reference
+    /// (the path's heading where the *estimate* is), once aligned,
+    /// degrees: how far off the robot faces while it believes it faces
+    /// its reference.
+    pub heading_vs_reference_max_deg: f64,
     /// Distance between estimate and truth at the end, mm.
     pub final_drift_mm: f64,
     /// Distance the true robot travelled, mm.
@@ -104,10 +117,20 @@ pub fn paper_run_config(preset: &Preset) -> RunConfig {
 /// run's own timeout, which ends it first.
 const TRIAL_LIMIT_S: f64 = 3600.0;
 
-/// Runs a trial to its end.
+/// Runs a trial to its end, under the default supervisor.
 pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, HarnessError> {
+    run_trial_with(trial, linearizer, crate::supervisor::SupervisorConfig::default())
+}
+
+/// Runs a trial to its end under a supervisor configured as `cfg` (its
+/// robot: the trial's description).
+pub fn run_trial_with(
+    trial: &Trial,
+    linearizer: &Linearizer,
+    cfg: crate::supervisor::SupervisorConfig,
+) -> Result<TrialResult, HarnessError> {
     let robot = trial.described.clone().unwrap_or_else(|| trial.twin.robot.clone());
-    let cfg = crate::supervisor::SupervisorConfig { robot, ..Default::default() };
+    let cfg = crate::supervisor::SupervisorConfig { robot, ..cfg };
     let mut h = Harness::new(trial.twin.clone(), cfg, linearizer.clone())?;
     let mut truth_m = TrackingMetrics::default();
     let mut trace = Vec::new();
@@ -115,20 +138,36 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
     let mut last_pos = Vec2::ZERO;
     let mut distance = 0.0;
     let mut aligned = false;
+    let mut true_s = 0.0;
+    let mut vs_reference = 0.0f64;
+    let mut start_rad: Option<f64> = None;
     let path = trial.path.clone();
     let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run };
     let end = h.run(start, TRIAL_LIMIT_S, |rec| {
         let r = &rec.tick;
         let t_s = r.run_t_s.unwrap_or_default();
         let true_err = path.nearest(rec.truth.pose.pos).distance_mm;
+        // The heading the path asks for where the true robot is; a `hold`
+        // path asks for the heading the run started with.
+        true_s = path.nearest_around(rec.truth.pose.pos, true_s, 40.0).s_mm;
+        let start = *start_rad.get_or_insert_with(|| r.ref_heading_deg.unwrap_or_default().to_radians());
+        let path_heading_deg = path.heading_at(true_s, start).0.to_degrees();
         let dt = last_t.map_or(0.0, |t| t_s - t);
         last_t = Some(t_s);
         truth_m.add(true_err, dt);
         // The true heading error counts from where the run's own does: the
         // first tick the estimate faced its reference.
-        aligned |= r.heading_error_deg.is_some_and(|e| e.abs() <= crate::control::run::ALIGNED_DEG);
-        if let (true, Some(h)) = (aligned, r.ref_heading_deg) {
-            truth_m.add_heading(crate::geometry::wrap_deg_180(h - rec.truth.pose.heading_deg()), dt);
+        aligned |= r.heading_error_deg.is_some_and(|e| e.abs() <= crate::control::run::ALIGNED_DEG)
+            || true_s > crate::control::run::UNDER_WAY_MM;
+        if aligned && r.run_id.is_some() {
+            truth_m.add_heading(
+                crate::geometry::wrap_deg_180(path_heading_deg - rec.truth.pose.heading_deg()),
+                dt,
+            );
+            if let Some(h) = r.ref_heading_deg {
+                let e = crate::geometry::wrap_deg_180(h - rec.truth.pose.heading_deg()).abs();
+                vs_reference = vs_reference.max(e);
+            }
         }
         distance += (rec.truth.pose.pos - last_pos).norm();
         last_pos = rec.truth.pose.pos;
@@ -144,13 +183,24 @@ pub fn run_trial(trial: &Trial, linearizer: &Linearizer) -> Result<TrialResult, 
                 true_error_mm: true_err,
                 pwm: r.pwm(),
                 true_heading_deg: rec.truth.pose.heading_deg(),
+                est_heading_deg: r.heading_deg,
                 ref_heading_deg: r.ref_heading_deg,
+                path_heading_deg,
+                true_s_mm: true_s,
             });
         }
     })?;
     let final_drift_mm = (h.supervisor().pose().pos - h.twin.truth().pose.pos).norm();
     let est = end.metrics;
-    Ok(TrialResult { end, est, truth: truth_m, final_drift_mm, distance_mm: distance, trace })
+    Ok(TrialResult {
+        end,
+        est,
+        truth: truth_m,
+        heading_vs_reference_max_deg: vs_reference,
+        final_drift_mm,
+        distance_mm: distance,
+        trace,
+    })
 }
 
 /// The paper's protocol starts with calibrating the robot: the default

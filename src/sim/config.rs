@@ -153,6 +153,9 @@ impl TwinConfig {
         for e in a.pair_imbalance_fixed.iter().flatten() {
             pair_fixed.check(*e)?;
         }
+        for d in a.motor_dead_zone_offset_pwm.iter().flatten() {
+            MOTOR_DEAD_ZONE_OFFSET.check(*d as f64)?;
+        }
         slip.check(a.accel_slip_s2_per_mm)?;
         resistance.check(self.battery.internal_resistance_mohm)?;
         nominal.check(self.battery.nominal_mv)?;
@@ -161,6 +164,10 @@ impl TwinConfig {
         Ok(())
     }
 }
+
+/// `actuators.motor_dead_zone_offset_pwm`'s entries.
+pub const MOTOR_DEAD_ZONE_OFFSET: Bound =
+    Bound::closed("actuators.motor_dead_zone_offset_pwm", -100.0, 100.0);
 
 /// The bounds of a twin file's numbers, named as in the file.
 pub const TWIN_BOUNDS: [Bound; 12] = [
@@ -251,6 +258,10 @@ pub struct ActuatorConfig {
     /// Each motor's dead zone differs from its actuation's by up to ± this
     /// many PWM (uniform, per direction). Default 3.
     pub dead_zone_spread_pwm: u8,
+    /// Each motor's dead zone moved by this many PWM more, per wheel 1–4,
+    /// forward then backward (a worn gearbox; a motor whose dead zone is
+    /// wider than its pair's calibration says). Default all 0.
+    pub motor_dead_zone_offset_pwm: [[i16; 2]; 4],
     /// Static friction: a wheel at rest starts only this many PWM above its
     /// running dead zone. Default 8.
     pub breakaway_pwm: u8,
@@ -298,6 +309,7 @@ impl Default for ActuatorConfig {
             curve_deviation: 0.04,
             motor_spread: 0.04,
             dead_zone_spread_pwm: 3,
+            motor_dead_zone_offset_pwm: [[0; 2]; 4],
             breakaway_pwm: 8,
             side_imbalance: 0.04,
             roller_breakaway_mm_s: 5.0,

@@ -62,14 +62,16 @@ struct MotorCurve {
 }
 
 impl MotorCurve {
-    fn new(cfg: &TwinConfig, actuation: Actuation, gain: f64, rng: &mut Rng) -> Self {
+    fn new(cfg: &TwinConfig, wheel: usize, dir: usize, gain: f64, rng: &mut Rng) -> Self {
         let a = &cfg.actuators;
+        let actuation = Actuation::of_wheel(wheel, if dir == 0 { 1.0 } else { -1.0 });
         let spread = a.dead_zone_spread_pwm as i32;
-        let offset = if spread > 0 {
+        let drawn = if spread > 0 {
             (rng.range(-(spread as f64), spread as f64 + 1.0).floor() as i32).min(spread)
         } else {
             0
         };
+        let offset = drawn + a.motor_dead_zone_offset_pwm[wheel][dir] as i32;
         // Two smooth modes over the working range, at most ±curve_deviation.
         let (c1, c2) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
         let norm = (c1.abs() + c2.abs()).max(1e-9);
@@ -174,9 +176,8 @@ impl Plant {
             (1.0 - e23) * spread[2],
             (1.0 - e14) * spread[3],
         ];
-        let curves: [[MotorCurve; 2]; 4] = std::array::from_fn(|j| {
-            [1.0, -1.0].map(|dir| MotorCurve::new(cfg, Actuation::of_wheel(j, dir), gain[j], &mut motors))
-        });
+        let curves: [[MotorCurve; 2]; 4] =
+            std::array::from_fn(|j| [0, 1].map(|dir| MotorCurve::new(cfg, j, dir, gain[j], &mut motors)));
         let breakaway_pwm = std::array::from_fn(|j| [curves[j][0].breakaway_pwm, curves[j][1].breakaway_pwm]);
         let wheel_tables = Box::new(curves.map(|c| c.map(|m| m.table)));
         Self {

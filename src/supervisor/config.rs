@@ -42,6 +42,9 @@ pub struct SupervisorConfig {
     /// Localization counts as *degraded* above this fraction of samples
     /// lost over the last second.
     pub degraded_loss: f64,
+    /// A wheel's command counts for the motion check only this far above
+    /// its calibrated dead zone, PWM ([`super::motion::commands_that_move`]).
+    pub motion_margin_pwm: i16,
     /// Hand each run's start and every sample over as
     /// [`Record::RunStarted`](super::Record::RunStarted) and [`Record::Sample`](super::Record::Sample) (for the daemon's
     /// recorder); the lockstep harness has no use for them.
@@ -66,6 +69,7 @@ impl Default for SupervisorConfig {
             max_pwm_step: DEFAULT_MAX_PWM_STEP,
             max_gap_samples: 20,
             degraded_loss: 0.10,
+            motion_margin_pwm: super::motion::MOVE_MARGIN_PWM,
             record_samples: false,
         }
     }

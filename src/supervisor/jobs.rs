@@ -1,6 +1,7 @@
 //! Jobs — a run, the bring-up, a calibration — from start to end: what
 //! may start, each tick of each kind, and how each ends.
 
+use super::motion;
 use super::{
     Actions, Job, Record, Refused, ReplayStart, RunEnded, RunRecording, RunStart, StopReason, Supervisor,
     slew,
@@ -34,6 +35,7 @@ impl Supervisor {
                 abort_error_mm: self.cfg.abort_error_mm,
                 max_pwm_step: self.cfg.max_pwm_step,
                 degraded_loss: self.cfg.degraded_loss,
+                motion_margin_pwm: self.cfg.motion_margin_pwm,
                 period_s: self.cfg.period_s,
                 stale_after_s: self.cfg.stale_after_s,
             },
@@ -139,12 +141,21 @@ impl Supervisor {
             self.end_job(None, out);
             return None;
         }
-        // The mice against the command: a wiring or mounting fault
-        // shows as motion in another direction.
+        let want = tick.pwm.map(|d| d.clamp(-lim, lim));
+        let duty = slew(self.pwm, want, self.cfg.max_pwm_step);
+        // The mice against the command: a wiring or mounting fault shows
+        // as motion in another direction (judged on the commands that
+        // should move a wheel).
         let moved = last_pose.to_robot(pose.pos - last_pose.pos);
         let turned = pose.heading_rad - last_pose.heading_rad;
         *last_pose = pose;
-        let mismatch = motion.tick(&geometry, tick.wheel_v_mm_s, self.cfg.period_s, moved, turned);
+        let judged = motion::commands_that_move(
+            &self.linearizer.1,
+            tick.wheel_v_mm_s,
+            duty,
+            self.cfg.motion_margin_pwm,
+        );
+        let mismatch = motion.tick(&geometry, tick.wheel_v_mm_s, judged, self.cfg.period_s, moved, turned);
         // Diverging is measured from the closest approach so far: a
         // run may start away from its path and close in on it.
         *closest_mm = closest_mm.min(tick.error_mm);
@@ -162,8 +173,6 @@ impl Supervisor {
             self.halt(reason, out);
             return None;
         }
-        let want = tick.pwm.map(|d| d.clamp(-lim, lim));
-        let duty = slew(self.pwm, want, self.cfg.max_pwm_step);
         self.last_tick = Some(RunTick { pwm: duty, ..tick });
         Some(duty)
     }

@@ -10,11 +10,42 @@
 //! two point apart for several ticks in a row — or when, over a longer
 //! window, a clear command produced almost no motion at all (two wheels of
 //! one pair swapped turn a commanded rotation into none).
+//!
+//! A wheel whose PWM is within [`MOVE_MARGIN_PWM`] of its calibrated dead
+//! zone may not turn at all on a robot whose dead zones are wider than its
+//! calibration says; a robot creeping into its arrival radius on such
+//! commands has stalled — which the run's own ending judges — not been
+//! miswired. What such wheels can do is *less* than commanded, never the
+//! opposite: so motion against the commanded direction is judged on every
+//! command (a mirrored mouse is caught as fast as ever), and "no response"
+//! and a turn the other way — what a few stuck wheels also produce — only
+//! on the commands that should move their wheel ([`commands_that_move`]).
 
 use std::collections::VecDeque;
 
+use crate::control::linearizer::Linearizer;
 use crate::geometry::Vec2;
-use crate::robot::{SQRT_2, WheelGeometry};
+use crate::robot::{Actuation, SQRT_2, WheelGeometry};
+
+/// A wheel's command counts for the check only this far above its
+/// actuation's calibrated dead zone, PWM: more than a calibration that is
+/// off by 30 PWM (measured: a robot whose dead zones were 10–30 PWM wider
+/// than calibrated was called miswired 3–9 mm from its end).
+pub const MOVE_MARGIN_PWM: i16 = 35;
+
+/// The wheel commands (45° mm/s) of `wheel_v_mm_s` whose PWM is at least
+/// `margin_pwm` above their actuation's dead zone; the others as 0.
+pub fn commands_that_move(
+    lin: &Linearizer,
+    wheel_v_mm_s: [f64; 4],
+    pwm: [i16; 4],
+    margin_pwm: i16,
+) -> [f64; 4] {
+    std::array::from_fn(|i| {
+        let dead_zone = lin.curve(Actuation::of_wheel(i, wheel_v_mm_s[i])).dead_zone_pwm as i16;
+        if pwm[i].abs() >= dead_zone + margin_pwm { wheel_v_mm_s[i] } else { 0.0 }
+    })
+}
 
 /// Ticks in a window (0.6 s at 15 ms).
 const WINDOW: usize = 40;
@@ -47,7 +78,10 @@ struct Step {
 /// The check's state over a run.
 #[derive(Debug, Clone, Default)]
 pub struct MotionCheck {
+    /// Every command.
     commanded: VecDeque<Step>,
+    /// Only the wheel commands that should turn their wheel.
+    moving: VecDeque<Step>,
     measured: VecDeque<Step>,
     strikes: u32,
 }
@@ -57,22 +91,29 @@ pub struct MotionCheck {
 pub struct Mismatch(pub String);
 
 impl MotionCheck {
-    /// Records one tick: the commanded 45° wheel velocities (mm/s) for `dt_s`,
-    /// and the measured robot-frame displacement and turn. Returns a
-    /// mismatch once it is sustained.
+    /// Records one tick: the commanded 45° wheel velocities (mm/s) for
+    /// `dt_s` — all of them, and those that should move their wheel
+    /// ([`commands_that_move`]) — and the measured robot-frame displacement
+    /// and turn. Returns a mismatch once it is sustained.
     pub fn tick(
         &mut self,
         geometry: &WheelGeometry,
         wheel_v_mm_s: [f64; 4],
+        moving_v_mm_s: [f64; 4],
         dt_s: f64,
         measured: Vec2,
         measured_dphi: f64,
     ) -> Option<Mismatch> {
-        let t = geometry.forward(wheel_v_mm_s.map(|v| v * SQRT_2));
-        self.commanded.push_back(Step { d: t.v_mm_s.scale(dt_s), dphi: t.omega_rad_s * dt_s });
+        let step = |v: [f64; 4]| {
+            let t = geometry.forward(v.map(|v| v * SQRT_2));
+            Step { d: t.v_mm_s.scale(dt_s), dphi: t.omega_rad_s * dt_s }
+        };
+        self.commanded.push_back(step(wheel_v_mm_s));
+        self.moving.push_back(step(moving_v_mm_s));
         self.measured.push_back(Step { d: measured, dphi: measured_dphi });
         if self.commanded.len() > LONG_WINDOW + LAG {
             self.commanded.pop_front();
+            self.moving.pop_front();
         }
         if self.measured.len() > LONG_WINDOW {
             self.measured.pop_front();
@@ -87,6 +128,7 @@ impl MotionCheck {
         let n = self.measured.len();
         let cmd_end = self.commanded.len() - LAG;
         let c = sum(&mut self.commanded.range(cmd_end - WINDOW..cmd_end));
+        let moving = sum(&mut self.moving.range(cmd_end - WINDOW..cmd_end));
         let m = sum(&mut self.measured.range(n - WINDOW..));
         let mut why = None;
         if c.d.norm() > MIN_TRANSLATION_MM && m.d.norm() > 0.3 * c.d.norm() {
@@ -98,12 +140,12 @@ impl MotionCheck {
                 ));
             }
         }
-        let (cr, mr) = (c.dphi.to_degrees(), m.dphi.to_degrees());
+        let (cr, mr) = (moving.dphi.to_degrees(), m.dphi.to_degrees());
         if why.is_none() && cr.abs() > MIN_ROTATION_DEG && mr.abs() > 1.0 && cr * mr < 0.0 {
             why = Some(format!("it turned {mr:+.1}° when told to turn {cr:+.1}°"));
         }
         if why.is_none() && n == LONG_WINDOW {
-            let c = sum(&mut self.commanded.range(..cmd_end));
+            let c = sum(&mut self.moving.range(..cmd_end));
             let m = sum(&mut self.measured.iter());
             let (cr, mr) = (c.dphi.to_degrees(), m.dphi.to_degrees());
             let (ct, mt) = (c.d.norm(), m.d.norm());
@@ -176,7 +218,7 @@ mod tests {
         let t = g.forward(wheels.map(|v| v * SQRT_2));
         for _ in 0..300 {
             let (d, phi) = seen(t.v_mm_s.scale(0.015), t.omega_rad_s * 0.015);
-            if let Some(m) = check.tick(&g, wheels, 0.015, d, phi) {
+            if let Some(m) = check.tick(&g, wheels, wheels, 0.015, d, phi) {
                 return Some(m);
             }
         }

@@ -70,6 +70,10 @@ pub struct ReplayStart {
     /// [`SupervisorConfig::degraded_loss`](super::config::SupervisorConfig::degraded_loss) in effect.
     #[serde(default = "default_degraded_loss")]
     pub degraded_loss: f64,
+    /// [`SupervisorConfig::motion_margin_pwm`](super::config::SupervisorConfig::motion_margin_pwm)
+    /// in effect; recordings without it judged every command (0).
+    #[serde(default)]
+    pub motion_margin_pwm: i16,
     /// The control period, s.
     #[serde(default = "default_period_s")]
     pub period_s: f64,

@@ -32,6 +32,7 @@ impl SupervisorConfig {
             max_pwm_step: start.max_pwm_step,
             max_gap_samples: start.max_gap_samples,
             degraded_loss: start.degraded_loss,
+            motion_margin_pwm: start.motion_margin_pwm,
             record_samples: false,
         }
     }

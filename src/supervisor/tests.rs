@@ -595,3 +595,86 @@ fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_t
     plain.running();
     assert!(!plain.period().store.iter().any(|x| matches!(x, Record::Sample { .. })));
 }
+
+/// Every kind of ending short of the end says where the robot stopped —
+/// how far from the end, how far along — in its stored reason.
+#[test]
+fn every_ending_short_of_the_end_names_where_it_stopped() {
+    let every = [
+        StopReason::LinkLost("write failed: EIO".into()),
+        StopReason::LinkStale(Some(120.0)),
+        StopReason::McuReset,
+        StopReason::WatchdogTripped,
+        StopReason::MouseTimeout(1),
+        StopReason::MiceDisagree,
+        StopReason::EStop,
+        StopReason::Requested,
+        StopReason::Shutdown,
+        StopReason::MotionMismatch("it moved 180° away from the commanded direction".into()),
+        StopReason::Diverging(55.0),
+        StopReason::Stalled(10.0),
+        StopReason::LocalizationGap(25, 125.0),
+        StopReason::Storage("database or disk is full".into()),
+    ];
+    // A new kind of ending must be added above: this match says so.
+    for reason in &every {
+        match reason {
+            StopReason::LinkLost(_)
+            | StopReason::LinkStale(_)
+            | StopReason::McuReset
+            | StopReason::WatchdogTripped
+            | StopReason::MouseTimeout(_)
+            | StopReason::MiceDisagree
+            | StopReason::EStop
+            | StopReason::Requested
+            | StopReason::Shutdown
+            | StopReason::MotionMismatch(_)
+            | StopReason::Diverging(_)
+            | StopReason::Stalled(_)
+            | StopReason::LocalizationGap(..)
+            | StopReason::Storage(_) => {}
+        }
+    }
+    let where_ = |a: &Actions| {
+        let reason = a.store.iter().find_map(|r| match r {
+            Record::RunEnded(e) => Some(e.reason.clone().unwrap_or_default()),
+            _ => None,
+        });
+        reason.expect("the run ended")
+    };
+    for reason in every {
+        let mut r = Rig::ready();
+        r.running();
+        let mut a = Actions::default();
+        let kind = reason.to_string();
+        r.sup.halt(reason, &mut a);
+        let said = where_(&a);
+        assert!(said.starts_with(&kind), "{said}");
+        assert!(
+            said.contains(" mm from the end, ") && said.ends_with(" of 100.0 mm along the path"),
+            "{said}"
+        );
+    }
+    // The run's own endings short of the end: a stall far from it, and a timeout.
+    for (cfg, kind) in [
+        (
+            RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() },
+            "stalled outside the arrival radius",
+        ),
+        (
+            RunConfig { reference: ReferenceKind::Step, timeout_s: Some(1.0), ..RunConfig::default() },
+            "timeout after",
+        ),
+    ] {
+        let mut r = Rig::ready();
+        let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
+        let (ok, _) = r.command(Command::StartRun(Box::new(RunStart { id: 8, path_id: 1, path, cfg })));
+        assert_eq!(ok, Ok(()));
+        // The robot never moves (its mice count nothing).
+        let ended =
+            (0..400).map(|_| r.period()).find(|a| a.store.iter().any(|x| matches!(x, Record::RunEnded(_))));
+        let said = where_(&ended.expect("the run ends"));
+        assert!(said.starts_with(kind), "{said}");
+        assert!(said.ends_with("100.0 mm from the end, 0.0 of 100.0 mm along the path"), "{said}");
+    }
+}

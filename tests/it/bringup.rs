@@ -11,10 +11,11 @@ use std::time::Duration;
 use mwr::calibrate::procedure::CalibrationConfig;
 use mwr::control::linearizer::Linearizer;
 use mwr::control::path::Preset;
-use mwr::control::run::RunState;
+use mwr::control::route::{HeadingSpec, with_heading};
+use mwr::control::run::{RunConfig, RunState};
 use mwr::doctor::DoctorJob;
 use mwr::doctor::{Diagnosis, DoctorConfig, Severity};
-use mwr::experiment::{Trial, TrialResult, paper_run_config, run_trial};
+use mwr::experiment::{Trial, TrialResult, paper_run_config, run_trial, run_trial_with};
 use mwr::harness::{Harness, calibrate_twin};
 use mwr::robot::RobotDescription;
 use mwr::robot::description::MotorWiring;
@@ -145,6 +146,76 @@ fn mouse_1_mirrored() {
 fn another_mouse_spacing() {
     let t = RobotDescription { mouse_spacing_mm: 80.0, ..Default::default() };
     fault("D = 80 mm", t, "mm apart, not 100 mm as described");
+}
+
+/// The motion check judges only commands that should turn a wheel (a
+/// margin above the calibrated dead zone, so that a robot creeping into
+/// its arrival radius is not called miswired): every miswiring it and the
+/// other checks stopped when every command was judged is stopped the same
+/// way, as fast. Both judgements run here, on the same twins and seeds.
+#[test]
+fn the_dead_zone_margin_catches_every_miswiring_as_fast() {
+    let mut inverted = RobotDescription::default();
+    inverted.motors.wheel3.inverted = true;
+    let mut swapped = RobotDescription::default();
+    swapped.motors.wheel1 = MotorWiring { channel: 3, inverted: false };
+    swapped.motors.wheel4 = MotorWiring { channel: 0, inverted: false };
+    let mut mirrored = RobotDescription::default();
+    mirrored.mice.mouse1.mirror_x = true;
+    mirrored.mice.mouse2.mirror_x = true;
+    let mut rotated = RobotDescription::default();
+    rotated.mice.mouse2.rotation_deg = 90.0;
+    let lin = Linearizer::paper();
+    let mut stopped = 0;
+    for (name, truth) in
+        [("inverted", inverted), ("swapped", swapped), ("mirrored", mirrored), ("rotated", rotated)]
+    {
+        for (preset, speed, heading) in [
+            (Preset::Line { alpha0_deg: 0.0, length_mm: 200.0 }, 35.0, HeadingSpec::Hold),
+            (Preset::Line { alpha0_deg: 45.0, length_mm: 200.0 }, 20.0, HeadingSpec::Hold),
+            (Preset::Eight { size_mm: 200.0 }, 20.0, HeadingSpec::Hold),
+            // Turning as it drives: rotation commands that a swapped pair cancels.
+            (Preset::Eight { size_mm: 200.0 }, 20.0, HeadingSpec::Tangent { offset_deg: 0.0 }),
+        ] {
+            let trial = Trial {
+                twin: twin(&truth, 3),
+                described: Some(RobotDescription::default()),
+                path: Arc::new(with_heading(preset.build().unwrap(), &heading).unwrap()),
+                run: RunConfig { speed_mm_s: speed, ..RunConfig::default() },
+                keep_trace: false,
+            };
+            let judged = |margin| {
+                let cfg = SupervisorConfig { motion_margin_pwm: margin, ..SupervisorConfig::default() };
+                run_trial_with(&trial, &lin, cfg).expect("the run ends")
+            };
+            let (every, margin) = (judged(0), judged(SupervisorConfig::default().motion_margin_pwm));
+            let why = |r: &TrialResult| {
+                r.reason().unwrap_or_default().split([':', '(']).next().unwrap().to_string()
+            };
+            eprintln!(
+                "{name} on {preset:?} {heading:?}: every command judged {:?} after {:.2} s ({}); with the margin {:?} after {:.2} s ({})",
+                every.end.state,
+                every.end.metrics.duration_s,
+                why(&every),
+                margin.end.state,
+                margin.end.metrics.duration_s,
+                why(&margin)
+            );
+            if every.end.state == RunState::Completed {
+                continue;
+            }
+            stopped += 1;
+            assert_eq!(margin.end.state, every.end.state, "{name} on {preset:?}: {:?}", margin.reason());
+            assert_eq!(why(&margin), why(&every), "{name} on {preset:?}: stopped for another reason");
+            assert!(
+                margin.end.metrics.duration_s <= every.end.metrics.duration_s + 0.1,
+                "{name} on {preset:?}: stopped after {:.2} s, {:.2} s judging every command",
+                margin.end.metrics.duration_s,
+                every.end.metrics.duration_s
+            );
+        }
+    }
+    assert!(stopped >= 6, "only {stopped} of the miswired runs were stopped at all");
 }
 
 #[test]

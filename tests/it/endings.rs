@@ -49,8 +49,8 @@ fn on(
 fn nominal_s(preset: &Preset, cfg: &RunConfig) -> f64 {
     let len = preset.build().unwrap().length_mm();
     match cfg.reference {
-        ReferenceKind::Ramp | ReferenceKind::Profile => len / cfg.speed_mm_s,
         ReferenceKind::Step => len / 10.0,
+        _ => len / cfg.speed_mm_s,
     }
 }
 
@@ -153,12 +153,16 @@ fn a_stall_far_from_the_end_fails_at_once_with_the_distance() {
     let r = on(TwinConfig { seed: 7, ..TwinConfig::default() }, &preset, cfg, [53, 39, 65, 60], 0.9, 7);
     assert_eq!(r.end.state, mwr::control::run::RunState::Failed, "{:?}", r.end);
     let why = r.reason().unwrap_or_default().to_string();
+    // `stalled outside the arrival radius …; 182.4 mm from the end, 117.6 of 300.0 mm along the path`
     let d: f64 = why
-        .strip_prefix("stalled ")
+        .strip_prefix("stalled outside the arrival radius")
+        .and_then(|w| w.rsplit("; ").next())
         .and_then(|w| w.split(' ').next())
         .and_then(|n| n.parse().ok())
         .unwrap_or_else(|| panic!("{why}"));
     assert!(d > cfg.stall_accept_mm && why.contains("calibrate"), "{why}");
+    let m = r.end.metrics.final_error_mm.unwrap();
+    assert!((d - m).abs() < 0.06, "the reason's {d} mm is the final error, {m:.2} mm");
     // When it stalled: the last time the robot moved more than the mice's noise.
     let last = r.trace.last().unwrap();
     let stalled_at = r

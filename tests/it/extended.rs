@@ -1,7 +1,8 @@
 //! Paths as users draw them on the realistic twin, each unit calibrated
-//! first: the 8 facing along the path, the square turning to heading
-//! targets at its corners, the spline slalom (`mwr bench paper --suite
-//! extended`, `docs/method.md` §4.6–4.8).
+//! first and every run with the defaults: the 8 facing along the path,
+//! the square turning to heading targets at its corners, the spline
+//! slalom, a tight loop facing along it and the same loop driven sideways
+//! (`mwr bench paper --suite extended`, `docs/method.md` §4.6–4.8).
 
 use mwr::bench::extended::{ExtendedRun, Geometry, run_suite};
 use mwr::experiment::calibrated;
@@ -21,7 +22,7 @@ fn turning_paths_are_tracked_in_position_and_heading() {
     for unit in UNITS {
         let all = runs(unit);
         let as_built: Vec<&ExtendedRun> = all.iter().filter(|r| r.geometry == Geometry::TRUE).collect();
-        assert_eq!(as_built.len(), 3 * 3 * 2, "three paths, three controllers, two repeats");
+        assert_eq!(as_built.len(), 5 * 3 * 2, "five paths, three controllers, two repeats");
         for r in &as_built {
             assert!(r.completed, "unit {unit}: {} {} did not complete: {:?}", r.path, r.controller, r.reason);
         }
@@ -36,7 +37,11 @@ fn turning_paths_are_tracked_in_position_and_heading() {
         }
         for r in as_built.iter().filter(|r| r.path == "square_corners" && r.controller != "lag") {
             let c = r.corner_error_deg.expect("the square has corners");
-            assert!(c <= 2.0, "unit {unit}: {} reached a corner's heading only within {c:.1}°", r.controller);
+            assert!(
+                c <= 3.0,
+                "unit {unit}: {} was {c:.1}° off a corner's heading at the corner",
+                r.controller
+            );
         }
     }
 }

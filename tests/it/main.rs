@@ -7,7 +7,8 @@
 //! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings; [`disk_full`]: a full disk.
 //! - [`resources`]: descriptors and memory under REST and download load.
 //! - [`bringup`]: the bring-up against miswired twins.
-//! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin.
+//! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin;
+//!   [`turning`]: paths that turn the robot, with the defaults.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
 //! - [`web_ui`]: the web UI in a real headless Chromium.
 
@@ -30,5 +31,6 @@ mod recording;
 mod resources;
 mod sim_pty;
 mod tune;
+mod turning;
 mod twin;
 mod web_ui;

@@ -10,6 +10,7 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiPath, RawBody, check_name, parse_json};
 use super::state::Shared;
 use crate::control::path::{MAX_POINTS, Path, Preset};
+use crate::control::reference::AutoReference;
 use crate::control::route::{HeadingSpec, Shape, heading_marks, with_heading};
 use crate::daemon::storage::{self, PathRecord, StorageMsg};
 use crate::geometry::Vec2;
@@ -108,6 +109,8 @@ pub struct PathPreview {
     /// The heading reference `[x_mm, y_mm, heading_deg]` every 25 mm
     /// (empty for `hold`).
     pub heading_marks: Vec<[f64; 3]>,
+    /// What a run with `reference: auto` (the default) would drive it with, and why.
+    pub auto_reference: AutoReference,
 }
 
 /// Spacing of the heading marks, mm.
@@ -208,6 +211,7 @@ fn preview_of(path: &Path) -> PathPreview {
         length_mm: path.length_mm(),
         curve: path.points().iter().map(|p| [p.x, p.y]).collect(),
         heading_marks: heading_marks(path, MARK_EVERY_MM),
+        auto_reference: AutoReference::for_shape(path.heading().steers(), path.is_curve()),
     }
 }
 

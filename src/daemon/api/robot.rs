@@ -119,11 +119,14 @@ pub async fn options() -> Json<Options> {
             },
         })
         .collect();
-    let references = [ReferenceKind::Ramp, ReferenceKind::Profile, ReferenceKind::Step]
+    let references = [ReferenceKind::Auto, ReferenceKind::Ramp, ReferenceKind::Profile, ReferenceKind::Step]
         .into_iter()
         .map(|k| Choice {
             name: k,
             label: match k {
+                ReferenceKind::Auto => {
+                    "auto (profile where the path turns the robot or is smooth, else ramp)"
+                }
                 ReferenceKind::Ramp => "ramp (moving target)",
                 ReferenceKind::Step => "step (end point)",
                 ReferenceKind::Profile => "profile (speed the robot allows)",

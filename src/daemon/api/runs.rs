@@ -132,6 +132,8 @@ pub async fn create(
         Arc::new(super::paths::rebuild(&record).map_err(|e| {
             ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
         })?);
+    // `auto` is resolved here so that the stored run says what it drove with.
+    let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
     let calibration = status.status.calibration.name.clone();
     let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
     let started =

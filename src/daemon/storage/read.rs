@@ -126,7 +126,9 @@ fn path_row(r: &rusqlite::Row<'_>, points: Option<Vec<[f64; 2]>>) -> rusqlite::R
         Some(_) => json_column(r, "shape")?,
         None => Default::default(),
     };
+    let steers = !matches!(shape.heading, crate::control::route::HeadingSpec::Hold);
     Ok(PathRecord {
+        auto_reference: crate::control::reference::AutoReference::for_shape(steers, shape.smooth),
         id: r.get("id")?,
         name: r.get("name")?,
         created_at_unix_s: r.get("created_at")?,

@@ -86,6 +86,8 @@ pub struct PathRecord {
     /// curve of a smooth path, the polyline otherwise.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub curve: Option<Vec<[f64; 2]>>,
+    /// What a run with `reference: auto` (the default) drives it with, and why.
+    pub auto_reference: crate::control::reference::AutoReference,
     /// The heading reference `[x_mm, y_mm, heading_deg]` every 25 mm (only
     /// when asked for one path; empty for `hold`).
     #[serde(skip_serializing_if = "Option::is_none")]
