@@ -1,4 +1,6 @@
-//! Benchmarks of the hot paths: `cargo bench --bench core`.
+//! Benchmarks of the hot paths: `cargo bench --profile bench-lto --bench core`
+//! (whole-program optimised, as the README's figures were taken; the plain
+//! `bench` profile is the test harnesses' -O1).
 //!
 //! - `control_tick`: one control tick as the daemon runs it — a localization
 //!   update, the controller and the linearizer (target ≤ 2 µs);
