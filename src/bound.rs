@@ -7,6 +7,21 @@
 //! constant; the next best thing is one table that both the check and the
 //! schema test read, so a bound changed on one side only fails the test.
 
+/// A number as a person reads it: `1e308`, not three hundred digits.
+#[derive(Debug, Clone, Copy)]
+pub struct Shown(pub f64);
+
+impl std::fmt::Display for Shown {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let v = self.0;
+        if v.is_finite() && v != 0.0 && !(1e-6..1e15).contains(&v.abs()) {
+            write!(f, "{v:e}")
+        } else {
+            write!(f, "{v}")
+        }
+    }
+}
+
 /// The range one setting may take.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Bound {
@@ -24,7 +39,7 @@ pub struct Bound {
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SettingError {
     /// Outside its bound (or not a finite number).
-    #[error("field `{field}` must be a number in {}{lo}, {hi}], got {got}", if *lo_inclusive { '[' } else { '(' })]
+    #[error("field `{field}` must be a number in {}{lo}, {hi}], got {}", if *lo_inclusive { '[' } else { '(' }, Shown(*got))]
     OutOfRange {
         /// Which field.
         field: &'static str,

@@ -267,6 +267,20 @@ pub struct RunStatus {
     pub tuning: Option<Tuning>,
 }
 
+impl RunPhase {
+    /// The stored state this phase is (`None` for `idle`).
+    pub fn state(self) -> Option<RunState> {
+        Some(match self {
+            RunPhase::Idle => return None,
+            RunPhase::Running => RunState::Running,
+            RunPhase::Completed => RunState::Completed,
+            RunPhase::Aborted => RunState::Aborted,
+            RunPhase::Failed => RunState::Failed,
+            RunPhase::Interrupted => RunState::Interrupted,
+        })
+    }
+}
+
 impl RunStatus {
     /// The run driving now, if one is.
     pub fn active(&self) -> Option<i64> {
@@ -436,8 +450,12 @@ pub struct LoopStatus {
     pub doctor: Option<crate::doctor::DoctorJob>,
     /// The last loop periods, ms (refreshed about once a second).
     pub periods_ms: Arc<Vec<f32>>,
-    /// The loop's jitter histogram.
+    /// The loop's jitter histogram, per bucket.
     pub jitter_buckets: Vec<u64>,
+    /// Periods recorded in it (its `+Inf` bucket).
+    pub jitter_count: u64,
+    /// The sum of their jitter, ms.
+    pub jitter_sum_ms: f64,
     /// Whether the loop is still running.
     pub alive: bool,
 }

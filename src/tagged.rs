@@ -14,7 +14,15 @@ pub fn split<'de, D: serde::Deserializer<'de>>(
     d: D,
     tag: &str,
 ) -> Result<(String, serde_json::Map<String, serde_json::Value>), D::Error> {
-    let mut map = <serde_json::Map<String, serde_json::Value> as serde::Deserialize>::deserialize(d)?;
+    let value = <serde_json::Value as serde::Deserialize>::deserialize(d)?;
+    let serde_json::Value::Object(mut map) = value else {
+        let got = match value {
+            serde_json::Value::Null => "null".to_string(),
+            serde_json::Value::Array(_) => "an array".to_string(),
+            other => other.to_string(),
+        };
+        return Err(D::Error::custom(format!("expected an object with a string `{tag}`, got {got}")));
+    };
     match map.remove(tag) {
         Some(serde_json::Value::String(k)) => Ok((k, map)),
         Some(other) => Err(D::Error::custom(format!("field `{tag}` must be a string, got {other}"))),

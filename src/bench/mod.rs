@@ -7,9 +7,11 @@
 //! - [`report`]: `results.json`, `tables.md`, SVG figures.
 //! - [`pool`]: the suites' worker pool.
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
+//! - [`estop`]: the e-stop's answer time, alone and under big previews.
 //! - [`tune`]: `mwr tune` judged on the unit it was tuned for.
 //! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
+pub mod estop;
 pub mod extended;
 pub mod findings;
 pub mod paper;

@@ -13,7 +13,7 @@ use crate::control::controller::{ControlInput, Controller, ControllerKind, Gains
 use crate::control::linearizer::Linearizer;
 use crate::control::localization::{Localizer, LocalizerConfig};
 use crate::control::path::{Path, Preset};
-use crate::control::reference::RefPoint;
+use crate::control::reference::{RefPoint, ReferenceKind};
 use crate::daemon::loop_stats::{PeriodSummary, summarize};
 use crate::daemon::ticker::{Ticker, try_realtime};
 use crate::geometry::Vec2;
@@ -99,19 +99,46 @@ pub fn lockstep_speed(sim_s: f64) -> (f64, f64) {
         twin.host_recv(&mut sink);
     }
     let alone = sim_s / t.elapsed().as_secs_f64();
+    let path = Preset::Circle { radius_mm: 2000.0 }.build().expect("valid preset");
+    (alone, run_speed(path, ReferenceKind::Auto, sim_s))
+}
+
+/// Lockstep speed, as a multiple of real time, of a `lag_plus` run on
+/// `path` with `reference` for `sim_s` of robot time (the twin, session and supervisor
+/// included); NaN when the run does not start. The ratio of two paths'
+/// speeds is what a path's size costs a tick.
+pub fn run_speed(path: Path, reference: ReferenceKind, sim_s: f64) -> f64 {
     let Ok(mut h) = Harness::with_defaults(TwinConfig::default(), Linearizer::paper()) else {
-        return (alone, f64::NAN);
+        return f64::NAN;
     };
-    let path = Arc::new(Preset::Circle { radius_mm: 2000.0 }.build().expect("valid preset"));
-    let cfg = crate::control::run::RunConfig { controller: ControllerKind::LagPlus, ..Default::default() };
-    if h.command(crate::supervisor::Command::StartRun(Box::new(RunStart { id: 1, path_id: 1, path, cfg })))
-        .is_err()
-    {
-        return (alone, f64::NAN);
+    let path = Arc::new(path);
+    let cfg = crate::control::run::RunConfig {
+        controller: ControllerKind::LagPlus,
+        reference,
+        ..Default::default()
+    };
+    let plan = Some(Arc::new(crate::control::run::RunPlan::new(&path, &cfg, h.supervisor().robot())));
+    let start = RunStart { id: 1, path_id: 1, path, cfg, plan };
+    if h.command(crate::supervisor::Command::StartRun(Box::new(start))).is_err() {
+        return f64::NAN;
     }
     let t = Instant::now();
     h.run_for_us((sim_s * 1e6) as u64);
-    (alone, sim_s / t.elapsed().as_secs_f64())
+    sim_s / t.elapsed().as_secs_f64()
+}
+
+/// A spiral of `n` vertices 0.5 mm apart, starting at the origin heading
+/// along +x: the largest path a user may store, for [`run_speed`].
+pub fn long_spiral(n: usize) -> Path {
+    let pts = (0..n)
+        .map(|i| {
+            let s = i as f64 * 0.5;
+            let r = 300.0 + s / 100.0;
+            let a = s / r;
+            Vec2::new(r * a.sin(), r * (1.0 - a.cos()))
+        })
+        .collect();
+    Path::new(pts).expect("a valid spiral")
 }
 
 /// Jitter of a bare `timerfd` thread at `period` for `duration`, and how
@@ -401,7 +428,8 @@ fn keep_running(addr: &str, deadline: Instant) -> u64 {
     let mut started = 0;
     while Instant::now() < deadline {
         let s = get_json(&http, addr, "/api/status").unwrap_or_default();
-        if s["run"].is_null() && s["link"]["state"] == "ready" {
+        // `run` is `{state: idle}` (or the last run's ending) when none drives.
+        if s["run"]["state"] != "running" && s["link"]["state"] == "ready" {
             let body = format!(r#"{{"path_id":{id},"controller":"lag_plus"}}"#);
             if post_json(&http, addr, "/api/runs", &body).is_ok() {
                 started += 1;

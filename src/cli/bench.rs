@@ -10,7 +10,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use mwr::bench::findings;
 use mwr::bench::paper::{PaperOptions, run_suite};
 use mwr::bench::report::{self, stat};
-use mwr::bench::{perf, resources};
+use mwr::bench::{estop, perf, resources};
 use mwr::control::controller::ControllerKind;
 use mwr::daemon::loop_stats::PeriodSummary;
 use mwr::experiment::suite::NEAR_90_270;
@@ -318,6 +318,29 @@ fn row(name: &str, s: &PeriodSummary, extra: &str) {
     println!("{name:<56} {:>8.3} {:>8.3} {:>8.3} {:>9.3}  {extra}", s.p50, s.p99, s.max, s.p99_jitter);
 }
 
+/// The daemon `mwr bench perf` loads: the one at `url`, or one it starts
+/// with the embedded twin (returned, with its data directory, to be
+/// stopped and removed).
+fn bench_daemon(
+    url: Option<&str>,
+) -> anyhow::Result<(Option<(std::process::Child, std::path::PathBuf)>, String)> {
+    if let Some(u) = url {
+        return Ok((None, u.trim_start_matches("http://").trim_end_matches('/').to_string()));
+    }
+    let data = std::env::temp_dir().join(format!("mwr-bench-{}", std::process::id()));
+    let mut c = Command::new(std::env::current_exe()?)
+        .args(["serve", "--bind", "127.0.0.1:0", "--foxglove", "127.0.0.1:0", "--data"])
+        .arg(&data)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::null())
+        .spawn()
+        .context("starting a daemon")?;
+    let mut line = String::new();
+    BufReader::new(c.stdout.take().context("daemon stdout")?).read_line(&mut line)?;
+    let addr = line.trim().trim_start_matches("mwr listening on http://").trim_end_matches('/').to_string();
+    Ok((Some((c, data)), addr))
+}
+
 fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
     super::bounds::flag(super::bounds::DURATION_S, a.duration_s)?;
     super::bounds::flag(super::bounds::BASELINE_S, a.baseline_s)?;
@@ -326,7 +349,19 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         println!("  {:<9} {:>8.0} ns", k.name(), perf::tick_cost_ns(k, 200_000));
     }
     let (alone, session) = perf::lockstep_speed(200.0);
-    println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with session + supervisor + run\n");
+    println!("lockstep twin: {alone:.0}× real time alone, {session:.0}× with session + supervisor + run");
+    // What a path's size costs a tick: the same run on a small path and on
+    // the largest one a user may store, both with the speed profile.
+    let profile = mwr::control::reference::ReferenceKind::Profile;
+    let small =
+        perf::run_speed(mwr::control::path::Preset::Circle { radius_mm: 2000.0 }.build()?, profile, 60.0);
+    let big = perf::run_speed(perf::long_spiral(100_000), profile, 60.0);
+    let tick_us = |x: f64| 15e3 / x;
+    println!(
+        "a run's tick (twin included), profile reference: {:.1} µs on a circle, {:.1} µs on a 100,000-vertex spiral\n",
+        tick_us(small),
+        tick_us(big)
+    );
 
     let period = mwr::supervisor::SupervisorConfig::default().period();
     println!("{:<56} {:>8} {:>8} {:>8} {:>9}", "loop period [ms]", "p50", "p99", "max", "p99 |Δ|");
@@ -338,24 +373,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         &format!("{base_over} overruns in ~{expected} ticks (the machine's floor)"),
     );
 
-    let mut child = None;
-    let addr = match &a.url {
-        Some(u) => u.trim_start_matches("http://").trim_end_matches('/').to_string(),
-        None => {
-            let data = std::env::temp_dir().join(format!("mwr-bench-{}", std::process::id()));
-            let mut c = Command::new(std::env::current_exe()?)
-                .args(["serve", "--bind", "127.0.0.1:0", "--foxglove", "127.0.0.1:0", "--data"])
-                .arg(&data)
-                .stdout(Stdio::piped())
-                .stderr(Stdio::null())
-                .spawn()
-                .context("starting a daemon")?;
-            let mut line = String::new();
-            BufReader::new(c.stdout.take().context("daemon stdout")?).read_line(&mut line)?;
-            child = Some((c, data));
-            line.trim().trim_start_matches("mwr listening on http://").trim_end_matches('/').to_string()
-        }
-    };
+    let (child, addr) = bench_daemon(a.url.as_deref())?;
     let rt = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let report = rt.block_on(async {
         // Wait for the robot.
@@ -370,6 +388,7 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         }
         perf::load(&addr, a.clients, a.foxglove_clients, a.rest, Duration::from_secs_f64(a.duration_s)).await
     });
+    let estop = report.as_ref().ok().map(|_| estop_figures(&addr));
     // What the daemon holds: only a daemon of this bench's own has a /proc
     // entry and a database here to look at.
     let held = match (&child, &report) {
@@ -402,12 +421,51 @@ fn perf_cmd(a: PerfArgs) -> anyhow::Result<()> {
         r.rest_failed,
         r.runs
     );
+    if let Some(e) = estop {
+        print_estop(e);
+    }
     match held {
         Some(Ok((rest, dl))) => println!("\nresources: {rest}\nresources: {dl}"),
         Some(Err(e)) => println!("\nresources: not measured: {e}"),
         None => println!("\nresources: measured only on a daemon the bench starts (no --url)"),
     }
     Ok(())
+}
+
+/// Clients sending big previews in [`estop_figures`], and their points.
+const PREVIEW_CLIENTS: usize = 3;
+const PREVIEW_POINTS: usize = 100_000;
+
+/// The e-stop's answer time on the daemon at `addr`, alone and while
+/// [`PREVIEW_CLIENTS`] clients send big previews (30 e-stops each).
+fn estop_figures(addr: &str) -> Result<[estop::EStopFigures; 2], String> {
+    let http = perf::agent();
+    let line = r#"{"name":"bench e-stop line","preset":{"kind":"line","alpha0_deg":0,"length_mm":300}}"#;
+    let p = perf::post_json(&http, addr, "/api/paths", line)?;
+    let id = p["id"].as_i64().ok_or("no path id")?;
+    Ok([estop::measure(addr, id, 30, 0, 0)?, estop::measure(addr, id, 30, PREVIEW_CLIENTS, PREVIEW_POINTS)?])
+}
+
+fn print_estop(e: Result<[estop::EStopFigures; 2], String>) {
+    let [alone, loaded] = match e {
+        Ok(f) => f,
+        Err(e) => return println!("\ne-stop: not measured: {e}"),
+    };
+    let ms = |(a, b, c): (f64, f64, f64)| format!("p50 {a:.2}, p99 {b:.2}, max {c:.2} ms");
+    println!(
+        "\ne-stop answer (the motors are stopped before it), a run driving, {} e-stops each:",
+        alone.samples
+    );
+    println!("  alone: {}; /api/health p99 {:.2} ms", ms(alone.estop_ms), alone.health_ms.1);
+    println!(
+        "  {PREVIEW_CLIENTS} clients sending {PREVIEW_POINTS}-point previews: {}; /api/health p50 {:.2}, p99 {:.2} ms; \
+         {} previews answered, {} refused busy (503)",
+        ms(loaded.estop_ms),
+        loaded.health_ms.0,
+        loaded.health_ms.1,
+        loaded.previews.0,
+        loaded.previews.1
+    );
 }
 
 /// The REST and download loads of [`resources`] on the bench's daemon,

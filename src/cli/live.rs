@@ -70,6 +70,7 @@ impl Live {
                 ..SupervisorConfig::default()
             },
             linearizer,
+            first_run_id: 1,
         };
         let (handle, thread) = robot_loop::spawn(cfg, db.clone(), driver, None)?;
         Ok(Live { handle, port, twin, db, thread: Some(thread), data })

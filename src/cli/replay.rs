@@ -46,7 +46,8 @@ pub struct ReplayArgs {
 /// Runs it.
 pub fn run(a: ReplayArgs) -> anyhow::Result<()> {
     super::bounds::flag(super::bounds::REPLAY_SPEED, a.speed)?;
-    let bytes = std::fs::read(&a.file).with_context(|| format!("reading {}", a.file.display()))?;
+    let bytes = mwr::dash::replay::read_file(&a.file)
+        .with_context(|| format!("{} is not a readable recording", a.file.display()))?;
     let rec = read(&bytes).with_context(|| format!("{} is not a readable recording", a.file.display()))?;
     if rec.truncated && !a.partial {
         anyhow::bail!(
@@ -167,8 +168,18 @@ async fn republish(
     let started = tokio::time::Instant::now();
     let wall0 = mwr::dash::live::now_ns();
     let mut statuses = rec.statuses.iter().peekable();
-    for (p, (_, tick)) in report.poses.iter().zip(rec.run_ticks()) {
-        let offset = Duration::from_secs_f64((p.at_ns - t0) as f64 * 1e-9 / speed);
+    // Times that run backwards (a damaged or hand-edited file) are held at
+    // the latest one, said once: the replay still ends.
+    let (mut latest, mut said) = (t0, false);
+    for (i, (p, (_, tick))) in report.poses.iter().zip(rec.run_ticks()).enumerate() {
+        if p.at_ns < latest && !said {
+            eprintln!(
+                "mwr: the recording's log times run backwards at tick {i}: replaying them at the latest time"
+            );
+            said = true;
+        }
+        latest = latest.max(p.at_ns);
+        let offset = Duration::from_secs_f64((latest - t0) as f64 * 1e-9 / speed);
         tokio::time::sleep_until(started + offset).await;
         let ns = wall0 + offset.as_nanos() as u64;
         // The recorded statuses up to this tick, then the tick with its replayed pose.

@@ -4,6 +4,7 @@
 use serde::{Deserialize, Serialize};
 
 use super::steering::{HeadingProfile, TANGENT_WINDOW_MM};
+use crate::bound::Shown;
 use crate::geometry::Vec2;
 
 /// Most points a path may have.
@@ -277,7 +278,8 @@ pub enum Preset {
     /// α: the start as seen from the end, so the line runs toward α0 + 180°
     /// (α0 = 0° drives in −x, 90° in −y, 270° in +y).
     Line {
-        /// The paper's α0, degrees.
+        /// The paper's α0, degrees, within ±360.
+        #[schema(minimum = -360.0, maximum = 360.0)]
         alpha0_deg: f64,
         /// Length, mm (default 300).
         #[serde(default = "default_line_length")]
@@ -365,7 +367,7 @@ impl Preset {
             if v.is_finite() && v > 0.0 && v <= max {
                 Ok(v)
             } else {
-                Err(PathError::BadPreset(format!("{name} must be a number in (0, {max}], got {v}")))
+                Err(PathError::BadPreset(format!("{name} must be a number in (0, {max}], got {}", Shown(v))))
             }
         };
         let curve = |f: &dyn Fn(f64) -> Vec2| {
@@ -374,8 +376,11 @@ impl Preset {
         let pts: Vec<Vec2> = match *self {
             Preset::Line { alpha0_deg, length_mm } => {
                 let l = check("length_mm", length_mm, 100_000.0)?;
-                if !alpha0_deg.is_finite() {
-                    return Err(PathError::BadPreset("alpha0_deg must be a finite number".into()));
+                if !(alpha0_deg.is_finite() && alpha0_deg.abs() <= 360.0) {
+                    return Err(PathError::BadPreset(format!(
+                        "alpha0_deg must be a number of degrees within ±360, got {}",
+                        Shown(alpha0_deg)
+                    )));
                 }
                 let dir = Vec2::from_angle((alpha0_deg + 180.0).to_radians());
                 vec![Vec2::ZERO, dir.scale(l)]

@@ -147,7 +147,7 @@ pub struct Reference {
     max_lead_mm: f64,
     s_mm: f64,
     v_mm_s: f64,
-    profile: Option<SpeedProfile>,
+    profile: Option<std::sync::Arc<SpeedProfile>>,
     start_heading_rad: Option<f64>,
     last_t_s: Option<f64>,
     /// The robot's last projection, mm, and its speed along the path, mm/s.
@@ -181,8 +181,8 @@ impl Reference {
     }
 
     /// The speed limit a `profile` reference follows.
-    pub fn with_profile(mut self, profile: SpeedProfile) -> Self {
-        self.profile = Some(profile);
+    pub fn with_profile(mut self, profile: impl Into<std::sync::Arc<SpeedProfile>>) -> Self {
+        self.profile = Some(profile.into());
         self
     }
 

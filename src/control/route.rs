@@ -117,7 +117,10 @@ fn check_deg(field: &str, v: f64) -> Result<f64, PathError> {
     if v.is_finite() && v.abs() <= MAX_DEG {
         Ok(v.to_radians())
     } else {
-        Err(bad(format!("`{field}` must be a number of degrees within ±{MAX_DEG}, got {v}")))
+        Err(bad(format!(
+            "`{field}` must be a number of degrees within ±{MAX_DEG}, got {}",
+            crate::bound::Shown(v)
+        )))
     }
 }
 

@@ -204,10 +204,52 @@ pub struct Run {
     outcome: Option<Outcome>,
 }
 
+/// What a run needs before its first tick that takes time to build — the
+/// speed profile over the whole path (tens of ms for 100,000 vertices) —
+/// built by whoever starts the run, off the control loop's thread.
+#[derive(Debug, Clone)]
+pub struct RunPlan {
+    /// The limits it was built for, and the profile.
+    profile: Option<(ProfileLimits, Arc<SpeedProfile>)>,
+}
+
+impl RunPlan {
+    /// The plan of running `path` as `cfg` says on the robot `robot` describes.
+    pub fn new(path: &Path, cfg: &RunConfig, robot: &RobotDescription) -> Self {
+        let profile = (cfg.reference.resolve(path) == ReferenceKind::Profile).then(|| {
+            let limits = profile_limits(cfg, robot);
+            (limits, Arc::new(SpeedProfile::new(path, limits, |s| path.heading_at(s, 0.0).1)))
+        });
+        Self { profile }
+    }
+}
+
+/// The limits a profiled run of `cfg` respects on `robot`.
+fn profile_limits(cfg: &RunConfig, robot: &RobotDescription) -> ProfileLimits {
+    ProfileLimits {
+        speed_mm_s: cfg.speed_mm_s,
+        accel_mm_s2: robot.motion.accel_mm_s2,
+        lateral_accel_mm_s2: robot.motion.lateral_accel_mm_s2,
+        v_max_mm_s: robot.v_max_mm_s,
+        lever_mm: robot.geometry().lever_mm(),
+    }
+}
+
 impl Run {
     /// A run of `path` by the robot `robot` describes, not yet started
-    /// (the first tick starts it).
+    /// (the first tick starts it); what takes time is built here.
     pub fn new(path: Arc<Path>, cfg: RunConfig, robot: &RobotDescription) -> Self {
+        Self::planned(path, cfg, robot, None)
+    }
+
+    /// As [`Run::new`], with what `plan` built already (used if it was built
+    /// for this robot's limits; built here otherwise).
+    pub fn planned(
+        path: Arc<Path>,
+        cfg: RunConfig,
+        robot: &RobotDescription,
+        plan: Option<&RunPlan>,
+    ) -> Self {
         let geometry = robot.geometry();
         let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
         let expected_s = match cfg.reference {
@@ -216,15 +258,12 @@ impl Run {
         };
         let mut reference = Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm);
         if cfg.reference == ReferenceKind::Profile {
-            let limits = ProfileLimits {
-                speed_mm_s: cfg.speed_mm_s,
-                accel_mm_s2: robot.motion.accel_mm_s2,
-                lateral_accel_mm_s2: robot.motion.lateral_accel_mm_s2,
-                v_max_mm_s: robot.v_max_mm_s,
-                lever_mm: geometry.lever_mm(),
-            };
-            let rate = |s: f64| path.heading_at(s, 0.0).1;
-            reference = reference.with_profile(SpeedProfile::new(&path, limits, rate));
+            let limits = profile_limits(&cfg, robot);
+            let built =
+                plan.and_then(|p| p.profile.as_ref()).filter(|(l, _)| *l == limits).map(|(_, p)| p.clone());
+            let profile = built
+                .unwrap_or_else(|| Arc::new(SpeedProfile::new(&path, limits, |s| path.heading_at(s, 0.0).1)));
+            reference = reference.with_profile(profile);
         }
         let ending = Ending::new(EndingConfig {
             tolerance_mm: cfg.tolerance_mm,

@@ -42,9 +42,7 @@ pub fn catmull_rom(waypoints: &[Vec2]) -> (Vec<Vec2>, Vec<usize>) {
             w[i as usize]
         }
     };
-    let chords: f64 = w.windows(2).map(|s| (s[1] - s[0]).norm()).sum();
-    let budget = MAX_SAMPLES.saturating_sub(2 * n).max(n);
-    let spacing = SAMPLE_MM.max(chords / budget as f64);
+    let spacing = spacing_within(&w.windows(2).map(|s| (s[1] - s[0]).norm()).collect::<Vec<_>>());
     let mut out = vec![w[0]];
     let mut at = vec![0usize];
     for seg in 0..n - 1 {
@@ -57,6 +55,25 @@ pub fn catmull_rom(waypoints: &[Vec2]) -> (Vec<Vec2>, Vec<usize>) {
         at.push(out.len() - 1);
     }
     (out, keep.into_iter().map(|k| at[k]).collect())
+}
+
+/// The finest spacing, from [`SAMPLE_MM`] up, at which the segments of
+/// these chord lengths make at most [`MAX_SAMPLES`] samples (each segment
+/// at least one): any waypoint count a path may have is sampled, more
+/// coarsely when it must be.
+fn spacing_within(chords: &[f64]) -> f64 {
+    let samples = |s: f64| 1 + chords.iter().map(|c| ((c / s).ceil() as usize).max(1)).sum::<usize>();
+    if samples(SAMPLE_MM) <= MAX_SAMPLES {
+        return SAMPLE_MM;
+    }
+    // At the longest chord every segment gets one sample: within the limit
+    // for as many waypoints as a path may have.
+    let (mut lo, mut hi) = (SAMPLE_MM, chords.iter().copied().fold(SAMPLE_MM, f64::max));
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if samples(mid) <= MAX_SAMPLES { hi = mid } else { lo = mid }
+    }
+    hi
 }
 
 /// The point at fraction `u` of the segment p1 → p2 (Barry–Goldman pyramid).
@@ -113,6 +130,16 @@ mod tests {
         let (pts, idx) = catmull_rom(&wp);
         assert!(pts.len() <= super::super::path::MAX_POINTS, "{}", pts.len());
         assert_eq!(idx.len(), 1000);
+        // As many waypoints as a path may have, unevenly spaced: sampled
+        // within the limit, every waypoint kept.
+        let many: Vec<Vec2> = (0..super::super::path::MAX_POINTS)
+            .map(|i| Vec2::new(i as f64 * if i % 3 == 0 { 5.0 } else { 0.5 }, (i % 7) as f64))
+            .collect();
+        let (pts, idx) = catmull_rom(&many);
+        assert!(pts.len() <= MAX_SAMPLES, "{} samples", pts.len());
+        assert_eq!(idx.len(), many.len());
+        let (pts, _) = catmull_rom(&many[..75_000]);
+        assert!(pts.len() <= MAX_SAMPLES, "{} samples", pts.len());
     }
 
     #[test]

@@ -21,6 +21,10 @@ pub struct PeriodStats {
     pub missed: u64,
     /// Histogram of |period − nominal| for Prometheus, by [`JITTER_BUCKETS_MS`].
     pub jitter_buckets: [u64; JITTER_BUCKETS_MS.len()],
+    /// Periods recorded in the histogram (its `+Inf` bucket and count).
+    pub jitter_count: u64,
+    /// Sum of their |period − nominal|, ms.
+    pub jitter_sum_ms: f64,
 }
 
 /// Upper bounds (ms) of the jitter histogram buckets.
@@ -35,6 +39,8 @@ impl Default for PeriodStats {
             overruns: 0,
             missed: 0,
             jitter_buckets: [0; JITTER_BUCKETS_MS.len()],
+            jitter_count: 0,
+            jitter_sum_ms: 0.0,
         }
     }
 }
@@ -50,6 +56,8 @@ impl PeriodStats {
         }
         self.next = (self.next + 1) % PERIOD_WINDOW;
         let jitter = (period_ms - nominal_ms).abs();
+        self.jitter_count += 1;
+        self.jitter_sum_ms += jitter;
         if let Some(i) = JITTER_BUCKETS_MS.iter().position(|b| jitter <= *b) {
             self.jitter_buckets[i] += 1;
         }
@@ -119,5 +127,11 @@ mod tests {
         assert_eq!((sum.p50, sum.max), (15.0, 16.0));
         assert_eq!(s.ticks, (PERIOD_WINDOW + 100) as u64);
         assert_eq!(s.jitter_buckets[0], (PERIOD_WINDOW + 100 - 41) as u64);
+        // The 41 periods 1 ms off are in the 1 ms bucket; a 9 ms one is
+        // beyond the last, yet counted (the +Inf bucket).
+        assert_eq!(s.jitter_buckets[6], 41);
+        s.record(24.0, 15.0);
+        assert_eq!(s.jitter_buckets.iter().sum::<u64>(), s.jitter_count - 1);
+        assert_eq!(s.jitter_sum_ms, 41.0 + 9.0);
     }
 }

@@ -175,6 +175,7 @@ pub async fn serve(
         baud: cfg.baud,
         supervisor: SupervisorConfig { record_samples: true, ..cfg.supervisor.clone() },
         linearizer,
+        first_run_id: db.read(storage::next_run_id).await.map_err(ServeError::Storage)?,
     };
     let (recorder, recorder_thread) = crate::dash::recorder::spawn(recordings_dir(&cfg.data_dir))
         .map_err(|e| ServeError::Io("recorder thread", e))?;
@@ -214,6 +215,8 @@ pub async fn serve(
         ws_clients: Default::default(),
         foxglove_clients,
         tunes: Default::default(),
+        heavy: Default::default(),
+        built_paths: Default::default(),
     });
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);

@@ -44,6 +44,9 @@ pub struct LoopConfig {
     pub supervisor: SupervisorConfig,
     /// Initial linearizer and its name.
     pub linearizer: (String, crate::control::linearizer::Linearizer),
+    /// The id the first run this loop starts gets (storage's next one):
+    /// a run gets its id, and its row, only once the supervisor took it.
+    pub first_run_id: i64,
 }
 
 /// The loop has stopped (the daemon is shutting down).
@@ -53,14 +56,34 @@ pub struct Gone;
 
 struct Request {
     cmd: Command,
-    reply: Option<oneshot::Sender<Result<(), Refused>>>,
+    reply: Reply,
+}
+
+/// How a command is answered.
+enum Reply {
+    /// Not at all.
+    None,
+    /// Done or refused.
+    Done(oneshot::Sender<Result<(), Refused>>),
+    /// A run started — with the id it got and its row's creation — or refused.
+    Started(oneshot::Sender<Result<Started, Refused>>),
+}
+
+/// A run the loop started.
+#[derive(Debug)]
+pub struct Started {
+    /// Its id.
+    pub id: i64,
+    /// Its row in storage, created before any of its telemetry: the id, or
+    /// why it could not be stored (the run is then to be stopped).
+    pub stored: oneshot::Receiver<Result<i64, crate::daemon::storage::StorageError>>,
 }
 
 /// Handle to the running loop.
 #[derive(Clone)]
 pub struct LoopHandle {
     cmd: mpsc::Sender<Request>,
-    estop: mpsc::Sender<oneshot::Sender<()>>,
+    estop: mpsc::Sender<oneshot::Sender<f64>>,
     /// Telemetry stream (one message per tick); a reader that falls more
     /// than [`TELEMETRY_BACKLOG`] behind skips ahead.
     pub telemetry: broadcast::Sender<Arc<Published>>,
@@ -71,18 +94,31 @@ impl LoopHandle {
     /// Sends a command and waits until the loop has handled it.
     pub async fn command(&self, cmd: Command) -> Result<Result<(), Refused>, Gone> {
         let (reply, rx) = oneshot::channel();
-        self.cmd.send(Request { cmd, reply: Some(reply) }).await.map_err(|_| Gone)?;
+        self.cmd.send(Request { cmd, reply: Reply::Done(reply) }).await.map_err(|_| Gone)?;
+        rx.await.map_err(|_| Gone)
+    }
+
+    /// Starts a run: the loop gives it the next run id (`start.id` is
+    /// ignored) and creates its row, only if the supervisor takes it — a
+    /// refused run uses no id and never shows as a run.
+    pub async fn start_run(
+        &self,
+        start: crate::supervisor::RunStart,
+    ) -> Result<Result<Started, Refused>, Gone> {
+        let (reply, rx) = oneshot::channel();
+        let cmd = Command::StartRun(Box::new(start));
+        self.cmd.send(Request { cmd, reply: Reply::Started(reply) }).await.map_err(|_| Gone)?;
         rx.await.map_err(|_| Gone)
     }
 
     /// Sends a command without waiting for it to be handled.
     pub async fn tell(&self, cmd: Command) -> Result<(), Gone> {
-        self.cmd.send(Request { cmd, reply: None }).await.map_err(|_| Gone)
+        self.cmd.send(Request { cmd, reply: Reply::None }).await.map_err(|_| Gone)
     }
 
     /// E-stop, on the loop's priority channel; returns once the loop has
-    /// sent `Stop`.
-    pub async fn estop(&self) -> Result<(), Gone> {
+    /// sent `Stop`, with the loop's clock then (the ticks' `t_s`).
+    pub async fn estop(&self) -> Result<f64, Gone> {
         let (reply, rx) = oneshot::channel();
         self.estop.send(reply).await.map_err(|_| Gone)?;
         rx.await.map_err(|_| Gone)
@@ -111,6 +147,7 @@ pub fn spawn(
     let (estop_tx, estop_rx) = mpsc::channel(16);
     let (telemetry, _) = broadcast::channel(TELEMETRY_BACKLOG);
     let sup = Supervisor::new(cfg.supervisor.clone(), cfg.linearizer.clone());
+    let first_run_id = cfg.first_run_id;
     let port = Port::new(&cfg.serial_path, cfg.baud);
     let stats = PeriodStats::default();
     let first = loop_status(&sup, &port, &stats, &cfg, false, &Window::default());
@@ -143,6 +180,7 @@ pub fn spawn(
                 status_recorded: Instant::now(),
                 epoch_unix_ns: now_ns(),
                 write_fault: None,
+                next_run_id: first_run_id,
             };
             l.run(cmd_rx, estop_rx).await;
         });
@@ -171,6 +209,8 @@ struct RobotLoop {
     epoch_unix_ns: u64,
     /// What the supervisor was last told about the writes to disk.
     write_fault: Option<String>,
+    /// The id the next run gets.
+    next_run_id: i64,
 }
 
 /// Ticks the telemetry stream holds for a reader that falls behind (about
@@ -189,7 +229,7 @@ impl RobotLoop {
     async fn run(
         &mut self,
         mut cmd_rx: mpsc::Receiver<Request>,
-        mut estop_rx: mpsc::Receiver<oneshot::Sender<()>>,
+        mut estop_rx: mpsc::Receiver<oneshot::Sender<f64>>,
     ) {
         let mut ticker = match Ticker::new(self.cfg.supervisor.period()) {
             Ok(t) => t,
@@ -211,7 +251,7 @@ impl RobotLoop {
                 Some(reply) = estop_rx.recv() => {
                     let a = self.event(Event::Command(Command::EStop));
                     self.apply(a);
-                    let _ = reply.send(());
+                    let _ = reply.send(self.now_s());
                 }
                 t = ticker.tick() => self.tick(t.unwrap_or(1)),
                 r = self.port.read(&mut buf) => match r {
@@ -225,17 +265,23 @@ impl RobotLoop {
                 req = cmd_rx.recv() => match req {
                     Some(Request { cmd: Command::Shutdown, reply }) => {
                         self.shutdown(&mut buf).await;
-                        if let Some(r) = reply {
+                        if let Reply::Done(r) = reply {
                             let _ = r.send(Ok(()));
                         }
                         break;
+                    }
+                    Some(Request { cmd: Command::StartRun(start), reply: Reply::Started(r) }) => {
+                        let _ = r.send(self.start_run(start));
                     }
                     Some(Request { cmd, reply }) => {
                         let mut a = self.event(Event::Command(cmd));
                         let answer = a.answer.take().unwrap_or(Ok(()));
                         self.apply(a);
-                        if let Some(r) = reply {
-                            let _ = r.send(answer);
+                        match reply {
+                            Reply::Done(r) => { let _ = r.send(answer); }
+                            // Only StartRun is answered with a start (matched above).
+                            Reply::Started(r) => drop(r),
+                            Reply::None => {}
                         }
                     }
                     None => break,
@@ -246,6 +292,25 @@ impl RobotLoop {
         let mut last = (**self.status_tx.borrow()).clone();
         last.alive = false;
         self.status_tx.send_replace(Arc::new(last));
+    }
+
+    /// A run with the next id: its row is created (first, so that its
+    /// telemetry has a run to belong to) only if the supervisor takes it.
+    fn start_run(&mut self, mut start: Box<crate::supervisor::RunStart>) -> Result<Started, Refused> {
+        let id = self.next_run_id;
+        start.id = id;
+        let (path_id, config) = (start.path_id, start.cfg);
+        let calibration = self.sup.linearizer().0.clone();
+        let mut a = self.event(Event::Command(Command::StartRun(start)));
+        let answer = a.answer.take().unwrap_or(Ok(()));
+        let started = answer.map(|()| {
+            let (reply, stored) = oneshot::channel();
+            self.db.send(StorageMsg::CreateRun { id, path_id, config, calibration, reply });
+            self.next_run_id += 1;
+            Started { id, stored }
+        });
+        self.apply(a);
+        started
     }
 
     fn now_s(&self) -> f64 {
@@ -422,11 +487,11 @@ impl RobotLoop {
                     let lin = usable.map_err(|e| format!("stored as calibration {id}, but {e}"))?;
                     if activate {
                         let cmd = Command::SetLinearizer(name.clone(), Box::new(lin));
-                        let _ = tx.blocking_send(Request { cmd, reply: None });
+                        let _ = tx.blocking_send(Request { cmd, reply: Reply::None });
                     }
                     Ok(CalibrationSaved { id, name, active: activate })
                 });
-            let _ = tx.blocking_send(Request { cmd: Command::CalibrationResult(result), reply: None });
+            let _ = tx.blocking_send(Request { cmd: Command::CalibrationResult(result), reply: Reply::None });
         });
     }
 
@@ -503,6 +568,8 @@ fn loop_status(
         doctor: sup.doctor_job().cloned(),
         periods_ms: window.periods_ms.clone(),
         jitter_buckets: stats.jitter_buckets.to_vec(),
+        jitter_count: stats.jitter_count,
+        jitter_sum_ms: stats.jitter_sum_ms,
         alive: true,
     }
 }

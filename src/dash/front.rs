@@ -13,7 +13,11 @@
 //! log, say which apps and versions work. It also bounds what a connection
 //! may cost before it is a WebSocket: a request head of at most
 //! [`MAX_HEAD`] bytes, read within [`HANDSHAKE_TIMEOUT`], and at most
-//! [`MAX_CONNECTIONS`] connections at once.
+//! [`MAX_CONNECTIONS`] connections at once — and after ([`super::frames`]):
+//! a client's message judged by its frame header, a client that does not
+//! read closed. While every place is taken, a connection that has not
+//! shown it reads for [`super::frames::STALE_AFTER`] (a head not yet sent,
+//! a ping not answered) is closed to make room for a new one.
 //!
 //! And it applies the API's guards, which the SDK's server has none of
 //! ([`crate::access`]): the `Host` must name this port (421 otherwise: DNS
@@ -30,10 +34,11 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::Duration;
 
-use tokio::io::{AsyncRead, AsyncReadExt, AsyncWrite, AsyncWriteExt};
+use tokio::io::{AsyncRead, AsyncReadExt, AsyncWriteExt};
 use tokio::net::{TcpListener, TcpStream};
 use tokio::task::JoinSet;
 
+use super::frames::{Liveness, STALE_AFTER};
 use super::log_budget::{LogBudget, WINDOW_S, take_sdk_suppressed};
 use crate::access::{Access, Allowed, bearer, query_token, token_ok};
 
@@ -235,6 +240,7 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, policy: DoorPoli
         budget: std::sync::Mutex::new((std::time::Instant::now(), LogBudget::default())),
     });
     let open = Arc::new(AtomicUsize::new(0));
+    let mut places: Vec<std::sync::Weak<Liveness>> = Vec::new();
     let mut connections = JoinSet::new();
     let mut summary = tokio::time::interval(Duration::from_secs_f64(WINDOW_S));
     loop {
@@ -254,7 +260,12 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, policy: DoorPoli
             }
         };
         while connections.try_join_next().is_some() {}
-        if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
+        places.retain(|w| w.strong_count() > 0);
+        if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS && make_room(&places) {
+            if door.may_log() {
+                tracing::info!(%peer, "foxglove: every place was taken: closed one that does not read to make room");
+            }
+        } else if open.load(Ordering::Relaxed) >= MAX_CONNECTIONS {
             if door.may_log() {
                 tracing::warn!(%peer, limit = MAX_CONNECTIONS, "foxglove: refused a connection: the limit is reached");
             }
@@ -267,14 +278,37 @@ pub async fn serve(listener: TcpListener, upstream: SocketAddr, policy: DoorPoli
         open.fetch_add(1, Ordering::Relaxed);
         let open = open.clone();
         let door = door.clone();
+        let live = Arc::new(Liveness::default());
+        // Until its head is in, a connection has not shown it reads.
+        live.pinged();
+        places.push(Arc::downgrade(&live));
         connections.spawn(async move {
-            if let Err(e) = connection(client, peer, upstream, &door).await
-                && door.may_log()
-            {
-                tracing::info!(%peer, error = %e, "foxglove: a connection ended before it was a WebSocket");
+            match connection(client, peer, upstream, &door, live).await {
+                Err(e) if door.may_log() => {
+                    tracing::info!(%peer, error = %e, "foxglove: a connection ended before it was a WebSocket");
+                }
+                Ok(Some(why)) if door.may_log() => tracing::info!(%peer, "foxglove: closed a client: {why}"),
+                _ => {}
             }
             open.fetch_sub(1, Ordering::Relaxed);
         });
+    }
+}
+
+/// Closes the connection that has gone longest without showing it reads,
+/// if that is at least [`STALE_AFTER`]; whether one was.
+fn make_room(places: &[std::sync::Weak<Liveness>]) -> bool {
+    let stalest = places
+        .iter()
+        .filter_map(std::sync::Weak::upgrade)
+        .filter(|l| !l.closing())
+        .max_by_key(|l| l.unanswered());
+    match stalest {
+        Some(l) if l.unanswered() >= STALE_AFTER => {
+            l.close();
+            true
+        }
+        _ => false,
     }
 }
 
@@ -308,22 +342,26 @@ impl Door {
     }
 }
 
-/// One connection: its head read and judged, then bytes both ways.
+/// One connection: its head read and judged, then frames both ways; why
+/// the door closed it, if it did.
 async fn connection(
     mut client: TcpStream,
     peer: SocketAddr,
     upstream: SocketAddr,
     door: &Door,
-) -> Result<(), DoorError> {
-    let (head, rest) = tokio::time::timeout(HANDSHAKE_TIMEOUT, read_head(&mut client))
-        .await
-        .map_err(|_| DoorError::Timeout(HANDSHAKE_TIMEOUT))??;
+    live: Arc<Liveness>,
+) -> Result<Option<super::frames::Closed>, DoorError> {
+    let head = tokio::time::timeout(HANDSHAKE_TIMEOUT, read_head(&mut client));
+    let (head, rest) = tokio::select! {
+        h = head => h.map_err(|_| DoorError::Timeout(HANDSHAKE_TIMEOUT))??,
+        _ = live.closed() => return Ok(Some(super::frames::Closed::MadeRoom)),
+    };
     if let Some((status, why)) = refused_by(&head, &door.access, door.token.as_deref()) {
         if door.may_log() {
             tracing::warn!(%peer, status, "foxglove: refused a connection: {why}");
         }
         client.write_all(refusal(status, &format!("mwr: {why}\n")).as_bytes()).await?;
-        return Ok(());
+        return Ok(None);
     }
     let offer = classify(&offered(&head));
     let rename = offer == Offer::Old;
@@ -352,31 +390,23 @@ async fn connection(
                 SDK_SUBPROTOCOLS[1]
             );
             client.write_all(refusal("400 Bad Request", &body).as_bytes()).await?;
-            return Ok(());
+            return Ok(None);
         }
     };
     let mut server = TcpStream::connect(upstream).await?;
     server.write_all(head.as_bytes()).await?;
     server.write_all(&rest).await?;
-    if rename {
-        // The server's answer names the protocol it chose; the client must
-        // hear the name it offered.
-        let (answer, rest) = read_head(&mut server).await?;
-        let answer = rename_offer(&answer, OLD_SUBPROTOCOL);
-        client.write_all(answer.as_bytes()).await?;
-        client.write_all(&rest).await?;
+    // The server's answer; renamed when the client offered the old name (it
+    // must hear the name it offered). Bytes after it are the first frames,
+    // passed on by the pipe, which counts frames from them.
+    let (answer, after) = read_head(&mut server).await?;
+    let answer = if rename { rename_offer(&answer, OLD_SUBPROTOCOL) } else { answer };
+    client.write_all(answer.as_bytes()).await?;
+    live.ponged();
+    match super::frames::pipe(client, server, after, live).await {
+        super::frames::Closed::Ended => Ok(None),
+        why => Ok(Some(why)),
     }
-    pipe(client, server).await;
-    Ok(())
-}
-
-/// Copies both ways until either side closes.
-async fn pipe<A, B>(mut a: A, mut b: B)
-where
-    A: AsyncRead + AsyncWrite + Unpin,
-    B: AsyncRead + AsyncWrite + Unpin,
-{
-    let _ = tokio::io::copy_bidirectional(&mut a, &mut b).await;
 }
 
 #[cfg(test)]

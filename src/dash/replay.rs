@@ -34,6 +34,9 @@ pub enum ReplayError {
     /// Not an MCAP file, or damaged before its first message.
     #[error("not a readable MCAP file: {0}")]
     Mcap(#[from] mcap::McapError),
+    /// The file could not be read (or is a device, a pipe, a directory).
+    #[error("{0}")]
+    File(String),
     /// Declares lengths its bytes do not hold, or made the MCAP reader fail.
     #[error("damaged: {0}")]
     Damaged(#[from] super::mcap_check::Damaged),
@@ -88,6 +91,34 @@ pub struct Recording {
     pub truncated: bool,
     /// Bytes of the file that hold whole records (all of it unless cut).
     pub readable_bytes: usize,
+}
+
+/// The bytes of the recording at `path`, read only if it is a regular file
+/// that starts with the MCAP magic: `/dev/zero` or a 100 MB file of zeros
+/// is refused after 8 bytes, not after the whole of it (or the address
+/// space) is read; what is read is bounded by the file's declared size.
+pub fn read_file(path: &std::path::Path) -> Result<Vec<u8>, ReplayError> {
+    use std::io::Read;
+    let shown = path.display();
+    let io = |e: std::io::Error| ReplayError::File(format!("reading {shown}: {e}"));
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(ReplayError::File(format!(
+            "{shown} is not a regular file (a device, a pipe or a directory): give a recording's .mcap file"
+        )));
+    }
+    let mut f = std::fs::File::open(path).map_err(io)?;
+    let mut head = [0u8; 8];
+    let n = (&mut f).take(8).read(&mut head).map_err(io)?;
+    if n < head.len() || head != *super::mcap_check::MAGIC {
+        return Err(
+            super::mcap_check::Damaged { offset: 0, what: "no MCAP magic: not an MCAP file".into() }.into()
+        );
+    }
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
+    bytes.extend_from_slice(&head);
+    f.take(meta.len().saturating_sub(8)).read_to_end(&mut bytes).map_err(io)?;
+    Ok(bytes)
 }
 
 /// Reads a recording from its bytes, through [`super::mcap_check`]: a

@@ -142,7 +142,7 @@ pub fn run_trial_with(
     let mut vs_reference = 0.0f64;
     let mut start_rad: Option<f64> = None;
     let path = trial.path.clone();
-    let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run };
+    let start = RunStart { id: 1, path_id: 1, path: trial.path.clone(), cfg: trial.run, plan: None };
     let end = h.run(start, TRIAL_LIMIT_S, |rec| {
         let r = &rec.tick;
         let t_s = r.run_t_s.unwrap_or_default();

@@ -12,7 +12,7 @@ use crate::control::bounds::SettingError;
 use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
-use crate::control::run::{RunConfig, RunState};
+use crate::control::run::{RunConfig, RunPlan, RunState};
 use crate::doctor::DoctorConfig;
 use crate::geometry::Pose;
 use crate::robot::RobotDescription;
@@ -35,10 +35,10 @@ pub enum Event<'a> {
     Storage(Option<String>),
 }
 
-/// A run to start (already stored under `id`).
+/// A run to start.
 #[derive(Debug, Clone)]
 pub struct RunStart {
-    /// Run id.
+    /// Run id (the daemon's loop gives each run it starts the next one).
     pub id: i64,
     /// Path id.
     pub path_id: i64,
@@ -46,6 +46,9 @@ pub struct RunStart {
     pub path: Arc<Path>,
     /// How to drive it.
     pub cfg: RunConfig,
+    /// What takes time to build, built already by the caller (off the
+    /// control loop's thread); `None`: built when the run starts.
+    pub plan: Option<Arc<RunPlan>>,
 }
 
 /// Requests from users.
@@ -53,6 +56,9 @@ pub struct RunStart {
 pub enum Command {
     /// Start a run.
     StartRun(Box<RunStart>),
+    /// Whether a run could start now, asked before its plan is built (so a
+    /// refusal is answered at once); nothing changes.
+    MayStartRun,
     /// Stop the run with this id.
     StopRun(i64),
     /// Motors off now, job ended, new jobs refused until cleared.

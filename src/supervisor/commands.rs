@@ -12,6 +12,7 @@ impl Supervisor {
     pub(super) fn command(&mut self, c: Command, out: &mut Actions) -> Result<(), Refused> {
         match c {
             Command::StartRun(r) => self.start_run(&r, out),
+            Command::MayStartRun => self.can_start(),
             Command::StopRun(id) => self.stop_run(id, out),
             Command::EStop => {
                 self.estop = true;

@@ -52,7 +52,7 @@ impl Supervisor {
         self.job = Some(Job::Run {
             id: r.id,
             path_id: r.path_id,
-            run: Box::new(Run::new(r.path.clone(), r.cfg, &self.cfg.robot)),
+            run: Box::new(Run::planned(r.path.clone(), r.cfg, &self.cfg.robot, r.plan.as_deref())),
             first_seq: self.session.next_seq(),
             lost_at_start: self.session.stats().samples_lost,
             degraded: false,

@@ -57,7 +57,7 @@ impl Supervisor {
         let loc = sup.localizer_config();
         *sup.session.localizer_mut() = Localizer::restored(loc, &start.state);
         let (path_id, path, cfg) = run;
-        sup.begin_run(&RunStart { id: start.run_id, path_id, path, cfg });
+        sup.begin_run(&RunStart { id: start.run_id, path_id, path, cfg, plan: None });
         sup
     }
 }

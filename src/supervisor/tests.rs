@@ -139,7 +139,8 @@ impl Rig {
     fn running(&mut self) {
         let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
         let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
-        let (r, _) = self.command(Command::StartRun(Box::new(RunStart { id: 7, path_id: 1, path, cfg })));
+        let (r, _) =
+            self.command(Command::StartRun(Box::new(RunStart { id: 7, path_id: 1, path, cfg, plan: None })));
         assert_eq!(r, Ok(()));
         let a = self.period();
         assert!(
@@ -330,6 +331,7 @@ fn the_watchdog_flag_counts_only_after_the_jobs_first_command() {
         path_id: 1,
         path,
         cfg: RunConfig::default(),
+        plan: None,
     })));
     assert_eq!(res, Ok(()));
     assert!(!r.sample().stops(), "a flag from before the run is not this run's trip");
@@ -395,6 +397,7 @@ fn the_estop_stops_latches_and_repeats_stop_until_cleared() {
             path_id: 1,
             path: path.clone(),
             cfg: RunConfig::default(),
+            plan: None,
         }))
     };
     assert_eq!(r.command(start()).0, Err(Refused::EStop));
@@ -416,6 +419,19 @@ fn a_stop_request_ends_only_the_named_run() {
 }
 
 #[test]
+fn asking_whether_a_run_may_start_changes_nothing() {
+    let mut r = Rig::ready();
+    let (res, a) = r.command(Command::MayStartRun);
+    assert_eq!((res, a.send.len(), a.store.len(), r.sup.busy()), (Ok(()), 0, 0, false));
+    r.running();
+    let (res, a) = r.command(Command::MayStartRun);
+    assert_eq!((res, a.send.len(), a.store.len()), (Err(Refused::Busy("run")), 0, 0));
+    assert!(r.sup.busy(), "the run goes on");
+    assert_eq!(r.command(Command::EStop).0, Ok(()));
+    assert_eq!(r.command(Command::MayStartRun).0, Err(Refused::EStop));
+}
+
+#[test]
 fn a_second_job_is_refused_while_one_runs() {
     let mut r = Rig::ready();
     r.running();
@@ -429,7 +445,8 @@ fn a_finished_run_stops_the_motors_and_is_recorded_completed() {
     // A target where the robot already is: it settles and completes.
     let path = Arc::new(Path::new(vec![Vec2::ZERO]).unwrap());
     let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
-    let (res, _) = r.command(Command::StartRun(Box::new(RunStart { id: 3, path_id: 1, path, cfg })));
+    let (res, _) =
+        r.command(Command::StartRun(Box::new(RunStart { id: 3, path_id: 1, path, cfg, plan: None })));
     assert_eq!(res, Ok(()));
     let mut end = None;
     for _ in 0..100 {
@@ -503,7 +520,7 @@ fn run_commands_change_by_at_most_the_slew_limit_per_tick() {
     // A target 100 mm behind: the controller asks for full speed backward at once.
     let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, -100.0)]).unwrap());
     let cfg = RunConfig { reference: ReferenceKind::Step, ..RunConfig::default() };
-    r.command(Command::StartRun(Box::new(RunStart { id: 1, path_id: 1, path, cfg }))).0.unwrap();
+    r.command(Command::StartRun(Box::new(RunStart { id: 1, path_id: 1, path, cfg, plan: None }))).0.unwrap();
     let mut last = [0i16; 4];
     for _ in 0..10 {
         for m in r.period().send {
@@ -566,6 +583,7 @@ fn a_recorded_run_hands_over_its_start_every_sample_and_the_sample_behind_each_t
         path_id: 1,
         path,
         cfg: RunConfig::default(),
+        plan: None,
     })));
     assert_eq!(res, Ok(()));
     let Some(Record::RunStarted(start)) = a.store.first() else { panic!("no RunStarted: {:?}", a.store) };
@@ -668,7 +686,8 @@ fn every_ending_short_of_the_end_names_where_it_stopped() {
     ] {
         let mut r = Rig::ready();
         let path = Arc::new(Path::new(vec![Vec2::ZERO, Vec2::new(0.0, 100.0)]).unwrap());
-        let (ok, _) = r.command(Command::StartRun(Box::new(RunStart { id: 8, path_id: 1, path, cfg })));
+        let (ok, _) =
+            r.command(Command::StartRun(Box::new(RunStart { id: 8, path_id: 1, path, cfg, plan: None })));
         assert_eq!(ok, Ok(()));
         // The robot never moves (its mice count nothing).
         let ended =

@@ -388,7 +388,7 @@ fn validation_names_the_problem() {
 fn harness_refusal(cfg: RunConfig) -> String {
     let mut h = Harness::with_defaults(TwinConfig::default(), Linearizer::paper()).unwrap();
     let path = Arc::new(Path::new(vec![Vec2::new(0.0, 0.0), Vec2::new(0.0, 100.0)]).unwrap());
-    let refused = h.run(RunStart { id: 1, path_id: 1, path, cfg }, 1.0, |_| {}).unwrap_err();
+    let refused = h.run(RunStart { id: 1, path_id: 1, path, cfg, plan: None }, 1.0, |_| {}).unwrap_err();
     assert!(matches!(refused, HarnessError::Refused(_)), "{refused:?}");
     refused.to_string()
 }

@@ -73,9 +73,24 @@ fn a_full_disk_fails_the_run_and_clears_when_space_is_back() {
     std::thread::sleep(Duration::from_millis(500));
     let b = at(&d);
     assert!((a.0 - b.0).hypot(a.1 - b.1) < 0.5, "still moving: {a:?} → {b:?}");
-    // No new job while the disk is full.
+    // One truth while the disk is full: the run is failed everywhere.
+    let (_, r) = d.get(&format!("/api/runs/{id}"));
+    assert_eq!(r["state"], "failed", "the run says {r}");
+    assert_eq!(r["reason"].as_str(), Some(reason), "{r}");
+    let (_, list) = d.get("/api/runs");
+    assert_eq!(list["runs"][0]["state"], "failed", "{list}");
+    // No new job, path or setting while the disk is full: 409, naming the fault.
     let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
-    assert!(code == 409 || code == 500 || code == 503, "a run started on a full disk: {code} {v}");
+    assert_eq!(code, 409, "a run on a full disk: {v}");
+    assert!(v["error"].as_str().unwrap_or("").starts_with("storage: "), "{v}");
+    let (code, v) = d.send("POST", "/api/paths", r#"{"name":"p","points":[[0,0],[10,0]]}"#);
+    assert_eq!(code, 409, "a path on a full disk: {v}");
+    assert!(v["error"].as_str().unwrap_or("").contains("storage"), "{v}");
+    let (_, before_cfg) = d.get("/api/config");
+    let (code, v) = d.send("PUT", "/api/config", r#"{"pos_kp": 3}"#);
+    assert_eq!(code, 409, "a setting that cannot be saved is refused: {v}");
+    let (_, after_cfg) = d.get("/api/config");
+    assert_eq!(after_cfg, before_cfg, "nothing changed that was not saved");
     let lines: Vec<String> = d.logged()[before..]
         .lines()
         .filter(|l| l.contains("disk") || l.contains("storage") || l.contains("write"))

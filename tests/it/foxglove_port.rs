@@ -94,17 +94,28 @@ fn half_open_connections_are_closed_and_a_real_client_still_connects() {
         c.write_all(b"GET / HTTP/1.1\r\n").unwrap();
         c.set_read_timeout(Some(Duration::from_secs(8))).unwrap();
     }
-    // Every one is closed (refused at the cap, or timed out): read sees EOF.
+    // While they are held, a real client gets a place: one that has not
+    // finished its head for a second is closed to make room.
+    std::thread::sleep(Duration::from_millis(1200));
+    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
+    let during = Instant::now();
+    let info = rt.block_on(real_client(&addr, "")).expect("a real client among the half-open ones");
+    assert!(info.contains("serverInfo"), "{info}");
+    let waited = during.elapsed();
+    // Every one is closed (refused at the cap, made room for, or timed
+    // out): read sees EOF.
     let mut buf = [0u8; 256];
     for c in &mut held {
         while c.read(&mut buf).is_ok_and(|n| n > 0) {}
     }
     let closed_after = t.elapsed();
     assert!(closed_after < Duration::from_secs(6), "closed after {closed_after:?}");
-    let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
     let info = rt.block_on(real_client(&addr, "")).expect("a real client after the flood");
     assert!(info.contains("serverInfo"), "{info}");
-    eprintln!("300 half-open connections all closed after {closed_after:.2?}; a real client then connected");
+    eprintln!(
+        "300 half-open connections: a real client among them connected in {waited:.2?}; all closed after \
+         {closed_after:.2?}; a real client then connected"
+    );
 }
 
 #[test]

@@ -3,9 +3,11 @@
 //! file of its own).
 //!
 //! - [`daemon`]: `mwr serve` over real HTTP and WebSocket.
-//! - [`hostile`]: the daemon against a hostile tester; [`foxglove_port`]: the Foxglove port's guards.
+//! - [`hostile`]: the daemon against a hostile tester; [`foxglove_port`]: the Foxglove port's guards;
+//!   [`limits`]: the README's limits and the last small cases.
 //! - [`recording`]: runs recorded as MCAP and replayed; [`damaged`]: damaged recordings; [`disk_full`]: a full disk.
-//! - [`resources`]: descriptors and memory under REST and download load.
+//! - [`resources`]: descriptors and memory under REST and download load;
+//!   [`heavy`]: big requests that must not wait in front of the e-stop or the loop.
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin;
 //!   [`turning`]: paths that turn the robot, with the defaults.
@@ -25,8 +27,10 @@ mod disk_full;
 mod endings;
 mod extended;
 mod foxglove_port;
+mod heavy;
 mod hostile;
 mod layers;
+mod limits;
 mod recording;
 mod resources;
 mod sim_pty;

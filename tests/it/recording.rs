@@ -237,3 +237,75 @@ fn the_replay_stops_where_the_supervisor_stopped_the_run() {
         assert!(report.ticks > 20, "{name}: {} ticks", report.ticks);
     }
 }
+
+/// A recording whose log times run backwards (hand-edited, or from a host
+/// whose clock jumped): `mwr replay --to-foxglove` at 1000× still ends,
+/// and says once that the times run backwards.
+#[test]
+fn a_replay_to_foxglove_ends_when_the_log_times_run_backwards() {
+    let d = Daemon::start(&temp_dir("replay-backwards"), &["--stale-ms", "250"]);
+    let (bytes, _, _) =
+        recorded(&d, r#"{"name":"line","preset":{"kind":"line","alpha0_deg":0,"length_mm":60}}"#);
+    // Every tick after the 20th is stamped a second before the first.
+    let first = mcap::MessageStream::new(&bytes).unwrap().next().unwrap().unwrap().log_time;
+    let mut out = mcap::Writer::with_options(
+        std::io::Cursor::new(Vec::new()),
+        mcap::WriteOptions::new().compression(None),
+    )
+    .unwrap();
+    // The attachments and metadata (the robot, the run), as they were.
+    for rec in mcap::read::LinearReader::new(&bytes).unwrap().map(Result::unwrap) {
+        match rec {
+            mcap::records::Record::Attachment { header, data, .. } => out
+                .attach(&mcap::Attachment {
+                    log_time: header.log_time,
+                    create_time: header.create_time,
+                    name: header.name,
+                    media_type: header.media_type,
+                    data,
+                })
+                .unwrap(),
+            mcap::records::Record::Metadata(m) => out.write_metadata(&m).unwrap(),
+            _ => {}
+        }
+    }
+    let mut ticks = 0;
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let mut m = m.unwrap();
+        if m.channel.topic == "/mwr/tick" {
+            ticks += 1;
+            if ticks > 20 {
+                m.log_time = first.saturating_sub(1_000_000_000);
+            }
+        }
+        out.write(&m).unwrap();
+    }
+    out.finish().unwrap();
+    let edited = out.into_inner().into_inner();
+    let file = temp_dir("replay-backwards-file").join("backwards.mcap");
+    std::fs::write(&file, edited).unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_mwr"))
+        .args(["replay", file.to_str().unwrap(), "--to-foxglove", "127.0.0.1:0", "--speed", "1000"])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    let t = std::time::Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break Some(s);
+        }
+        if t.elapsed() > Duration::from_secs(30) {
+            let _ = child.kill();
+            break None;
+        }
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    let mut err = String::new();
+    std::io::Read::read_to_string(child.stderr.as_mut().unwrap(), &mut err).unwrap();
+    assert!(
+        status.is_some_and(|s| s.success()),
+        "the replay of {ticks} ticks did not end within 30 s: {err}"
+    );
+    assert_eq!(err.matches("run backwards").count(), 1, "said once: {err}");
+}

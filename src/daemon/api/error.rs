@@ -90,8 +90,13 @@ impl From<SettingError> for ApiError {
 }
 
 impl IntoResponse for ApiError {
+    /// A 503 (busy, or shutting down) says when to try again.
     fn into_response(self) -> Response {
-        (self.0, axum::Json(ErrorBody { error: self.1 })).into_response()
+        let mut r = (self.0, axum::Json(ErrorBody { error: self.1 })).into_response();
+        if self.0 == StatusCode::SERVICE_UNAVAILABLE {
+            r.headers_mut().insert(header::RETRY_AFTER, header::HeaderValue::from_static("1"));
+        }
+        r
     }
 }
 

@@ -12,12 +12,14 @@
 
 mod assets;
 mod auth;
+mod built_paths;
 mod calibration;
 mod docs;
 mod doctor;
 pub mod error;
 pub mod extract;
 pub mod guard;
+mod heavy;
 mod limits;
 mod paths;
 pub mod robot;

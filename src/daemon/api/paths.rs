@@ -2,7 +2,8 @@
 
 use axum::Json;
 use axum::extract::State;
-use axum::http::StatusCode;
+use axum::http::{StatusCode, header};
+use axum::response::{IntoResponse, Response};
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
@@ -187,11 +188,18 @@ pub async fn create(
     State(state): State<Shared>,
     RawBody(body): RawBody,
 ) -> ApiResult<(StatusCode, Json<PathCreated>)> {
-    let Built { name, points, path, preset, shape } = build(&body)?;
-    let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    let preset = preset.map(|p| serde_json::to_string(&p).unwrap_or_default());
-    let shape = serde_json::to_string(&shape).unwrap_or_default();
-    let length_mm = path.length_mm();
+    state.storage_writes()?;
+    // Parsing and building 100,000 points is not for an async worker.
+    let (name, points, preset, shape, length_mm) = state
+        .heavy
+        .run("POST /api/paths", move || {
+            let Built { name, points, path, preset, shape } = build(&body)?;
+            let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
+            let preset = preset.map(|p| serde_json::to_string(&p).unwrap_or_default());
+            let shape = serde_json::to_string(&shape).unwrap_or_default();
+            Ok::<_, ApiError>((name, points, preset, shape, path.length_mm()))
+        })
+        .await??;
     let id =
         state.db.ask(|reply| StorageMsg::SavePath { name, points, preset, shape, length_mm, reply }).await?;
     Ok((StatusCode::CREATED, Json(PathCreated { id, length_mm })))
@@ -202,8 +210,20 @@ pub async fn create(
     request_body(content = inline(NewPath), description = "the body `POST /api/paths` takes"),
     responses((status = 200, description = "the path as it would be driven", body = PathPreview),
               (status = 400, description = "not a path", body = ErrorBody)))]
-pub async fn preview(RawBody(body): RawBody) -> ApiResult<Json<PathPreview>> {
-    Ok(Json(preview_of(&build(&body)?.path)))
+pub async fn preview(State(state): State<Shared>, RawBody(body): RawBody) -> ApiResult<Response> {
+    state
+        .heavy
+        .run("POST /api/paths/preview", move || Ok(json_response(&preview_of(&build(&body)?.path))))
+        .await?
+}
+
+/// A JSON answer serialized where it is built (a heavy worker), not on an
+/// async worker as axum's `Json` would.
+fn json_response<T: Serialize>(value: &T) -> Response {
+    match serde_json::to_vec(value) {
+        Ok(bytes) => ([(header::CONTENT_TYPE, "application/json")], bytes).into_response(),
+        Err(e) => ApiError::internal(format!("encoding the answer: {e}")).into_response(),
+    }
 }
 
 fn preview_of(path: &Path) -> PathPreview {
@@ -233,17 +253,34 @@ pub async fn list(State(state): State<Shared>) -> ApiResult<Json<PathList>> {
     params(("id" = i64, Path, description = "path id", minimum = -9223372036854775808i64, maximum = 9223372036854775807i64)),
     responses((status = 200, description = "the path", body = PathRecord),
               (status = 404, description = "no such path", body = ErrorBody)))]
-pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<PathRecord>> {
-    match state.db.read(move |c| storage::get_path(c, id)).await? {
-        Some(mut p) => {
+pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Response> {
+    // A kept answer is served while its path is stored (a GET that raced a
+    // DELETE may have kept one for a path just deleted).
+    if let Some(bytes) = state.built_paths.get(id) {
+        if state.db.read(move |c| storage::path_exists(c, id)).await? {
+            return Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response());
+        }
+        state.built_paths.remove(id);
+    }
+    let Some(record) = state.db.read(move |c| storage::get_path(c, id)).await? else {
+        return Err(ApiError::not_found(format!("no path {id}")));
+    };
+    // The curve is built once per daemon and kept (within a budget): a
+    // stored path never changes.
+    let bytes = state
+        .heavy
+        .run("GET /api/paths/{id}", move || {
+            let mut p = record;
             if let Ok(path) = rebuild(&p) {
                 let v = preview_of(&path);
                 (p.curve, p.heading_marks) = (Some(v.curve), Some(v.heading_marks));
             }
-            Ok(Json(p))
-        }
-        None => Err(ApiError::not_found(format!("no path {id}"))),
-    }
+            serde_json::to_vec(&p).map(bytes::Bytes::from)
+        })
+        .await?
+        .map_err(|e| ApiError::internal(format!("encoding path {id}: {e}")))?;
+    state.built_paths.insert(id, bytes.clone());
+    Ok(([(header::CONTENT_TYPE, "application/json")], bytes).into_response())
 }
 
 /// Delete a path.
@@ -252,6 +289,7 @@ pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> 
     responses((status = 204, description = "deleted"),
               (status = 404, description = "no such path", body = ErrorBody)))]
 pub async fn delete(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<StatusCode> {
+    state.built_paths.remove(id);
     if state.db.ask(|reply| StorageMsg::DeletePath(id, reply)).await? {
         Ok(StatusCode::NO_CONTENT)
     } else {

@@ -25,6 +25,10 @@ use axum::http::StatusCode;
 pub struct EStopState {
     /// Whether it is latched.
     pub estop: bool,
+    /// When the loop sent `Stop`, on the clock of the ticks' `t_s`
+    /// (`POST /api/estop` only).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub stopped_at_s: Option<f64>,
 }
 
 /// Motors off now, the run aborted, new runs refused until cleared.
@@ -38,9 +42,10 @@ pub struct EStopState {
         ignored: stopping is always safe.",
     responses((status = 200, description = "latched; the loop has sent Stop", body = EStopState)))]
 pub async fn estop(State(state): State<Shared>) -> ApiResult<Json<EStopState>> {
-    state.robot_loop.estop().await?;
-    state.db.flush().await;
-    Ok(Json(EStopState { estop: true }))
+    // Answered as soon as the loop has sent Stop: nothing (storage, the
+    // other requests) is waited for.
+    let at = state.robot_loop.estop().await?;
+    Ok(Json(EStopState { estop: true, stopped_at_s: Some(at) }))
 }
 
 /// Allow runs again.
@@ -52,7 +57,7 @@ pub async fn estop_clear(
     JsonBody(Empty {}): JsonBody<Empty>,
 ) -> ApiResult<Json<EStopState>> {
     state.robot_loop.command(Command::EStopClear).await??;
-    Ok(Json(EStopState { estop: false }))
+    Ok(Json(EStopState { estop: false, stopped_at_s: None }))
 }
 
 /// Defaults for new runs: the shape of a run's `config`.
@@ -80,9 +85,16 @@ pub async fn put_config(
 pub async fn set_defaults(state: &Shared, d: RunConfig) -> ApiResult<RunConfig> {
     let v_max = loop_status(state)?.status.calibration.v_max_mm_s;
     d.validate(v_max)?;
-    *state.defaults.write().await = d;
+    state.storage_writes()?;
     let json = serde_json::to_string(&d).map_err(|e| ApiError::internal(e.to_string()))?;
-    state.db.send(StorageMsg::SetSetting("defaults".into(), json));
+    // Saved first: a change that did not reach the disk is refused, not
+    // kept until the next restart forgets it.
+    state.db.ask(|reply| StorageMsg::SetSetting("defaults".into(), json, reply)).await.map_err(|e| {
+        ApiError::conflict(format!(
+            "storage: {e}: the defaults were not changed (free some space in the data directory)"
+        ))
+    })?;
+    *state.defaults.write().await = d;
     Ok(d)
 }
 

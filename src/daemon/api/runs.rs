@@ -13,8 +13,8 @@ use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::{ApiPath, ApiQuery, Empty, JsonBody};
 use super::state::Shared;
 use super::status::loop_status;
-use crate::control::run::{RunConfig, RunState};
-use crate::daemon::storage::{self, RunRecord, StorageMsg};
+use crate::control::run::{RunConfig, RunPlan, RunState};
+use crate::daemon::storage::{self, RunRecord};
 use crate::partial::Partial;
 use crate::status::Tuning;
 use crate::supervisor::{Command, RunStart};
@@ -123,35 +123,45 @@ pub async fn create(
     // Settings out of bounds are refused before the path is looked up.
     cfg.validate(v_max)?;
     let path_id = req.path_id;
+    state.storage_writes()?;
+    // Refused at once (another job, the e-stop, a fault) rather than after
+    // the plan is built; the loop decides again when the run is handed over.
+    state.robot_loop.command(Command::MayStartRun).await??;
     let record = state
         .db
         .read(move |c| storage::get_path(c, path_id))
         .await?
         .ok_or_else(|| ApiError::not_found(format!("field `path_id`: no path {path_id}")))?;
-    let path =
-        Arc::new(super::paths::rebuild(&record).map_err(|e| {
-            ApiError(StatusCode::INTERNAL_SERVER_ERROR, format!("stored path {path_id}: {e}"))
-        })?);
-    // `auto` is resolved here so that the stored run says what it drove with.
-    let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
-    let calibration = status.status.calibration.name.clone();
-    let id = state.db.ask(|reply| StorageMsg::CreateRun { path_id, config: cfg, calibration, reply }).await?;
-    let started =
-        state.robot_loop.command(Command::StartRun(Box::new(RunStart { id, path_id, path, cfg }))).await;
-    match started {
-        Ok(Ok(())) => {
+    // The path and what the run needs before its first tick, built off the
+    // async workers and off the control loop's thread.
+    let robot = status.robot.clone();
+    let (path, plan, cfg) = state
+        .heavy
+        .run("POST /api/runs", move || {
+            let path = super::paths::rebuild(&record).map(Arc::new)?;
+            // `auto` is resolved here so that the stored run says what it drove with.
+            let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
+            let plan = Arc::new(RunPlan::new(&path, &cfg, &robot));
+            Ok::<_, crate::control::path::PathError>((path, plan, cfg))
+        })
+        .await?
+        .map_err(|e| ApiError::internal(format!("stored path {path_id}: {e}")))?;
+    let start = RunStart { id: 0, path_id, path, cfg, plan: Some(plan) };
+    let started = state.robot_loop.start_run(start).await??;
+    match started.stored.await {
+        Ok(Ok(id)) => {
             // The run row is committed before anyone can ask for it.
             state.db.flush().await;
             Ok((StatusCode::CREATED, Json(RunCreated { id })))
         }
-        Ok(Err(refused)) => {
-            state.db.send(StorageMsg::DeleteRun(id));
-            Err(refused.into())
+        Ok(Err(e)) => {
+            // Started but not stored (the disk filled in between): stop it.
+            let _ = state.robot_loop.command(Command::StopRun(started.id)).await;
+            Err(ApiError::conflict(format!(
+                "storage: {e}: the run was stopped; free some space in the data directory"
+            )))
         }
-        Err(gone) => {
-            state.db.send(StorageMsg::DeleteRun(id));
-            Err(gone.into())
-        }
+        Err(_) => Err(ApiError::unavailable()),
     }
 }
 
@@ -174,12 +184,10 @@ pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>)
     if !(1..=10_000).contains(&limit) {
         return Err(ApiError::invalid(format!("query `limit` must be in 1..=10000, got {limit}")));
     }
-    let live = live_metrics(&state)?;
     let mut runs = state.db.read(move |c| storage::list_runs(c, limit)).await?;
-    if let Some((id, m)) = live
-        && let Some(r) = runs.iter_mut().find(|r| r.id == id)
-    {
-        r.metrics = m;
+    let run = loop_status(&state)?.status.run.clone();
+    for r in &mut runs {
+        as_the_loop_knows(r, &run);
     }
     Ok(Json(RunList { runs }))
 }
@@ -190,8 +198,8 @@ pub async fn list(State(state): State<Shared>, ApiQuery(q): ApiQuery<ListQuery>)
     responses((status = 200, description = "the run", body = RunRecord),
               (status = 404, description = "no such run", body = ErrorBody)))]
 pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> ApiResult<Json<RunRecord>> {
-    let live = live_metrics(&state)?.filter(|(active, _)| *active == id);
-    if live.is_none() {
+    let run = loop_status(&state)?.status.run.clone();
+    if run.active() != Some(id) {
         // A run that just ended may still be on its way to disk.
         state.db.flush().await;
     }
@@ -200,18 +208,28 @@ pub async fn get_one(State(state): State<Shared>, ApiPath(id): ApiPath<i64>) -> 
         .read(move |c| storage::get_run(c, id))
         .await?
         .ok_or_else(|| ApiError::not_found(format!("no run {id}")))?;
-    if let Some((_, m)) = live {
-        r.metrics = m;
-        r.state = RunState::Running;
-    }
+    as_the_loop_knows(&mut r, &run);
     Ok(Json(r))
 }
 
-/// The running run's id and its metrics so far.
-fn live_metrics(state: &Shared) -> ApiResult<Option<(i64, crate::control::metrics::MetricsJson)>> {
-    let s = loop_status(state)?;
-    let run = &s.status.run;
-    Ok(run.active().zip(run.metrics))
+/// One truth for a run's state: the loop's. The running run's metrics are
+/// live; a run the loop has ended but storage still has running (its end
+/// could not be written: the disk is full) is shown as it ended.
+fn as_the_loop_knows(r: &mut RunRecord, run: &crate::status::RunStatus) {
+    if run.id != Some(r.id) {
+        return;
+    }
+    if let Some(m) = run.metrics {
+        r.metrics = m;
+    }
+    if run.active() == Some(r.id) {
+        r.state = RunState::Running;
+    } else if r.state == RunState::Running
+        && let Some(ended) = run.state.state()
+    {
+        r.state = ended;
+        r.reason.clone_from(&run.reason);
+    }
 }
 
 /// Stop a run (the motors stop at once).

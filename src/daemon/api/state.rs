@@ -5,7 +5,10 @@ use std::sync::Arc;
 
 use tokio::sync::RwLock;
 
+use super::built_paths::BuiltPaths;
+use super::error::{ApiError, ApiResult};
 use super::guard::Guard;
+use super::heavy::Heavy;
 use super::tune_job::Tunes;
 use crate::daemon::robot_loop::LoopHandle;
 use crate::daemon::storage::Db;
@@ -39,7 +42,24 @@ pub struct AppState {
     pub foxglove_clients: Arc<std::sync::atomic::AtomicUsize>,
     /// The gain search (`/api/tune`).
     pub tunes: Tunes,
+    /// CPU-heavy request work, off the async workers.
+    pub heavy: Heavy,
+    /// Stored paths' answers, built once.
+    pub built_paths: BuiltPaths,
 }
 
 /// Shared state as handlers receive it.
 pub type Shared = Arc<AppState>;
+
+impl AppState {
+    /// Ok while writes to disk succeed; otherwise the 409 that refuses a
+    /// write, naming the fault `/api/status` names.
+    pub fn storage_writes(&self) -> ApiResult<()> {
+        match self.db.write_fault() {
+            Some(why) => Err(ApiError::conflict(format!(
+                "storage: {why}: nothing can be stored until writes succeed again (free some space in the data directory)"
+            ))),
+            None => Ok(()),
+        }
+    }
+}

@@ -113,9 +113,13 @@ pub async fn metrics(State(state): State<Shared>) -> ApiResult<impl IntoResponse
         cum += n;
         let _ = writeln!(out, "mwr_loop_jitter_seconds_bucket{{le=\"{}\"}} {cum}", b / 1e3);
     }
-    let n = f.ticks.saturating_sub(1);
-    let _ =
-        writeln!(out, "mwr_loop_jitter_seconds_bucket{{le=\"+Inf\"}} {n}\nmwr_loop_jitter_seconds_count {n}");
+    // Every recorded period is in +Inf, those beyond the last bucket too;
+    // the buckets and the count are from the same snapshot.
+    let (n, sum_s) = (s.jitter_count, s.jitter_sum_ms / 1e3);
+    let _ = writeln!(
+        out,
+        "mwr_loop_jitter_seconds_bucket{{le=\"+Inf\"}} {n}\nmwr_loop_jitter_seconds_sum {sum_s}\nmwr_loop_jitter_seconds_count {n}"
+    );
     let p = &f.period_ms;
     let _ = writeln!(
         out,

@@ -91,43 +91,8 @@ pub async fn start(
     let robot = loop_status(&state)?.robot.clone();
     let threads = std::thread::available_parallelism().map_or(1, |n| n.get().saturating_sub(1).max(1));
 
-    // The twin: fitted from the active calibration; the embedded twin
-    // itself when no calibration with steps is active.
-    let stored = state.db.read(|c| storage::calibration_json(c, None)).await?;
-    let (id, file) = match stored.and_then(|(id, j)| CalibrationFile::from_json(&j).ok().map(|f| (id, f))) {
-        Some((id, f)) => (Some(id), f),
-        None => (None, CalibrationFile::paper()),
-    };
-    let (bench, tuned_on, calibration_id) =
-        match fitted_bench(&file, &robot, paths.clone(), seeds as usize, threads) {
-            Ok((bench, _)) => {
-                let name = if file.name.is_empty() {
-                    "the active calibration".to_string()
-                } else {
-                    format!("\"{}\"", file.name)
-                };
-                (bench, format!("the twin fitted from calibration {name}"), id)
-            }
-            Err(fit_error) => match &state.twin {
-                Some(twin) if id.is_none() => {
-                    let linearizer = file
-                        .linearizer()
-                        .map_err(|e| ApiError::conflict(format!("the active calibration: {e}")))?;
-                    let bench = Bench::new(twin.config().clone(), linearizer, paths, seeds as usize, threads);
-                    (
-                        bench,
-                        "the embedded twin itself (no calibration with steps is active)".to_string(),
-                        None,
-                    )
-                }
-                _ => {
-                    return Err(ApiError::conflict(format!(
-                        "{fit_error}: calibrate first (the Calibration tab, or `mwr calibrate`)"
-                    )));
-                }
-            },
-        };
-
+    // The one tune is claimed first, so that a second request is refused
+    // at once rather than after a twin is fitted for it.
     let job = state.tunes.with(|slot| {
         if slot.as_ref().is_some_and(|j| j.state == TuneState::Running) {
             return Err(ApiError::conflict("a tune is running: wait for it, or POST /api/tune/stop"));
@@ -136,7 +101,7 @@ pub async fn start(
             id: slot.as_ref().map_or(1, |j| j.id + 1),
             state: TuneState::Running,
             controller,
-            tuned_on: tuned_on.clone(),
+            tuned_on: "(fitting the twin)".into(),
             progress: TuneProgress {
                 evaluations: 0,
                 max_evaluations: evaluations as usize + 1,
@@ -144,13 +109,33 @@ pub async fn start(
             },
             result: None,
             error: None,
-            calibration_id,
+            calibration_id: None,
             applied: false,
             wall_s: 0.0,
         };
         *slot = Some(job.clone());
         Ok(job)
     })?;
+    let fitted = twin_to_tune(&state, paths, seeds as usize, threads, robot).await;
+    let (bench, file, tuned_on, calibration_id) = match fitted {
+        Ok(f) => f,
+        Err(e) => {
+            state.tunes.with(|j| {
+                if let Some(j) = j.as_mut().filter(|j| j.id == job.id) {
+                    j.state = TuneState::Failed;
+                    j.error = Some(e.1.clone());
+                }
+            });
+            return Err(e);
+        }
+    };
+    let job = state.tunes.with(|j| {
+        let j = j.as_mut().filter(|j| j.id == job.id)?;
+        j.tuned_on = tuned_on.clone();
+        j.calibration_id = calibration_id;
+        Some(j.clone())
+    });
+    let job = job.ok_or_else(|| ApiError::internal("the tune's slot was taken"))?;
     state.tunes.stop.store(false, Ordering::Relaxed);
     let request = TuneRequest {
         base: crate::control::run::RunConfig { controller, ..defaults },
@@ -160,6 +145,54 @@ pub async fn start(
     let apply = req.apply.unwrap_or(false);
     tokio::spawn(async move { finish(st, bench, request, file, calibration_id, tuned_on, apply).await });
     Ok((StatusCode::ACCEPTED, Json(job)))
+}
+
+/// The twin a tune runs on: fitted from the active calibration (on a heavy
+/// worker: a fit takes a few hundred ms), or the embedded twin itself while
+/// no calibration with steps is active; with the file the result is kept
+/// in, what to call the twin, and the calibration's id.
+async fn twin_to_tune(
+    state: &Shared,
+    paths: Vec<crate::experiment::suite::SuitePath>,
+    seeds: usize,
+    threads: usize,
+    robot: crate::robot::RobotDescription,
+) -> ApiResult<(Bench, CalibrationFile, String, Option<i64>)> {
+    let stored = state.db.read(|c| storage::calibration_json(c, None)).await?;
+    let embedded = state.twin.as_ref().map(|t| t.config().clone());
+    state
+        .heavy
+        .run("POST /api/tune", move || {
+            let (id, file) =
+                match stored.and_then(|(id, j)| CalibrationFile::from_json(&j).ok().map(|f| (id, f))) {
+                    Some((id, f)) => (Some(id), f),
+                    None => (None, CalibrationFile::paper()),
+                };
+            match fitted_bench(&file, &robot, paths.clone(), seeds, threads) {
+                Ok((bench, _)) => {
+                    let name = if file.name.is_empty() {
+                        "the active calibration".to_string()
+                    } else {
+                        format!("\"{}\"", file.name)
+                    };
+                    Ok((bench, file, format!("the twin fitted from calibration {name}"), id))
+                }
+                Err(fit_error) => match embedded {
+                    Some(twin) if id.is_none() => {
+                        let linearizer = file
+                            .linearizer()
+                            .map_err(|e| ApiError::conflict(format!("the active calibration: {e}")))?;
+                        let bench = Bench::new(twin, linearizer, paths, seeds, threads);
+                        let on = "the embedded twin itself (no calibration with steps is active)".to_string();
+                        Ok((bench, file, on, None))
+                    }
+                    _ => Err(ApiError::conflict(format!(
+                        "{fit_error}: calibrate first (the Calibration tab, or `mwr calibrate`)"
+                    ))),
+                },
+            }
+        })
+        .await?
 }
 
 /// Runs the search on a thread of its own, then keeps and applies the result.
@@ -206,10 +239,21 @@ async fn finish(
                 }
             }
             if apply && !r.stopped {
-                let d = r.applied_to(*state.defaults.read().await);
-                match super::robot::set_defaults(&state, d).await {
-                    Ok(_) => applied = true,
-                    Err(e) => error = Some(format!("not applied: {}", e.1)),
+                // Gains tuned for one calibration are not the defaults of another.
+                let active = state.db.read(|c| storage::calibration_json(c, None)).await.ok().flatten();
+                let active_id = active.map(|(id, _)| id);
+                if active_id != calibration_id {
+                    error = Some(format!(
+                        "not applied: the tune was for calibration {}, and calibration {} is active now",
+                        calibration_id.map_or("(none)".into(), |i| format!("#{i}")),
+                        active_id.map_or("(none)".into(), |i| format!("#{i}"))
+                    ));
+                } else {
+                    let d = r.applied_to(*state.defaults.read().await);
+                    match super::robot::set_defaults(&state, d).await {
+                        Ok(_) => applied = true,
+                        Err(e) => error = Some(format!("not applied: {}", e.1)),
+                    }
                 }
             }
             Some(r)

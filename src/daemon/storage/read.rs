@@ -19,6 +19,16 @@ pub fn get_run(conn: &Connection, id: i64) -> rusqlite::Result<Option<RunRecord>
     conn.query_row(&format!("{RUN_SELECT} WHERE id = ?1"), params![id], run_row).optional()
 }
 
+/// The id the next run gets: past every id a run ever had (deleted ones
+/// too: ids are never reused).
+pub fn next_run_id(conn: &Connection) -> rusqlite::Result<i64> {
+    let max: Option<i64> = conn.query_row("SELECT max(id) AS id FROM runs", [], |r| r.get("id"))?;
+    let seq: Option<i64> = conn
+        .query_row("SELECT seq FROM sqlite_sequence WHERE name = 'runs'", [], |r| r.get("seq"))
+        .optional()?;
+    Ok(max.unwrap_or(0).max(seq.unwrap_or(0)) + 1)
+}
+
 /// How many runs are stored in each state.
 pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>> {
     let mut st = conn.prepare("SELECT state, COUNT(*) AS n FROM runs GROUP BY state")?;
@@ -104,6 +114,12 @@ pub fn list_paths(conn: &Connection) -> rusqlite::Result<Vec<PathRecord>> {
     let mut st = conn
         .prepare("SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths ORDER BY id")?;
     st.query_map([], |r| path_row(r, None))?.collect()
+}
+
+/// Whether path `id` is stored.
+pub fn path_exists(conn: &Connection, id: i64) -> rusqlite::Result<bool> {
+    conn.query_row("SELECT count(*) AS n FROM paths WHERE id = ?1", params![id], |r| r.get::<_, i64>("n"))
+        .map(|n| n > 0)
 }
 
 /// One path with its points.

@@ -28,6 +28,8 @@ pub enum StorageMsg {
     Telemetry(Tick),
     /// Create a run row; replies with its id.
     CreateRun {
+        /// The id the loop gave it.
+        id: i64,
         /// Path.
         path_id: i64,
         /// How it is driven.
@@ -37,8 +39,6 @@ pub enum StorageMsg {
         /// Answer.
         reply: oneshot::Sender<Result<i64, StorageError>>,
     },
-    /// The loop refused a run created a moment ago.
-    DeleteRun(i64),
     /// A run ended.
     FinishRun(RunEnded),
     /// Store a path; replies with its id.
@@ -82,7 +82,7 @@ pub enum StorageMsg {
         reply: oneshot::Sender<Result<bool, StorageError>>,
     },
     /// Store a setting.
-    SetSetting(String, String),
+    SetSetting(String, String, oneshot::Sender<Result<(), StorageError>>),
     /// Commit everything queued so far, then reply.
     Flush(oneshot::Sender<()>),
 }
@@ -204,27 +204,23 @@ fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result
 }
 
 fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: &mut Vec<(StorageMsg, f64)>) {
-    let log = |r: rusqlite::Result<usize>| {
-        health.note("a run or setting", r);
-    };
     let now = unix_now();
     match msg {
         StorageMsg::Telemetry(_) => {}
-        StorageMsg::CreateRun { path_id, config, calibration, reply } => {
+        StorageMsg::CreateRun { id, path_id, config, calibration, reply } => {
             let r = serde_json::to_string(&config)
                 .map_err(|e| StorageError::Schema(e.to_string()))
                 .and_then(|json| {
                     conn.execute(
-                        "INSERT INTO runs (path_id, controller, reference, config, state, started_at, calibration)
-                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                        params![path_id, config.controller, config.reference, json, RunState::Running, now, calibration],
+                        "INSERT INTO runs (id, path_id, controller, reference, config, state, started_at, calibration)
+                         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                        params![id, path_id, config.controller, config.reference, json, RunState::Running, now, calibration],
                     )
-                    .map(|_| conn.last_insert_rowid())
+                    .map(|_| id)
                     .map_err(StorageError::from)
                 });
             let _ = reply.send(r);
         }
-        StorageMsg::DeleteRun(id) => log(conn.execute("DELETE FROM runs WHERE id = ?1", params![id])),
         StorageMsg::FinishRun(_) => match finish_run(conn, &msg, now) {
             Ok(_) => health.succeeded(),
             Err(e) => {
@@ -278,10 +274,18 @@ fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: 
             let r = conn.execute("UPDATE calibrations SET json = ?2 WHERE id = ?1", params![id, json]);
             let _ = reply.send(r.map(|n| n > 0).map_err(StorageError::from));
         }
-        StorageMsg::SetSetting(k, v) => log(conn.execute(
-            "INSERT INTO settings (key, value) VALUES (?1, ?2) ON CONFLICT(key) DO UPDATE SET value = ?2",
-            params![k, v],
-        )),
+        StorageMsg::SetSetting(k, v, reply) => {
+            let r = conn.execute(
+                "INSERT INTO settings (key, value) VALUES (?1, ?2) ON CONFLICT(key) DO UPDATE SET value = ?2",
+                params![k, v],
+            );
+            let r = r.map(|_| ()).map_err(StorageError::from);
+            match &r {
+                Ok(()) => health.succeeded(),
+                Err(e) => health.failed("a setting", e),
+            }
+            let _ = reply.send(r);
+        }
         StorageMsg::Flush(reply) => {
             let _ = reply.send(());
         }
