@@ -137,24 +137,36 @@ impl SpeedProfile {
         self.accel_mm_s2
     }
 
+    /// The limit for a step from `s0_mm` to `s1_mm`: the limit where it
+    /// ends, or 0 if it would pass a knot where the reference must stop (a
+    /// corner, the end).
+    fn step_limit(&self, s0_mm: f64, s1_mm: f64) -> f64 {
+        let (a, b) = (self.s_mm.partition_point(|&c| c <= s0_mm), self.s_mm.partition_point(|&c| c < s1_mm));
+        let passed = self.v2.get(a..b.max(a)).unwrap_or(&[]);
+        if passed.iter().any(|v2| *v2 <= 0.0) { 0.0 } else { self.speed_at(s1_mm) }
+    }
+
     /// The next speed of a reference moving at `v_mm_s` from `s_mm` for
     /// `dt_s`, which then moves it `v·dt_s`: no faster than the
     /// acceleration allows, and no faster than the limit where that step
     /// ends (so braking follows the limit, not one step behind it). The
-    /// limit is 0 at the start, at corners and at the end; a creep of
-    /// `a·dt/2` lets the reference set off from the first and reach the
-    /// others.
+    /// limit is 0 at the start, at corners and at the end, and a step never
+    /// passes a corner: it ends short of it, and a creep of `a·dt/2` lets
+    /// the reference set off from the start and go through each corner.
+    /// (Judged only where the step ended, a step could jump a corner of a
+    /// sampled curve's cusp at the speed of the straight beyond it: found
+    /// by the spline property test, 23 mm/s² against a 20 mm/s² limit.)
     pub fn next_speed(&self, s_mm: f64, v_mm_s: f64, dt_s: f64) -> f64 {
         let up = v_mm_s + self.accel_mm_s2 * dt_s;
         let creep = 0.5 * self.accel_mm_s2 * dt_s;
-        if up <= self.speed_at(s_mm + up * dt_s) {
+        if up <= self.step_limit(s_mm, s_mm + up * dt_s) {
             return up;
         }
-        // The largest v ≤ up with v ≤ limit(s + v·dt), by bisection.
+        // The largest v ≤ up within the limit of its step, by bisection.
         let (mut lo, mut hi) = (0.0, up);
         for _ in 0..24 {
             let mid = 0.5 * (lo + hi);
-            if mid <= self.speed_at(s_mm + mid * dt_s) { lo = mid } else { hi = mid }
+            if mid <= self.step_limit(s_mm, s_mm + mid * dt_s) { lo = mid } else { hi = mid }
         }
         lo.max(creep.min(up))
     }
@@ -191,6 +203,10 @@ mod tests {
         let sq = Path::new(vec![Vec2::ZERO, Vec2::new(100.0, 0.0), Vec2::new(100.0, 100.0)]).unwrap();
         let prof = SpeedProfile::new(&sq, limits(), |_| 0.0);
         assert_eq!(prof.speed_at(100.0), 0.0, "a 90° corner is a stop");
+        // Creeping up to it, the next step would end where the limit is
+        // 1.0 mm/s again: it goes through at the creep, not at 0.9 mm/s.
+        let v = prof.next_speed(99.999, 0.3, 0.015);
+        assert!((v - 0.3).abs() < 1e-9, "through the corner at {v} mm/s");
         let circle = crate::control::path::Preset::Circle { radius_mm: 10.0 }.build().unwrap();
         let prof = SpeedProfile::new(&circle, limits(), |_| 0.0);
         let v = prof.speed_at(30.0);
