@@ -41,6 +41,8 @@ pub struct Status {
     pub mice: MiceStatus,
     /// The run: the one driving, else how the last one ended.
     pub run: RunStatus,
+    /// Driving by hand: the session now, or how the last one ended.
+    pub teleop: TeleopStatus,
     /// The linearizer and the calibration procedure.
     pub calibration: CalibrationStatus,
     /// The bring-up (`GET /api/doctor` has its findings).
@@ -240,6 +242,42 @@ impl From<RunState> for RunPhase {
             RunState::Interrupted => RunPhase::Interrupted,
         }
     }
+}
+
+/// A body velocity in the robot frame (x to the robot's right, y forward).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize, ToSchema, JsonSchema)]
+pub struct BodyVelocity {
+    /// To the robot's right, mm/s.
+    pub vx_mm_s: f64,
+    /// Forward, mm/s.
+    pub vy_mm_s: f64,
+    /// Turn rate, degrees/s, counter-clockwise positive.
+    pub omega_deg_s: f64,
+}
+
+impl From<crate::robot::Twist> for BodyVelocity {
+    fn from(t: crate::robot::Twist) -> Self {
+        Self { vx_mm_s: t.v_mm_s.x, vy_mm_s: t.v_mm_s.y, omega_deg_s: t.omega_rad_s.to_degrees() }
+    }
+}
+
+/// Driving by hand.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema, JsonSchema)]
+pub struct TeleopStatus {
+    /// A teleop session is driving.
+    pub active: bool,
+    /// The velocity driven now, after the robot's limits.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub commanded: Option<BodyVelocity>,
+    /// The velocity the mice measure (smoothed over 0.1 s).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub measured: Option<BodyVelocity>,
+    /// When the last command's lease ends, on the loop's clock (the ticks' `t_s`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub lease_until_s: Option<f64>,
+    /// How the last session ended.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub ended: Option<String>,
 }
 
 /// The run.

@@ -225,6 +225,27 @@ tick! {
     /// `seq` of the last MCU sample integrated into the pose.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     sample_seq: Option<u32>,
+    /// Teleop: the velocity driven to the robot's right (after its limits), mm/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cmd_vx_mm_s: Option<f64>,
+    /// Teleop: the velocity driven forward, mm/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cmd_vy_mm_s: Option<f64>,
+    /// Teleop: the turn rate driven, degrees/s, counter-clockwise.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    cmd_omega_deg_s: Option<f64>,
+    /// Teleop: the velocity to the robot's right the mice measure (0.1 s), mm/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    meas_vx_mm_s: Option<f64>,
+    /// Teleop: the velocity forward the mice measure, mm/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    meas_vy_mm_s: Option<f64>,
+    /// Teleop: the turn rate the mice measure, degrees/s.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    meas_omega_deg_s: Option<f64>,
+    /// Teleop: when the last command's lease ends (the deadman), on `t_s`'s clock.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    teleop_lease_until_s: Option<f64>,
 }
 
 impl Tick {
@@ -256,6 +277,13 @@ impl Tick {
             estop: false,
             link_state: LinkPhase::Ready,
             sample_seq: None,
+            cmd_vx_mm_s: None,
+            cmd_vy_mm_s: None,
+            cmd_omega_deg_s: None,
+            meas_vx_mm_s: None,
+            meas_vy_mm_s: None,
+            meas_omega_deg_s: None,
+            teleop_lease_until_s: None,
         }
     }
 
@@ -305,6 +333,13 @@ mod tests {
             estop: false,
             link_state: LinkPhase::Ready,
             sample_seq: Some(812),
+            cmd_vx_mm_s: Some(1.0),
+            cmd_vy_mm_s: Some(20.0),
+            cmd_omega_deg_s: Some(-5.0),
+            meas_vx_mm_s: Some(0.5),
+            meas_vy_mm_s: Some(19.5),
+            meas_omega_deg_s: Some(-4.75),
+            teleop_lease_until_s: Some(12.5),
         }
     }
 

@@ -79,8 +79,8 @@ export async function attempt(what, fn) {
   }
 }
 
-export function wsUrl() {
+export function wsUrl(path = '/api/ws') {
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
   const t = token() ? `?token=${encodeURIComponent(token())}` : '';
-  return `${proto}://${location.host}/api/ws${t}`;
+  return `${proto}://${location.host}${path}${t}`;
 }

@@ -10,6 +10,7 @@ import { RunPanel } from './runs.js';
 import { TunePanel } from './tune.js';
 import { CalibrationView } from './calibration.js';
 import { RobotView } from './robot.js';
+import { DriveView } from './drive.js';
 
 const field = new Field($('field'));
 const editor = new PathEditor(field, id => { $('run-path').value = id; $('run-path').dispatchEvent(new Event('change')); });
@@ -17,6 +18,7 @@ const runs = new RunPanel(field, editor);
 const tunes = new TunePanel(runs);
 const cal = new CalibrationView();
 const robot = new RobotView(field);
+const drive = new DriveView(field);
 let robotTab = false;
 const errChart = new Chart($('chart-error'), { series: [{ name: 'cross-track error', color: '#d62728' }], unit: 'mm' });
 const pwmChart = new Chart($('chart-pwm'), {
@@ -30,6 +32,8 @@ for (const b of document.querySelectorAll('.tabs button')) {
     for (const o of document.querySelectorAll('.tabs button')) o.setAttribute('aria-selected', String(o === b));
     for (const t of document.querySelectorAll('.tab')) t.classList.toggle('hidden', t.id !== `tab-${b.dataset.tab}`);
     field.editing = b.dataset.tab === 'path';
+    field.goingTo = b.dataset.tab === 'drive';
+    drive.show(b.dataset.tab === 'drive');
     // The history's table needs a wider panel than the forms.
     document.querySelector('aside').classList.toggle('wide', b.dataset.tab === 'history');
     if (b.dataset.tab === 'history') runs.history();
@@ -147,6 +151,7 @@ async function poll() {
     $('faults').classList.toggle('hidden', faults.length === 0);
     $('estop-clear').classList.toggle('hidden', !s.estop);
     runs.status(s.run);
+    drive.status(s.teleop);
     $('run-state').textContent = runs.label();
     cal.status(s.calibration);
     robot.status(s);

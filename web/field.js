@@ -16,7 +16,7 @@ const headingOf = d => {
 };
 
 export class Field {
-  #layers = { editor: [], headings: null, curve: null, marks: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1 };
+  #layers = { editor: [], headings: null, curve: null, marks: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1, velocity: null, goto: null };
   #shape = null; // robot outline, wheels and mice, robot frame (mm)
 
   constructor(canvas) {
@@ -25,6 +25,8 @@ export class Field {
     this.center = { x: 0, y: 0 }; // world point at the canvas centre
     this.follow = true;
     this.editing = true;
+    /// Right-click is "go here" (the Drive tab).
+    this.goingTo = false;
     this.handlers = {};
     this._drag = null;
     this._bind();
@@ -46,7 +48,12 @@ export class Field {
   }
 
   setPose(pose) { this.#layers.robot = pose; }
+  /// Teleop's commanded and measured velocity (robot frame, mm/s), drawn
+  /// as arrows from the robot; null for none.
+  setVelocity(commanded, measured) { this.#layers.velocity = commanded || measured ? { commanded, measured } : null; }
   setTarget(p) { this.#layers.target = p; }
+  /// The go-to marker (`{x, y, heading_deg}`), or null.
+  setGoto(p) { this.#layers.goto = p; }
   setReference(points) { this.#layers.reference = points; }
   /// The editor's waypoints; `headings` (one per point, a number or null)
   /// shows a heading handle on each, or pass null for none.
@@ -141,6 +148,11 @@ export class Field {
         return;
       }
       c.setPointerCapture(e.pointerId);
+      if (this.goingTo && !this.editing && e.button === 2) {
+        this._drag = { kind: 'goto', world: w, heading: null };
+        this.#layers.goto = { x: w.x, y: w.y, heading_deg: null };
+        return;
+      }
       const hd = this.editing && e.button === 0 ? this._nearestHandle(s) : -1;
       if (hd >= 0) this._drag = { kind: 'heading', index: hd, moved: false };
       else if (this.editing && v >= 0 && e.button === 0) this._drag = { kind: 'vertex', index: v, moved: false };
@@ -151,7 +163,12 @@ export class Field {
       this.handlers.cursor?.(w);
       const d = this._drag;
       if (!d) { this.#layers.hover = this.editing ? this._nearestVertex(s) : -1; return; }
-      if (d.kind === 'vertex') {
+      if (d.kind === 'goto') {
+        const to = { x: w.x - d.world.x, y: w.y - d.world.y };
+        // Dragged a little: the heading at the target points along the drag.
+        d.heading = Math.hypot(to.x, to.y) * this.scale > 8 ? Math.round(headingOf(to)) : null;
+        this.#layers.goto = { x: d.world.x, y: d.world.y, heading_deg: d.heading };
+      } else if (d.kind === 'vertex') {
         d.moved = true;
         this.handlers.move?.(d.index, w);
       } else if (d.kind === 'heading') {
@@ -174,6 +191,7 @@ export class Field {
       const d = this._drag;
       this._drag = null;
       if (!d) return;
+      if (d.kind === 'goto') { this.handlers.goto?.(d.world, d.heading); return; }
       if (d.kind === 'pan' && !d.moved && d.button === 0 && this.editing) this.handlers.add?.(d.world);
       if ((d.kind === 'vertex' || d.kind === 'heading') && d.moved) this.handlers.moved?.();
     });
@@ -234,12 +252,39 @@ export class Field {
       if (L.replay.reference) this._poly(g, L.replay.reference, '#9aa3b5', 2, [6, 4]);
       this._trail(g, L.replay.path);
     }
+    if (L.goto) {
+      const s = this.worldToScreen(L.goto);
+      g.strokeStyle = '#e67e22'; g.lineWidth = 2;
+      g.beginPath(); g.arc(s.x, s.y, 8, 0, 7); g.stroke();
+      if (L.goto.heading_deg != null) this._arrow(g, L.goto, L.goto.heading_deg, 40, '#e67e22');
+    }
+    if (L.velocity && L.robot) this._velocity(g, L.robot, L.velocity);
     if (L.target) {
       const s = this.worldToScreen(L.target);
       g.strokeStyle = '#2ca02c'; g.lineWidth = 2;
       g.beginPath(); g.arc(s.x, s.y, 6, 0, 7); g.moveTo(s.x - 9, s.y); g.lineTo(s.x + 9, s.y); g.moveTo(s.x, s.y - 9); g.lineTo(s.x, s.y + 9); g.stroke();
       // The heading reference: the way the robot should face.
       if (L.target.heading_deg != null) this._arrow(g, L.target, L.target.heading_deg, 40, '#2ca02c');
+    }
+  }
+
+  /// Teleop's velocities from the robot: commanded (dashed blue) and
+  /// measured (green), 2 s of travel long, the turn as an arc of 2 s.
+  _velocity(g, pose, { commanded, measured }) {
+    const h = pose.heading_deg * Math.PI / 180;
+    const world = v => ({ x: v.vx_mm_s * Math.cos(h) - v.vy_mm_s * Math.sin(h), y: v.vx_mm_s * Math.sin(h) + v.vy_mm_s * Math.cos(h) });
+    const s = this.worldToScreen({ x: pose.x_mm, y: pose.y_mm });
+    for (const [v, color, dash] of [[commanded, '#1f6feb', [5, 3]], [measured, '#2ca02c', []]]) {
+      if (!v) continue;
+      const d = world(v), e = this.worldToScreen({ x: pose.x_mm + 2 * d.x, y: pose.y_mm + 2 * d.y });
+      g.strokeStyle = color; g.lineWidth = 3; g.setLineDash(dash);
+      g.beginPath(); g.moveTo(s.x, s.y); g.lineTo(e.x, e.y); g.stroke();
+      const turn = 2 * v.omega_deg_s * Math.PI / 180;
+      if (Math.abs(turn) > 0.01) {
+        // Counter-clockwise on the screen is a negative canvas angle.
+        g.beginPath(); g.arc(s.x, s.y, 26, -Math.PI / 2, -Math.PI / 2 - turn, turn > 0); g.stroke();
+      }
+      g.setLineDash([]);
     }
   }
 

@@ -11,6 +11,10 @@ With a token (a daemon bound beyond loopback), pass --token or set MWR_TOKEN.
 Writes run-N.csv (the telemetry), run-N-live.csv (the live poses as they
 arrived) and run-N.svg (path and trail) into --out (default ./mwr-run).
 Exits 0 when the run completed, 1 when it did not, 2 on a usage or HTTP error.
+
+Or drive by hand (`--drive 0,80,0,2`: forward at 80 mm/s for 2 s, behind the
+daemon's deadman) or to a pose (`--goto 100,50,90`); `Daemon.drive` and
+`Daemon.goto` do the same from a script.
 """
 
 import argparse
@@ -69,6 +73,36 @@ class Daemon:
 
     def text(self, path):
         return self._request("GET", path).decode()
+
+    def drive(self, vx, vy, omega, seconds, every_s=0.1, lease_ms=250):
+        """Drive by hand for `seconds`: vx mm/s to the robot's right, vy
+        forward, omega degrees/s counter-clockwise. The command is sent again
+        every `every_s`; each holds for `lease_ms`, so if this process stops
+        (killed, suspended, the network gone) the robot stops within the
+        lease — the deadman. Ends with a zero command: stopped at once."""
+        cmd = {"vx_mm_s": vx, "vy_mm_s": vy, "omega_deg_s": omega, "lease_ms": lease_ms}
+        end = time.monotonic() + seconds
+        try:
+            while time.monotonic() < end:
+                self.post("/api/teleop", cmd)
+                time.sleep(min(every_s, max(0.0, end - time.monotonic())))
+        finally:
+            self.post("/api/teleop", {"vx_mm_s": 0, "vy_mm_s": 0, "omega_deg_s": 0})
+
+    def goto(self, x, y, heading=None, timeout_s=300.0, **config):
+        """Drive to (x, y) mm facing `heading` degrees (None: keep the
+        heading) as a run, with any run config fields (controller, speed_mm_s,
+        …); returns the run's record once it has ended."""
+        body = {"x_mm": x, "y_mm": y, **config}
+        if heading is not None:
+            body["heading_deg"] = heading
+        run_id = self.post("/api/goto", body)["id"]
+        deadline = time.monotonic() + timeout_s
+        while True:
+            record = self.get(f"/api/runs/{run_id}")
+            if record["state"] != "running" or time.monotonic() > deadline:
+                return record
+            time.sleep(0.2)
 
 
 class WebSocket:
@@ -171,6 +205,9 @@ def main():
     ap.add_argument("--speed-mm-s", type=float, default=20.0)
     ap.add_argument("--out", default="mwr-run")
     ap.add_argument("--timeout-s", type=float, default=300.0)
+    ap.add_argument("--drive", metavar="VX,VY,OMEGA,SECONDS",
+                    help="drive by hand instead of a run: mm/s right, mm/s forward, degrees/s, for seconds")
+    ap.add_argument("--goto", metavar="X,Y[,HEADING]", help="drive to a pose instead of a run: mm, mm, degrees")
     a = ap.parse_args()
 
     d = Daemon(a.url, a.token)
@@ -178,6 +215,26 @@ def main():
     if status["link"]["state"] != "ready":
         print(f"the robot is not ready: link {status['link']['state']}", file=sys.stderr)
         return 2
+    if a.drive:
+        try:
+            vx, vy, omega, seconds = (float(v) for v in a.drive.split(","))
+        except ValueError:
+            fail(f"--drive {a.drive}: four numbers, VX,VY,OMEGA,SECONDS")
+        d.drive(vx, vy, omega, seconds)
+        p = d.get("/api/status")["pose"]
+        print(f"drove {seconds:g} s; pose x {p['x_mm']:.1f} mm, y {p['y_mm']:.1f} mm, heading {p['heading_deg']:.1f}°")
+        return 0
+    if a.goto:
+        try:
+            xyh = [float(v) for v in a.goto.split(",")]
+            assert len(xyh) in (2, 3)
+        except (ValueError, AssertionError):
+            fail(f"--goto {a.goto}: X,Y or X,Y,HEADING")
+        r = d.goto(*xyh, controller=a.controller, timeout_s=a.timeout_s)
+        p = d.get("/api/status")["pose"]
+        print(f"go-to run {r['id']}: {r['state']}; pose x {p['x_mm']:.1f} mm, y {p['y_mm']:.1f} mm, "
+              f"heading {p['heading_deg']:.1f}°")
+        return 0 if r["state"] == "completed" else 1
     preset = {
         "eight": {"kind": "eight", "size_mm": a.size_mm},
         "infinity": {"kind": "infinity", "size_mm": a.size_mm},

@@ -28,9 +28,22 @@ pub const TIMEOUT_S: Bound = Bound::open("timeout_s", 0.0, 86_400.0);
 /// Leash of the ramp target, mm.
 pub const MAX_LEAD_MM: Bound = Bound::open("max_lead_mm", 0.0, 1000.0);
 
+/// Heading tolerance of an arrival, degrees.
+pub const HEADING_TOLERANCE_DEG: Bound = Bound::open("heading_tolerance_deg", 0.0, 45.0);
+
 /// Every bound of a run's configuration, for the schema test.
-pub const RUN_CONFIG: [Bound; 9] =
-    [SPEED_MM_S, POS_KP, HEAD_KP, TOLERANCE_MM, SETTLE_S, STALL_S, STALL_ACCEPT_MM, TIMEOUT_S, MAX_LEAD_MM];
+pub const RUN_CONFIG: [Bound; 10] = [
+    SPEED_MM_S,
+    POS_KP,
+    HEAD_KP,
+    TOLERANCE_MM,
+    SETTLE_S,
+    STALL_S,
+    STALL_ACCEPT_MM,
+    TIMEOUT_S,
+    MAX_LEAD_MM,
+    HEADING_TOLERANCE_DEG,
+];
 
 /// `lag_plus`'s cross-track P gain, 1/s.
 pub const CT_KP: Bound = Bound::open("lag_plus.ct_kp", 0.0, 20.0);

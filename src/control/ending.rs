@@ -48,6 +48,9 @@ pub const RELEASE_FACTOR: f64 = 2.0;
 pub const STOPPED_MM_S: f64 = 1.0;
 /// Motion below this is the mice's noise, mm.
 pub const STALL_MOTION_MM: f64 = 0.5;
+/// With a heading tolerance, turning this far is motion too, degrees (a
+/// turn on the spot moves no position).
+pub const STALL_TURN_DEG: f64 = 0.3;
 /// A command that grows by more than this (relative) is still working on
 /// it: the stall timer starts again.
 const COMMAND_GROWTH: f64 = 0.05;
@@ -67,6 +70,9 @@ pub struct EndingConfig {
     pub stall_accept_mm: f64,
     /// Time limit, s.
     pub timeout_s: f64,
+    /// When set, arrival also needs the heading within this of the path's
+    /// heading at its end, degrees (a go-to: the pose is the point).
+    pub heading_tolerance_deg: Option<f64>,
 }
 
 /// The ending's state over a run.
@@ -78,9 +84,11 @@ pub struct Ending {
     speed_ema_mm_s: f64,
     last_pos: Option<Vec2>,
     /// Where and when the robot last moved, and the command then.
-    anchor: Option<(Vec2, f64, f64)>,
+    anchor: Option<(Vec2, f64, f64, f64)>,
     /// `(t, wheel commands)` over the reversal window.
     recent: VecDeque<(f64, [f64; 4])>,
+    /// This tick's heading error, degrees (see [`Self::set_heading_error`]).
+    heading_error_deg: f64,
 }
 
 impl Ending {
@@ -94,7 +102,20 @@ impl Ending {
             last_pos: None,
             anchor: None,
             recent: VecDeque::new(),
+            heading_error_deg: 0.0,
         }
+    }
+
+    /// This tick's heading error from the path's heading, degrees: with a
+    /// heading tolerance, the arrival waits for it too. Call before
+    /// [`Self::hold`].
+    pub fn set_heading_error(&mut self, deg: f64) {
+        self.heading_error_deg = deg;
+    }
+
+    /// Whether the heading is within its tolerance (always, without one).
+    fn heading_arrived(&self) -> bool {
+        self.cfg.heading_tolerance_deg.is_none_or(|tol| self.heading_error_deg.abs() <= tol)
     }
 
     /// Whether the motors are held at zero now (the arrival deadband).
@@ -105,7 +126,7 @@ impl Ending {
         // Coasting can carry the robot out of tolerance after the hold
         // began: once it has stopped there, let the controller bring it back.
         let rests_outside = d > tol && self.speed_ema_mm_s < STOPPED_MM_S;
-        if !ref_at_end || d > RELEASE_FACTOR * tol || rests_outside {
+        if !ref_at_end || d > RELEASE_FACTOR * tol || rests_outside || !self.heading_arrived() {
             self.holding = false;
         } else if d <= self.cfg.tolerance_mm {
             self.holding = true;
@@ -141,7 +162,8 @@ impl Ending {
             self.anchor = None;
             self.settled_s = 0.0;
         } else {
-            if d_end <= self.cfg.tolerance_mm && self.speed_ema_mm_s < STOPPED_MM_S {
+            if d_end <= self.cfg.tolerance_mm && self.speed_ema_mm_s < STOPPED_MM_S && self.heading_arrived()
+            {
                 self.settled_s += dt_s;
             } else {
                 self.settled_s = 0.0;
@@ -149,9 +171,11 @@ impl Ending {
             if self.settled_s >= self.cfg.settle_s {
                 return Some(Outcome::Completed(Settled::InTolerance));
             }
-            let (p0, t0, c0) = *self.anchor.get_or_insert((pos, t_s, command));
-            if (pos - p0).norm() > STALL_MOTION_MM || command > c0 * (1.0 + COMMAND_GROWTH) + 0.05 {
-                self.anchor = Some((pos, t_s, command));
+            let h = self.heading_error_deg;
+            let (p0, t0, c0, h0) = *self.anchor.get_or_insert((pos, t_s, command, h));
+            let turned = self.cfg.heading_tolerance_deg.is_some() && (h - h0).abs() > STALL_TURN_DEG;
+            if (pos - p0).norm() > STALL_MOTION_MM || turned || command > c0 * (1.0 + COMMAND_GROWTH) + 0.05 {
+                self.anchor = Some((pos, t_s, command, h));
             } else if t_s - t0 >= self.cfg.stall_s {
                 if d_end <= self.cfg.stall_accept_mm {
                     return Some(Outcome::Completed(Settled::Stalled));
@@ -210,6 +234,7 @@ mod tests {
             stall_s: 2.0,
             stall_accept_mm: 5.0,
             timeout_s: 30.0,
+            heading_tolerance_deg: None,
         })
     }
 
@@ -262,6 +287,23 @@ mod tests {
         assert!(why.starts_with("stalled outside the arrival radius of 5.0 mm"), "{why}");
         assert!(why.contains("calibrate") && why.contains("doctor"), "{why}");
         assert!((2.0..2.1).contains(&t), "failed after {t} s, not at the stall");
+    }
+
+    #[test]
+    fn with_a_heading_tolerance_arrival_waits_for_the_heading_and_turning_is_not_a_stall() {
+        let mut e = Ending::new(EndingConfig { heading_tolerance_deg: Some(1.0), ..ending().cfg });
+        let (mut t, mut out) = (0.0, None);
+        // On the spot, the heading closing 1.5 degrees a second: no stall,
+        // and no arrival until it is within 1 degree.
+        while out.is_none() && t < 20.0 {
+            t += 0.015;
+            let err = (10.0f64 - 1.5 * t).max(0.0);
+            e.set_heading_error(err);
+            assert!(!e.hold(Vec2::new(1.0, 0.0), Vec2::ZERO, true) || err <= 1.0, "held at {err} degrees");
+            out = e.update(t, 0.015, Vec2::new(1.0, 0.0), Vec2::ZERO, true, [3.0, -3.0, 3.0, -3.0]);
+        }
+        assert_eq!(out, Some(Outcome::Completed(Settled::InTolerance)));
+        assert!(t > 6.0 && t < 6.5, "completed at {t} s, once within 1 degree (6 s) and settled");
     }
 
     #[test]

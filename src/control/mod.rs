@@ -13,12 +13,15 @@
 //! - [`metrics`]: IAE, ISE, max, RMS.
 //! - [`ending`]: how a run ends (arrival deadband, settled, stalled).
 //! - [`run`]: a run from start to outcome.
+//! - [`teleop`]: driving by hand, under a deadman.
 
 pub mod angle_gain;
 pub mod bounds;
 pub mod controller;
 pub mod ending;
+pub mod final_turn;
 pub mod gain_space;
+pub mod goto;
 pub mod heading;
 pub mod linearizer;
 pub mod localization;
@@ -30,3 +33,4 @@ pub mod route;
 pub mod run;
 pub mod spline;
 pub mod steering;
+pub mod teleop;

@@ -191,6 +191,11 @@ impl Reference {
         self.speed_mm_s = speed_mm_s;
     }
 
+    /// The heading the robot started with (once the first target was asked for).
+    pub fn start_heading_rad(&self) -> Option<f64> {
+        self.start_heading_rad
+    }
+
     /// The target at time `t_s`, with the robot at `robot`, `robot_s_mm`
     /// along the path (its projection); the first call fixes the heading a
     /// `hold` path keeps.

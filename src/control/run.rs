@@ -17,6 +17,7 @@ use super::controller::lag_plus::LagPlusGains;
 use super::controller::{ControlInput, ControlOutput, Controller, ControllerKind, Gains};
 pub use super::ending::Outcome;
 use super::ending::{Ending, EndingConfig};
+use super::final_turn::{FinalTurn, TurnInput};
 use super::linearizer::Linearizer;
 use super::metrics::TrackingMetrics;
 use super::path::Path;
@@ -72,6 +73,12 @@ pub struct RunConfig {
     pub battery_compensation: bool,
     /// `lag_plus`'s own gains (the other controllers ignore them).
     pub lag_plus: LagPlusGains,
+    /// When set, arriving also needs the heading within this many degrees
+    /// of the path's heading at its end (a go-to sets 1). Default `null`:
+    /// the position alone.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(exclusive_minimum = 0.0, maximum = 45.0)]
+    pub heading_tolerance_deg: Option<f64>,
 }
 
 impl RunConfig {
@@ -86,6 +93,9 @@ impl RunConfig {
         bounds::MAX_LEAD_MM.check(self.max_lead_mm)?;
         if let Some(t) = self.timeout_s {
             bounds::TIMEOUT_S.check(t)?;
+        }
+        if let Some(t) = self.heading_tolerance_deg {
+            bounds::HEADING_TOLERANCE_DEG.check(t)?;
         }
         bounds::check_lag_plus(&self.lag_plus)
     }
@@ -112,6 +122,7 @@ impl Default for RunConfig {
             max_lead_mm: DEFAULT_MAX_LEAD_MM,
             battery_compensation: true,
             lag_plus: LagPlusGains::default(),
+            heading_tolerance_deg: None,
         }
     }
 }
@@ -200,6 +211,8 @@ pub struct Run {
     progress_s: f64,
     metrics: TrackingMetrics,
     ending: Ending,
+    /// A go-to's last turn (with a heading tolerance only).
+    final_turn: FinalTurn,
     last_pos: Vec2,
     outcome: Option<Outcome>,
 }
@@ -271,11 +284,13 @@ impl Run {
             stall_s: cfg.stall_s,
             stall_accept_mm: cfg.stall_accept_mm.max(cfg.tolerance_mm),
             timeout_s: cfg.timeout_s.unwrap_or(3.0 * expected_s + 20.0),
+            heading_tolerance_deg: cfg.heading_tolerance_deg,
         });
         Self {
             controller: cfg.controller.build(geometry, cfg.lag_plus),
             reference,
             ending,
+            final_turn: FinalTurn::default(),
             path,
             cfg,
             start_s: None,
@@ -380,7 +395,14 @@ impl Run {
 
         let progress = self.path.nearest_around(pose.pos, self.progress_s, 40.0);
         self.progress_s = progress.s_mm;
-        let target = self.reference.update(&self.path, t, pose, progress.s_mm);
+        let mut target = self.reference.update(&self.path, t, pose, progress.s_mm);
+        if self.cfg.heading_tolerance_deg.is_some() && target.at_end {
+            // A go-to promises the heading at the end, not the one where
+            // the robot's projection falls a few mm short of it.
+            let start = self.reference.start_heading_rad().unwrap_or(pose.heading_rad);
+            target.heading_rad = self.path.heading_at(self.path.length_mm(), start).0;
+            target.heading_rate_rad_s = 0.0;
+        }
         let error_mm = self.path.nearest(pose.pos).distance_mm;
         let heading_error_deg = wrap_deg_180((target.heading_rad - pose.heading_rad).to_degrees());
 
@@ -393,6 +415,7 @@ impl Run {
             }
             self.last_pos = pose.pos;
             let end = self.path.end();
+            self.ending.set_heading_error(heading_error_deg);
             if self.ending.hold(pose.pos, end, target.at_end) {
                 self.controller.hold();
             } else {
@@ -406,6 +429,20 @@ impl Run {
                     gains: self.cfg.gains(),
                 };
                 out = self.controller.update(&input);
+                if let Some(tol) = self.cfg.heading_tolerance_deg {
+                    let in_position = target.at_end && (pose.pos - end).norm() <= self.cfg.tolerance_mm;
+                    let turn = TurnInput {
+                        error_deg: heading_error_deg,
+                        tolerance_deg: tol,
+                        head_kp: self.cfg.head_kp,
+                        v_min_mm_s: input.v_min_all(),
+                        v_max_mm_s: input.v_max(),
+                        dt_s: dt,
+                    };
+                    if let Some(w) = self.final_turn.update(in_position, turn) {
+                        out = ControlOutput { wheel_v_mm_s: w, rotating: true };
+                    }
+                }
             }
             if let Some(o) = self.ending.update(t, dt, pose.pos, end, target.at_end, out.wheel_v_mm_s) {
                 self.finish(o);

@@ -13,6 +13,7 @@ use crate::control::linearizer::Linearizer;
 use crate::control::metrics::TrackingMetrics;
 use crate::control::path::Path;
 use crate::control::run::{RunConfig, RunPlan, RunState};
+use crate::control::teleop::TeleopCommand;
 use crate::doctor::DoctorConfig;
 use crate::geometry::Pose;
 use crate::robot::RobotDescription;
@@ -59,6 +60,11 @@ pub enum Command {
     /// Whether a run could start now, asked before its plan is built (so a
     /// refusal is answered at once); nothing changes.
     MayStartRun,
+    /// Drive by hand: this body velocity until its lease ends (a fresh
+    /// command renews it; a session starts with the first).
+    Teleop(TeleopCommand),
+    /// End the teleop session now (motors stopped); no error without one.
+    StopTeleop,
     /// Stop the run with this id.
     StopRun(i64),
     /// Motors off now, job ended, new jobs refused until cleared.

@@ -9,10 +9,18 @@ use crate::robot::RobotDescription;
 use crate::status::{CalJob, Tuning};
 
 impl Supervisor {
-    pub(super) fn command(&mut self, c: Command, out: &mut Actions) -> Result<(), Refused> {
+    pub(super) fn command(&mut self, now_s: f64, c: Command, out: &mut Actions) -> Result<(), Refused> {
         match c {
             Command::StartRun(r) => self.start_run(&r, out),
             Command::MayStartRun => self.can_start(),
+            Command::Teleop(t) => self.teleop(now_s, t, out),
+            Command::StopTeleop => {
+                if matches!(self.job, Some(Job::Teleop(_))) {
+                    self.stop_motors(out);
+                    self.end_job(Some(StopReason::Requested), out);
+                }
+                Ok(())
+            }
             Command::StopRun(id) => self.stop_run(id, out),
             Command::EStop => {
                 self.estop = true;

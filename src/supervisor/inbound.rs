@@ -59,7 +59,7 @@ impl Supervisor {
         self.scratch = events;
         // The bring-up is there to find out why the mice disagree.
         if self.session.localizer().mouse_fault()
-            && matches!(self.job, Some(Job::Run { .. } | Job::Calibration { .. }))
+            && matches!(self.job, Some(Job::Run { .. } | Job::Calibration { .. } | Job::Teleop(_)))
         {
             self.halt(StopReason::MiceDisagree, out);
         }
@@ -134,6 +134,7 @@ impl Supervisor {
         let gap = self.session.last_gap();
         let judged = match &self.job {
             Some(Job::Run { first_seq, .. } | Job::Calibration { first_seq, .. }) => Some((*first_seq, true)),
+            Some(Job::Teleop(j)) => Some((j.first_seq, true)),
             // The bring-up reports a silent mouse as a finding.
             Some(Job::Doctor { first_seq, .. }) => Some((*first_seq, false)),
             None => None,

@@ -68,6 +68,7 @@ impl Supervisor {
             Some(Job::Run { .. }) => Err(Refused::Busy("run")),
             Some(Job::Calibration { .. }) => Err(Refused::Busy("calibration")),
             Some(Job::Doctor { .. }) => Err(Refused::Busy("bring-up")),
+            Some(Job::Teleop(_)) => Err(Refused::Busy("teleop session")),
             None => Ok(()),
         }
     }
@@ -108,11 +109,13 @@ impl Supervisor {
     }
 
     /// One tick of the active job on the robot's clock (its sample
-    /// timestamps), not the host's.
-    pub(super) fn drive(&mut self, out: &mut Actions) {
+    /// timestamps), not the host's — but for a teleop session's lease,
+    /// which runs on the host's clock `now_s` its commands arrive on.
+    pub(super) fn drive(&mut self, now_s: f64, out: &mut Actions) {
         let t = self.session.robot_time_s();
         let duty = match &self.job {
             None => return,
+            Some(Job::Teleop(_)) => self.drive_teleop(now_s, out),
             Some(Job::Run { .. }) => self.drive_run(t, out),
             Some(Job::Doctor { .. }) => self.drive_doctor(t, out),
             Some(Job::Calibration { .. }) => self.drive_calibration(t, out),
@@ -268,6 +271,11 @@ impl Supervisor {
                 let reason = reason.map_or_else(|| "ended".to_string(), |r| r.to_string());
                 tracing::warn!(%reason, "bring-up stopped");
                 self.doctor_job = Some(DoctorJob::Failed { reason });
+            }
+            Some(Job::Teleop(job)) => {
+                let why = reason.map_or_else(|| job.ending().to_string(), |r| r.to_string());
+                tracing::info!(seconds = job.seconds(), "teleop session ended: {why}");
+                self.last_teleop = Some(why);
             }
             Some(Job::Calibration { cal, .. }) => {
                 let records = cal.records().to_vec();

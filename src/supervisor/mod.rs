@@ -32,6 +32,8 @@ mod inbound;
 mod jobs;
 mod published;
 mod replaying;
+mod teleop;
+mod teleop_job;
 #[cfg(test)]
 mod tests;
 
@@ -83,6 +85,8 @@ enum Job {
         /// description does not: restored at the end.
         start_pose: Pose,
     },
+    /// Driving by hand ([`teleop`]).
+    Teleop(Box<teleop_job::TeleopJob>),
 }
 
 /// The supervisor.
@@ -94,6 +98,8 @@ pub struct Supervisor {
     cal_job: Option<CalJob>,
     doctor_job: Option<DoctorJob>,
     last_run: Option<RunStatus>,
+    /// How the last teleop session ended.
+    last_teleop: Option<String>,
     linearizer: (String, Linearizer),
     estop: bool,
     shutting_down: bool,
@@ -118,6 +124,7 @@ impl Supervisor {
             cal_job: None,
             doctor_job: None,
             last_run: None,
+            last_teleop: None,
             linearizer,
             estop: false,
             shutting_down: false,
@@ -202,7 +209,7 @@ impl Supervisor {
             }
             Event::Bytes(bytes) => self.on_bytes(now_s, bytes, &mut out),
             Event::Command(c) => {
-                let answer = self.command(c, &mut out);
+                let answer = self.command(now_s, c, &mut out);
                 out.answer = Some(answer);
             }
             Event::Storage(fault) => {
@@ -244,7 +251,7 @@ impl Supervisor {
             // Repeated every tick: a lost `Stop` frame must not leave a motor on.
             self.stop_motors(&mut out);
         } else if self.link.phase == LinkPhase::Ready {
-            self.drive(&mut out);
+            self.drive(now_s, &mut out);
         }
         let tick = self.tick_now(now_s);
         if tick.run_id.is_some() {

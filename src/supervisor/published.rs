@@ -59,6 +59,7 @@ impl Supervisor {
                 mouse2: mouse(1),
             },
             run: self.run_status(),
+            teleop: self.teleop_status(),
             calibration: CalibrationStatus {
                 name: self.linearizer.0.clone(),
                 v_max_mm_s: self.linearizer.1.v_max_mm_s(),
@@ -163,7 +164,12 @@ impl Supervisor {
             _ => (None, None),
         };
         let pose = self.session.pose();
-        let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = k.map_or([0.0; 4], |k: RunTick| k.wheel_v_mm_s);
+        let teleop = match &self.job {
+            Some(Job::Teleop(j)) => Some(j.tick_view()),
+            _ => None,
+        };
+        let wheels = teleop.map(|t| t.3).or(k.map(|k: RunTick| k.wheel_v_mm_s));
+        let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = wheels.unwrap_or([0.0; 4]);
         let [pwm1, pwm2, pwm3, pwm4] = self.pwm;
         Tick {
             t_s: now_s,
@@ -190,6 +196,13 @@ impl Supervisor {
             estop: self.estop,
             link_state: self.link.phase,
             sample_seq: self.session.last_sample().map(|s| s.seq),
+            cmd_vx_mm_s: teleop.map(|t| t.0.vx_mm_s),
+            cmd_vy_mm_s: teleop.map(|t| t.0.vy_mm_s),
+            cmd_omega_deg_s: teleop.map(|t| t.0.omega_deg_s),
+            meas_vx_mm_s: teleop.map(|t| t.1.vx_mm_s),
+            meas_vy_mm_s: teleop.map(|t| t.1.vy_mm_s),
+            meas_omega_deg_s: teleop.map(|t| t.1.omega_deg_s),
+            teleop_lease_until_s: teleop.map(|t| t.2),
         }
     }
 }

@@ -697,3 +697,5 @@ fn every_ending_short_of_the_end_names_where_it_stopped() {
         assert!(said.ends_with("100.0 mm from the end, 0.0 of 100.0 mm along the path"), "{said}");
     }
 }
+
+mod teleop;

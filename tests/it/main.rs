@@ -11,8 +11,9 @@
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin;
 //!   [`turning`]: paths that turn the robot, with the defaults.
+//! - [`teleop`]: driving by hand and go-to, the deadman measured from the ticks.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
-//! - [`web_ui`]: the web UI in a real headless Chromium.
+//! - [`web_ui`]: the web UI in a real headless Chromium; [`web_drive`]: its Drive tab.
 
 mod support;
 
@@ -34,7 +35,9 @@ mod limits;
 mod recording;
 mod resources;
 mod sim_pty;
+mod teleop;
 mod tune;
 mod turning;
 mod twin;
+mod web_drive;
 mod web_ui;

@@ -20,7 +20,7 @@ use support::{Daemon, request, temp_dir};
 
 const ELEMENT: &str = "element-6066-11e4-a52e-4f735466cecf";
 
-struct Driver {
+pub(crate) struct Driver {
     child: Child,
     addr: String,
     session: String,
@@ -44,7 +44,7 @@ fn which(env: &str, default: &str) -> String {
 }
 
 impl Driver {
-    fn start(profile: &std::path::Path) -> Driver {
+    pub(crate) fn start(profile: &std::path::Path) -> Driver {
         let chromium = which("CHROMIUM", "/usr/bin/chromium");
         let chromedriver = which("CHROMEDRIVER", "/usr/bin/chromedriver");
         let port = TcpListener::bind("127.0.0.1:0").unwrap().local_addr().unwrap().port();
@@ -76,7 +76,7 @@ impl Driver {
         d
     }
 
-    fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+    pub(crate) fn call(&self, method: &str, path: &str, body: Option<Value>) -> Value {
         let body = body.map(|b| b.to_string());
         let (code, resp) =
             request(&self.addr, method, path, body.as_deref().map(str::as_bytes), &[]).unwrap();
@@ -85,47 +85,47 @@ impl Driver {
         v["value"].clone()
     }
 
-    fn s(&self, method: &str, path: &str, body: Option<Value>) -> Value {
+    pub(crate) fn s(&self, method: &str, path: &str, body: Option<Value>) -> Value {
         self.call(method, &format!("/session/{}{path}", self.session), body)
     }
 
-    fn goto(&self, url: &str) {
+    pub(crate) fn goto(&self, url: &str) {
         self.s("POST", "/url", Some(json!({ "url": url })));
     }
 
     /// Opens the daemon's UI and waits until its link is ready.
-    fn open(&self, daemon: &Daemon) {
+    pub(crate) fn open(&self, daemon: &Daemon) {
         self.goto(&format!("http://{}/", daemon.addr));
         self.wait_text("#link-state", Duration::from_secs(20), |s| s == "ready");
     }
 
-    fn find(&self, css: &str) -> String {
+    pub(crate) fn find(&self, css: &str) -> String {
         let v = self.s("POST", "/element", Some(json!({ "using": "css selector", "value": css })));
         v[ELEMENT].as_str().unwrap().to_string()
     }
 
-    fn click(&self, css: &str) {
+    pub(crate) fn click(&self, css: &str) {
         let e = self.find(css);
         self.s("POST", &format!("/element/{e}/click"), Some(json!({})));
     }
 
-    fn text(&self, css: &str) -> String {
+    pub(crate) fn text(&self, css: &str) -> String {
         let e = self.find(css);
         self.s("GET", &format!("/element/{e}/text"), None).as_str().unwrap_or_default().to_string()
     }
 
-    fn type_into(&self, css: &str, text: &str) {
+    pub(crate) fn type_into(&self, css: &str, text: &str) {
         let e = self.find(css);
         self.s("POST", &format!("/element/{e}/clear"), Some(json!({})));
         self.s("POST", &format!("/element/{e}/value"), Some(json!({ "text": text })));
     }
 
-    fn script(&self, js: &str) -> Value {
+    pub(crate) fn script(&self, js: &str) -> Value {
         self.s("POST", "/execute/sync", Some(json!({ "script": js, "args": [] })))
     }
 
     /// A left click at (dx, dy) CSS pixels from the element's centre.
-    fn click_at(&self, css: &str, dx: i64, dy: i64) {
+    pub(crate) fn click_at(&self, css: &str, dx: i64, dy: i64) {
         let e = self.find(css);
         let actions = json!({ "actions": [{ "type": "pointer", "id": "mouse", "parameters": { "pointerType": "mouse" },
             "actions": [
@@ -138,7 +138,7 @@ impl Driver {
 
     /// A left-button drag from (x0, y0) to (x1, y1) CSS pixels from the
     /// element's centre, in small steps as a hand moves.
-    fn drag(&self, css: &str, (x0, y0): (i64, i64), (x1, y1): (i64, i64)) {
+    pub(crate) fn drag(&self, css: &str, (x0, y0): (i64, i64), (x1, y1): (i64, i64)) {
         let e = self.find(css);
         let mut steps = vec![
             json!({ "type": "pointerMove", "duration": 0, "origin": { ELEMENT: &e }, "x": x0, "y": y0 }),
@@ -156,7 +156,7 @@ impl Driver {
         self.s("POST", "/actions", Some(actions));
     }
 
-    fn wait_text(&self, css: &str, within: Duration, pred: impl Fn(&str) -> bool) -> String {
+    pub(crate) fn wait_text(&self, css: &str, within: Duration, pred: impl Fn(&str) -> bool) -> String {
         let t = Instant::now();
         loop {
             let s = self.text(css);
@@ -169,7 +169,7 @@ impl Driver {
     }
 
     /// Resizes the window to `w` × `h` CSS pixels of viewport.
-    fn viewport(&self, w: i64, h: i64) {
+    pub(crate) fn viewport(&self, w: i64, h: i64) {
         self.s("POST", "/window/rect", Some(json!({ "width": w, "height": h })));
         // Headless windows have no frame, but make sure of it.
         let got = self.script("return [window.innerWidth, window.innerHeight];");
@@ -179,7 +179,7 @@ impl Driver {
         }
     }
 
-    fn screenshot(&self, name: &str) -> PathBuf {
+    pub(crate) fn screenshot(&self, name: &str) -> PathBuf {
         let b64 = self.s("GET", "/screenshot", None);
         let png = base64::engine::general_purpose::STANDARD.decode(b64.as_str().unwrap()).unwrap();
         let dir = PathBuf::from(env!("CARGO_TARGET_TMPDIR")).join("../e2e-artifacts");
@@ -462,7 +462,7 @@ fn every_tab_fits_from_800_px_and_generate_saves_once() {
 
     for (w, h) in [(1400, 900), (800, 900)] {
         browser.viewport(w, h);
-        for tab in ["path", "run", "history", "calibration", "robot"] {
+        for tab in ["path", "run", "drive", "history", "calibration", "robot"] {
             browser.click(&format!("[data-tab={tab}]"));
             std::thread::sleep(Duration::from_millis(700));
             let shot = browser.screenshot(&format!("tab-{tab}-{w}.png"));

@@ -27,6 +27,7 @@ assets! {
     "calibration.js" => "text/javascript; charset=utf-8",
     "robot.js" => "text/javascript; charset=utf-8",
     "tune.js" => "text/javascript; charset=utf-8",
+    "drive.js" => "text/javascript; charset=utf-8",
 }
 
 /// Looks an asset up by its URL path (`/` is `index.html`).

@@ -1,7 +1,7 @@
 //! The bearer token. With one configured, every `/api` route but
 //! `/api/health` — reads too — and `/metrics` need
 //! `Authorization: Bearer <token>` (the scheme is case-insensitive, RFC 9110
-//! §11.1). The WebSocket may pass `?token=` (percent-encoded) instead,
+//! §11.1). The WebSockets may pass `?token=` (percent-encoded) instead,
 //! because browsers cannot set headers on it. The web UI's static files need
 //! nothing. The token is compared in constant time and never logged.
 
@@ -26,7 +26,7 @@ fn presented(req: &Request) -> Option<String> {
         .and_then(|v| v.to_str().ok())
         .and_then(crate::access::bearer)
         .map(str::to_string);
-    if bearer.is_some() || req.uri().path() != "/api/ws" {
+    if bearer.is_some() || !matches!(req.uri().path(), "/api/ws" | "/api/teleop/ws") {
         return bearer;
     }
     crate::access::query_token(req.uri().query()?)

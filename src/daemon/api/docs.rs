@@ -32,6 +32,7 @@ use crate::telemetry::Tick;
         (name = "paths", description = "Paths to track"),
         (name = "runs", description = "Runs: start, stop, results, telemetry"),
         (name = "robot", description = "The robot description, e-stop, run defaults, pose"),
+        (name = "teleop", description = "Driving by hand, behind a deadman"),
         (name = "doctor", description = "Bring-up: the mice judge the wiring against the description"),
         (name = "calibration", description = "The linearizer and the calibration procedure"),
         (name = "tune", description = "Gains searched on a twin of the robot (`mwr tune`)"),

@@ -18,6 +18,7 @@ mod docs;
 mod doctor;
 pub mod error;
 pub mod extract;
+mod goto;
 pub mod guard;
 mod heavy;
 mod limits;
@@ -27,6 +28,7 @@ mod runs;
 mod sim;
 mod state;
 mod status;
+mod teleop;
 mod tune;
 mod tune_job;
 mod ws;
@@ -69,6 +71,11 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(doctor::hand_turn))
         .routes(routes!(doctor::stop))
         .routes(routes!(robot::reset_pose))
+        .routes(routes!(teleop::command))
+        .routes(routes!(teleop::stop))
+        .routes(routes!(teleop::upgrade))
+        .routes(routes!(goto::goto))
+        .routes(routes!(goto::to_start))
         .routes(routes!(calibration::get_active, calibration::put_active))
         .routes(routes!(calibration::job, calibration::start))
         .routes(routes!(calibration::stop))

@@ -200,8 +200,10 @@ pub async fn create(
             Ok::<_, ApiError>((name, points, preset, shape, path.length_mm()))
         })
         .await??;
-    let id =
-        state.db.ask(|reply| StorageMsg::SavePath { name, points, preset, shape, length_mm, reply }).await?;
+    let id = state
+        .db
+        .ask(|reply| StorageMsg::SavePath { name, points, preset, shape, length_mm, purpose: None, reply })
+        .await?;
     Ok((StatusCode::CREATED, Json(PathCreated { id, length_mm })))
 }
 

@@ -113,16 +113,28 @@ pub async fn create(
     State(state): State<Shared>,
     JsonBody(req): JsonBody<NewRun>,
 ) -> ApiResult<(StatusCode, Json<RunCreated>)> {
-    let d = *state.defaults.read().await;
-    let status = loop_status(&state)?;
+    let id = start_run(&state, req.path_id, req.config, |d| d).await?;
+    Ok((StatusCode::CREATED, Json(RunCreated { id })))
+}
+
+/// Starts a run of stored path `path_id` with the fields `config` sets
+/// over `/api/config`'s defaults (as `adjust` changes them); its id once
+/// its row is stored.
+pub(super) async fn start_run(
+    state: &Shared,
+    path_id: i64,
+    config: Partial<RunConfig>,
+    adjust: impl FnOnce(RunConfig) -> RunConfig,
+) -> ApiResult<i64> {
+    let d = adjust(*state.defaults.read().await);
+    let status = loop_status(state)?;
     let v_max = status.status.calibration.v_max_mm_s;
     // A default speed above a new calibration's limit is lowered to it; a
     // speed asked for is checked against it.
     let defaults = RunConfig { speed_mm_s: d.speed_mm_s.min(v_max), ..d };
-    let cfg = req.config.over(&defaults).map_err(ApiError::invalid)?;
+    let cfg = config.over(&defaults).map_err(ApiError::invalid)?;
     // Settings out of bounds are refused before the path is looked up.
     cfg.validate(v_max)?;
-    let path_id = req.path_id;
     state.storage_writes()?;
     // Refused at once (another job, the e-stop, a fault) rather than after
     // the plan is built; the loop decides again when the run is handed over.
@@ -152,7 +164,7 @@ pub async fn create(
         Ok(Ok(id)) => {
             // The run row is committed before anyone can ask for it.
             state.db.flush().await;
-            Ok((StatusCode::CREATED, Json(RunCreated { id })))
+            Ok(id)
         }
         Ok(Err(e)) => {
             // Started but not stored (the disk filled in between): stop it.

@@ -109,11 +109,26 @@ fn bad_column(i: usize) -> rusqlite::Error {
     )
 }
 
-/// All paths (without their points).
+/// The user's paths (without their points): not the ones a go-to made.
 pub fn list_paths(conn: &Connection) -> rusqlite::Result<Vec<PathRecord>> {
-    let mut st = conn
-        .prepare("SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths ORDER BY id")?;
+    let mut st = conn.prepare(
+        "SELECT id, name, created_at, length_mm, n_points, preset, shape FROM paths WHERE purpose IS NULL ORDER BY id",
+    )?;
     st.query_map([], |r| path_row(r, None))?.collect()
+}
+
+/// Where the last run of a user's path (not a go-to) began: its id and
+/// its first tick's estimated pose (x, y mm, heading degrees).
+pub fn last_run_start(conn: &Connection) -> rusqlite::Result<Option<(i64, [f64; 3])>> {
+    conn.query_row(
+        "SELECT r.id AS id, t.x_mm AS x_mm, t.y_mm AS y_mm, t.heading_deg AS heading_deg
+         FROM runs r LEFT JOIN paths p ON p.id = r.path_id
+         JOIN telemetry t ON t.rowid = (SELECT rowid FROM telemetry WHERE run_id = r.id ORDER BY t_s, rowid LIMIT 1)
+         WHERE p.purpose IS NULL ORDER BY r.id DESC LIMIT 1",
+        [],
+        |r| Ok((r.get("id")?, [r.get("x_mm")?, r.get("y_mm")?, r.get("heading_deg")?])),
+    )
+    .optional()
 }
 
 /// Whether path `id` is stored.

@@ -130,6 +130,19 @@ const MIGRATIONS: &[M<'static>] = &[
          ALTER TABLE telemetry ADD COLUMN ref_heading_deg REAL;
          ALTER TABLE telemetry ADD COLUMN heading_error_deg REAL;",
     ),
+    // 9: driving by hand: a tick carries the teleop command and what the
+    // mice measured; a go-to's path is kept (its run replays from it) but
+    // not listed with the user's paths.
+    M::up(
+        "ALTER TABLE telemetry ADD COLUMN cmd_vx_mm_s REAL;
+         ALTER TABLE telemetry ADD COLUMN cmd_vy_mm_s REAL;
+         ALTER TABLE telemetry ADD COLUMN cmd_omega_deg_s REAL;
+         ALTER TABLE telemetry ADD COLUMN meas_vx_mm_s REAL;
+         ALTER TABLE telemetry ADD COLUMN meas_vy_mm_s REAL;
+         ALTER TABLE telemetry ADD COLUMN meas_omega_deg_s REAL;
+         ALTER TABLE telemetry ADD COLUMN teleop_lease_until_s REAL;
+         ALTER TABLE paths ADD COLUMN purpose TEXT;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.

@@ -53,6 +53,9 @@ pub enum StorageMsg {
         shape: String,
         /// Length.
         length_mm: f64,
+        /// Why it was made, when not by the user (`goto`): kept, since its
+        /// run replays from it, but not listed with the user's paths.
+        purpose: Option<&'static str>,
         /// Answer.
         reply: oneshot::Sender<Result<i64, StorageError>>,
     },
@@ -228,13 +231,13 @@ fn handle(conn: &Connection, msg: StorageMsg, health: &WriteHealth, unfinished: 
                 unfinished.push((msg, now));
             }
         },
-        StorageMsg::SavePath { name, points, preset, shape, length_mm, reply } => {
+        StorageMsg::SavePath { name, points, preset, shape, length_mm, purpose, reply } => {
             let pts = serde_json::to_string(&points).unwrap_or_else(|_| "[]".into());
             let r = conn
                 .execute(
-                    "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points, shape)
-                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7)",
-                    params![name, now, pts, preset, length_mm, points.len() as i64, shape],
+                    "INSERT INTO paths (name, created_at, points, preset, length_mm, n_points, shape, purpose)
+                     VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)",
+                    params![name, now, pts, preset, length_mm, points.len() as i64, shape, purpose],
                 )
                 .map(|_| conn.last_insert_rowid())
                 .map_err(StorageError::from);

@@ -10,6 +10,8 @@ use std::time::{Duration, Instant};
 
 use serde_json::Value;
 
+pub mod ticks;
+
 /// A running daemon; killed on drop. Requests carry its token, if it has one.
 pub struct Daemon {
     pub child: Child,
