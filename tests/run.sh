@@ -83,7 +83,7 @@ step "npm and PyPI tools (beside the host build)" "$t0"
 # real-time runs. Their output is printed in order.
 cs=$(date +%s)
 rm -f target/check-*.result
-checks="api_contract python_client readme_curl foxglove_client mcap_reader lichtblick_parser"
+checks="api_contract python_client readme_curl foxglove_client foxglove_control mcap_reader lichtblick_parser"
 for check in $checks; do
     (
         c0=$(date +%s)

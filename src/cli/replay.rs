@@ -149,7 +149,7 @@ async fn republish(
     report: &ReplayReport,
 ) -> anyhow::Result<()> {
     use std::sync::atomic::Ordering;
-    let server = LiveServer::start(addr, "mwr replay", Default::default()).await?;
+    let server = LiveServer::start(addr, "mwr replay", Default::default(), None).await?;
     println!("Foxglove: open ws://{}:{} (replaying at {speed}×; Ctrl-C stops)", server.ip(), server.port());
     if wait {
         println!("waiting for a Foxglove client to connect");

@@ -106,6 +106,13 @@ pub struct ServeOptions {
     #[arg(long)]
     #[serde(default)]
     no_foxglove: bool,
+    /// Let Foxglove clients drive the robot (a Twist topic, under the
+    /// teleop deadman), set the run defaults (parameters) and call the
+    /// e-stop, its clear and stop-run (services). Off by default: the
+    /// Foxglove port carries no token.
+    #[arg(long)]
+    #[serde(default)]
+    foxglove_control: bool,
     /// TOML file with any of the options above (flags given here win).
     #[arg(long, value_name = "FILE")]
     #[serde(skip)]
@@ -220,6 +227,7 @@ fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
         twin,
         robot_file,
         foxglove: (!a.no_foxglove).then_some(a.foxglove),
+        foxglove_control: a.foxglove_control,
         allowed: mwr::daemon::api::guard::Allowed { hosts: a.allow_hosts, origins: a.allow_origins },
     })
 }

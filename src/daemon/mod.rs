@@ -60,6 +60,9 @@ pub struct ServeConfig {
     pub robot_file: Option<PathBuf>,
     /// The Foxglove WebSocket server's address (`None`: off).
     pub foxglove: Option<SocketAddr>,
+    /// Foxglove clients may drive (teleop), set the run defaults and call
+    /// the e-stop, its clear and stop-run (`--foxglove-control`).
+    pub foxglove_control: bool,
 }
 
 /// Where the run recordings are kept, under the data directory.
@@ -116,6 +119,8 @@ pub struct Prepared {
     linearizer: (String, Linearizer),
     defaults: RunConfig,
     foxglove: Option<crate::dash::live::LiveServer>,
+    /// What Foxglove clients may ask of the robot, bound once the API exists.
+    control: Arc<crate::dash::control::ControlDoor>,
 }
 
 /// Checks the configuration, takes the data directory and loads what the
@@ -138,15 +143,16 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     };
     // Bound here, not in `serve`: a taken port refuses the start before
     // `mwr listening …` is printed.
+    let control = crate::dash::control::ControlDoor::new(cfg.foxglove_control);
     let foxglove = match cfg.foxglove {
         Some(addr) => {
             let policy =
                 crate::dash::front::DoorPolicy { allowed: cfg.allowed.clone(), token: cfg.token.clone() };
-            Some(crate::dash::live::LiveServer::start(addr, "mwr", policy).await?)
+            Some(crate::dash::live::LiveServer::start(addr, "mwr", policy, Some(control.clone())).await?)
         }
         None => None,
     };
-    Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults, foxglove })
+    Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults, foxglove, control })
 }
 
 /// Runs the daemon on `listener` until `shutdown` resolves; then stops the
@@ -157,7 +163,7 @@ pub async fn serve(
     listener: TcpListener,
     shutdown: impl std::future::Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServeError> {
-    let Prepared { cfg, _lock, db, linearizer, defaults, foxglove } = prepared;
+    let Prepared { cfg, _lock, db, linearizer, defaults, foxglove, control } = prepared;
     let cfg = ServeConfig { bind: listener.local_addr().map_err(|e| ServeError::Io("listener", e))?, ..cfg };
 
     let (serial, twin, driver) = match &cfg.serial {
@@ -218,6 +224,13 @@ pub async fn serve(
         heavy: Default::default(),
         built_paths: Default::default(),
     });
+    control.bind(api::remote_control(state.clone()));
+    if cfg.foxglove_control && cfg.foxglove.is_some() {
+        tracing::warn!(
+            "--foxglove-control: any client that reaches the Foxglove port can drive the robot, change the run \
+             defaults and clear the e-stop (the port is loopback only and carries no token)"
+        );
+    }
     let app = api::router(state.clone());
     tracing::info!(addr = %cfg.bind, "listening: web UI at http://{}/", cfg.bind);
     // First the robot stops (and confirms it), then HTTP drains, bounded.

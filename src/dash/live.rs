@@ -11,11 +11,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicUsize, Ordering};
 use std::time::{Duration, SystemTime, UNIX_EPOCH};
 
+use foxglove::websocket::{Capability, Client, ClientChannel};
 use foxglove::{AppUrl, Context, WebSocketServerHandle};
 use tokio::sync::broadcast::error::RecvError;
 use tokio::sync::{broadcast, watch};
 
 use super::channels::{Channels, StatusView};
+use super::control::{ControlDoor, Parameters};
 use crate::status::{LoopStatus, Published};
 
 /// Messages queued per Foxglove client before the oldest are dropped: about
@@ -68,26 +70,51 @@ pub struct LiveServer {
     pub clients: Arc<AtomicUsize>,
 }
 
-/// Counts the server's clients as they come and go.
-struct ClientCount(Arc<AtomicUsize>);
+/// Counts the server's clients as they come and go, and hands what they
+/// publish to the control door, if there is one.
+struct Listener {
+    clients: Arc<AtomicUsize>,
+    control: Option<Arc<ControlDoor>>,
+}
 
-impl foxglove::websocket::ServerListener for ClientCount {
+impl foxglove::websocket::ServerListener for Listener {
     fn on_client_connect(&self) {
-        self.0.fetch_add(1, Ordering::Relaxed);
+        self.clients.fetch_add(1, Ordering::Relaxed);
     }
 
     fn on_client_disconnect(&self) {
-        self.0.fetch_sub(1, Ordering::Relaxed);
+        self.clients.fetch_sub(1, Ordering::Relaxed);
+    }
+
+    fn on_client_advertise(&self, client: Client, channel: &ClientChannel) {
+        if let Some(c) = &self.control {
+            c.advertised(&client, channel);
+        }
+    }
+
+    fn on_message_data(&self, client: Client, channel: &ClientChannel, payload: &[u8]) {
+        if let Some(c) = &self.control {
+            c.message(&client, channel, payload);
+        }
+    }
+
+    fn on_client_unadvertise(&self, client: Client, _channel: &ClientChannel) {
+        if let Some(c) = &self.control {
+            c.left(&client);
+        }
     }
 }
 
 impl LiveServer {
     /// Starts the server on `addr` (loopback only; see [`check`]): the
-    /// front door there, the SDK's server behind it on a free loopback port.
+    /// front door there, the SDK's server behind it on a free loopback port;
+    /// with a `control` door, offering client publishing, parameters and
+    /// services through it ([`super::control`]).
     pub async fn start(
         addr: SocketAddr,
         name: &str,
         policy: super::front::DoorPolicy,
+        control: Option<Arc<ControlDoor>>,
     ) -> Result<Self, LiveError> {
         check(addr)?;
         let listener =
@@ -95,11 +122,19 @@ impl LiveServer {
         let bound = listener.local_addr().map_err(|e| LiveError::Start(addr, e.to_string()))?;
         let ctx = Context::new();
         let clients = Arc::new(AtomicUsize::new(0));
-        let handle = ctx
+        let mut server = ctx
             .websocket_server()
             .name(name)
-            .listener(Arc::new(ClientCount(clients.clone())))
-            .message_backlog_size(CLIENT_BACKLOG)
+            .listener(Arc::new(Listener { clients: clients.clone(), control: control.clone() }))
+            .message_backlog_size(CLIENT_BACKLOG);
+        if let Some(door) = &control {
+            server = server
+                .capabilities([Capability::ClientPublish, Capability::Parameters, Capability::Services])
+                .supported_encodings(["json"])
+                .parameter_handler(Arc::new(Parameters(door.clone())))
+                .services(door.services());
+        }
+        let handle = server
             .bind(std::net::Ipv4Addr::LOCALHOST.to_string(), 0)
             .start()
             .await

@@ -23,6 +23,7 @@ pub mod guard;
 mod heavy;
 mod limits;
 mod paths;
+mod remote;
 pub mod robot;
 mod runs;
 mod sim;
@@ -44,6 +45,7 @@ use utoipa_axum::routes;
 
 pub use error::{ApiError, ApiResult, ErrorBody};
 pub use limits::BODY_LIMIT;
+pub use remote::remote_control;
 pub use state::{AppState, Shared};
 
 /// Every documented route, with its OpenAPI description.
