@@ -4,8 +4,8 @@
 //!
 //! The path is the straight segment from the robot's position to the
 //! target, its heading turning from the robot's heading to the target's
-//! along the way (a holonomic robot turns while it drives). A target at
-//! the robot's own position is a turn on the spot.
+//! along the way (a holonomic robot turns while it drives). A target
+//! within a few mm of the robot is a turn on the spot, then the step.
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -29,9 +29,9 @@ pub const HEADING_TOLERANCE_DEG: f64 = 0.5;
 /// mm: half the 3 mm a go-to promises, since the mice's position drifts a
 /// little from the true one on the way.
 pub const TOLERANCE_MM: f64 = 1.5;
-/// Closer than this, the target is the robot's own position: a turn on
-/// the spot, mm.
-const ON_THE_SPOT_MM: f64 = 0.5;
+/// Closer than this, the robot turns first and then moves, mm: a heading
+/// interpolated over a few mm would ask for tens of degrees per mm.
+const ON_THE_SPOT_MM: f64 = 5.0;
 
 /// Where to go.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -74,7 +74,8 @@ impl Target {
         let now_deg = from.heading_rad.to_degrees();
         let end_deg = self.heading_deg.unwrap_or(now_deg);
         let headings_deg = if (to - from.pos).norm() < ON_THE_SPOT_MM {
-            // Both headings at one arc position would contradict each other.
+            // The target's heading from the start: the robot turns before it
+            // sets off.
             vec![None, Some(end_deg)]
         } else {
             vec![Some(now_deg), Some(end_deg)]

@@ -265,10 +265,15 @@ impl Run {
     ) -> Self {
         let geometry = robot.geometry();
         let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
-        let expected_s = match cfg.reference {
+        let mut expected_s = match cfg.reference {
             ReferenceKind::Step => path.length_mm() / 10.0,
             _ => path.length_mm() / cfg.speed_mm_s.max(1.0),
         };
+        if cfg.heading_tolerance_deg.is_some() {
+            // A go-to may be mostly a turn: its time counts too.
+            let (from, to) = (path.heading_at(0.0, 0.0).0, path.heading_at(path.length_mm(), 0.0).0);
+            expected_s += crate::geometry::wrap_rad_pi(to - from).abs().to_degrees() / GOTO_TURN_DEG_S;
+        }
         let mut reference = Reference::new(cfg.reference, cfg.speed_mm_s, cfg.max_lead_mm);
         if cfg.reference == ReferenceKind::Profile {
             let limits = profile_limits(&cfg, robot);
@@ -466,6 +471,10 @@ impl Run {
         }
     }
 }
+
+/// The turn rate a go-to's time limit allows for, degrees/s (slow: a turn
+/// ends with the last degree worked through the dead zones).
+const GOTO_TURN_DEG_S: f64 = 5.0;
 
 /// Where a run that did not complete stopped, as its reason ends:
 /// `187.3 mm from the end, 112.7 of 300.0 mm along the path`.
