@@ -107,7 +107,7 @@ export class DriveView {
     const pads = navigator.getGamepads ? [...navigator.getGamepads()].filter(p => p && p.connected) : [];
     const p = pads[0];
     $('drive-pad').textContent = p ? `gamepad: ${p.id} — hold A to drive` : 'no gamepad (press a button on one to connect it)';
-    if (!p || !this.active) { if (this.pad) { this.pad = null; } return; }
+    if (!p || !this.active) { this.pad = null; return; }
     const deadman = Boolean(p.buttons[0]?.pressed);
     if (!deadman) {
       if (this.padDeadman) { this.padDeadman = false; this.pad = null; this.release('gamepad released'); }

@@ -16,7 +16,6 @@
 //! mm. So `vx_mm_s = −linear.y·1000`, `vy_mm_s = linear.x·1000`,
 //! `omega_deg_s = angular.z` in degrees.
 
-use std::collections::BTreeMap;
 use std::future::Future;
 use std::pin::Pin;
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -323,14 +322,8 @@ impl ParameterHandler for Parameters {
             .await;
             match result {
                 Ok(d) => {
-                    let names: BTreeMap<&str, ()> =
-                        parameters.iter().map(|p| (p.name.as_str(), ())).collect();
-                    responder.respond(
-                        to_parameters(&d)
-                            .into_iter()
-                            .filter(|p| names.contains_key(p.name.as_str()))
-                            .collect(),
-                    );
+                    let asked = |p: &Parameter| parameters.iter().any(|q| q.name == p.name);
+                    responder.respond(to_parameters(&d).into_iter().filter(asked).collect());
                 }
                 Err(why) => {
                     client.send_error(format!("parameters not set: {why}"));

@@ -85,7 +85,7 @@ impl Supervisor {
             self.end_job(None, out);
             return None;
         }
-        let (driven, wheel_v) = j.teleop.step(j.want, dt, &lim);
+        let (_, wheel_v) = j.teleop.step(j.want, dt, &lim);
         j.wheel_v_mm_s = wheel_v;
         let moved = j.last_pose.to_robot(pose.pos - j.last_pose.pos);
         let turned = wrap_rad_pi(pose.heading_rad - j.last_pose.heading_rad);
@@ -96,10 +96,6 @@ impl Supervisor {
             v_mm_s: j.measured.v_mm_s + (now.v_mm_s - j.measured.v_mm_s).scale(k),
             omega_rad_s: j.measured.omega_rad_s + (now.omega_rad_s - j.measured.omega_rad_s) * k,
         };
-        if driven == Twist::default() {
-            // Released: stopped at once, not slewed down.
-            return Some([0; 4]);
-        }
         let want = self.linearizer.1.pwm4_at(wheel_v, battery_mv);
         let duty = slew(self.pwm, want, self.cfg.max_pwm_step);
         let judged =

@@ -7,13 +7,14 @@ use crate::support;
 
 use std::io::{Read, Write};
 use std::net::TcpStream;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use futures_util::{SinkExt, StreamExt};
 use mwr::bench::resources::rss_kib;
 use serde_json::Value;
+use support::ticks::Ticks;
 use support::{Daemon, request, temp_dir};
 use tokio_tungstenite::tungstenite::Message;
 use tokio_tungstenite::tungstenite::client::IntoClientRequest;
@@ -50,28 +51,8 @@ fn the_estop_answers_first_while_three_clients_send_big_previews() {
     let body = Arc::new(points_body(100_000, false));
     let path = d.line(0.0, 300.0);
     // Every tick, with its PWM, as /api/ws carries it.
-    let ticks: Arc<Mutex<Vec<(f64, bool)>>> = Arc::default();
+    let ticks = Ticks::start(&d);
     let stop = Arc::new(AtomicBool::new(false));
-    let ws = {
-        let (addr, ticks, stop) = (d.addr.clone(), ticks.clone(), stop.clone());
-        std::thread::spawn(move || {
-            let rt = tokio::runtime::Builder::new_current_thread().enable_all().build().unwrap();
-            rt.block_on(async move {
-                let (mut ws, _) =
-                    tokio_tungstenite::connect_async(format!("ws://{addr}/api/ws")).await.unwrap();
-                while !stop.load(Ordering::Relaxed) {
-                    let Ok(Some(Ok(Message::Text(t)))) =
-                        tokio::time::timeout(Duration::from_millis(200), ws.next()).await
-                    else {
-                        continue;
-                    };
-                    let v: Value = serde_json::from_str(&t).unwrap();
-                    let moving = (1..=4).any(|i| v[format!("pwm{i}")].as_i64().unwrap_or(0) != 0);
-                    ticks.lock().unwrap().push((v["t_s"].as_f64().unwrap(), moving));
-                }
-            });
-        })
-    };
     let (code, v) = d.send("POST", "/api/runs", &format!(r#"{{"path_id":{path}}}"#));
     assert_eq!(code, 201, "{v}");
     // Three clients sending 100,000-point previews, back to back.
@@ -129,12 +110,11 @@ fn the_estop_answers_first_while_three_clients_send_big_previews() {
         busy += refused;
     }
     let mut health = health.join().unwrap();
-    ws.join().unwrap();
     let (estop_p99, health_p99) = (percentile(&mut estops, 0.99), percentile(&mut health, 0.99));
-    let ticks = ticks.lock().unwrap();
+    let ticks = ticks.all();
     let moving_after: Vec<f64> =
-        ticks.iter().filter(|(t, m)| *m && *t > stopped_at).map(|(t, _)| *t).collect();
-    let last_moving = ticks.iter().filter(|(_, m)| *m).map(|(t, _)| *t).fold(f64::NAN, f64::max);
+        ticks.iter().filter(|s| s.moving && s.t_s > stopped_at).map(|s| s.t_s).collect();
+    let last_moving = ticks.iter().filter(|s| s.moving).map(|s| s.t_s).fold(f64::NAN, f64::max);
     eprintln!(
         "{previews} previews answered, {busy} refused busy; e-stop p99 {estop_p99:.1} ms (max {:.1}), \
          /api/health p99 {health_p99:.1} ms over {} requests; last tick with the motors on {:.3} s, the stop at {stopped_at:.3} s",

@@ -130,8 +130,8 @@ async fn drive_to(state: &Shared, target: Target, config: Partial<RunConfig>) ->
     state.robot_loop.command(Command::MayStartRun).await??;
     let p = loop_status(state)?.status.pose;
     let from = Pose { pos: Vec2::new(p.x_mm, p.y_mm), heading_rad: p.heading_deg.to_radians() };
-    let path = target.path(from).map_err(|e| ApiError::invalid(format!("{}: {e}", target.describe())))?;
     let (points, shape) = target.route(from);
+    let path = shape.build(&points).map_err(|e| ApiError::invalid(format!("{}: {e}", target.describe())))?;
     let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
     let shape = serde_json::to_string(&shape).unwrap_or_default();
     let (name, length_mm) = (target.describe(), path.length_mm());
