@@ -23,6 +23,10 @@ use crate::supervisor::{
 };
 use crate::telemetry::{LinkPhase, Tick};
 
+/// How far [`Harness::doctor`] pushes the twin in the measured push, mm:
+/// a ruler's length.
+pub const HAND_PUSH_MM: f64 = 300.0;
+
 /// One control tick of a run as the harness saw it.
 #[derive(Debug, Clone, Copy)]
 pub struct TickRecord {
@@ -221,24 +225,33 @@ impl Harness {
     }
 
     /// Runs the bring-up to its end. When it asks for the hand turn, the
-    /// twin is turned one full turn over `hand_turn_s` (as a person would),
-    /// or the step is skipped (`None`).
-    pub fn doctor(&mut self, cfg: DoctorConfig, hand_turn_s: Option<f64>) -> Result<DoctorJob, HarnessError> {
-        let limit_s = cfg.motion_duration_s() + hand_turn_s.unwrap_or(0.0) + 10.0;
+    /// twin is turned one full turn over `hand_s` (as a person would); when
+    /// it asks for the measured push, it is pushed [`HAND_PUSH_MM`] straight
+    /// ahead over `hand_s`. With `None` both steps are skipped.
+    pub fn doctor(&mut self, cfg: DoctorConfig, hand_s: Option<f64>) -> Result<DoctorJob, HarnessError> {
+        let limit_s = cfg.motion_duration_s() + 2.0 * (hand_s.unwrap_or(0.0) + 0.3) + 10.0;
         self.command(Command::StartDoctor(cfg))?;
         let end_us = self.twin.time_us() + (limit_s * 1e6) as u64;
-        let mut turned = false;
+        let (mut turned, mut pushed) = (false, false);
         while self.twin.time_us() < end_us {
             self.step();
             match self.sup.doctor_job() {
                 Some(DoctorJob::Running { stage: Stage::HandTurn { .. } }) if !turned => {
                     turned = true;
-                    if let Some(s) = hand_turn_s {
+                    if let Some(s) = hand_s {
                         self.inject(FaultKind::HandTurn { turns: 1.0 }, s);
                         // A moment after the turn ends, the user says so.
                         self.run_for_us(((s + 0.3) * 1e6) as u64);
                     }
-                    self.command(Command::DoctorHandTurn(hand_turn_s.is_some()))?;
+                    self.command(Command::DoctorHandTurn(hand_s.is_some()))?;
+                }
+                Some(DoctorJob::Running { stage: Stage::HandPush { .. } }) if !pushed => {
+                    pushed = true;
+                    if let Some(s) = hand_s {
+                        self.inject(FaultKind::HandPush { forward_mm: HAND_PUSH_MM }, s);
+                        self.run_for_us(((s + 0.3) * 1e6) as u64);
+                    }
+                    self.command(Command::DoctorHandPush(hand_s.map(|_| HAND_PUSH_MM)))?;
                 }
                 Some(DoctorJob::Running { .. }) => {}
                 Some(done) => return Ok(done.clone()),

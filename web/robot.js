@@ -1,6 +1,7 @@
 // The Robot tab: the description in use, the firmware, battery and live
 // mouse counts, and the bring-up — a short motion test in which the mice
-// judge the wiring, a hand turn that measures the mouse spacing, and the
+// judge the wiring, a hand turn that measures the mouse spacing, a push
+// along a ruler that measures each mouse's scale, and the
 // proposed description shown as a diff and applied on request.
 
 import { api, attempt, alertUser } from './api.js';
@@ -17,6 +18,9 @@ export class RobotView {
     $('doctor-turned').onclick = () => attempt('hand turn', () => api('POST', '/api/doctor/hand_turn', { done: true }));
     $('doctor-skip').onclick = () => attempt('hand turn', () => api('POST', '/api/doctor/hand_turn', { done: false }));
     $('doctor-simulate').onclick = () => this.simulateTurn();
+    $('doctor-pushed').onclick = () => this.pushed();
+    $('doctor-push-skip').onclick = () => attempt('measured push', () => api('POST', '/api/doctor/hand_push', { done: false }));
+    $('doctor-simulate-push').onclick = () => this.simulatePush();
     $('doctor-apply').onclick = () => this.apply();
   }
 
@@ -37,6 +41,23 @@ export class RobotView {
     setTimeout(async () => {
       $('doctor-simulate').disabled = false;
       await attempt('hand turn', () => api('POST', '/api/doctor/hand_turn', { done: true }));
+    }, 3300);
+  }
+
+  pushed() {
+    const length_mm = Number($('doctor-push-mm').value);
+    return attempt('measured push', () => api('POST', '/api/doctor/hand_push', { done: true, length_mm }));
+  }
+
+  async simulatePush() {
+    // The twin only: a person pushing it 300 mm straight ahead over 3 s.
+    const r = await attempt('pushing the twin', () => api('POST', '/api/sim/faults', { kind: 'hand_push', forward_mm: 300, duration_s: 3 }));
+    if (!r) return;
+    $('doctor-simulate-push').disabled = true;
+    $('doctor-push-mm').value = 300;
+    setTimeout(async () => {
+      $('doctor-simulate-push').disabled = false;
+      await this.pushed();
     }, 3300);
   }
 
@@ -74,6 +95,7 @@ export class RobotView {
   status(s) {
     this.sim = s.sim;
     $('doctor-simulate').classList.toggle('hidden', !s.sim);
+    $('doctor-simulate-push').classList.toggle('hidden', !s.sim);
     $('robot-firmware').textContent = s.link.firmware ?? '–';
     $('robot-battery').textContent = s.link.battery_mv != null ? `${(s.link.battery_mv / 1000).toFixed(2)} V` : '–';
     const mm = c => fmt(c * s.mice.um_per_count / 1000, 2);
@@ -92,13 +114,15 @@ export class RobotView {
     const state = job ? (job.state === 'running' ? job.stage.step : job.state) : 'idle';
     const hand = state === 'hand_turn';
     $('doctor-hand').classList.toggle('hidden', !hand);
+    $('doctor-push').classList.toggle('hidden', state !== 'hand_push');
     $('doctor-stop').disabled = !job || job.state !== 'running';
     if (!job) $('doctor-state').textContent = 'not run yet';
     else if (job.state === 'running') {
       const st = job.stage;
       $('doctor-state').textContent = st.step === 'motion' ? `test ${st.test}/${st.of}: ${st.label}` :
         st.step === 'quiet' ? 'standing still: measuring the mice' :
-        st.step === 'hand_turn' ? `waiting for the hand turn (${Math.round(st.timeout_in_s)} s left)` : st.step;
+        st.step === 'hand_turn' ? `waiting for the hand turn (${Math.round(st.timeout_in_s)} s left)` :
+        st.step === 'hand_push' ? `waiting for the measured push (${Math.round(st.timeout_in_s)} s left)` : st.step;
     } else if (job.state === 'failed') {
       $('doctor-state').textContent = `stopped: ${job.reason}`;
     } else if (job.state === 'done' && this.lastState !== 'done') {

@@ -46,6 +46,9 @@ pub struct DoctorArgs {
     /// Skip the hand turn (the mouse spacing is then not checked).
     #[arg(long)]
     no_hand_turn: bool,
+    /// Skip the measured push (the mice's scale is then not checked).
+    #[arg(long)]
+    no_hand_push: bool,
     /// Write the proposed description to this file (e.g. robot.toml).
     #[arg(long)]
     write: Option<PathBuf>,
@@ -59,7 +62,12 @@ pub struct DoctorArgs {
 /// could not run.
 pub fn run(args: DoctorArgs) -> anyhow::Result<std::process::ExitCode> {
     super::bounds::flag(super::bounds::STALE_MS, args.stale_ms)?;
-    let cfg = DoctorConfig { pwm: args.pwm, hand_turn: !args.no_hand_turn, ..DoctorConfig::default() };
+    let cfg = DoctorConfig {
+        pwm: args.pwm,
+        hand_turn: !args.no_hand_turn,
+        hand_push: !args.no_hand_push,
+        ..DoctorConfig::default()
+    };
     cfg.validate().map_err(|e| anyhow::anyhow!("--pwm: {e}"))?;
     let (robot, source, _) = super::robot::resolve(args.robot.as_ref(), None)?;
     let mut twin = load_twin_config(args.twin_config.as_ref())?;
@@ -123,7 +131,7 @@ async fn drive(
         .map_err(|e| anyhow::anyhow!("{e}"))?;
     let mut ctrl_c = std::pin::pin!(tokio::signal::ctrl_c());
     let mut shown = String::new();
-    let mut asked = false;
+    let (mut asked, mut asked_push) = (false, false);
     let result = loop {
         tokio::select! {
             _ = &mut ctrl_c => {
@@ -147,6 +155,15 @@ async fn drive(
                     let done = hand_turn(&live).await?;
                     live.handle
                         .command(Command::DoctorHandTurn(done))
+                        .await
+                        .context("control loop stopped")?
+                        .map_err(|e| anyhow::anyhow!("{e}"))?;
+                }
+                if matches!(stage, Stage::HandPush { .. }) && !asked_push {
+                    asked_push = true;
+                    let length_mm = hand_push(&live).await?;
+                    live.handle
+                        .command(Command::DoctorHandPush(length_mm))
                         .await
                         .context("control loop stopped")?
                         .map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -212,6 +229,46 @@ async fn hand_turn(live: &Live) -> anyhow::Result<bool> {
         println!("(that was quick: if the robot did not turn, the spacing will be flagged as not measured)");
     }
     Ok(!skip)
+}
+
+/// The measured push: the twin is pushed for the user; a real robot is
+/// pushed by the user, who enters the length. Returns it, or `None` to skip.
+async fn hand_push(live: &Live) -> anyhow::Result<Option<f64>> {
+    const TWIN_PUSH_MM: f64 = 300.0;
+    if let Some(twin) = &live.twin {
+        println!("the twin: pushing it {TWIN_PUSH_MM} mm straight ahead by hand, over 3 s");
+        twin.inject(FaultKind::HandPush { forward_mm: TWIN_PUSH_MM }, 3.0);
+        tokio::time::sleep(Duration::from_millis(3300)).await;
+        return Ok(Some(TWIN_PUSH_MM));
+    }
+    if !std::io::stdin().is_terminal() {
+        println!("not at a terminal: skipping the measured push (the mice's scale is not checked)");
+        return Ok(None);
+    }
+    loop {
+        print!(
+            "push the robot STRAIGHT (no turn) along a ruler or a taped edge, 300 mm or more; then enter the \
+             length pushed in mm (Enter alone skips): "
+        );
+        std::io::stdout().flush()?;
+        let line = tokio::task::spawn_blocking(|| {
+            let mut line = String::new();
+            std::io::stdin().lock().read_line(&mut line).map(|_| line)
+        })
+        .await??;
+        let text = line.trim();
+        if text.is_empty() {
+            return Ok(None);
+        }
+        match text
+            .parse::<f64>()
+            .map_err(|e| e.to_string())
+            .and_then(|l| mwr::doctor::procedure::PUSH_LENGTH.check(l).map_err(|e| e.to_string()))
+        {
+            Ok(l) => return Ok(Some(l)),
+            Err(e) => println!("{text:?}: {e}"),
+        }
+    }
 }
 
 fn report(d: &Diagnosis, source: &str) {

@@ -18,7 +18,8 @@
 //!
 //! The hand turn measures `D` directly: turning by 2π, mouse 2 travels
 //! `2πD` across the robot's forward axis relative to mouse 1 whatever
-//! point the robot is turned about.
+//! point the robot is turned about. The measured push fits each mouse's
+//! scale against a ruler (`scale`); the hand turn then uses those scales.
 
 use serde::Serialize;
 use utoipa::ToSchema;
@@ -27,6 +28,7 @@ pub use super::finding::{Finding, Severity};
 use super::fix::{mount_finding, remount, rewire, wiring_findings};
 use super::hypothesis::{D4, Mat, Wiring, mul, transpose};
 use super::procedure::Evidence;
+use super::scale::{Push, SCALE_TOLERANCE};
 use crate::geometry::Vec2;
 use crate::robot::RobotDescription;
 use crate::robot::wheel_name;
@@ -47,6 +49,8 @@ pub struct Diagnosis {
     pub fit_residual: Option<f64>,
     /// Mouse spacing measured by the hand turn, mm.
     pub measured_spacing_mm: Option<f64>,
+    /// Each mouse's `counts_scale` fitted from the measured push.
+    pub measured_counts_scale: Option<[f64; 2]>,
 }
 
 /// One full hypothesis and how well it fits.
@@ -154,10 +158,12 @@ fn diagnose_as_wired(evidence: &Evidence, robot: &RobotDescription, um_per_count
         let best = j.wiring(&obs, used);
         fit_residual = Some(best.residual);
         best_mice = best.mice;
-        if used == [true, true] {
+        // A measured push fits both scales against the ruler instead.
+        if used == [true, true] && evidence.hand_push.is_none() {
             j.relative_resolution(&obs, best_mice);
         }
     }
+    let measured_counts_scale = j.hand_push(evidence, best_mice);
     let measured_spacing_mm = j.hand_turn(evidence, best_mice);
     let Judgement { mut findings, proposed, .. } = j;
     findings.sort_by_key(|f| match f.severity {
@@ -166,7 +172,15 @@ fn diagnose_as_wired(evidence: &Evidence, robot: &RobotDescription, um_per_count
         Severity::Ok => 2,
     });
     let diff = crate::robot::toml_diff(robot, &proposed);
-    Diagnosis { changed: proposed != *robot, findings, proposed, diff, fit_residual, measured_spacing_mm }
+    Diagnosis {
+        changed: proposed != *robot,
+        findings,
+        proposed,
+        diff,
+        fit_residual,
+        measured_spacing_mm,
+        measured_counts_scale,
+    }
 }
 
 /// A diagnosis being built, step by step: what was found so far and the
@@ -398,6 +412,66 @@ impl Judgement<'_> {
         }
     }
 
+    /// Each mouse's scale from the measured push (`scale`), if one was made.
+    fn hand_push(&mut self, evidence: &Evidence, best_mice: [usize; 2]) -> Option<[f64; 2]> {
+        let Some(push) = evidence.hand_push else {
+            if !evidence.tests.is_empty() {
+                self.say(Severity::Warning, "no measured push: the mice's scale was not checked".into());
+            }
+            return None;
+        };
+        let m = self.to_mm(push.counts);
+        let travel_mm: [Vec2; 2] = std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), m[i]));
+        let described = [self.robot.mice.mouse1.counts_scale, self.robot.mice.mouse2.counts_scale];
+        let fit = match (Push { travel_mm, length_mm: push.length_mm, described }).fit() {
+            Ok(f) => f,
+            Err(e) => {
+                self.say(Severity::Warning, format!("the measured push measured nothing: {e}"));
+                return None;
+            }
+        };
+        if fit.disagreement_mm > 0.02 * push.length_mm {
+            self.say(
+                Severity::Warning,
+                format!(
+                    "during the push the mice's travels differ by {:.1} mm: the robot turned or a mouse \
+                     slipped; the scales are a best guess, push it along a straight edge and repeat",
+                    fit.disagreement_mm
+                ),
+            );
+        }
+        for (i, (&fitted, &was)) in fit.scales.iter().zip(&described).enumerate() {
+            // To 0.1 %, written as it reads (0.953, not 0.9530000000000001).
+            let rounded = ((fitted * 1000.0).round() / 1000.0).clamp(0.5, 2.0);
+            let off = fitted / was - 1.0;
+            if off.abs() > SCALE_TOLERANCE {
+                self.say(
+                    Severity::Fault,
+                    format!(
+                        "mouse {} counts {:+.1} % of the {:.0} mm pushed: counts_scale = {rounded}",
+                        i + 1,
+                        (was / fitted - 1.0) * 100.0,
+                        push.length_mm
+                    ),
+                );
+                if i == 0 {
+                    self.proposed.mice.mouse1.counts_scale = rounded;
+                } else {
+                    self.proposed.mice.mouse2.counts_scale = rounded;
+                }
+            } else {
+                self.say(
+                    Severity::Ok,
+                    format!(
+                        "mouse {} scale: the push measured {fitted:.3}, the described {was} holds",
+                        i + 1
+                    ),
+                );
+            }
+        }
+        Some(fit.scales)
+    }
+
     /// The mouse spacing from the hand turn (module docs), if one was made
     /// and looks like one full turn.
     fn hand_turn(&mut self, evidence: &Evidence, best_mice: [usize; 2]) -> Option<f64> {
@@ -410,9 +484,10 @@ impl Judgement<'_> {
         let robot = self.robot;
         let m = self.to_mm(c);
         let p: [Vec2; 2] = std::array::from_fn(|i| mul(&transpose(&D4[best_mice[i]]), m[i]));
+        let rel1 = self.proposed.mice.mouse1.counts_scale / robot.mice.mouse1.counts_scale;
         let rel = self.proposed.mice.mouse2.counts_scale / robot.mice.mouse2.counts_scale;
-        let across = p[0].x - p[1].x * rel;
-        let along = p[1].y * rel - p[0].y;
+        let across = p[0].x * rel1 - p[1].x * rel;
+        let along = p[1].y * rel - p[0].y * rel1;
         let turns = across.abs() / (std::f64::consts::TAU * robot.mouse_spacing_mm);
         if !(0.5..=2.0).contains(&turns) {
             self.say(
@@ -464,7 +539,7 @@ fn round_to(v: f64, step: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::doctor::procedure::{MotionTest, TestRecord};
+    use crate::doctor::procedure::{HandPush, MotionTest, TestRecord};
     use crate::robot::description::MotorWiring;
 
     /// What the mice of a robot built as `truth` would count in each test
@@ -494,6 +569,7 @@ mod tests {
             tests,
             hand_turn: hand_turn
                 .then(|| counts([Vec2::ZERO, Vec2::new(-turn * truth.mouse_spacing_mm, 0.0)])),
+            hand_push: Some(HandPush { counts: counts([Vec2::new(0.0, 300.0); 2]), length_mm: 300.0 }),
             ..Evidence::default()
         }
     }
@@ -521,6 +597,26 @@ mod tests {
         assert!(d.findings.iter().all(|f| f.severity == Severity::Ok), "{:#?}", d.findings);
         assert!(d.diff.is_empty());
         assert!((d.measured_spacing_mm.unwrap() - 100.0).abs() < 0.1);
+    }
+
+    #[test]
+    fn the_push_proposes_each_mouse_scale_and_the_turn_uses_them() {
+        let described = RobotDescription::default();
+        let mut truth = described.clone();
+        truth.mice.mouse1.counts_scale = 1.05;
+        truth.mice.mouse2.counts_scale = 1.05;
+        let d = diagnose(&evidence(&described, &truth, true), &described, 10.0);
+        assert_eq!(d.measured_counts_scale.map(|s| s.map(|k| (k * 1e3).round() / 1e3)), Some([1.05, 1.05]));
+        assert_eq!((d.proposed.mice.mouse1.counts_scale, d.proposed.mice.mouse2.counts_scale), (1.05, 1.05));
+        assert!(d.diff.contains("+counts_scale = 1.05"), "{}", d.diff);
+        // Both mice alike: the relative check saw nothing; only the ruler can.
+        assert!((d.measured_spacing_mm.unwrap() - 100.0).abs() < 0.1, "{:?}", d.measured_spacing_mm);
+        let without = Evidence { hand_push: None, ..evidence(&described, &truth, true) };
+        let d = diagnose(&without, &described, 10.0);
+        assert_eq!(d.proposed.mice.mouse1.counts_scale, 1.0);
+        assert!(d.findings.iter().any(|f| f.text.contains("no measured push")));
+        let d_mm = d.measured_spacing_mm.unwrap();
+        assert!((d_mm - 100.0 / 1.05).abs() < 0.2, "a 5 % scale is a 5 % spacing: {d_mm}");
     }
 
     #[test]

@@ -1,5 +1,6 @@
 //! The bring-up's motion test as a state machine: stand still, drive each
-//! wheel alone forward and back, wait for a hand turn. Sans-IO: it is
+//! wheel alone forward and back, wait for a hand turn, then for a measured
+//! push. Sans-IO: it is
 //! ticked with the robot's time and the mice's raw counts, and answers with
 //! the wheel duties to apply.
 //!
@@ -24,6 +25,10 @@ pub const DOCTOR_BOUNDS: [Bound; 4] = [
     Bound::closed("hand_turn_timeout_s", 5.0, 3600.0),
 ];
 
+/// The bounds of a measured push's length, mm: long enough that a ruler's
+/// millimetre is a tenth of a percent, short enough for a desk.
+pub const PUSH_LENGTH: Bound = Bound::closed("length_mm", 100.0, 5000.0);
+
 /// How the test drives.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(default, deny_unknown_fields)]
@@ -41,15 +46,25 @@ pub struct DoctorConfig {
     /// Ask for a hand turn (one full turn) to measure the mouse spacing.
     /// Default true.
     pub hand_turn: bool,
-    /// How long to wait for the hand turn before going on without it, s.
-    /// Default 180.
+    /// How long to wait for each hand step (the turn, the push) before
+    /// going on without it, s. Default 180.
     #[schema(minimum = 5.0, maximum = 3600.0)]
     pub hand_turn_timeout_s: f64,
+    /// Ask for a measured push (the robot pushed straight along a ruler,
+    /// the length entered) to fit each mouse's counts_scale. Default true.
+    pub hand_push: bool,
 }
 
 impl Default for DoctorConfig {
     fn default() -> Self {
-        Self { pwm: 150, drive_s: 0.5, coast_s: 0.5, hand_turn: true, hand_turn_timeout_s: 180.0 }
+        Self {
+            pwm: 150,
+            drive_s: 0.5,
+            coast_s: 0.5,
+            hand_turn: true,
+            hand_turn_timeout_s: 180.0,
+            hand_push: true,
+        }
     }
 }
 
@@ -131,6 +146,15 @@ pub struct TestRecord {
     pub counts: [[i64; 2]; 2],
 }
 
+/// The robot pushed straight by a measured length: what the mice counted.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]
+pub struct HandPush {
+    /// Counts over the push, `[[x1, y1], [x2, y2]]`.
+    pub counts: [[i64; 2]; 2],
+    /// The length the user measured, mm.
+    pub length_mm: f64,
+}
+
 /// Everything the motion test gathered, for the analysis.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize, ToSchema)]
 pub struct Evidence {
@@ -142,6 +166,8 @@ pub struct Evidence {
     pub tests: Vec<TestRecord>,
     /// Counts over the hand turn, if one was made.
     pub hand_turn: Option<[[i64; 2]; 2]>,
+    /// Counts over the measured push and its length, if one was made.
+    pub hand_push: Option<HandPush>,
     /// Which mice stopped reporting (the MCU's timeout flag) during the test.
     pub mouse_silent: [bool; 2],
 }
@@ -155,6 +181,7 @@ impl Evidence {
             quiet: swap(self.quiet),
             tests: self.tests.iter().map(|t| TestRecord { counts: swap(t.counts), ..*t }).collect(),
             hand_turn: self.hand_turn.map(swap),
+            hand_push: self.hand_push.map(|p| HandPush { counts: swap(p.counts), ..p }),
             mouse_silent: [self.mouse_silent[1], self.mouse_silent[0]],
         }
     }
@@ -180,6 +207,12 @@ pub enum Stage {
         /// Seconds left before going on without it.
         timeout_in_s: f64,
     },
+    /// Waiting for the user to push the robot straight along a measured
+    /// length and enter it.
+    HandPush {
+        /// Seconds left before going on without it.
+        timeout_in_s: f64,
+    },
     /// Finished: the evidence is complete.
     Done,
 }
@@ -191,6 +224,7 @@ impl Stage {
             Stage::Quiet => "standing still: measuring the mice".to_string(),
             Stage::Motion { test, of, label } => format!("test {test}/{of}: {label}"),
             Stage::HandTurn { .. } => "hand turn".to_string(),
+            Stage::HandPush { .. } => "measured push".to_string(),
             Stage::Done => "analysing".to_string(),
         }
     }
@@ -212,6 +246,7 @@ enum Phase {
     Drive { i: usize, until_s: f64 },
     Coast { i: usize, until_s: f64 },
     HandTurn { until_s: f64 },
+    HandPush { until_s: f64 },
     Done,
 }
 
@@ -284,10 +319,11 @@ impl BringUp {
                 } else if self.cfg.hand_turn {
                     Phase::HandTurn { until_s: t_s + self.cfg.hand_turn_timeout_s }
                 } else {
-                    Phase::Done
+                    self.after_turn(t_s, counts)
                 }
             }
-            Phase::HandTurn { until_s } if t_s >= until_s => Phase::Done,
+            Phase::HandTurn { until_s } if t_s >= until_s => self.after_turn(t_s, counts),
+            Phase::HandPush { until_s } if t_s >= until_s => Phase::Done,
             p => p,
         };
         self.phase = Some(next);
@@ -310,6 +346,37 @@ impl BringUp {
             return Err("the bring-up is not waiting for a hand turn");
         }
         self.evidence.hand_turn = counts.map(|c| minus(c, self.mark));
+        let now = counts.unwrap_or(self.mark);
+        self.phase = Some(self.after_turn(self.last_t_s, now));
+        Ok(())
+    }
+
+    /// The push if asked for (counting from `counts`), else the end.
+    fn after_turn(&mut self, t_s: f64, counts: [[i64; 2]; 2]) -> Phase {
+        if self.cfg.hand_push {
+            self.mark = counts;
+            Phase::HandPush { until_s: t_s + self.cfg.hand_turn_timeout_s }
+        } else {
+            Phase::Done
+        }
+    }
+
+    /// Whether it waits for the measured push.
+    pub fn awaiting_hand_push(&self) -> bool {
+        matches!(self.phase, Some(Phase::HandPush { .. }))
+    }
+
+    /// The user has pushed the robot straight by `length_mm` since the push
+    /// step began (`counts` now), or skips it (`None`).
+    pub fn hand_push_done(&mut self, pushed: Option<([[i64; 2]; 2], f64)>) -> Result<(), String> {
+        if !self.awaiting_hand_push() {
+            return Err("the bring-up is not waiting for a measured push".into());
+        }
+        if let Some((_, length_mm)) = pushed {
+            PUSH_LENGTH.check(length_mm).map_err(|e| e.to_string())?;
+        }
+        self.evidence.hand_push =
+            pushed.map(|(c, length_mm)| HandPush { counts: minus(c, self.mark), length_mm });
         self.phase = Some(Phase::Done);
         Ok(())
     }
@@ -323,6 +390,9 @@ impl BringUp {
             }
             Some(Phase::HandTurn { until_s }) => {
                 Stage::HandTurn { timeout_in_s: (until_s - self.last_t_s).max(0.0) }
+            }
+            Some(Phase::HandPush { until_s }) => {
+                Stage::HandPush { timeout_in_s: (until_s - self.last_t_s).max(0.0) }
             }
             Some(Phase::Done) => Stage::Done,
         }
@@ -368,9 +438,20 @@ mod tests {
         assert_eq!(ev.tests.iter().map(|r| r.counts[0][1]).sum::<i64>(), counts[0][1]);
         counts[1][0] += 628;
         b.hand_turn_done(Some(counts)).unwrap();
+        assert!(b.awaiting_hand_push(), "the push follows the turn");
+        assert_eq!(b.tick(t, counts, [false; 2]), Step::Drive([0; 4]));
+        assert!(b.hand_turn_done(None).is_err(), "only once");
+        counts[0][1] += 2000;
+        counts[1][1] += 1990;
+        let e = b.hand_push_done(Some((counts, 20.0))).unwrap_err();
+        assert!(e.contains("`length_mm`"), "{e}");
+        b.hand_push_done(Some((counts, 500.0))).unwrap();
         assert_eq!(b.tick(t, counts, [false; 2]), Step::Done);
         assert_eq!(b.evidence().hand_turn, Some([[0, 0], [628, 0]]));
-        assert!(b.hand_turn_done(None).is_err(), "only once");
+        assert_eq!(
+            b.evidence().hand_push,
+            Some(HandPush { counts: [[0, 2000], [0, 1990]], length_mm: 500.0 })
+        );
     }
 
     #[test]
@@ -412,8 +493,11 @@ mod tests {
             t += 0.015;
         }
         assert!(matches!(b.stage(), Stage::HandTurn { .. }));
-        assert_eq!(b.tick(t + 6.0, [[0; 2]; 2], [false; 2]), Step::Done);
+        b.tick(t + 6.0, [[0; 2]; 2], [false; 2]);
+        assert!(matches!(b.stage(), Stage::HandPush { .. }), "then the push is asked for");
+        assert_eq!(b.tick(t + 12.0, [[0; 2]; 2], [false; 2]), Step::Done);
         assert_eq!(b.evidence().hand_turn, None);
+        assert_eq!(b.evidence().hand_push, None);
     }
 
     #[test]

@@ -446,6 +446,13 @@ pub enum FaultKind {
         /// Full turns, e.g. 1.0.
         turns: f64,
     },
+    /// A person pushes the robot straight ahead (along its +y) by
+    /// `forward_mm`, spread evenly over the fault's duration: the
+    /// bring-up's measured push, which fits the mice's scale.
+    HandPush {
+        /// Distance, mm (negative: backwards).
+        forward_mm: f64,
+    },
 }
 
 #[cfg(test)]

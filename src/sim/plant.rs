@@ -136,6 +136,7 @@ pub struct Plant {
     twist: Twist,
     /// A turn rate imposed from outside (a hand turning the robot), rad/s.
     pushed_omega_rad_s: f64,
+    pushed_v_mm_s: Vec2,
 }
 
 /// Slip is re-drawn every this many steps (it is slow; drawing it each step costs time).
@@ -211,6 +212,7 @@ impl Plant {
                 || cfg.battery.drain_mv_per_min != 0.0,
             twist: Twist::default(),
             pushed_omega_rad_s: 0.0,
+            pushed_v_mm_s: Vec2::ZERO,
         }
     }
 
@@ -218,6 +220,12 @@ impl Plant {
     /// wheels do (a hand turning it; the rollers let it), until set to 0.
     pub fn push_turn(&mut self, omega_rad_s: f64) {
         self.pushed_omega_rad_s = omega_rad_s;
+    }
+
+    /// Slides the robot at `v_mm_s` (body frame) on top of what its wheels
+    /// do (a hand pushing it along a ruler), until set to zero.
+    pub fn push_slide(&mut self, v_mm_s: Vec2) {
+        self.pushed_v_mm_s = v_mm_s;
     }
 
     /// Advances one physics step with the MCU's channel duties applied now
@@ -256,7 +264,11 @@ impl Plant {
         // At rest with nothing applied and nothing pushing: nothing moves
         // this step (the slip and battery states above still advance, so a
         // seed's history is the same with or without this shortcut).
-        if effective == [0; 4] && self.wheel_mm_s == [0.0; 4] && self.pushed_omega_rad_s == 0.0 {
+        if effective == [0; 4]
+            && self.wheel_mm_s == [0.0; 4]
+            && self.pushed_omega_rad_s == 0.0
+            && self.pushed_v_mm_s == Vec2::ZERO
+        {
             self.twist = Twist::default();
             self.steps += 1;
             return StepMotion::default();
@@ -265,7 +277,7 @@ impl Plant {
         let ground = self.wheels_on_ground(effective, volt);
         let [g1, g2, g3, g4] = ground;
         let mut t = Twist {
-            v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25),
+            v_mm_s: Vec2::new((-g1 + g2 + g3 - g4) * 0.25, (g1 + g2 + g3 + g4) * 0.25) + self.pushed_v_mm_s,
             omega_rad_s: (g1 - g2 + g3 - g4) * self.inv_4l + self.pushed_omega_rad_s,
         };
         if self.roller_breakaway_mm_s > 0.0 {

@@ -267,6 +267,7 @@ impl Twin {
         let mut mice = [MouseCondition::default(); 2];
         let mut reset = false;
         let mut hand_omega = 0.0;
+        let mut hand_v_mm_s = 0.0;
         for f in &mut self.faults {
             let active = now >= f.start_us && now < f.end_us;
             match f.kind {
@@ -297,10 +298,15 @@ impl Twin {
                     let span_s = (f.end_us - f.start_us) as f64 * 1e-6;
                     hand_omega += std::f64::consts::TAU * turns / span_s;
                 }
+                FaultKind::HandPush { forward_mm } => {
+                    let span_s = (f.end_us - f.start_us) as f64 * 1e-6;
+                    hand_v_mm_s += forward_mm / span_s;
+                }
             }
         }
         self.faults.retain(|f| now < f.end_us || (f.kind == FaultKind::McuReset && !f.fired));
         self.plant.push_turn(hand_omega);
+        self.plant.push_slide(Vec2::new(0.0, hand_v_mm_s));
         self.to_mcu.cut = cut;
         self.to_host.cut = cut;
         for (m, c) in self.mice.iter_mut().zip(mice) {

@@ -83,6 +83,9 @@ pub enum Command {
     /// The user turned the robot one full turn by hand (`true`), or skips
     /// that step (`false`).
     DoctorHandTurn(bool),
+    /// The user pushed the robot straight by this many mm (measured), or
+    /// skips that step (`None`).
+    DoctorHandPush(Option<f64>),
     /// Stop the bring-up.
     StopDoctor,
     /// Start the calibration procedure.

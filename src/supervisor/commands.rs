@@ -43,6 +43,7 @@ impl Supervisor {
             Command::SetRobot(robot) => self.set_robot(*robot),
             Command::StartDoctor(cfg) => self.start_doctor(cfg),
             Command::DoctorHandTurn(done) => self.doctor_hand_turn(done),
+            Command::DoctorHandPush(length_mm) => self.doctor_hand_push(length_mm),
             Command::StopDoctor => self.stop_job_if(|j| matches!(j, Job::Doctor { .. }), out),
             Command::StartCalibration(cfg) => self.start_calibration(cfg),
             Command::StopCalibration => self.stop_job_if(|j| matches!(j, Job::Calibration { .. }), out),
@@ -143,6 +144,19 @@ impl Supervisor {
             Some(Job::Doctor { bringup, .. }) => {
                 let counts = done.then(|| self.session.mouse_counts());
                 bringup.hand_turn_done(counts).map_err(|e| Refused::NotNow(e.into()))
+            }
+            _ => Err(Refused::NotNow("no bring-up is running".into())),
+        }
+    }
+
+    fn doctor_hand_push(&mut self, length_mm: Option<f64>) -> Result<(), Refused> {
+        if let Some(l) = length_mm {
+            crate::doctor::procedure::PUSH_LENGTH.check(l)?;
+        }
+        match &mut self.job {
+            Some(Job::Doctor { bringup, .. }) => {
+                let pushed = length_mm.map(|l| (self.session.mouse_counts(), l));
+                bringup.hand_push_done(pushed).map_err(Refused::NotNow)
             }
             _ => Err(Refused::NotNow("no bring-up is running".into())),
         }

@@ -148,6 +148,48 @@ fn another_mouse_spacing() {
     fault("D = 80 mm", t, "mm apart, not 100 mm as described");
 }
 
+/// Twins whose mice count ±5 % off: the measured push fits each mouse's
+/// `counts_scale` within 1 % of the truth, the diff proposes it, and the
+/// hand turn (which uses the fitted scales) still measures D. A scale
+/// error common to both mice is one the motion test alone cannot see.
+#[test]
+fn the_measured_push_fits_each_mouse_scale_within_one_percent() {
+    for errors in [[0.05, -0.05], [-0.05, 0.05], [0.05, 0.05], [-0.05, -0.05]] {
+        let truth = RobotDescription::default();
+        let mut plant = twin(&truth, 7);
+        plant.mice.scale_error = errors;
+        let cfg = SupervisorConfig { robot: truth.clone(), ..SupervisorConfig::default() };
+        let mut h = Harness::new(plant, cfg, Linearizer::paper()).expect("handshake");
+        let d = match h.doctor(DoctorConfig::default(), Some(4.0)).expect("the bring-up ends") {
+            DoctorJob::Done { diagnosis } => *diagnosis,
+            other => panic!("bring-up did not finish: {other:?}"),
+        };
+        let fitted = d.measured_counts_scale.expect("the push measured");
+        let proposed = [d.proposed.mice.mouse1.counts_scale, d.proposed.mice.mouse2.counts_scale];
+        eprintln!(
+            "scale errors {errors:?}: fitted {fitted:?}, proposed {proposed:?}, D {:?}",
+            d.measured_spacing_mm
+        );
+        for i in 0..2 {
+            let true_scale = 1.0 / (1.0 + errors[i]);
+            assert!(
+                (fitted[i] / true_scale - 1.0).abs() < 0.01,
+                "{errors:?}: mouse {} fitted {}",
+                i + 1,
+                fitted[i]
+            );
+            assert!((proposed[i] / true_scale - 1.0).abs() < 0.01, "{errors:?}: proposed {}", proposed[i]);
+            assert!(d.diff.contains(&format!("[mice.mouse{}]", i + 1)), "{}", d.diff);
+        }
+        assert!(d.diff.contains("+counts_scale = "), "{}", d.diff);
+        let faults: Vec<&str> =
+            d.findings.iter().filter(|f| f.severity == Severity::Fault).map(|f| f.text.as_str()).collect();
+        assert_eq!(faults.len(), 2, "one finding per mouse, nothing else: {faults:#?}");
+        let spacing = d.measured_spacing_mm.expect("the hand turn measured");
+        assert!((spacing - truth.mouse_spacing_mm).abs() < 1.0, "{errors:?}: D {spacing}");
+    }
+}
+
 /// The motion check judges only commands that should turn a wheel (a
 /// margin above the calibrated dead zone, so that a robot creeping into
 /// its arrival radius is not called miswired): every miswiring it and the
@@ -248,6 +290,16 @@ fn the_daemon_finds_a_backward_motor_and_writes_the_fix() {
     std::thread::sleep(Duration::from_millis(2400));
     let (code, v) = d.send("POST", "/api/doctor/hand_turn", r#"{"done":true}"#);
     assert_eq!(code, 200, "{v}");
+    d.wait_for("/api/doctor", Duration::from_secs(5), |v| v["job"]["stage"]["step"] == "hand_push");
+    let (code, v) =
+        d.send("POST", "/api/sim/faults", r#"{"kind":"hand_push","forward_mm":400,"duration_s":2}"#);
+    assert_eq!(code, 200, "{v}");
+    std::thread::sleep(Duration::from_millis(2400));
+    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"done":true}"#);
+    assert_eq!(code, 422, "the length is required: {v}");
+    assert!(v["error"].as_str().unwrap().contains("length_mm"), "{v}");
+    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"done":true,"length_mm":400}"#);
+    assert_eq!(code, 200, "{v}");
     let done = d.wait_for("/api/doctor", Duration::from_secs(10), |v| v["job"]["state"] == "done");
     let diag = &done["job"]["diagnosis"];
     let text = diag["findings"].to_string();
@@ -255,6 +307,11 @@ fn the_daemon_finds_a_backward_motor_and_writes_the_fix() {
     assert!(diag["diff"].as_str().unwrap().contains("+inverted = true"), "{diag}");
     let spacing = diag["measured_spacing_mm"].as_f64().unwrap();
     assert!((spacing - 100.0).abs() < 1.5, "{spacing}");
+    // The realistic twin's mice read +0.2 % and −0.1 %: within 1 %, kept.
+    let scales = &diag["measured_counts_scale"];
+    assert!((scales[0].as_f64().unwrap() * 1.002 - 1.0).abs() < 0.005, "{scales}");
+    assert!((scales[1].as_f64().unwrap() * 0.999 - 1.0).abs() < 0.005, "{scales}");
+    assert!(!diag["diff"].as_str().unwrap().contains("counts_scale"), "{diag}");
 
     let (code, v) = d.send("PUT", "/api/robot", &diag["proposed"].to_string());
     assert_eq!(code, 200, "{v}");

@@ -400,7 +400,20 @@ fn the_robot_tab_finds_a_turned_mouse_and_applies_the_fix() {
     let data = temp_dir("web-doctor");
     let truth = data.join("truth.toml");
     std::fs::write(&truth, "[mice.mouse2]\nrotation_deg = 90.0\n").unwrap();
-    let daemon = Daemon::start(&data, &["--stale-ms", "250", "--twin-robot", truth.to_str().unwrap()]);
+    // …and mouse 2 counts 5 % long: only the measured push can tell.
+    let plant = data.join("plant.json");
+    std::fs::write(&plant, r#"{"mice": {"scale_error": [0.002, 0.05]}}"#).unwrap();
+    let daemon = Daemon::start(
+        &data,
+        &[
+            "--stale-ms",
+            "250",
+            "--twin-robot",
+            truth.to_str().unwrap(),
+            "--twin-config",
+            plant.to_str().unwrap(),
+        ],
+    );
     let browser = Driver::start(&temp_dir("chromium-doctor"));
     browser.open(&daemon);
     browser.click("[data-tab=robot]");
@@ -414,16 +427,23 @@ fn the_robot_tab_finds_a_turned_mouse_and_applies_the_fix() {
     browser.screenshot("6-doctor-motion.png");
     browser.wait_text("#doctor-state", Duration::from_secs(30), |s| s.contains("hand turn"));
     browser.click("#doctor-simulate");
+    browser.wait_text("#doctor-state", Duration::from_secs(15), |s| s.contains("measured push"));
+    browser.click("#doctor-simulate-push");
     let findings =
         browser.wait_text("#doctor-findings", Duration::from_secs(15), |s| s.contains("mouse 2 is turned"));
     assert!(findings.contains("+90°"), "{findings}");
+    assert!(findings.contains("mouse 2 counts +5."), "{findings}");
     let diff = browser.text("#doctor-diff");
     assert!(diff.contains("[mice.mouse2]") && diff.contains("+rotation_deg = 90.0"), "{diff}");
+    // 1 / 1.05 = 0.952, within 1 % of the truth.
+    let scale: f64 =
+        diff.split("+counts_scale = ").nth(1).and_then(|s| s.lines().next()).unwrap().parse().unwrap();
+    assert!((scale * 1.05 - 1.0).abs() < 0.01, "{diff}");
     browser.screenshot("7-doctor-findings.png");
     browser.click("#doctor-apply");
     browser.wait_text("#robot-desc", Duration::from_secs(5), |s| s.contains("mouse 2 (ahead) 90°"));
     let written = std::fs::read_to_string(data.join("robot.toml")).expect("robot.toml written");
-    assert!(written.contains("rotation_deg = 90.0"), "{written}");
+    assert!(written.contains("rotation_deg = 90.0") && written.contains("counts_scale = 0.95"), "{written}");
 }
 
 /// Every tab at 1400 × 900 and at 800 × 900, with a run in the history and

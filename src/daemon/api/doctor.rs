@@ -1,5 +1,5 @@
 //! `/api/doctor*`: the bring-up run from the UI's Robot tab or a script —
-//! start the motion test, confirm the hand turn, read the findings and the
+//! start the motion test, confirm the hand turn and the measured push, read the findings and the
 //! proposed description (applied with `PUT /api/robot`).
 
 use axum::Json;
@@ -8,7 +8,7 @@ use axum::http::StatusCode;
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
 
-use super::error::{ApiResult, ErrorBody};
+use super::error::{ApiError, ApiResult, ErrorBody};
 use super::extract::Empty;
 use super::extract::JsonBody;
 use super::state::Shared;
@@ -38,6 +38,19 @@ pub struct HandTurn {
     /// `true`: the robot was turned one full turn by hand since the step
     /// began; `false`: skip the step (the mouse spacing is not checked).
     pub done: bool,
+}
+
+/// `POST /api/doctor/hand_push`.
+#[derive(Debug, Deserialize, ToSchema)]
+#[serde(deny_unknown_fields)]
+pub struct HandPushDone {
+    /// `true`: the robot was pushed straight (no turn) by `length_mm` since
+    /// the step began; `false`: skip the step (the mice's scale is not checked).
+    pub done: bool,
+    /// The length pushed, measured with a ruler or tape, mm (100..=5000);
+    /// required when `done`.
+    #[schema(minimum = 100.0, maximum = 5000.0)]
+    pub length_mm: Option<f64>,
 }
 
 /// Acknowledged.
@@ -76,6 +89,25 @@ pub async fn start(
               (status = 409, description = "no bring-up is waiting for a hand turn", body = ErrorBody)))]
 pub async fn hand_turn(State(state): State<Shared>, JsonBody(h): JsonBody<HandTurn>) -> ApiResult<Json<Ack>> {
     state.robot_loop.command(Command::DoctorHandTurn(h.done)).await??;
+    Ok(Json(Ack { ok: true }))
+}
+
+/// The measured push is done (or skipped): the bring-up analyses what it saw.
+#[utoipa::path(post, path = "/api/doctor/hand_push", tag = "doctor", operation_id = "doctor_hand_push",
+    request_body = HandPushDone,
+    responses((status = 200, description = "noted", body = Ack),
+              (status = 409, description = "no bring-up is waiting for a measured push", body = ErrorBody),
+              (status = 422, description = "`length_mm` missing or out of range", body = ErrorBody)))]
+pub async fn hand_push(
+    State(state): State<Shared>,
+    JsonBody(h): JsonBody<HandPushDone>,
+) -> ApiResult<Json<Ack>> {
+    let length_mm = match (h.done, h.length_mm) {
+        (true, None) => return Err(ApiError::invalid("field `length_mm` is required when `done` is true")),
+        (true, Some(l)) => Some(crate::doctor::procedure::PUSH_LENGTH.check(l).map_err(ApiError::from)?),
+        (false, _) => None,
+    };
+    state.robot_loop.command(Command::DoctorHandPush(length_mm)).await??;
     Ok(Json(Ack { ok: true }))
 }
 

@@ -71,6 +71,7 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(doctor::state))
         .routes(routes!(doctor::start))
         .routes(routes!(doctor::hand_turn))
+        .routes(routes!(doctor::hand_push))
         .routes(routes!(doctor::stop))
         .routes(routes!(robot::reset_pose))
         .routes(routes!(teleop::command))

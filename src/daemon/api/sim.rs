@@ -88,6 +88,16 @@ pub enum FaultRequest {
         #[schema(minimum = 0.5, maximum = 60.0)]
         duration_s: f64,
     },
+    /// Someone pushes the robot straight ahead by `forward_mm` over
+    /// `duration_s` (the bring-up's measured push).
+    HandPush {
+        /// Distance along the robot's forward axis, mm (negative: back).
+        #[schema(minimum = -5000.0, maximum = 5000.0)]
+        forward_mm: f64,
+        /// How long the push takes, s.
+        #[schema(minimum = 0.5, maximum = 60.0)]
+        duration_s: f64,
+    },
 }
 
 /// By hand, so that an error names the field (see [`crate::tagged`]).
@@ -111,6 +121,12 @@ impl<'de> Deserialize<'de> for FaultRequest {
         #[serde(deny_unknown_fields)]
         struct Turn {
             turns: f64,
+            duration_s: f64,
+        }
+        #[derive(Deserialize)]
+        #[serde(deny_unknown_fields)]
+        struct Pushed {
+            forward_mm: f64,
             duration_s: f64,
         }
         #[derive(Deserialize)]
@@ -144,11 +160,23 @@ impl<'de> Deserialize<'de> for FaultRequest {
                 let Turn { turns, duration_s } = fields(rest)?;
                 FaultRequest::HandTurn { turns, duration_s }
             }
+            "hand_push" => {
+                let Pushed { forward_mm, duration_s } = fields(rest)?;
+                FaultRequest::HandPush { forward_mm, duration_s }
+            }
             other => {
                 return Err(unknown(
                     "kind",
                     other,
-                    &["link_cut", "mcu_reset", "mouse_lifted", "mouse_slip", "mouse_unplugged", "hand_turn"],
+                    &[
+                        "link_cut",
+                        "mcu_reset",
+                        "mouse_lifted",
+                        "mouse_slip",
+                        "mouse_unplugged",
+                        "hand_turn",
+                        "hand_push",
+                    ],
                 ));
             }
         })
@@ -182,6 +210,12 @@ impl FaultRequest {
                 let turns = super::extract::check_range("turns", turns, -10.0, 10.0, true)?;
                 let d = super::extract::check_range("duration_s", duration_s, 0.5, 60.0, true)?;
                 (FaultKind::HandTurn { turns }, d)
+            }
+            FaultRequest::HandPush { forward_mm, duration_s } => {
+                let forward_mm =
+                    super::extract::check_range("forward_mm", forward_mm, -5000.0, 5000.0, true)?;
+                let d = super::extract::check_range("duration_s", duration_s, 0.5, 60.0, true)?;
+                (FaultKind::HandPush { forward_mm }, d)
             }
         })
     }
