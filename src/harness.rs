@@ -125,6 +125,11 @@ impl Harness {
         self.twin.time_us() as f64 * 1e-6
     }
 
+    /// The twin's ground truth now.
+    pub fn truth(&self) -> crate::sim::Truth {
+        self.twin.truth()
+    }
+
     /// The supervisor.
     pub fn supervisor(&self) -> &Supervisor {
         &self.sup

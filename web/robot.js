@@ -19,7 +19,7 @@ export class RobotView {
     $('doctor-skip').onclick = () => attempt('hand turn', () => api('POST', '/api/doctor/hand_turn', { done: false }));
     $('doctor-simulate').onclick = () => this.simulateTurn();
     $('doctor-pushed').onclick = () => this.pushed();
-    $('doctor-push-skip').onclick = () => attempt('measured push', () => api('POST', '/api/doctor/hand_push', { done: false }));
+    $('doctor-push-skip').onclick = () => attempt('measured push', () => api('POST', '/api/doctor/hand_push', {}));
     $('doctor-simulate-push').onclick = () => this.simulatePush();
     $('doctor-apply').onclick = () => this.apply();
   }
@@ -46,7 +46,7 @@ export class RobotView {
 
   pushed() {
     const length_mm = Number($('doctor-push-mm').value);
-    return attempt('measured push', () => api('POST', '/api/doctor/hand_push', { done: true, length_mm }));
+    return attempt('measured push', () => api('POST', '/api/doctor/hand_push', { length_mm }));
   }
 
   async simulatePush() {

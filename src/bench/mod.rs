@@ -9,6 +9,7 @@
 //! - [`perf`]: control tick cost, lockstep speed, daemon loop timing under load.
 //! - [`estop`]: the e-stop's answer time, alone and under big previews.
 //! - [`tune`]: `mwr tune` judged on the unit it was tuned for.
+//! - [`umbmark`]: UMBmark on twins with injected systematic errors, before and after the corrections.
 //! - [`resources`]: descriptors and memory a daemon holds under REST and download load.
 
 pub mod estop;
@@ -20,3 +21,4 @@ pub mod report;
 pub mod resources;
 pub mod stats;
 pub mod tune;
+pub mod umbmark;

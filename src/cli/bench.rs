@@ -31,6 +31,10 @@ pub enum BenchCommand {
     /// `mwr tune` judged: units of the realistic twin calibrated, tuned on
     /// their fitted twins, then run on themselves; wall time per tune.
     Tune(TuneBenchArgs),
+    /// UMBmark (Borenstein & Feng): the square both ways, E_max,syst and the
+    /// corrections, on twins with injected errors before and after them; with
+    /// `--serial`, the guided procedure on a real robot.
+    Umbmark(super::umbmark::UmbmarkArgs),
 }
 
 /// Arguments of `mwr bench tune`.
@@ -132,6 +136,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Perf(a) => perf_cmd(a),
         BenchCommand::Lockstep(a) => lockstep_cmd(a),
         BenchCommand::Tune(a) => tune_cmd(a),
+        BenchCommand::Umbmark(a) => super::umbmark::run(a),
     }
 }
 

@@ -14,6 +14,8 @@ mod robot;
 mod serve;
 mod sim;
 mod tune;
+mod umbmark;
+mod umbmark_guided;
 
 use std::process::ExitCode;
 

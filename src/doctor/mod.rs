@@ -7,6 +7,8 @@
 //!
 //! - [`procedure`]: what to drive, tick by tick (sans-IO).
 //! - [`scale`]: each mouse's scale from a push of a measured length.
+//! - [`umbmark`]: the square driven both ways, E_max,syst, and the
+//!   corrections to D and mouse 2's mount that explain it (sans-IO).
 //! - [`analysis`]: what the counts say about the wiring (sans-IO); the
 //!   hypotheses it weighs and what each means for the description live in
 //!   `hypothesis` and `fix`.
@@ -22,6 +24,7 @@ mod hypothesis;
 pub mod job;
 pub mod procedure;
 pub mod scale;
+pub mod umbmark;
 
 pub use analysis::{Diagnosis, Finding, Severity, diagnose};
 pub use job::DoctorJob;

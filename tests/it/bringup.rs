@@ -295,10 +295,10 @@ fn the_daemon_finds_a_backward_motor_and_writes_the_fix() {
         d.send("POST", "/api/sim/faults", r#"{"kind":"hand_push","forward_mm":400,"duration_s":2}"#);
     assert_eq!(code, 200, "{v}");
     std::thread::sleep(Duration::from_millis(2400));
-    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"done":true}"#);
-    assert_eq!(code, 422, "the length is required: {v}");
+    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"length_mm":40}"#);
+    assert_eq!(code, 422, "too short to measure: {v}");
     assert!(v["error"].as_str().unwrap().contains("length_mm"), "{v}");
-    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"done":true,"length_mm":400}"#);
+    let (code, v) = d.send("POST", "/api/doctor/hand_push", r#"{"length_mm":400}"#);
     assert_eq!(code, 200, "{v}");
     let done = d.wait_for("/api/doctor", Duration::from_secs(10), |v| v["job"]["state"] == "done");
     let diag = &done["job"]["diagnosis"];

@@ -10,7 +10,7 @@
 //!   [`heavy`]: big requests that must not wait in front of the e-stop or the loop.
 //! - [`bringup`]: the bring-up against miswired twins.
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin;
-//!   [`turning`]: paths that turn the robot, with the defaults.
+//!   [`turning`]: paths that turn the robot, with the defaults; [`umbmark`]: the odometry's systematic error.
 //! - [`teleop`]: driving by hand and go-to, the deadman measured from the ticks.
 //! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
 //! - [`web_ui`]: the web UI in a real headless Chromium; [`web_drive`]: its Drive tab.
@@ -39,5 +39,6 @@ mod teleop;
 mod tune;
 mod turning;
 mod twin;
+mod umbmark;
 mod web_drive;
 mod web_ui;

@@ -44,11 +44,9 @@ pub struct HandTurn {
 #[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct HandPushDone {
-    /// `true`: the robot was pushed straight (no turn) by `length_mm` since
-    /// the step began; `false`: skip the step (the mice's scale is not checked).
-    pub done: bool,
-    /// The length pushed, measured with a ruler or tape, mm (100..=5000);
-    /// required when `done`.
+    /// The robot was pushed straight (no turn) by this length since the
+    /// step began, measured with a ruler or tape, mm (100..=5000); left out
+    /// or null: skip the step (the mice's scale is not checked).
     #[schema(minimum = 100.0, maximum = 5000.0)]
     pub length_mm: Option<f64>,
 }
@@ -97,15 +95,14 @@ pub async fn hand_turn(State(state): State<Shared>, JsonBody(h): JsonBody<HandTu
     request_body = HandPushDone,
     responses((status = 200, description = "noted", body = Ack),
               (status = 409, description = "no bring-up is waiting for a measured push", body = ErrorBody),
-              (status = 422, description = "`length_mm` missing or out of range", body = ErrorBody)))]
+              (status = 422, description = "`length_mm` out of range", body = ErrorBody)))]
 pub async fn hand_push(
     State(state): State<Shared>,
     JsonBody(h): JsonBody<HandPushDone>,
 ) -> ApiResult<Json<Ack>> {
-    let length_mm = match (h.done, h.length_mm) {
-        (true, None) => return Err(ApiError::invalid("field `length_mm` is required when `done` is true")),
-        (true, Some(l)) => Some(crate::doctor::procedure::PUSH_LENGTH.check(l).map_err(ApiError::from)?),
-        (false, _) => None,
+    let length_mm = match h.length_mm {
+        Some(l) => Some(crate::doctor::procedure::PUSH_LENGTH.check(l).map_err(ApiError::from)?),
+        None => None,
     };
     state.robot_loop.command(Command::DoctorHandPush(length_mm)).await??;
     Ok(Json(Ack { ok: true }))
