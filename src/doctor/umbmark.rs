@@ -99,7 +99,7 @@ impl Square {
         let corners = [Vec2::new(0.0, 1.0), Vec2::new(-s, 1.0), Vec2::new(-s, 0.0), Vec2::ZERO];
         let corner = self.start.pos + self.start.to_world(corners[side - 1].scale(self.side_mm));
         let now_deg = now.heading_rad.to_degrees();
-        let target = if self.leg % 2 == 0 {
+        let target = if self.leg.is_multiple_of(2) {
             Target { x_mm: corner.x, y_mm: corner.y, heading_deg: None }
         } else {
             let want = self.start.heading_rad.to_degrees() + s * 90.0 * side as f64;
@@ -338,9 +338,11 @@ mod tests {
         let (a, b) = (predict(1.05, 0.0, 1000.0, Direction::Cw), predict(1.05, 0.0, 1000.0, Direction::Ccw));
         assert!(a.norm() > 100.0, "{a:?}");
         assert!((a.x + b.x).abs() < 1e-6 && (a.y - b.y).abs() < 1e-6, "{a:?} {b:?}");
-        // A bend alone errs the same way in both directions.
+        // A bend alone errs to the same side in both directions, mirrored
+        // along the start's forward axis: what tells it from a wrong turn.
         let (a, b) = (predict(1.0, 1e-5, 1000.0, Direction::Cw), predict(1.0, 1e-5, 1000.0, Direction::Ccw));
-        assert!(a.norm() > 10.0 && (a - b).norm() < 0.1 * a.norm(), "{a:?} {b:?}");
+        assert!(a.norm() > 10.0, "{a:?}");
+        assert!((a.x - b.x).abs() < 0.1 * a.norm() && (a.y + b.y).abs() < 0.1 * a.norm(), "{a:?} {b:?}");
     }
 
     #[test]
