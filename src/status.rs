@@ -300,6 +300,10 @@ pub struct RunStatus {
     /// Its metrics so far (an ended run's: its final figures), of the estimated pose.
     #[serde(skip_serializing_if = "Option::is_none")]
     pub metrics: Option<MetricsJson>,
+    /// The shadow twin's warning: the model error passed its limit
+    /// (never a stop by itself).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_warning: Option<String>,
     /// Its live tuning (while running).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub tuning: Option<Tuning>,

@@ -246,6 +246,18 @@ tick! {
     /// Teleop: when the last command's lease ends (the deadman), on `t_s`'s clock.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     teleop_lease_until_s: Option<f64>,
+    /// The shadow twin's predicted position (`control::model`), world x, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model_x_mm: Option<f64>,
+    /// Its predicted position, world y, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model_y_mm: Option<f64>,
+    /// Its predicted heading, degrees, counter-clockwise, 0 = facing world +y.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model_heading_deg: Option<f64>,
+    /// The model error: its prediction's distance from the estimated pose, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    model_error_mm: Option<f64>,
 }
 
 impl Tick {
@@ -284,6 +296,10 @@ impl Tick {
             meas_vy_mm_s: None,
             meas_omega_deg_s: None,
             teleop_lease_until_s: None,
+            model_x_mm: None,
+            model_y_mm: None,
+            model_heading_deg: None,
+            model_error_mm: None,
         }
     }
 
@@ -340,6 +356,10 @@ mod tests {
             meas_vy_mm_s: Some(19.5),
             meas_omega_deg_s: Some(-4.75),
             teleop_lease_until_s: Some(12.5),
+            model_x_mm: Some(-2.1),
+            model_y_mm: Some(3.5),
+            model_heading_deg: Some(0.75),
+            model_error_mm: Some(0.27),
         }
     }
 

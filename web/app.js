@@ -84,8 +84,11 @@ function connect() {
     // One message per control tick: the fields of a telemetry row (`Tick`).
     lastMsg = m;
     field.setPose(m);
+    // The shadow twin's prediction while a run drives (a calibration with traces is active).
+    field.setModel(m.model_x_mm != null ? { x_mm: m.model_x_mm, y_mm: m.model_y_mm, heading_deg: m.model_heading_deg } : null);
     if (!runs.replay) field.setTarget(m.ref_x_mm != null ? { x: m.ref_x_mm, y: m.ref_y_mm, heading_deg: m.ref_heading_deg } : null);
-    headingRef = m.ref_heading_deg != null ? `heading reference ${m.ref_heading_deg.toFixed(1)}° · error ${m.heading_error_deg.toFixed(1)}°` : '';
+    headingRef = (m.ref_heading_deg != null ? `heading reference ${m.ref_heading_deg.toFixed(1)}° · error ${m.heading_error_deg.toFixed(1)}°` : '') +
+      (m.model_error_mm != null ? ` · model error ${m.model_error_mm.toFixed(1)} mm (the dashed ghost: the fitted twin's prediction)` : '');
     field.pushTrail({ x: m.x_mm, y: m.y_mm });
     errChart.push(m.t_s, [m.error_mm ?? NaN]);
     pwmChart.push(m.t_s, [m.pwm1, m.pwm2, m.pwm3, m.pwm4]);

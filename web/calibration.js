@@ -8,7 +8,8 @@ export class CalibrationView {
   constructor() {
     this.lastState = null;
     $('cal-start').onclick = async () => {
-      const r = await attempt('starting calibration', () => api('POST', '/api/calibration/run', { activate: $('cal-activate').checked }));
+      const r = await attempt('starting calibration', () => api('POST', '/api/calibration/run', {
+        activate: $('cal-activate').checked, single_wheel: $('cal-single-wheel').checked }));
       if (r) alertUser(`calibrating: about ${Math.round(r.estimated_s / 60)} min; keep ${r.area_mm[0].toFixed(0)} × ${r.area_mm[1].toFixed(0)} mm clear`, 'info');
     };
     $('cal-stop').onclick = () => attempt('stopping calibration', () => api('POST', '/api/calibration/stop', {}));
@@ -26,7 +27,7 @@ export class CalibrationView {
       p.max = job.progress.steps_total; p.value = job.progress.steps_done;
       const cur = job.progress.current;
       const left = Math.max(0, Math.round(job.progress.remaining_s / 60));
-      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur.actuation} at PWM ${cur.pwm}` : ''} · about ${left} min left`;
+      $('cal-state').textContent = `step ${job.progress.steps_done + 1}/${job.progress.steps_total}${cur ? ` · ${cur.wheel ? `wheel ${cur.wheel} alone (${cur.actuation})` : cur.actuation} at PWM ${cur.pwm}` : ''} · about ${left} min left`;
     } else if (job.state === 'fitting') {
       $('cal-state').textContent = 'fitting…';
     } else if (job.state === 'done') {

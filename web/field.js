@@ -16,7 +16,7 @@ const headingOf = d => {
 };
 
 export class Field {
-  #layers = { editor: [], headings: null, curve: null, marks: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1, velocity: null, goto: null };
+  #layers = { editor: [], headings: null, curve: null, marks: [], reference: null, target: null, trail: [], robot: null, replay: null, hover: -1, velocity: null, goto: null, model: null };
   #shape = null; // robot outline, wheels and mice, robot frame (mm)
 
   constructor(canvas) {
@@ -48,6 +48,8 @@ export class Field {
   }
 
   setPose(pose) { this.#layers.robot = pose; }
+  /// The shadow twin's prediction (a pose like the robot's), drawn as a ghost; null hides it.
+  setModel(pose) { this.#layers.model = pose; }
   /// Teleop's commanded and measured velocity (robot frame, mm/s), drawn
   /// as arrows from the robot; null for none.
   setVelocity(commanded, measured) { this.#layers.velocity = commanded || measured ? { commanded, measured } : null; }
@@ -246,6 +248,7 @@ export class Field {
     }
     // The robot under its trail, so the trail stays readable at any zoom.
     const robot = L.replay?.robot || L.robot;
+    if (L.model && !L.replay && this.#shape) this._ghost(g, L.model);
     if (robot && this.#shape) this._robot(g, robot);
     if (L.trail.length > 1 && !L.replay) this._trail(g, L.trail);
     if (L.replay) {
@@ -331,6 +334,15 @@ export class Field {
     g.beginPath();
     pts.forEach((p, i) => { const s = this.worldToScreen(p); i ? g.lineTo(s.x, s.y) : g.moveTo(s.x, s.y); });
     g.stroke(); g.setLineDash([]);
+  }
+
+  /// The outline and heading of a pose the model predicts, dashed.
+  _ghost(g, pose) {
+    const h = pose.heading_deg * Math.PI / 180;
+    const { w, l } = this.#shape.body;
+    const pts = [[-w / 2, -l / 2], [w / 2, -l / 2], [w / 2, l / 2], [-w / 2, l / 2], [-w / 2, -l / 2], [0, l / 2 + 30], [w / 2, l / 2]]
+      .map(([x, y]) => ({ x: pose.x_mm + x * Math.cos(h) - y * Math.sin(h), y: pose.y_mm + x * Math.sin(h) + y * Math.cos(h) }));
+    this._poly(g, pts, '#8e44adaa', 1.5, [4, 3]);
   }
 
   _robot(g, pose) {

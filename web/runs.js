@@ -119,7 +119,13 @@ export class RunPanel {
     if (run && this.referenceOf !== run.id) this.showReference(run.id);
     if (run) {
       const m = run.metrics;
-      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae_mm_s, 2)} mm·s · max ${fmt(m.max_error_mm, 2)} mm`;
+      const model = m.model_error_median_mm != null ? ` · model error ${fmt(m.model_error_median_mm, 1)} mm (median)` : '';
+      $('run-live').textContent = `run #${run.id} · ${run.tuning.controller} · ${fmt(run.t_s)} s · IAE ${fmt(m.iae_mm_s, 2)} mm·s · max ${fmt(m.max_error_mm, 2)} mm${model}`;
+      // The shadow twin's warning, once per run: never a stop by itself.
+      if (run.model_warning && this.warnedOf !== run.id) {
+        this.warnedOf = run.id;
+        alertUser(`run #${run.id}: ${run.model_warning}`, 'error', 12000);
+      }
     } else if (was) {
       this.finished(was);
     }

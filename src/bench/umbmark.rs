@@ -91,8 +91,7 @@ pub fn drive_square(
         // The leg at the run's speed, a turn at a few °/s, and margin.
         let limit_s = 60.0 + 4.0 * path.length_mm() / cfg.speed_mm_s.max(1.0);
         *next_id += 1;
-        let start =
-            RunStart { id: *next_id, path_id: *next_id, path: Arc::new(path), cfg, plan: None };
+        let start = RunStart { id: *next_id, path_id: *next_id, path: Arc::new(path), cfg, plan: None };
         let end = h.run(start, limit_s, |_| {})?;
         if end.state != RunState::Completed {
             return Err(UmbmarkBenchError::Leg { state: end.state, reason: end.reason.unwrap_or_default() });

@@ -2,12 +2,13 @@
 //! `PUT /api/calibration`).
 //!
 //! ```json
-//! { "version": 1, "name": "...", "v_max_mm_s": 37.0,
+//! { "version": 2, "name": "...", "v_max_mm_s": 37.0,
 //!   "actuations": { "W1W4_F": { "coeffs": [c3, c2, c1, c0], "dead_zone_pwm": 45,
 //!                               "r2": 0.999, "rmse_pwm": 0.8 }, ... },
 //!   "steps": [ raw step data ] }
 //! ```
-//! with PWM = c3·v³ + c2·v² + c1·v + c0, v in mm/s.
+//! with PWM = c3·v³ + c2·v² + c1·v + c0, v in mm/s. Version 2 adds the
+//! single-wheel steps (a step's `wheel`); version 1 files read as before.
 
 use serde::{Deserialize, Serialize};
 use utoipa::ToSchema;
@@ -24,8 +25,8 @@ pub const FIT_OVERSHOOT_PWM: f64 = 10.0;
 
 pub use crate::robot::V_MAX_LIMIT_MM_S;
 
-/// The only version this build reads and writes.
-pub const CALIBRATION_VERSION: u32 = 1;
+/// The version this build writes; it reads this one and every earlier one.
+pub const CALIBRATION_VERSION: u32 = 2;
 
 /// One actuation's entry.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
@@ -107,8 +108,9 @@ impl Actuations {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationFile {
-    /// Format version, [`CALIBRATION_VERSION`].
-    #[schema(minimum = 1, maximum = 1)]
+    /// Format version: [`CALIBRATION_VERSION`] when written; 1 (before
+    /// single-wheel steps) still reads.
+    #[schema(minimum = 1, maximum = 2)]
     pub version: u32,
     /// A label for people ("twin seed 1", "lab floor 2026-12-13").
     #[serde(default)]
@@ -156,7 +158,9 @@ pub enum CalibrationError {
     #[error("not a calibration file: {0}")]
     Parse(#[from] serde_json::Error),
     /// Another version.
-    #[error("calibration version {0} is not supported (this build reads version {CALIBRATION_VERSION})")]
+    #[error(
+        "calibration version {0} is not supported (this build reads versions 1 to {CALIBRATION_VERSION})"
+    )]
     Version(u32),
     /// A value is unusable.
     #[error("{0}")]
@@ -225,7 +229,7 @@ impl CalibrationFile {
 
     /// The linearizer this file describes, after checking it.
     pub fn linearizer(&self) -> Result<Linearizer, CalibrationError> {
-        if self.version != CALIBRATION_VERSION {
+        if !(1..=CALIBRATION_VERSION).contains(&self.version) {
             return Err(CalibrationError::Version(self.version));
         }
         let v_max = self.v_max_mm_s;
@@ -318,8 +322,12 @@ mod tests {
     #[test]
     fn bad_files_say_what_is_wrong() {
         let mut f = CalibrationFile::paper();
-        f.version = 2;
-        assert!(f.linearizer().unwrap_err().to_string().contains("version 2"));
+        f.version = 3;
+        assert!(f.linearizer().unwrap_err().to_string().contains("version 3"));
+        f.version = 0;
+        assert!(f.linearizer().is_err());
+        f.version = 1;
+        assert!(f.linearizer().is_ok(), "a version 1 file (before single wheels) still reads");
         let text = serde_json::to_string(&CalibrationFile::paper()).unwrap().replace("W1W4_B", "W1W4_X");
         assert!(CalibrationFile::from_json(&text).unwrap_err().to_string().contains("W1W4_B"));
         let mut f = CalibrationFile::paper();

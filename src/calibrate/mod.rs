@@ -61,8 +61,9 @@ pub fn build_file(
     let mut fits = Vec::with_capacity(4);
     let mut v_top = f64::INFINITY;
     for a in Actuation::ALL {
-        let idx: Vec<usize> =
-            (0..steps.len()).filter(|&i| steps[i].actuation == a && steps[i].moved).collect();
+        let idx: Vec<usize> = (0..steps.len())
+            .filter(|&i| steps[i].actuation == a && steps[i].wheel.is_none() && steps[i].moved)
+            .collect();
         let points: Vec<(f64, f64)> = idx.iter().map(|&i| (steps[i].v_mm_s, steps[i].pwm as f64)).collect();
         let fit = fit_cubic(&points).map_err(|source| CalibrateError::Fit { actuation: a.name(), source })?;
         for &o in &fit.outliers {

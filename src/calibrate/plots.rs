@@ -43,7 +43,7 @@ fn step_responses(cal: &CalibrationFile) -> String {
             let mut p = Plot::new(&panel_title(i, a), "time [s]", "45° displacement [mm]");
             p.legend = false;
             let dir = a.direction();
-            let steps = cal.steps.iter().filter(|s| s.actuation == a && s.moved);
+            let steps = cal.steps.iter().filter(|s| s.actuation == a && s.wheel.is_none() && s.moved);
             for (k, s) in steps.enumerate() {
                 let pts = s.trace.iter().map(|q| (q[0], Vec2::new(q[1], q[2]).dot(dir))).collect();
                 p.series.push(Series::new(
@@ -64,8 +64,12 @@ fn velocity_vs_pwm(cal: &CalibrationFile) -> String {
         .iter()
         .enumerate()
         .map(|(i, &a)| {
-            let pts =
-                cal.steps.iter().filter(|s| s.actuation == a).map(|s| (s.pwm as f64, s.v_mm_s)).collect();
+            let pts = cal
+                .steps
+                .iter()
+                .filter(|s| s.actuation == a && s.wheel.is_none())
+                .map(|s| (s.pwm as f64, s.v_mm_s))
+                .collect();
             Plot::new(&panel_title(i, a), "PWM", "45° velocity [mm/s]").with(Series::new(
                 "measured",
                 pts,
@@ -88,8 +92,11 @@ fn fits(cal: &CalibrationFile) -> String {
         .enumerate()
         .map(|(i, &a)| {
             let mut p = Plot::new(&panel_title(i, a), "45° velocity [mm/s]", "PWM");
-            let used =
-                |o: bool| cal.steps.iter().filter(move |s| s.actuation == a && s.moved && s.outlier == o);
+            let used = |o: bool| {
+                cal.steps
+                    .iter()
+                    .filter(move |s| s.actuation == a && s.wheel.is_none() && s.moved && s.outlier == o)
+            };
             p.series.push(Series::new(
                 "steps",
                 used(false).map(|s| (s.v_mm_s, s.pwm as f64)).collect(),

@@ -64,6 +64,12 @@ pub struct CalibrationConfig {
     /// Make the result the active calibration when the sweep completes (a
     /// sweep stopped early is stored, never activated). Default false.
     pub activate: bool,
+    /// After the pairs, step each wheel alone, forward and back, over the
+    /// same PWMs (and refine its dead zone): each motor's own dead zone and
+    /// speed curve, for the twin fitted from the calibration. It adds
+    /// about 2.4 times the pairs' time (25 min to their 10 on the realistic
+    /// twin). Default false.
+    pub single_wheel: bool,
 }
 
 /// Default of [`CalibrationConfig::return_tolerance_mm`]: before a step, a
@@ -84,6 +90,7 @@ impl Default for CalibrationConfig {
             align_timeout_s: 10.0,
             refine_dead_zones: true,
             activate: false,
+            single_wheel: false,
         }
     }
 }
@@ -118,9 +125,10 @@ impl CalibrationConfig {
     }
 
     /// Steps of the whole procedure: the sweep over four actuations, then
-    /// the refinement rounds. Fixed when the job starts.
+    /// the refinement rounds; with single wheels, as many again for each of
+    /// the eight wheel directions. Fixed when the job starts.
     pub fn planned_steps(&self) -> usize {
-        (self.pwms().len() + self.refine_rounds() as usize) * 4
+        (self.pwms().len() + self.refine_rounds() as usize) * if self.single_wheel { 12 } else { 4 }
     }
 
     /// Duration of the whole procedure, s: every step, its settle time and
@@ -138,7 +146,21 @@ impl CalibrationConfig {
     /// from a quarter of the way in (`tests/calibration.rs`).
     pub fn estimated_duration_s(&self) -> f64 {
         let sweep: f64 = self.pwms().into_iter().map(|p| 4.0 * self.prior_step_s(Some(p))).sum();
-        sweep + 4.0 * self.refine_rounds() as f64 * self.prior_step_s(None)
+        let pairs = sweep + 4.0 * self.refine_rounds() as f64 * self.prior_step_s(None);
+        // A wheel alone moves the robot half as far as its pair, and turns it.
+        let wheels = if self.single_wheel {
+            let sweep: f64 = self.pwms().into_iter().map(|p| 8.0 * self.prior_wheel_step_s(p)).sum();
+            sweep + 8.0 * self.refine_rounds() as f64 * self.prior_step_s(None)
+        } else {
+            0.0
+        };
+        pairs + wheels
+    }
+
+    /// Expected duration of one single-wheel step at `pwm`, s: half the
+    /// pair's travel, and a turn to align back.
+    fn prior_wheel_step_s(&self, pwm: u8) -> f64 {
+        (self.prior_step_s(Some(pwm)) + self.prior_step_s(None)) / 2.0 + WHEEL_ALIGN_S
     }
 
     /// Expected duration of one step at `pwm` (`None`: a dead-zone
@@ -163,6 +185,8 @@ impl CalibrationConfig {
 const ALIGN_S: f64 = 0.53;
 /// Alignment per mm the step travelled, s/mm.
 const ALIGN_S_PER_MM: f64 = 0.067;
+/// The turn a single wheel's step leaves to align back, s.
+const WHEEL_ALIGN_S: f64 = 1.5;
 
 /// How fast an aligning command that does not move the robot is raised, mm/s per s.
 const UNSTICK_MM_S2: f64 = 4.0;
@@ -191,10 +215,45 @@ enum Phase {
     Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, utoipa::ToSchema, schemars::JsonSchema,
 )]
 pub struct StepId {
-    /// The actuation stepped.
+    /// The actuation stepped (a single wheel's step: its pair, its way).
     pub actuation: Actuation,
     /// Its PWM.
     pub pwm: u8,
+    /// A single wheel's step: the wheel, 1..=4 (the description's numbering).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub wheel: Option<u8>,
+}
+
+/// A step waiting in the queue.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Planned {
+    actuation: Actuation,
+    pwm: u8,
+    /// 0-based wheel, for a single wheel's step.
+    wheel: Option<usize>,
+    /// A dead-zone refinement step (barely moves).
+    refine: bool,
+}
+
+impl Planned {
+    fn id(&self) -> StepId {
+        StepId { actuation: self.actuation, pwm: self.pwm, wheel: self.wheel.map(|w| w as u8 + 1) }
+    }
+
+    fn duties(&self) -> [i16; 4] {
+        let d = self.actuation.duties(self.pwm);
+        match self.wheel {
+            Some(w) => std::array::from_fn(|j| if j == w { d[j] } else { 0 }),
+            None => d,
+        }
+    }
+}
+
+/// Which part of the procedure the queue holds.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Stage {
+    Pairs,
+    Wheels,
 }
 
 /// Progress for a progress bar or the API.
@@ -219,8 +278,9 @@ pub struct Progress {
 pub struct Calibrator {
     cfg: CalibrationConfig,
     lin: Linearizer,
-    queue: std::collections::VecDeque<(Actuation, u8)>,
+    queue: std::collections::VecDeque<Planned>,
     refine_rounds_left: u32,
+    stage: Stage,
     /// Refinement steps that turned out not to be needed.
     skipped: usize,
     records: Vec<StepRecord>,
@@ -254,7 +314,7 @@ impl Calibrator {
         let cfg_estimate = cfg.estimated_duration_s();
         for pwm in cfg.pwms() {
             for a in Actuation::ALL {
-                queue.push_back((a, pwm));
+                queue.push_back(Planned { actuation: a, pwm, wheel: None, refine: false });
             }
         }
         Self {
@@ -262,6 +322,7 @@ impl Calibrator {
             lin,
             queue,
             refine_rounds_left: refine_rounds,
+            stage: Stage::Pairs,
             skipped: 0,
             records: Vec::new(),
             phase: Phase::Align { since_s: f64::NAN, still_s: 0.0 },
@@ -313,7 +374,7 @@ impl Calibrator {
     pub fn progress(&self) -> Progress {
         let current = match self.phase {
             Phase::Done => None,
-            _ => self.queue.front().map(|&(actuation, pwm)| StepId { actuation, pwm }),
+            _ => self.queue.front().map(Planned::id),
         };
         let steps_total = self.cfg.planned_steps();
         let steps_done = match self.phase {
@@ -380,11 +441,16 @@ impl Calibrator {
                 let t = now_s - since_s;
                 self.record(t + self.cfg.step_s, pose);
                 if t >= self.cfg.settle_s {
-                    let (a, pwm) = self.queue.pop_front().expect("a step was running");
-                    let refining = self.records.len() + self.skipped >= self.cfg.pwms().len() * 4;
-                    self.step_finished(if refining { None } else { Some(pwm) });
+                    let p = self.queue.pop_front().expect("a step was running");
+                    let prior = match (p.refine, p.wheel) {
+                        (true, _) => self.cfg.prior_step_s(None),
+                        (false, None) => self.cfg.prior_step_s(Some(p.pwm)),
+                        (false, Some(_)) => self.cfg.prior_wheel_step_s(p.pwm),
+                    };
+                    self.step_finished_s(prior);
                     let trace = std::mem::take(&mut self.trace);
-                    let mut record = StepRecord::new(a, pwm, self.cfg.step_s, trace);
+                    let mut record = StepRecord::new(p.actuation, p.pwm, self.cfg.step_s, trace);
+                    record.wheel = p.wheel.map(|w| w as u8 + 1);
                     let (sum, n) = std::mem::take(&mut self.battery);
                     record.battery_mv = (n > 0).then(|| sum / n as f64);
                     self.records.push(record);
@@ -405,7 +471,7 @@ impl Calibrator {
 
     fn step_command(&self) -> CalCommand {
         match self.queue.front() {
-            Some(&(a, pwm)) => CalCommand::Pwm(a.duties(pwm)),
+            Some(p) => CalCommand::Pwm(p.duties()),
             None => CalCommand::Done,
         }
     }
@@ -413,6 +479,21 @@ impl Calibrator {
     /// Starts the next step, planning dead-zone refinement when the sweep is
     /// over; `false` (and `Done`) when nothing is left.
     fn begin_step(&mut self, now_s: f64, pose: Pose) -> bool {
+        while self.queue.is_empty() && self.refine_rounds_left > 0 {
+            self.plan_refinement();
+        }
+        if self.queue.is_empty() && self.stage == Stage::Pairs && self.cfg.single_wheel {
+            self.stage = Stage::Wheels;
+            self.refine_rounds_left = self.cfg.refine_rounds();
+            for pwm in self.cfg.pwms() {
+                for wheel in 0..4 {
+                    for forward in [1.0, -1.0] {
+                        let actuation = Actuation::of_wheel(wheel, forward);
+                        self.queue.push_back(Planned { actuation, pwm, wheel: Some(wheel), refine: false });
+                    }
+                }
+            }
+        }
         while self.queue.is_empty() && self.refine_rounds_left > 0 {
             self.plan_refinement();
         }
@@ -427,26 +508,37 @@ impl Calibrator {
         true
     }
 
-    /// Moves a finished (or skipped) step's estimate from "left" to "done".
-    fn step_finished(&mut self, pwm: Option<u8>) {
-        let p = self.cfg.prior_step_s(pwm);
+    /// Moves a finished (or skipped) step's estimate, `p` s, from "left" to "done".
+    fn step_finished_s(&mut self, p: f64) {
         self.prior_done_s += p;
         self.prior_left_s -= p;
     }
 
-    /// One bisection round per actuation: between the highest PWM that did
-    /// not move below the lowest that did.
+    /// One bisection round per actuation (per wheel direction in the
+    /// single-wheel stage): between the highest PWM that did not move below
+    /// the lowest that did.
     fn plan_refinement(&mut self) {
         self.refine_rounds_left -= 1;
-        for a in Actuation::ALL {
-            let steps: Vec<&StepRecord> = self.records.iter().filter(|r| r.actuation == a).collect();
+        let targets: Vec<(Actuation, Option<usize>)> = match self.stage {
+            Stage::Pairs => Actuation::ALL.into_iter().map(|a| (a, None)).collect(),
+            Stage::Wheels => {
+                (0..4).flat_map(|w| [1.0, -1.0].map(|f| (Actuation::of_wheel(w, f), Some(w)))).collect()
+            }
+        };
+        for (a, wheel) in targets {
+            let tag = wheel.map(|w| w as u8 + 1);
+            let steps: Vec<&StepRecord> =
+                self.records.iter().filter(|r| r.actuation == a && r.wheel == tag).collect();
             let hi = steps.iter().filter(|r| r.moved).map(|r| r.pwm).min();
             let lo = |hi| steps.iter().filter(|r| !r.moved && r.pwm < hi).map(|r| r.pwm).max().unwrap_or(0);
             match hi.map(|hi| (lo(hi), hi)) {
-                Some((lo, hi)) if hi - lo > 1 => self.queue.push_back((a, lo + (hi - lo) / 2)),
+                Some((lo, hi)) if hi - lo > 1 => {
+                    let pwm = lo + (hi - lo) / 2;
+                    self.queue.push_back(Planned { actuation: a, pwm, wheel, refine: true });
+                }
                 _ => {
                     self.skipped += 1;
-                    self.step_finished(None);
+                    self.step_finished_s(self.cfg.prior_step_s(None));
                 }
             }
         }

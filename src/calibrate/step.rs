@@ -52,6 +52,13 @@ pub struct StepRecord {
     #[serde(default, skip_serializing_if = "Option::is_none")]
     #[schema(minimum = 0.0, maximum = 65535.0)]
     pub battery_mv: Option<f64>,
+    /// A single wheel's step (the calibration's optional stage): the wheel,
+    /// 1..=4, driven alone the way `actuation` drives it; absent for a
+    /// pair's step. The robot moves along the pair's diagonal at half the
+    /// pair's speed (the wheel's partner stands) and turns.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(minimum = 1, maximum = 4)]
+    pub wheel: Option<u8>,
 }
 
 /// The schema of a trace: `[t_s, x_mm, y_mm]` triples.
@@ -84,6 +91,7 @@ impl StepRecord {
             moved: false,
             outlier: false,
             battery_mv: None,
+            wheel: None,
         };
         r.analyse();
         r

@@ -70,6 +70,11 @@ pub struct CalibrateArgs {
     /// Duration of each step, seconds.
     #[arg(long, default_value_t = 2.0)]
     step_s: f64,
+    /// After the pairs, step each wheel alone both ways (each motor's own
+    /// dead zone and speeds, for the fitted twin): about 25 min more on top
+    /// of the pairs' 10.
+    #[arg(long)]
+    single_wheel: bool,
 }
 
 impl CalibrateArgs {
@@ -79,6 +84,7 @@ impl CalibrateArgs {
             pwm_to: self.pwm_to,
             pwm_step: self.pwm_step,
             step_s: self.step_s,
+            single_wheel: self.single_wheel,
             ..CalibrationConfig::default()
         };
         cfg.validate().map_err(|e| anyhow::anyhow!("{e}"))?;
@@ -113,7 +119,10 @@ fn show(bar: &ProgressBar, p: &Progress) {
     bar.set_length(p.steps_total as u64);
     bar.set_position(p.steps_done as u64);
     if let Some(s) = p.current {
-        bar.set_message(format!("{} at PWM {}", s.actuation.name(), s.pwm));
+        match s.wheel {
+            Some(w) => bar.set_message(format!("wheel {w} alone ({}) at PWM {}", s.actuation.name(), s.pwm)),
+            None => bar.set_message(format!("{} at PWM {}", s.actuation.name(), s.pwm)),
+        }
     }
 }
 

@@ -15,6 +15,7 @@ mod serve;
 mod sim;
 mod tune;
 mod umbmark;
+mod umbmark_args;
 mod umbmark_guided;
 
 use std::process::ExitCode;

@@ -116,6 +116,16 @@ fn print_report(r: &ReplayReport, corrected: bool) {
     } else {
         println!("commanded PWM: differs by up to {} on some tick", r.max_pwm_diff);
     }
+    match (r.model_error_median_mm, r.max_model_error_diff_mm) {
+        (Some(m), Some(d)) => println!(
+            "model error (the shadow twin of the recording's model.json): median {m:.2} mm over the run's \
+             windows; per tick within {d:.3e} mm of the recorded"
+        ),
+        (None, Some(d)) => println!("model error: per tick within {d:.3e} mm of the recorded"),
+        _ => {
+            println!("model error: the recording has no shadow twin (no calibration with traces was active)")
+        }
+    }
     let end = |state: RunState, reason: &Option<String>| {
         format!("{}{}", state.name(), reason.as_ref().map(|r| format!(" ({r})")).unwrap_or_default())
     };

@@ -19,7 +19,7 @@ use mwr::status::RunPhase;
 use mwr::supervisor::RunStart;
 
 use super::live::Live;
-use super::umbmark::UmbmarkArgs;
+use super::umbmark_args::UmbmarkArgs;
 
 /// Runs the guided procedure.
 pub fn run(a: &UmbmarkArgs) -> anyhow::Result<()> {

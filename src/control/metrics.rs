@@ -65,6 +65,18 @@ pub struct TrackingMetrics {
     /// Largest heading error over that time, degrees.
     #[serde(default)]
     pub heading_max_error_deg: f64,
+    /// The largest model error of the run, mm: how far the shadow twin's
+    /// prediction came from the measured pose within one horizon
+    /// (`control::model`); absent without a model.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error_max_mm: Option<f64>,
+    /// The model error at the run's end, mm.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error_end_mm: Option<f64>,
+    /// The median of the run's window-end model errors, mm: what a robot
+    /// that no longer matches its model raises in every window, not in a few.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub model_error_median_mm: Option<f64>,
 }
 
 impl TrackingMetrics {

@@ -11,6 +11,7 @@
 //! - [`route`]: a path as users give it (waypoints, smoothing, heading).
 //! - [`controller`]: `lag`, `ik`, `lag_plus` behind one trait.
 //! - [`metrics`]: IAE, ISE, max, RMS.
+//! - [`model`]: what a shadow twin beside the robot must do, and its model error.
 //! - [`ending`]: how a run ends (arrival deadband, settled, stalled).
 //! - [`run`]: a run from start to outcome.
 //! - [`teleop`]: driving by hand, under a deadman.
@@ -26,6 +27,7 @@ pub mod heading;
 pub mod linearizer;
 pub mod localization;
 pub mod metrics;
+pub mod model;
 pub mod path;
 pub mod profile;
 pub mod reference;

@@ -155,6 +155,49 @@ pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     Ok(Prepared { cfg, _lock: lock, db, linearizer, defaults, foxglove, control })
 }
 
+/// The serial port to drive: `--serial`, or the embedded twin's pty (with
+/// the twin and its driver).
+#[allow(clippy::type_complexity)]
+fn robot_port(
+    cfg: &ServeConfig,
+) -> Result<
+    (
+        std::path::PathBuf,
+        Option<Arc<PtyTwin>>,
+        Option<(crate::sim::TwinDriver, Arc<std::sync::atomic::AtomicBool>)>,
+    ),
+    ServeError,
+> {
+    Ok(match &cfg.serial {
+        Some(p) => (p.clone(), None, None),
+        None => {
+            let (twin, driver) =
+                PtyTwin::open(cfg.twin.clone()).map_err(|e| ServeError::Io("starting the twin", e))?;
+            tracing::info!(pty = %twin.path().display(), "no --serial: embedded twin started");
+            let stop = twin.stop_flag();
+            (twin.path().to_path_buf(), Some(Arc::new(twin)), Some((driver, stop)))
+        }
+    })
+}
+
+/// The shadow twin of the stored active calibration, fitted off the loop
+/// and handed to it (none for the paper's curves or a file without traces).
+async fn shadow_of_the_active_calibration(
+    db: &crate::daemon::storage::Db,
+    robot_loop: &robot_loop::LoopHandle,
+) {
+    let robot = robot_loop.status().robot.clone();
+    let Ok(Some((_, json))) = db.read(|c| storage::calibration_json(c, None)).await else { return };
+    let Ok(file) = crate::calibrate::file::CalibrationFile::from_json(&json) else { return };
+    let model = tokio::task::spawn_blocking(move || crate::sim::shadow::ShadowTwin::fitted(&file, &robot))
+        .await
+        .ok()
+        .flatten();
+    if model.is_some() {
+        let _ = robot_loop.command(Command::SetModel(model)).await;
+    }
+}
+
 /// Runs the daemon on `listener` until `shutdown` resolves; then stops the
 /// robot (waiting for its confirmation), drains HTTP (bounded), flushes
 /// storage and returns.
@@ -166,16 +209,7 @@ pub async fn serve(
     let Prepared { cfg, _lock, db, linearizer, defaults, foxglove, control } = prepared;
     let cfg = ServeConfig { bind: listener.local_addr().map_err(|e| ServeError::Io("listener", e))?, ..cfg };
 
-    let (serial, twin, driver) = match &cfg.serial {
-        Some(p) => (p.clone(), None, None),
-        None => {
-            let (twin, driver) =
-                PtyTwin::open(cfg.twin.clone()).map_err(|e| ServeError::Io("starting the twin", e))?;
-            tracing::info!(pty = %twin.path().display(), "no --serial: embedded twin started");
-            let stop = twin.stop_flag();
-            (twin.path().to_path_buf(), Some(Arc::new(twin)), Some((driver, stop)))
-        }
-    };
+    let (serial, twin, driver) = robot_port(&cfg)?;
     let loop_cfg = LoopConfig {
         serial_path: serial,
         baud: cfg.baud,
@@ -187,6 +221,7 @@ pub async fn serve(
         .map_err(|e| ServeError::Io("recorder thread", e))?;
     let (robot_loop, thread) = robot_loop::spawn(loop_cfg, db.clone(), driver, Some(recorder))
         .map_err(|e| ServeError::Io("robot loop thread", e))?;
+    shadow_of_the_active_calibration(&db, &robot_loop).await;
     let (foxglove_stop, foxglove_stopped) = tokio::sync::oneshot::channel::<()>();
     let mut foxglove_url = None;
     let foxglove_clients = foxglove.as_ref().map_or_else(Default::default, |s| s.clients.clone());

@@ -468,6 +468,7 @@ impl RobotLoop {
     fn fit(&self, records: Vec<StepRecord>, stopped_because: Option<String>, activate: bool) {
         let db = self.db.clone();
         let tx = self.cmd_tx.clone();
+        let robot = self.sup.robot().clone();
         tokio::task::spawn_blocking(move || {
             let name = format!("calibration {}", crate::daemon::storage::unix_now() as u64);
             let complete = stopped_because.is_none();
@@ -488,6 +489,9 @@ impl RobotLoop {
                     if activate {
                         let cmd = Command::SetLinearizer(name.clone(), Box::new(lin));
                         let _ = tx.blocking_send(Request { cmd, reply: Reply::None });
+                        let model = crate::sim::shadow::ShadowTwin::fitted(&file, &robot);
+                        let _ =
+                            tx.blocking_send(Request { cmd: Command::SetModel(model), reply: Reply::None });
                     }
                     Ok(CalibrationSaved { id, name, active: activate })
                 });

@@ -285,6 +285,9 @@ fn start(dir: &FsPath, r: &RunRecording, ns: u64, dropped: u64) -> Result<Open, 
     };
     attach("calibration.json", json(&calibration))?;
     attach("run.json", json(&RunAttachment { path_id: r.path_id, config: r.cfg }))?;
+    if let Some(model) = &r.model {
+        attach("model.json", model.clone().into_bytes())?;
+    }
     let mut meta = BTreeMap::new();
     meta.insert("run_id".to_string(), r.id.to_string());
     meta.insert("path_id".to_string(), r.path_id.to_string());

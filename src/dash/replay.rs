@@ -85,6 +85,8 @@ pub struct Recording {
     pub run: Option<RunAttachment>,
     /// The calibration attached.
     pub calibration: Option<CalibrationAttachment>,
+    /// The shadow twin's model attached (a twin config, JSON), if the run had one.
+    pub model: Option<String>,
     /// Messages per topic.
     pub counts: BTreeMap<String, usize>,
     /// The file ends in the middle of a record (cut short by a crash).
@@ -168,7 +170,7 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
             _ => {}
         }
     }
-    let (mut robot, mut path, mut run, mut calibration) = (None, None, None, None);
+    let (mut robot, mut path, mut run, mut calibration, mut model) = (None, None, None, None, None);
     // Recordings made before paths could turn the robot have no
     // heading.json: their paths held the heading. One that does not parse
     // leaves the path unknown (replay then says which attachment is missing).
@@ -186,6 +188,7 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
                 "heading.json" => heading = serde_json::from_slice(&data).ok(),
                 "run.json" => run = serde_json::from_slice(&data).ok(),
                 "calibration.json" => calibration = serde_json::from_slice(&data).ok(),
+                "model.json" => model = String::from_utf8(data.into_owned()).ok(),
                 _ => {}
             }
         }
@@ -203,6 +206,7 @@ fn read_checked(bytes: &[u8], checked: super::mcap_check::Checked) -> Result<Rec
         path,
         run,
         calibration,
+        model,
         counts,
         truncated,
         readable_bytes: checked.readable,
@@ -268,6 +272,13 @@ pub struct ReplayReport {
     /// Largest difference of a wheel's PWM, recorded vs replayed, over the
     /// ticks at which both drove the run.
     pub max_pwm_diff: i32,
+    /// The model error recomputed by the shadow twin of the recording's
+    /// `model.json`: the replayed run's median over its windows, mm (`None`
+    /// without a model, or if the replay did not end).
+    pub model_error_median_mm: Option<f64>,
+    /// Largest difference of a tick's model error, recorded vs replayed,
+    /// mm, over the ticks both have one.
+    pub max_model_error_diff_mm: Option<f64>,
     /// How the replayed run ended; `None`: it was still driving where the
     /// recording ends, so something outside the run ended it there (a
     /// stop, an e-stop, a lost port, a storage fault, a shutdown), which
@@ -302,6 +313,12 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
     let t_start = host(rec.start_ns);
     let id = rec.start.run_id;
     let mut sup = Supervisor::replaying(cfg, lin, &rec.start, (run.path_id, path, run.config), t_start);
+    if let Some(json) = &rec.model {
+        let model = crate::sim::shadow::ShadowTwin::from_json(json)
+            .map_err(|e| ReplayError::File(format!("model.json is not a twin: {e}")))?;
+        sup.set_model(Some(Box::new(model)));
+    }
+    let mut model_median = None;
 
     let mut frame = Vec::new();
     let mut ended: Option<ReplayedEnd> = None;
@@ -310,6 +327,7 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
             if let Record::RunEnded(end) = r
                 && ended.is_none()
             {
+                model_median = end.metrics.model_error_median_mm;
                 ended = Some(ReplayedEnd {
                     state: end.state,
                     reason: end.reason.clone(),
@@ -340,6 +358,7 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
 
     let mut poses = Vec::with_capacity(rec.ticks.len());
     let (mut max_pos, mut max_head, mut max_pwm) = (0.0f64, 0.0f64, 0i32);
+    let mut max_model: Option<f64> = None;
     for (at_ns, tick) in &rec.ticks {
         if let Some(seq) = tick.sample_seq {
             feed(&mut sup, &mut next, Some(seq), &mut note);
@@ -354,6 +373,9 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
         let recorded = [tick.x_mm, tick.y_mm, tick.heading_deg];
         max_pos = max_pos.max((replayed[0] - recorded[0]).hypot(replayed[1] - recorded[1]));
         max_head = max_head.max((replayed[2] - recorded[2]).abs());
+        if let (Some(a), Some(b)) = (live.model_error_mm, tick.model_error_mm) {
+            max_model = Some(max_model.unwrap_or(0.0).max((a - b).abs()));
+        }
         if live.run_id == Some(id) {
             let pwm = |t: &Tick| [t.pwm1, t.pwm2, t.pwm3, t.pwm4];
             let d = pwm(&live).iter().zip(pwm(tick)).map(|(a, b)| (*a as i32 - b as i32).abs()).max();
@@ -369,6 +391,8 @@ pub fn replay(rec: &Recording, robot: Option<&RobotDescription>) -> Result<Repla
         max_position_diff_mm: max_pos,
         max_heading_diff_deg: max_head,
         max_pwm_diff: max_pwm,
+        model_error_median_mm: model_median,
+        max_model_error_diff_mm: max_model,
         replayed_end: ended,
         recorded_end: rec.end.clone(),
         poses,

@@ -129,9 +129,21 @@ pub fn run_trial_with(
     linearizer: &Linearizer,
     cfg: crate::supervisor::SupervisorConfig,
 ) -> Result<TrialResult, HarnessError> {
+    run_trial_modelled(trial, linearizer, cfg, None)
+}
+
+/// [`run_trial_with`] with a shadow twin beside the run (`model`): the
+/// run's metrics then carry its model error.
+pub fn run_trial_modelled(
+    trial: &Trial,
+    linearizer: &Linearizer,
+    cfg: crate::supervisor::SupervisorConfig,
+    model: Option<Box<dyn crate::control::model::RobotModel>>,
+) -> Result<TrialResult, HarnessError> {
     let robot = trial.described.clone().unwrap_or_else(|| trial.twin.robot.clone());
     let cfg = crate::supervisor::SupervisorConfig { robot, ..cfg };
     let mut h = Harness::new(trial.twin.clone(), cfg, linearizer.clone())?;
+    h.command(crate::supervisor::Command::SetModel(model))?;
     let mut truth_m = TrackingMetrics::default();
     let mut trace = Vec::new();
     let mut last_t: Option<f64> = None;

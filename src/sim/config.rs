@@ -156,6 +156,9 @@ impl TwinConfig {
         for d in a.motor_dead_zone_offset_pwm.iter().flatten() {
             MOTOR_DEAD_ZONE_OFFSET.check(*d as f64)?;
         }
+        for g in a.motor_gain {
+            MOTOR_GAIN.check(g)?;
+        }
         slip.check(a.accel_slip_s2_per_mm)?;
         resistance.check(self.battery.internal_resistance_mohm)?;
         nominal.check(self.battery.nominal_mv)?;
@@ -164,6 +167,9 @@ impl TwinConfig {
         Ok(())
     }
 }
+
+/// `actuators.motor_gain`'s entries.
+pub const MOTOR_GAIN: Bound = Bound::closed("actuators.motor_gain", 0.0, 2.0);
 
 /// `actuators.motor_dead_zone_offset_pwm`'s entries.
 pub const MOTOR_DEAD_ZONE_OFFSET: Bound =
@@ -262,6 +268,10 @@ pub struct ActuatorConfig {
     /// forward then backward (a worn gearbox; a motor whose dead zone is
     /// wider than its pair's calibration says). Default all 0.
     pub motor_dead_zone_offset_pwm: [[i16; 2]; 4],
+    /// Each motor's speed times this, per wheel 1–4 (a worn motor, a
+    /// dragging wheel: 0.8 is 20 % weaker than the calibration saw).
+    /// Default all 1.
+    pub motor_gain: [f64; 4],
     /// Static friction: a wheel at rest starts only this many PWM above its
     /// running dead zone. Default 8.
     pub breakaway_pwm: u8,
@@ -292,6 +302,14 @@ pub struct ActuatorConfig {
     /// curve fitted through them, whose misfit a controller then meets as
     /// on the robot. Default null.
     pub measured_v_mm_s: Option<[Vec<[f64; 2]>; 4]>,
+    /// Measured speeds per wheel 1–4, forward then backward, each a list of
+    /// `[pwm, v_mm_s]` sorted by PWM with `v` the 45° velocity its pair
+    /// would have with both wheels at this one's speed (0 where the wheel
+    /// did not move): where given, each motor runs at these speeds,
+    /// interpolated between the PWMs measured and 0 below the first that
+    /// moved, instead of its actuation's curve. A twin fitted from a
+    /// calibration with single-wheel steps is built so. Default null.
+    pub wheel_v_mm_s: Option<[[Vec<[f64; 2]>; 2]; 4]>,
 }
 
 impl Default for ActuatorConfig {
@@ -310,11 +328,13 @@ impl Default for ActuatorConfig {
             motor_spread: 0.04,
             dead_zone_spread_pwm: 3,
             motor_dead_zone_offset_pwm: [[0; 2]; 4],
+            motor_gain: [1.0; 4],
             breakaway_pwm: 8,
             side_imbalance: 0.04,
             roller_breakaway_mm_s: 5.0,
             accel_slip_s2_per_mm: 1e-4,
             measured_v_mm_s: None,
+            wheel_v_mm_s: None,
         }
     }
 }

@@ -73,8 +73,11 @@ pub enum PlantFitError {
 /// Fits the plant of the robot described by `robot` from `file`'s steps.
 pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<PlantFit, PlantFitError> {
     file.linearizer()?;
-    let usable: Vec<&StepRecord> =
-        file.steps.iter().filter(|s| s.moved && !s.outlier && s.v_mm_s > 3.0 && s.trace.len() > 10).collect();
+    let usable: Vec<&StepRecord> = file
+        .steps
+        .iter()
+        .filter(|s| s.wheel.is_none() && s.moved && !s.outlier && s.v_mm_s > 3.0 && s.trace.len() > 10)
+        .collect();
     if usable.len() < 8 {
         return Err(PlantFitError::TooFewSteps(usable.len()));
     }
@@ -115,6 +118,13 @@ pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<Pla
     twin.actuators.motor_tau_ms = tau * 1e3;
     twin.actuators.pair_imbalance_fixed = Some(pair_imbalance);
     twin.actuators.measured_v_mm_s = Some(measured_speeds(file));
+    // Single-wheel steps say what each motor does: its own dead zone each
+    // way and its speeds, imbalance included.
+    if let Some(w) = wheel_speeds(file) {
+        twin.actuators.wheel_v_mm_s = Some(w);
+        twin.actuators.pair_imbalance_fixed = Some([0.0, 0.0]);
+        twin.actuators.roller_breakaway_mm_s = roller_breakaway(file).unwrap_or(0.0);
+    }
     if let Some(mv) = file.battery_mv {
         twin.battery.nominal_mv = mv;
     }
@@ -133,13 +143,95 @@ pub fn fit_plant(file: &CalibrationFile, robot: &RobotDescription) -> Result<Pla
 fn measured_speeds(file: &CalibrationFile) -> [Vec<[f64; 2]>; 4] {
     Actuation::ALL.map(|a| {
         let mut by_pwm: std::collections::BTreeMap<u8, (f64, usize)> = Default::default();
-        for s in file.steps.iter().filter(|s| s.actuation == a && s.moved && !s.outlier && s.v_mm_s > 0.0) {
+        for s in file
+            .steps
+            .iter()
+            .filter(|s| s.actuation == a && s.wheel.is_none() && s.moved && !s.outlier && s.v_mm_s > 0.0)
+        {
             let e = by_pwm.entry(s.pwm).or_default();
             e.0 += s.v_mm_s;
             e.1 += 1;
         }
         by_pwm.into_iter().map(|(p, (v, n))| [f64::from(p), v / n as f64]).collect()
     })
+}
+
+/// Per wheel and direction, from the single-wheel steps: `[pwm, v]` with
+/// `v` the 45° speed its pair would have with both wheels at this one's
+/// speed, 0 where it did not move; the mean of repeated PWMs. `None` unless
+/// every wheel direction has a step that moved.
+///
+/// A wheel alone at surface speed `g` moves the robot forward at `g/4`
+/// (and sideways as much, and turns it); its pair at `g` moves it along
+/// the diagonal at `g/√2`. Sideways, though, the rollers stick at low
+/// speed (the robot then only moves forward and turns), so the speed is
+/// taken from the forward motion alone: `v = 2√2 · v_forward`, the slope
+/// of the forward displacement over the step's second half.
+fn wheel_speeds(file: &CalibrationFile) -> Option<[[Vec<[f64; 2]>; 2]; 4]> {
+    let mut out: [[Vec<[f64; 2]>; 2]; 4] = Default::default();
+    for (w, per_dir) in out.iter_mut().enumerate() {
+        for (d, points) in per_dir.iter_mut().enumerate() {
+            let a = Actuation::of_wheel(w, if d == 0 { 1.0 } else { -1.0 });
+            let mut by_pwm: std::collections::BTreeMap<u8, (f64, usize)> = Default::default();
+            let steps =
+                file.steps.iter().filter(|s| s.actuation == a && s.wheel == Some(w as u8 + 1) && !s.outlier);
+            for s in steps {
+                let e = by_pwm.entry(s.pwm).or_default();
+                e.0 += if s.moved { 2.0 * SQRT_2 * forward_speed(s).unwrap_or(0.0).abs() } else { 0.0 };
+                e.1 += 1;
+            }
+            *points = by_pwm.into_iter().map(|(p, (v, n))| [f64::from(p), v / n as f64]).collect();
+            if !points.iter().any(|p| p[1] > 0.0) {
+                return None;
+            }
+        }
+    }
+    Some(out)
+}
+
+/// The sideways speed below which the rollers stick, mm/s, from the
+/// single-wheel steps: a wheel alone asks the robot to move sideways as
+/// fast as forward; where it moved forward but hardly sideways the rollers
+/// held. Midway between the fastest step that stuck and the slowest that
+/// slid; `None` without both.
+fn roller_breakaway(file: &CalibrationFile) -> Option<f64> {
+    let (mut stuck, mut slid) = (0.0f64, f64::INFINITY);
+    for s in file.steps.iter().filter(|s| s.wheel.is_some() && s.moved) {
+        let (Some(vy), Some(vx)) = (forward_speed(s), slope(s, 1)) else { continue };
+        let vy = vy.abs();
+        if vy < 0.5 {
+            continue;
+        }
+        if vx.abs() < 0.3 * vy {
+            stuck = stuck.max(vy);
+        } else if vx.abs() > 0.7 * vy {
+            slid = slid.min(vy);
+        }
+    }
+    (stuck > 0.0 && slid.is_finite()).then(|| 0.5 * (stuck + slid.max(stuck)))
+}
+
+/// The slope of a step's forward displacement over its second half, mm/s.
+fn forward_speed(s: &StepRecord) -> Option<f64> {
+    slope(s, 2)
+}
+
+/// The slope of trace column `col` (1: x, 2: y) over the step's second half, mm/s.
+fn slope(s: &StepRecord, col: usize) -> Option<f64> {
+    let pts: Vec<(f64, f64)> = s
+        .trace
+        .iter()
+        .filter(|p| p[0] >= 0.5 * s.step_s && p[0] <= s.step_s + 1e-9)
+        .map(|p| (p[0], p[col]))
+        .collect();
+    if pts.len() < 5 {
+        return None;
+    }
+    let n = pts.len() as f64;
+    let (mt, my) = pts.iter().fold((0.0, 0.0), |(a, b), p| (a + p.0 / n, b + p.1 / n));
+    let (stt, sty) =
+        pts.iter().fold((0.0, 0.0), |(a, b), p| (a + (p.0 - mt).powi(2), b + (p.0 - mt) * (p.1 - my)));
+    (stt > 0.0).then(|| sty / stt)
 }
 
 /// The model's response to a unit speed.

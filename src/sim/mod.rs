@@ -8,6 +8,8 @@
 //! - [`twin`]: all of it around the firmware core.
 //! - [`pty`]: the twin in real time behind a pseudo-terminal.
 //! - [`at_pins`]: the plant and mice alone, for a firmware emulated elsewhere.
+//! - [`fit`]: the twin fitted from a calibration; [`shadow`]: its plant
+//!   stepped beside the robot (the supervisor's model error).
 
 pub mod at_pins;
 pub mod config;
@@ -17,6 +19,7 @@ pub mod mice;
 pub mod plant;
 pub mod pty;
 pub mod rng;
+pub mod shadow;
 pub mod twin;
 
 pub use config::{FaultEvent, FaultKind, TwinConfig, TwinPreset};

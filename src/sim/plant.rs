@@ -41,6 +41,28 @@ fn actuation_table(cfg: &TwinConfig, i: usize, offset_pwm: i32) -> SpeedTable {
     t
 }
 
+/// A motor's speeds from its own measured `[pwm, v]` points: 0 below the
+/// first that moved, linear between them, the last beyond; and that first
+/// moving PWM (its dead zone).
+fn wheel_table(points: &[[f64; 2]]) -> (SpeedTable, usize) {
+    let mut t = [0.0; 256];
+    let moving: Vec<[f64; 2]> = points.iter().copied().filter(|p| p[1] > 0.0).collect();
+    let Some(first) = moving.first() else { return (t, 256) };
+    let dz = first[0].clamp(0.0, 255.0) as usize;
+    for (pwm, v) in t.iter_mut().enumerate().skip(dz) {
+        let p = pwm as f64;
+        *v = match moving.iter().position(|q| q[0] >= p) {
+            None => moving[moving.len() - 1][1],
+            Some(0) => moving[0][1],
+            Some(k) => {
+                let ([p0, v0], [p1, v1]) = (moving[k - 1], moving[k]);
+                if p1 > p0 { v0 + (v1 - v0) * (p - p0) / (p1 - p0) } else { v1 }
+            }
+        };
+    }
+    (t, dz)
+}
+
 /// The ratio at `p` between the nearest measured points (the end ones
 /// beyond them); 1 with none.
 fn interpolate(ratios: &[(f64, f64)], p: f64) -> f64 {
@@ -75,8 +97,13 @@ impl MotorCurve {
         // Two smooth modes over the working range, at most ±curve_deviation.
         let (c1, c2) = (rng.range(-1.0, 1.0), rng.range(-1.0, 1.0));
         let norm = (c1.abs() + c2.abs()).max(1e-9);
-        let mut table = actuation_table(cfg, actuation.index(), offset);
-        let dz = (a.dead_zone_pwm[actuation.index()] as i32 + offset).clamp(0, 255) as usize;
+        let (mut table, dz) = match &a.wheel_v_mm_s {
+            Some(w) => wheel_table(&w[wheel][dir]),
+            None => (
+                actuation_table(cfg, actuation.index(), offset),
+                (a.dead_zone_pwm[actuation.index()] as i32 + offset).clamp(0, 255) as usize,
+            ),
+        };
         for (pwm, v) in table.iter_mut().enumerate().skip(dz) {
             let u = (pwm - dz) as f64 / (255 - dz).max(1) as f64;
             let pi = std::f64::consts::PI;
@@ -172,10 +199,10 @@ impl Plant {
             *s *= if j % 2 == 0 { 1.0 + side / 2.0 } else { 1.0 - side / 2.0 };
         }
         let gain = [
-            (1.0 + e14) * spread[0],
-            (1.0 + e23) * spread[1],
-            (1.0 - e23) * spread[2],
-            (1.0 - e14) * spread[3],
+            (1.0 + e14) * spread[0] * a.motor_gain[0],
+            (1.0 + e23) * spread[1] * a.motor_gain[1],
+            (1.0 - e23) * spread[2] * a.motor_gain[2],
+            (1.0 - e14) * spread[3] * a.motor_gain[3],
         ];
         let curves: [[MotorCurve; 2]; 4] =
             std::array::from_fn(|j| [0, 1].map(|dir| MotorCurve::new(cfg, j, dir, gain[j], &mut motors)));
@@ -367,6 +394,18 @@ impl Plant {
     /// True pose (ground truth; never given to a controller).
     pub fn pose(&self) -> Pose {
         self.pose
+    }
+
+    /// Moves the robot to `pose` (a shadow twin placed at the measured
+    /// pose); the motors keep their state.
+    pub fn set_pose(&mut self, pose: Pose) {
+        self.pose = pose;
+        (self.sin_h, self.cos_h) = pose.heading_rad.sin_cos();
+    }
+
+    /// One physics step, s.
+    pub fn dt_s(&self) -> f64 {
+        self.dt_s
     }
 
     /// True wheel surface speeds, mm/s (motor output, before slip).

@@ -76,6 +76,9 @@ pub enum Command {
     Tune(i64, Tuning),
     /// Use another linearizer from now on.
     SetLinearizer(String, Box<Linearizer>),
+    /// Use this model of the robot for the shadow twin beside every run
+    /// (the twin fitted from the active calibration), or none.
+    SetModel(Option<Box<dyn crate::control::model::RobotModel>>),
     /// Use another robot description from now on (refused while a job runs).
     SetRobot(Box<RobotDescription>),
     /// Start the bring-up (the motion test that checks the wiring).
@@ -185,6 +188,8 @@ pub struct RunEnded {
     pub samples_lost: u64,
     /// Localization was degraded at some point of the run.
     pub degraded: bool,
+    /// The shadow twin's warning, if the model error passed its limit.
+    pub model_warning: Option<String>,
 }
 
 /// A fitted calibration, stored.

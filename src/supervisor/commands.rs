@@ -40,6 +40,10 @@ impl Supervisor {
                 self.set_linearizer(name, *lin);
                 Ok(())
             }
+            Command::SetModel(model) => {
+                self.set_model(model);
+                Ok(())
+            }
             Command::SetRobot(robot) => self.set_robot(*robot),
             Command::StartDoctor(cfg) => self.start_doctor(cfg),
             Command::DoctorHandTurn(done) => self.doctor_hand_turn(done),

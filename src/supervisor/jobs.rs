@@ -43,6 +43,7 @@ impl Supervisor {
             curves: Actuation::ALL.map(|a| *lin.curve(a)),
             v_max_mm_s: lin.v_max_mm_s(),
             battery_ref_mv: lin.battery_ref_mv(),
+            model: self.shadow.as_ref().and_then(|s| s.model_json()),
         }
     }
 
@@ -248,22 +249,31 @@ impl Supervisor {
                     iae_mm_s = run.metrics().iae_mm_s,
                     "run ended"
                 );
+                let mut metrics = *run.metrics();
+                let model_warning = self.shadow.as_ref().and_then(|s| {
+                    (metrics.model_error_max_mm, metrics.model_error_end_mm) =
+                        (Some(s.max_mm), Some(s.last_mm));
+                    metrics.model_error_median_mm = Some(s.median_mm());
+                    s.warning.clone()
+                });
                 self.last_run = Some(RunStatus {
                     state: RunPhase::from(state),
                     id: Some(id),
                     path_id: Some(path_id),
                     reason: why.map(str::to_string),
-                    t_s: Some(run.metrics().duration_s),
-                    metrics: Some((*run.metrics()).into()),
+                    t_s: Some(metrics.duration_s),
+                    metrics: Some(metrics.into()),
                     tuning: None,
+                    model_warning: model_warning.clone(),
                 });
                 out.store.push(Record::RunEnded(RunEnded {
                     id,
                     state,
                     reason: why.map(str::to_string),
-                    metrics: *run.metrics(),
+                    metrics,
                     samples_lost: self.session.stats().samples_lost - lost_at_start,
                     degraded,
+                    model_warning,
                 }));
             }
             Some(Job::Doctor { start_pose, .. }) => {

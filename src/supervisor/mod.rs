@@ -32,6 +32,7 @@ mod inbound;
 mod jobs;
 mod published;
 mod replaying;
+mod shadow;
 mod teleop;
 mod teleop_job;
 #[cfg(test)]
@@ -110,6 +111,8 @@ pub struct Supervisor {
     pwm: [i16; 4],
     last_tick: Option<RunTick>,
     scratch: Vec<session::Event>,
+    /// The shadow twin, when a model of the robot was handed in.
+    shadow: Option<shadow::Shadow>,
 }
 
 impl Supervisor {
@@ -134,7 +137,14 @@ impl Supervisor {
             pwm: [0; 4],
             last_tick: None,
             scratch: Vec::with_capacity(16),
+            shadow: None,
         }
+    }
+
+    /// The model the shadow twin steps beside every run (the twin fitted
+    /// from the active calibration), or none.
+    pub fn set_model(&mut self, model: Option<Box<dyn crate::control::model::RobotModel>>) {
+        self.shadow = model.map(shadow::Shadow::new);
     }
 
     fn localizer_for(cfg: &SupervisorConfig) -> LocalizerConfig {
@@ -245,6 +255,13 @@ impl Supervisor {
                 );
                 self.halt(StopReason::LinkStale(ms), &mut out);
             }
+        }
+        if let Some(s) = &mut self.shadow {
+            let run = match (&self.job, self.last_tick) {
+                (Some(Job::Run { id, .. }), k) => Some((*id, k.map_or(0.0, |k| k.t_s))),
+                _ => None,
+            };
+            s.tick(now_s, run, self.pwm, self.cfg.period_s, self.session.pose());
         }
         self.last_tick = None;
         if self.estop || self.shutting_down {

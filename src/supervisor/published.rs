@@ -135,15 +135,24 @@ impl Supervisor {
     /// ended, else idle.
     pub(super) fn run_status(&self) -> RunStatus {
         match &self.job {
-            Some(Job::Run { id, path_id, run, .. }) => RunStatus {
-                state: RunPhase::Running,
-                id: Some(*id),
-                path_id: Some(*path_id),
-                reason: None,
-                t_s: Some(run.metrics().duration_s),
-                metrics: Some((*run.metrics()).into()),
-                tuning: Some(Tuning::of(run.config())),
-            },
+            Some(Job::Run { id, path_id, run, .. }) => {
+                let mut metrics = *run.metrics();
+                if let Some(s) = &self.shadow {
+                    (metrics.model_error_max_mm, metrics.model_error_end_mm) =
+                        (Some(s.max_mm), Some(s.last_mm));
+                    metrics.model_error_median_mm = Some(s.median_mm());
+                }
+                RunStatus {
+                    state: RunPhase::Running,
+                    id: Some(*id),
+                    path_id: Some(*path_id),
+                    reason: None,
+                    t_s: Some(metrics.duration_s),
+                    metrics: Some(metrics.into()),
+                    tuning: Some(Tuning::of(run.config())),
+                    model_warning: self.shadow.as_ref().and_then(|s| s.warning.clone()),
+                }
+            }
             _ => self.last_run.clone().unwrap_or(RunStatus {
                 state: RunPhase::Idle,
                 id: None,
@@ -152,6 +161,7 @@ impl Supervisor {
                 t_s: None,
                 metrics: None,
                 tuning: None,
+                model_warning: None,
             }),
         }
     }
@@ -171,6 +181,7 @@ impl Supervisor {
         let wheels = teleop.map(|t| t.3).or(k.map(|k: RunTick| k.wheel_v_mm_s));
         let [v1_mm_s, v2_mm_s, v3_mm_s, v4_mm_s] = wheels.unwrap_or([0.0; 4]);
         let [pwm1, pwm2, pwm3, pwm4] = self.pwm;
+        let model = self.shadow.as_ref().and_then(|s| s.now).filter(|_| run_id.is_some());
         Tick {
             t_s: now_s,
             run_id,
@@ -203,6 +214,10 @@ impl Supervisor {
             meas_vy_mm_s: teleop.map(|t| t.1.vy_mm_s),
             meas_omega_deg_s: teleop.map(|t| t.1.omega_deg_s),
             teleop_lease_until_s: teleop.map(|t| t.2),
+            model_x_mm: model.map(|m| m.predicted.pos.x),
+            model_y_mm: model.map(|m| m.predicted.pos.y),
+            model_heading_deg: model.map(|m| m.predicted.heading_deg()),
+            model_error_mm: model.map(|m| m.error_mm),
         }
     }
 }

@@ -35,6 +35,8 @@ pub struct RunRecording {
     pub v_max_mm_s: f64,
     /// The battery voltage its curves were measured at, mV.
     pub battery_ref_mv: Option<f64>,
+    /// The shadow twin's model, as JSON ([`crate::control::model::RobotModel::to_json`]).
+    pub model: Option<String>,
 }
 
 /// What localization and the supervisor's fault judgement start a run

@@ -12,7 +12,7 @@
 //! - [`calibration`], [`closed_loop`], [`endings`], [`battery`], [`bench`]: the method on the twin;
 //!   [`turning`]: paths that turn the robot, with the defaults; [`umbmark`]: the odometry's systematic error.
 //! - [`teleop`]: driving by hand and go-to, the deadman measured from the ticks.
-//! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty.
+//! - [`twin`], [`sim_pty`]: the twin itself, and behind a real pty; [`shadow`]: the shadow twin beside a run.
 //! - [`web_ui`]: the web UI in a real headless Chromium; [`web_drive`]: its Drive tab.
 
 mod support;
@@ -34,6 +34,7 @@ mod layers;
 mod limits;
 mod recording;
 mod resources;
+mod shadow;
 mod sim_pty;
 mod teleop;
 mod tune;
@@ -42,3 +43,4 @@ mod twin;
 mod umbmark;
 mod web_drive;
 mod web_ui;
+mod wheels;

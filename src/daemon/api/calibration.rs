@@ -127,8 +127,14 @@ pub async fn get_active(State(state): State<Shared>) -> ApiResult<Json<ActiveCal
 
 async fn activate_file(state: &Shared, file: CalibrationFile, id: i64) -> ApiResult<()> {
     let lin = file.linearizer().map_err(|e| ApiError::invalid(e.to_string()))?;
-    let name = if file.name.is_empty() { format!("calibration {id}") } else { file.name };
+    let name = if file.name.is_empty() { format!("calibration {id}") } else { file.name.clone() };
     state.robot_loop.command(Command::SetLinearizer(name, Box::new(lin))).await??;
+    let robot = loop_status(state)?.robot.clone();
+    let model = state
+        .heavy
+        .run("fitting the shadow twin", move || crate::sim::shadow::ShadowTwin::fitted(&file, &robot))
+        .await?;
+    state.robot_loop.command(Command::SetModel(model)).await??;
     Ok(())
 }
 

@@ -37,7 +37,8 @@ pub fn runs_by_state(conn: &Connection) -> rusqlite::Result<Vec<(RunState, i64)>
 
 const RUN_SELECT: &str = "SELECT id, path_id, controller, reference, state, reason, started_at, ended_at,
     iae_mm_s, ise_mm2_s, max_error_mm, rms_error_mm, duration_s, calibration, config, samples_lost, degraded,
-    final_error_mm, settled, heading_iae_deg_s, heading_max_error_deg FROM runs";
+    final_error_mm, settled, heading_iae_deg_s, heading_max_error_deg, model_error_max_mm, model_error_end_mm,
+    model_error_median_mm, model_warning FROM runs";
 
 /// A JSON column, parsed: a value that does not parse is an error naming
 /// the column, never silently replaced by a default.
@@ -70,12 +71,16 @@ fn run_row(r: &rusqlite::Row<'_>) -> rusqlite::Result<RunRecord> {
             settled: r.get("settled")?,
             heading_iae_deg_s: r.get("heading_iae_deg_s")?,
             heading_max_error_deg: r.get("heading_max_error_deg")?,
+            model_error_max_mm: r.get("model_error_max_mm")?,
+            model_error_end_mm: r.get("model_error_end_mm")?,
+            model_error_median_mm: r.get("model_error_median_mm")?,
         }
         .into(),
         calibration: r.get("calibration")?,
         config,
         samples_lost: r.get::<_, i64>("samples_lost")? as u64,
         degraded: r.get("degraded")?,
+        model_warning: r.get("model_warning")?,
     })
 }
 

@@ -57,6 +57,9 @@ pub struct RunRecord {
     pub samples_lost: u64,
     /// Localization was degraded at some point of the run.
     pub degraded: bool,
+    /// The shadow twin's warning (the model error passed its limit).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_warning: Option<String>,
 }
 
 /// A stored path.

@@ -143,6 +143,18 @@ const MIGRATIONS: &[M<'static>] = &[
          ALTER TABLE telemetry ADD COLUMN teleop_lease_until_s REAL;
          ALTER TABLE paths ADD COLUMN purpose TEXT;",
     ),
+    // 10: the shadow twin: a tick carries the model's prediction and its
+    // error; a run keeps the largest, the last and the warning.
+    M::up(
+        "ALTER TABLE telemetry ADD COLUMN model_x_mm REAL;
+         ALTER TABLE telemetry ADD COLUMN model_y_mm REAL;
+         ALTER TABLE telemetry ADD COLUMN model_heading_deg REAL;
+         ALTER TABLE telemetry ADD COLUMN model_error_mm REAL;
+         ALTER TABLE runs ADD COLUMN model_error_max_mm REAL;
+         ALTER TABLE runs ADD COLUMN model_error_end_mm REAL;
+         ALTER TABLE runs ADD COLUMN model_error_median_mm REAL;
+         ALTER TABLE runs ADD COLUMN model_warning TEXT;",
+    ),
 ];
 
 /// `ToSql`/`FromSql` for an enum stored as its API name.

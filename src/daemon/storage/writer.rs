@@ -176,7 +176,15 @@ fn flush_telemetry(conn: &mut Connection, insert: &str, batch: &mut Vec<Tick>, h
 /// Stores how a run ended (`msg` is a [`StorageMsg::FinishRun`]; `now` when
 /// it ended, so that a retry keeps the time).
 fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result<usize> {
-    let StorageMsg::FinishRun(RunEnded { id, state, reason, metrics: m, samples_lost, degraded }) = msg
+    let StorageMsg::FinishRun(RunEnded {
+        id,
+        state,
+        reason,
+        metrics: m,
+        samples_lost,
+        degraded,
+        model_warning,
+    }) = msg
     else {
         return Ok(0);
     };
@@ -184,7 +192,8 @@ fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result
     conn.execute(
         "UPDATE runs SET state = ?2, reason = ?3, ended_at = ?4, iae_mm_s = ?5, ise_mm2_s = ?6,
                max_error_mm = ?7, rms_error_mm = ?8, duration_s = ?9, samples_lost = ?10, degraded = ?11,
-               final_error_mm = ?12, settled = ?13, heading_iae_deg_s = ?14, heading_max_error_deg = ?15
+               final_error_mm = ?12, settled = ?13, heading_iae_deg_s = ?14, heading_max_error_deg = ?15,
+               model_error_max_mm = ?16, model_error_end_mm = ?17, model_warning = ?18, model_error_median_mm = ?19
              WHERE id = ?1",
         params![
             id,
@@ -201,7 +210,11 @@ fn finish_run(conn: &Connection, msg: &StorageMsg, now: f64) -> rusqlite::Result
             m.final_error_mm,
             m.settled,
             m.heading_iae_deg_s,
-            m.heading_max_error_deg
+            m.heading_max_error_deg,
+            m.model_error_max_mm,
+            m.model_error_end_mm,
+            model_warning,
+            m.model_error_median_mm
         ],
     )
 }
