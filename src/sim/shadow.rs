@@ -20,18 +20,20 @@ pub struct ShadowTwin {
     json: Option<String>,
     /// Its motors are fitted one by one (single-wheel steps).
     per_wheel: bool,
-    /// Time asked for but not yet stepped (less than one physics step), s.
-    carry_s: f64,
 }
 
 impl ShadowTwin {
-    /// The plant of `twin` (its faults and the link play no part).
+    /// The plant of `twin` (its faults and the link play no part), without
+    /// its random slip: a prediction is the mean motion, and a model whose
+    /// noise generator had run longer (the daemon's, between runs) would
+    /// not be the one a replay starts afresh.
     pub fn new(twin: &TwinConfig) -> Self {
+        let mut twin = twin.clone();
+        twin.actuators.slip_sigma = 0.0;
         Self {
-            plant: Plant::new(twin),
-            json: serde_json::to_string(twin).ok(),
+            plant: Plant::new(&twin),
+            json: serde_json::to_string(&twin).ok(),
             per_wheel: twin.actuators.wheel_v_mm_s.is_some(),
-            carry_s: 0.0,
         }
     }
 
@@ -60,12 +62,14 @@ impl RobotModel for ShadowTwin {
         self.plant.set_pose(pose);
     }
 
+    /// The whole number of physics steps nearest `dt_s`: the same count
+    /// for the same period however long the model has run, so that a
+    /// replay, which starts its model afresh, steps it as the daemon did
+    /// (a carried remainder drifts with rounding over hours of ticks).
     fn step(&mut self, channel_duty: [i16; 4], dt_s: f64) -> Pose {
-        self.carry_s += dt_s.max(0.0);
-        let dt = self.plant.dt_s();
-        while self.carry_s >= dt * 0.5 {
+        let n = (dt_s.max(0.0) / self.plant.dt_s()).round() as usize;
+        for _ in 0..n {
             self.plant.step(channel_duty);
-            self.carry_s -= dt;
         }
         self.plant.pose()
     }
