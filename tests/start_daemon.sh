@@ -5,6 +5,10 @@
 start_daemon() {
     data=$(mktemp -d)
     out="$data/stdout"
+    # Made before the daemon starts: the first look for its address must
+    # not race the shell's redirect (under `set -e` a missing file ends
+    # the script; a busy fresh clone hit it).
+    : >"$out"
     ./target/release/mwr serve --bind 127.0.0.1:0 --foxglove 127.0.0.1:0 --data "$data" --stale-ms 250 "$@" \
         >"$out" 2>"$data/stderr" &
     pid=$!
