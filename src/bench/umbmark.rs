@@ -75,11 +75,7 @@ pub fn drive_square(
     let est_start = h.supervisor().session().pose();
     let true_start = h.truth().pose;
     let mut square = Square::new(est_start, side_mm, dir);
-    let cfg = RunConfig {
-        heading_tolerance_deg: Some(crate::control::goto::HEADING_TOLERANCE_DEG),
-        tolerance_mm: crate::control::goto::TOLERANCE_MM,
-        ..RunConfig::default()
-    };
+    let cfg = crate::control::goto::arrival(RunConfig::default());
     // As `/api/status` gives it: the heading within ±180°, so that a
     // go-to's headings stay within a path's bounds after many turns.
     let now = |h: &Harness| {

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use mwr::control::goto::{HEADING_TOLERANCE_DEG, TOLERANCE_MM};
+use mwr::control::goto::arrival;
 use mwr::control::run::{RunConfig, RunPlan};
 use mwr::daemon::storage::StorageMsg;
 use mwr::doctor::umbmark::{Direction, Square, analyse};
@@ -139,11 +139,7 @@ async fn drive(live: &Live, target: mwr::control::goto::Target) -> anyhow::Resul
             reply,
         })
         .await?;
-    let cfg = RunConfig {
-        heading_tolerance_deg: Some(HEADING_TOLERANCE_DEG),
-        tolerance_mm: TOLERANCE_MM,
-        ..RunConfig::default()
-    };
+    let cfg = arrival(RunConfig::default());
     let cfg = RunConfig { reference: cfg.reference.resolve(&path), ..cfg };
     let robot = live.handle.status().robot.clone();
     let plan = Some(Arc::new(RunPlan::new(&path, &cfg, &robot)));

@@ -13,6 +13,7 @@ use utoipa::ToSchema;
 use crate::bound::{Bound, SettingError};
 use crate::control::path::{Path, PathError};
 use crate::control::route::{HeadingSpec, Shape};
+use crate::control::run::RunConfig;
 use crate::geometry::{Pose, Vec2};
 
 /// A target's world x, mm (100 m either way: beyond any floor).
@@ -32,6 +33,13 @@ pub const TOLERANCE_MM: f64 = 1.5;
 /// Closer than this, the robot turns first and then moves, mm: a heading
 /// interpolated over a few mm would ask for tens of degrees per mm.
 const ON_THE_SPOT_MM: f64 = 5.0;
+
+/// A go-to's run settings: `base` with a go-to's arrival ([`TOLERANCE_MM`],
+/// [`HEADING_TOLERANCE_DEG`]); every go-to (the API's, UMBmark's legs)
+/// ends so.
+pub fn arrival(base: RunConfig) -> RunConfig {
+    RunConfig { heading_tolerance_deg: Some(HEADING_TOLERANCE_DEG), tolerance_mm: TOLERANCE_MM, ..base }
+}
 
 /// Where to go.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize, ToSchema)]

@@ -22,9 +22,10 @@ use crate::geometry::Pose;
 pub const HORIZON_S: f64 = 5.0;
 
 /// The median of a run's window-end errors above this, mm (once it has
-/// [`WARN_WINDOWS`] windows), is a warning in the run's record: about 2.5× that of the fitted twin
-/// of a robot that matches its calibration, and below what one motor 20 %
-/// weaker than the calibration saw shows (README, *Your robot*).
+/// [`WARN_WINDOWS`] windows), is a warning in the run's record: above the
+/// medians of robots that match their single-wheel calibration (at most
+/// 3.0 mm measured) and below those of one motor 20 % weaker than the
+/// calibration saw (5.9 mm and more; README, *Your robot*).
 pub const WARN_MM: f64 = 5.5;
 
 /// Windows a run needs before its median is judged.

@@ -251,9 +251,7 @@ impl Supervisor {
                 );
                 let mut metrics = *run.metrics();
                 let model_warning = self.shadow.as_ref().and_then(|s| {
-                    (metrics.model_error_max_mm, metrics.model_error_end_mm) =
-                        (Some(s.max_mm), Some(s.last_mm));
-                    metrics.model_error_median_mm = Some(s.median_mm());
+                    s.fill(&mut metrics);
                     s.warning.clone()
                 });
                 self.last_run = Some(RunStatus {

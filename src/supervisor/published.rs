@@ -138,9 +138,7 @@ impl Supervisor {
             Some(Job::Run { id, path_id, run, .. }) => {
                 let mut metrics = *run.metrics();
                 if let Some(s) = &self.shadow {
-                    (metrics.model_error_max_mm, metrics.model_error_end_mm) =
-                        (Some(s.max_mm), Some(s.last_mm));
-                    metrics.model_error_median_mm = Some(s.median_mm());
+                    s.fill(&mut metrics);
                 }
                 RunStatus {
                     state: RunPhase::Running,

@@ -50,6 +50,13 @@ impl Shadow {
         }
     }
 
+    /// Writes the run's model errors so far into `m`.
+    pub fn fill(&self, m: &mut crate::control::metrics::TrackingMetrics) {
+        m.model_error_max_mm = Some(self.max_mm);
+        m.model_error_end_mm = Some(self.last_mm);
+        m.model_error_median_mm = Some(self.median_mm());
+    }
+
     /// The model as JSON, for a recording.
     pub fn model_json(&self) -> Option<String> {
         self.model.to_json()

@@ -18,7 +18,7 @@ use super::extract::{Empty, JsonBody};
 use super::runs::{RunCreated, start_run};
 use super::state::Shared;
 use super::status::loop_status;
-use crate::control::goto::{HEADING_TOLERANCE_DEG, TOLERANCE_MM, Target};
+use crate::control::goto::{Target, arrival};
 use crate::control::run::RunConfig;
 use crate::daemon::storage::{self, StorageMsg};
 use crate::geometry::{Pose, Vec2};
@@ -147,10 +147,5 @@ async fn drive_to(state: &Shared, target: Target, config: Partial<RunConfig>) ->
             reply,
         })
         .await?;
-    start_run(state, path_id, config, |d| RunConfig {
-        heading_tolerance_deg: Some(HEADING_TOLERANCE_DEG),
-        tolerance_mm: TOLERANCE_MM,
-        ..d
-    })
-    .await
+    start_run(state, path_id, config, arrival).await
 }
