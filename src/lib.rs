@@ -14,7 +14,7 @@
 //! | 0 | [`geometry`], [`bound`], [`tagged`], [`strict_json`], [`partial`], [`wire`], [`svg`], [`access`], [`write_health`] | conventions, input rules (a body read as its schema says, some of a type's fields laid over it), the recorded wire messages, figures, who may talk to the daemon, whether disk writes succeed |
 //! | 1 | [`robot`] | the robot description and its kinematics |
 //! | 2 | [`control`] | the method, sans-IO: localization, linearizer, LA-G, paths, references, controllers, metrics, a run |
-//! | 3 | [`session`], [`doctor`], [`calibrate`] | the protocol's host side, the bring-up, the calibration — sans-IO |
+//! | 3 | [`session`], [`doctor`], [`calibrate`], [`vda`] | the protocol's host side, the bring-up, the calibration, the fleet protocol (VDA 5050) — sans-IO |
 //! | 4 | [`telemetry`], [`status`] | one control tick and the daemon's published state, each defined once |
 //! | 5 | [`supervisor`] | every decision about faults, jobs and the link, sans-IO |
 //! | 6 | [`sim`] | the twin: a simulated robot running the real firmware core, and the twin fitted from a calibration |
@@ -47,5 +47,6 @@ pub mod svg;
 pub mod tagged;
 pub mod telemetry;
 pub mod tune;
+pub mod vda;
 pub mod wire;
 pub mod write_health;

@@ -15,9 +15,10 @@ t0=$(date +%s)
 step() { printf 'tests/run.sh: %-44s %4d s\n' "$1" $(($(date +%s) - $2)); }
 
 # Debian packages: the headless browser for the web UI test, node and npm
-# for the Foxglove client.
+# for the Foxglove client, Mosquitto (and its clients) for the fleet check.
+PATH="$PATH:/usr/sbin"
 missing=""
-for p in chromium:chromium chromedriver:chromium-driver node:nodejs npm:npm; do
+for p in chromium:chromium chromedriver:chromium-driver node:nodejs npm:npm mosquitto:mosquitto mosquitto_pub:mosquitto-clients; do
     command -v "${p%%:*}" >/dev/null 2>&1 || missing="$missing ${p#*:}"
 done
 if [ -n "$missing" ]; then
@@ -83,7 +84,7 @@ step "npm and PyPI tools (beside the host build)" "$t0"
 # real-time runs. Their output is printed in order.
 cs=$(date +%s)
 rm -f target/check-*.result
-checks="api_contract python_client readme_curl foxglove_client foxglove_control mcap_reader lichtblick_parser"
+checks="api_contract python_client readme_curl readme_fleet foxglove_client foxglove_control mcap_reader lichtblick_parser fleet"
 for check in $checks; do
     (
         c0=$(date +%s)

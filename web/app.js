@@ -168,6 +168,23 @@ async function poll() {
 setInterval(poll, 500);
 poll();
 
+// ---- the fleet link (VDA 5050 over MQTT, `--mqtt`) ----
+async function pollFleet() {
+  try {
+    const f = await api('GET', '/api/fleet');
+    const pill = $('fleet-pill');
+    pill.classList.toggle('hidden', f.state === 'off');
+    if (f.state === 'off') return;
+    $('fleet-state').textContent = f.order_id ? `${f.state} · order ${f.order_id}` : f.state;
+    pill.className = `pill ${f.state === 'online' ? 'ok' : f.state === 'offline' ? 'bad' : 'warn'}`;
+    pill.title = `${f.topic} on ${f.broker} · ${f.connects} connections, ${f.messages_in} in, ${f.messages_out} out`
+      + (f.last_error ? ` · last error: ${f.last_error}` : '')
+      + (f.order_id ? ' · REST runs wait until the fleet order ends' : '');
+  } catch (e) { /* the status poll reports an unreachable daemon */ }
+}
+setInterval(pollFleet, 2000);
+pollFleet();
+
 robot.load();
 editor.refresh();
 runs.load();

@@ -15,6 +15,7 @@
 pub mod estop;
 pub mod extended;
 pub mod findings;
+pub mod fleet;
 pub mod paper;
 pub mod perf;
 pub mod report;

@@ -1,4 +1,5 @@
-//! The paper's statistics over repeated runs: mean, SD and COV.
+//! The paper's statistics over repeated runs (mean, SD and COV), and the
+//! benchmarks' percentiles.
 
 /// Mean, sample standard deviation and coefficient of variation.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -26,6 +27,16 @@ pub fn stat(v: &[f64]) -> Stat {
     Stat { mean, sd, cov: if mean != 0.0 { sd / mean } else { f64::NAN } }
 }
 
+/// The `p`th percentile (0..=100) of a sample, nearest rank; NaN if empty.
+pub fn percentile(v: &mut [f64], p: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let rank = ((p / 100.0) * v.len() as f64).ceil() as usize;
+    v[rank.clamp(1, v.len()) - 1]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -37,5 +48,15 @@ mod tests {
         assert!((s.sd - 1.0).abs() < 1e-12);
         assert!((s.cov - 0.5).abs() < 1e-12);
         assert!(stat(&[]).mean.is_nan());
+    }
+
+    #[test]
+    fn percentiles_are_nearest_rank() {
+        let mut v: Vec<f64> = (1..=100).rev().map(f64::from).collect();
+        assert_eq!(percentile(&mut v, 50.0), 50.0);
+        assert_eq!(percentile(&mut v, 99.0), 99.0);
+        assert_eq!(percentile(&mut v, 100.0), 100.0);
+        assert_eq!(percentile(&mut [3.0], 99.0), 3.0);
+        assert!(percentile(&mut [], 50.0).is_nan());
     }
 }

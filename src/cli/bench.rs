@@ -35,6 +35,10 @@ pub enum BenchCommand {
     /// corrections, on twins with injected errors before and after them; with
     /// `--serial`, the guided procedure on a real robot.
     Umbmark(super::umbmark::UmbmarkArgs),
+    /// VDA 5050 fleets of twin daemons on one Mosquitto: messages/s,
+    /// order-to-first-motion, state age, CPU, and the 15 ms loop's jitter
+    /// beside a bare timer.
+    Fleet(super::bench_fleet::FleetArgs),
 }
 
 /// Arguments of `mwr bench tune`.
@@ -137,6 +141,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Lockstep(a) => lockstep_cmd(a),
         BenchCommand::Tune(a) => tune_cmd(a),
         BenchCommand::Umbmark(a) => super::umbmark::run(a),
+        BenchCommand::Fleet(a) => super::bench_fleet::run(a),
     }
 }
 

@@ -7,7 +7,11 @@ use mwr::bound::Bound;
 pub const PERIOD_MS: Bound = Bound::closed("period_ms", 1.0, 1000.0);
 /// `--stale-ms`: no sample for this long is a stale link.
 pub const STALE_MS: Bound = Bound::closed("stale_ms", 10.0, 10_000.0);
-/// `--baud`: the serial line's rate.
+/// `--vda-state-interval-s`: the standard asks for a state at least every 30 s.
+pub const VDA_STATE_S: Bound = Bound::closed("vda_state_interval_s", 0.1, 30.0);
+/// `--vda-visualization-ms`: from every control tick to every 10 s.
+pub const VDA_VISUALIZATION_MS: Bound = Bound::closed("vda_visualization_ms", 15.0, 10_000.0);
+/// `--baud`.
 pub const BAUD: Bound = Bound::closed("baud", 1200.0, u32::MAX as f64);
 /// `mwr replay --speed`: times real time.
 pub const REPLAY_SPEED: Bound = Bound::closed("speed", 0.01, 1000.0);

@@ -2,6 +2,7 @@
 
 mod bench;
 mod bench_extended;
+mod bench_fleet;
 mod bounds;
 mod calibrate;
 mod doctor;

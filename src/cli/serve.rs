@@ -113,10 +113,80 @@ pub struct ServeOptions {
     #[arg(long)]
     #[serde(default)]
     foxglove_control: bool,
+    /// Be a VDA 5050 (2.0.0) vehicle on this MQTT broker, `mqtt://HOST:PORT`:
+    /// orders and instant actions from a fleet's master control, state,
+    /// visualization and factsheet to it. Off without it.
+    #[arg(long, value_name = "URL")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    mqtt: Option<String>,
+    /// The vehicle's manufacturer (the third topic level).
+    #[arg(long, default_value = "mwr")]
+    #[serde(default = "default_manufacturer")]
+    vda_manufacturer: String,
+    /// The vehicle's serial number (the fourth topic level); default: the
+    /// robot's name from robot.toml, spaces and slashes made `-`.
+    #[arg(long)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    vda_serial: Option<String>,
+    /// The first topic level.
+    #[arg(long, default_value = mwr::vda::INTERFACE)]
+    #[serde(default = "default_interface")]
+    vda_interface: String,
+    /// The fleet's map the robot drives on (`mapId`).
+    #[arg(long, default_value = "map")]
+    #[serde(default = "default_map")]
+    vda_map_id: String,
+    /// Where the robot started (where dead reckoning's 0 is) in the
+    /// fleet's map: `X_M,Y_M,THETA_DEG`, metres and degrees from map +x.
+    /// The default puts the world's axes on the map's. `initPosition` moves it.
+    #[arg(long, value_name = "X_M,Y_M,THETA_DEG", default_value = "0,0,90")]
+    #[serde(default = "default_start")]
+    vda_start: String,
+    /// `state` at least this often, s (and on every event), 0.1..=30.
+    #[arg(long, default_value_t = 30.0)]
+    #[serde(default = "default_state_s")]
+    vda_state_interval_s: f64,
+    /// `visualization` this often, ms (15: every control tick), 15..=10000.
+    #[arg(long, default_value_t = CONTROL_PERIOD_MS)]
+    #[serde(default = "default_vis_ms")]
+    vda_visualization_ms: f64,
+    /// The battery voltage read as 0 % charge, mV.
+    #[arg(long, default_value_t = 9600.0)]
+    #[serde(default = "default_empty_mv")]
+    vda_battery_empty_mv: f64,
+    /// The battery voltage read as 100 % charge, mV.
+    #[arg(long, default_value_t = 12600.0)]
+    #[serde(default = "default_full_mv")]
+    vda_battery_full_mv: f64,
     /// TOML file with any of the options above (flags given here win).
     #[arg(long, value_name = "FILE")]
     #[serde(skip)]
     config: Option<PathBuf>,
+}
+
+fn default_manufacturer() -> String {
+    "mwr".into()
+}
+fn default_interface() -> String {
+    mwr::vda::INTERFACE.into()
+}
+fn default_map() -> String {
+    "map".into()
+}
+fn default_start() -> String {
+    "0,0,90".into()
+}
+fn default_state_s() -> f64 {
+    30.0
+}
+fn default_vis_ms() -> f64 {
+    CONTROL_PERIOD_MS
+}
+fn default_empty_mv() -> f64 {
+    9600.0
+}
+fn default_full_mv() -> f64 {
+    12600.0
 }
 
 /// The robot description: a file, or (in a `--config` file) inline.
@@ -186,17 +256,69 @@ impl ServeOptions {
     }
 }
 
+/// The VDA 5050 link, if `--mqtt` asks for one.
+fn fleet_config(
+    a: &ServeOptions,
+    robot: &RobotDescription,
+) -> anyhow::Result<Option<mwr::daemon::fleet::FleetConfig>> {
+    use mwr::daemon::fleet::{Broker, FleetConfig};
+    use mwr::vda::Identity;
+    use mwr::vda::frame::{MapFrame, MapPose};
+    let Some(url) = &a.mqtt else { return Ok(None) };
+    let broker = Broker::parse(url).map_err(anyhow::Error::msg)?;
+    let serial = a.vda_serial.clone().unwrap_or_else(|| Identity::serial_from_name(&robot.name));
+    let identity = Identity::new(&a.vda_interface, &a.vda_manufacturer, &serial).map_err(|e| {
+        anyhow::anyhow!("--vda-{}: {e}", if e.field == "serial" { "serial" } else { e.field })
+    })?;
+    let parts: Vec<f64> = a
+        .vda_start
+        .split(',')
+        .map(|p| p.trim().parse::<f64>())
+        .collect::<Result<_, _>>()
+        .ok()
+        .filter(|v: &Vec<f64>| v.len() == 3 && v.iter().all(|x| x.is_finite()))
+        .ok_or_else(|| {
+            anyhow::anyhow!("--vda-start {:?}: give X_M,Y_M,THETA_DEG, three numbers", a.vda_start)
+        })?;
+    if a.vda_map_id.is_empty() {
+        anyhow::bail!("--vda-map-id: the map's id cannot be empty");
+    }
+    bounds::flag(bounds::VDA_STATE_S, a.vda_state_interval_s)?;
+    bounds::flag(bounds::VDA_VISUALIZATION_MS, a.vda_visualization_ms)?;
+    if !(a.vda_battery_empty_mv.is_finite()
+        && a.vda_battery_full_mv.is_finite()
+        && a.vda_battery_empty_mv < a.vda_battery_full_mv)
+    {
+        anyhow::bail!("--vda-battery-empty-mv must be below --vda-battery-full-mv");
+    }
+    Ok(Some(FleetConfig {
+        broker,
+        identity,
+        frame: MapFrame {
+            map_id: a.vda_map_id.clone(),
+            origin: MapPose { x_m: parts[0], y_m: parts[1], theta_rad: parts[2].to_radians() },
+        },
+        state_interval_s: a.vda_state_interval_s,
+        visualization_interval_s: a.vda_visualization_ms / 1e3,
+        battery: mwr::vda::report::BatteryRange {
+            empty_mv: a.vda_battery_empty_mv,
+            full_mv: a.vda_battery_full_mv,
+        },
+    }))
+}
+
 fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
     bounds::flag(bounds::PERIOD_MS, a.period_ms)?;
     bounds::flag(bounds::STALE_MS, a.stale_ms)?;
     bounds::flag(bounds::BAUD, a.baud as f64)?;
-    let (flag, inline) = match a.robot {
+    let (flag, inline) = match a.robot.clone() {
         Some(RobotSource::File(p)) => (Some(p), None),
         Some(RobotSource::Inline(d)) => (None, Some(*d)),
         None => (None, None),
     };
     let (robot, source, robot_file) = super::robot::resolve(flag.as_ref(), inline)?;
     tracing::info!(robot = %robot.name, from = %source, "robot description");
+    let fleet = fleet_config(&a, &robot)?;
     let mut twin = load_twin(a.twin_config.as_ref(), a.twin_preset)?;
     twin.robot = match a.twin_robot.as_ref() {
         Some(p) => super::robot::read(p)?,
@@ -212,6 +334,7 @@ fn resolve(a: ServeOptions) -> anyhow::Result<ServeConfig> {
         twin = TwinConfig { seed: twin.seed, ..fit.twin };
     }
     Ok(ServeConfig {
+        fleet,
         bind: a.bind,
         token: a.token.filter(|t| !t.is_empty()),
         data_dir: a.data,

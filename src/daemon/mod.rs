@@ -7,11 +7,13 @@
 //! - [`loop_stats`]: loop period statistics.
 //! - [`storage`]: SQLite on its own thread, versioned schema.
 //! - [`api`]: HTTP + WebSocket (axum), OpenAPI generated from the handlers.
+//! - [`fleet`]: the VDA 5050 vehicle on a fleet's MQTT broker (`--mqtt`).
 //!
 //! Without a serial port, the twin is started behind a pseudo-terminal in
 //! this process and reached through the same serial code.
 
 pub mod api;
+pub mod fleet;
 pub mod http;
 pub mod loop_stats;
 pub mod port;
@@ -63,6 +65,8 @@ pub struct ServeConfig {
     /// Foxglove clients may drive (teleop), set the run defaults and call
     /// the e-stop, its clear and stop-run (`--foxglove-control`).
     pub foxglove_control: bool,
+    /// The VDA 5050 link to a fleet's broker (`None`: off).
+    pub fleet: Option<fleet::FleetConfig>,
 }
 
 /// Where the run recordings are kept, under the data directory.
@@ -87,6 +91,9 @@ pub enum ServeError {
     /// Another daemon uses the data directory.
     #[error("{0}")]
     Locked(String),
+    /// Another vehicle is online under this VDA 5050 identity.
+    #[error("{0}")]
+    FleetIdentity(String),
     /// The calibration file.
     #[error("calibration {0}: {1}")]
     Calibration(PathBuf, String),
@@ -128,6 +135,15 @@ pub struct Prepared {
 pub async fn prepare(cfg: ServeConfig) -> Result<Prepared, ServeError> {
     cfg.check()?;
     let lock = storage::lock::DataLock::acquire(&cfg.data_dir).map_err(ServeError::Locked)?;
+    if let Some(f) = &cfg.fleet {
+        match fleet::link::identity_taken(&f.broker, &f.identity).await {
+            Ok(Some(taken)) => return Err(ServeError::FleetIdentity(taken)),
+            Ok(None) => {}
+            Err(e) => {
+                tracing::warn!(broker = %f.broker, error = %e, "VDA 5050: the broker cannot be reached yet; the link keeps trying")
+            }
+        }
+    }
     let (db, interrupted) = Db::open(&cfg.data_dir)?;
     if interrupted > 0 {
         tracing::warn!(runs = interrupted, "found runs cut short by a crash; marked interrupted");
@@ -258,7 +274,9 @@ pub async fn serve(
         tunes: Default::default(),
         heavy: Default::default(),
         built_paths: Default::default(),
+        fleet: Arc::new(fleet::Door::off()),
     });
+    let fleet = cfg.fleet.clone().map(|f| start_fleet(f, state.clone()));
     control.bind(api::remote_control(state.clone()));
     if cfg.foxglove_control && cfg.foxglove.is_some() {
         tracing::warn!(
@@ -283,6 +301,12 @@ pub async fn serve(
     if let Some(f) = foxglove {
         let _ = f.await;
     }
+    if let Some((stop, driver, link)) = fleet {
+        // The driver says OFFLINE and disconnects; the link sends it.
+        let _ = stop.send(true);
+        let _ = tokio::time::timeout(std::time::Duration::from_secs(2), driver).await;
+        let _ = tokio::time::timeout(std::time::Duration::from_secs(2), link).await;
+    }
     let _ = tokio::task::spawn_blocking(move || {
         let _ = thread.join();
         let _ = recorder_thread.join();
@@ -292,6 +316,34 @@ pub async fn serve(
     drop(state);
     tracing::info!("stopped");
     result
+}
+
+/// Starts the VDA 5050 link and driver; returns their stop and handles.
+fn start_fleet(
+    f: fleet::FleetConfig,
+    state: Arc<api::AppState>,
+) -> (tokio::sync::watch::Sender<bool>, tokio::task::JoinHandle<()>, tokio::task::JoinHandle<()>) {
+    let door = state.fleet.clone();
+    door.update(|s| {
+        s.state = "connecting";
+        s.broker = Some(f.broker.to_string());
+        s.topic = Some(f.identity.shown());
+    });
+    tracing::info!(broker = %f.broker, topic = %f.identity.shown(), "VDA 5050: connecting");
+    let (stop, stopped) = tokio::sync::watch::channel(false);
+    let (client, events) = fleet::link::client(&f.broker, &f.identity);
+    let (to_driver, inbound) = tokio::sync::mpsc::channel(64);
+    let (never_tx, never) = tokio::sync::watch::channel(false);
+    let link = tokio::spawn({
+        let (client, identity, door) = (client.clone(), f.identity.clone(), door.clone());
+        async move {
+            // Stopped by the driver's disconnect (or the timeout above), not the flag.
+            fleet::link::run(client, events, identity, door, to_driver, never).await;
+            drop(never_tx);
+        }
+    });
+    let driver = tokio::spawn(fleet::driver::run(state, f, client, door, inbound, stopped));
+    (stop, driver, link)
 }
 
 async fn initial_linearizer(cfg: &ServeConfig, db: &Db) -> Result<(String, Linearizer), ServeError> {

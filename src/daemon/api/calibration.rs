@@ -237,6 +237,7 @@ pub async fn start(
     JsonBody(cfg): JsonBody<CalibrationConfig>,
 ) -> ApiResult<(StatusCode, Json<CalibrationPlan>)> {
     let plan = CalibrationPlan::of(&cfg);
+    state.fleet_free()?;
     state.robot_loop.command(Command::StartCalibration(cfg)).await??;
     Ok((StatusCode::ACCEPTED, Json(plan)))
 }

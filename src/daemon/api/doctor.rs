@@ -76,6 +76,7 @@ pub async fn start(
     JsonBody(cfg): JsonBody<DoctorConfig>,
 ) -> ApiResult<(StatusCode, Json<DoctorStarted>)> {
     let motion_s = cfg.motion_duration_s();
+    state.fleet_free()?;
     state.robot_loop.command(Command::StartDoctor(cfg)).await??;
     Ok((StatusCode::ACCEPTED, Json(DoctorStarted { motion_s })))
 }

@@ -125,6 +125,7 @@ pub async fn to_start(
 
 /// Stores the path from the robot's pose to `target` and runs it.
 async fn drive_to(state: &Shared, target: Target, config: Partial<RunConfig>) -> ApiResult<i64> {
+    state.fleet_free()?;
     state.storage_writes()?;
     // Refused before a path is stored for nothing.
     state.robot_loop.command(Command::MayStartRun).await??;

@@ -18,6 +18,7 @@ mod docs;
 mod doctor;
 pub mod error;
 pub mod extract;
+mod fleet;
 mod goto;
 pub mod guard;
 mod heavy;
@@ -25,7 +26,7 @@ mod limits;
 mod paths;
 mod remote;
 pub mod robot;
-mod runs;
+pub(crate) mod runs;
 mod sim;
 mod state;
 mod status;
@@ -88,6 +89,7 @@ fn routes() -> OpenApiRouter<Shared> {
         .routes(routes!(calibration::plot))
         .routes(routes!(tune::job, tune::start))
         .routes(routes!(tune::stop))
+        .routes(routes!(fleet::status))
         .routes(routes!(sim::truth))
         .routes(routes!(sim::inject))
         .routes(routes!(sim::clear))

@@ -286,6 +286,7 @@ pub async fn reset_pose(
     check_range("y_mm", b.y_mm, -1e5, 1e5, true)?;
     check_range("heading_deg", b.heading_deg, -360.0, 360.0, true)?;
     let pose = Pose { pos: Vec2::new(b.x_mm, b.y_mm), heading_rad: b.heading_deg.to_radians() };
+    state.fleet_free()?;
     state.robot_loop.command(Command::ResetPose(pose)).await??;
     Ok(Json(PoseReset { pose: PoseJson::from(pose) }))
 }

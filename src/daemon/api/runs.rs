@@ -113,6 +113,7 @@ pub async fn create(
     State(state): State<Shared>,
     JsonBody(req): JsonBody<NewRun>,
 ) -> ApiResult<(StatusCode, Json<RunCreated>)> {
+    state.fleet_free()?;
     let id = start_run(&state, req.path_id, req.config, |d| d).await?;
     Ok((StatusCode::CREATED, Json(RunCreated { id })))
 }
@@ -120,7 +121,7 @@ pub async fn create(
 /// Starts a run of stored path `path_id` with the fields `config` sets
 /// over `/api/config`'s defaults (as `adjust` changes them); its id once
 /// its row is stored.
-pub(super) async fn start_run(
+pub(crate) async fn start_run(
     state: &Shared,
     path_id: i64,
     config: Partial<RunConfig>,

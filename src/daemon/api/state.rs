@@ -46,12 +46,23 @@ pub struct AppState {
     pub heavy: Heavy,
     /// Stored paths' answers, built once.
     pub built_paths: BuiltPaths,
+    /// The VDA 5050 link (`--mqtt`): its status, and the fleet order being driven.
+    pub fleet: Arc<crate::daemon::fleet::Door>,
 }
 
 /// Shared state as handlers receive it.
 pub type Shared = Arc<AppState>;
 
 impl AppState {
+    /// Ok unless a fleet order is being driven: then the 409 that refuses
+    /// a REST job, naming the order.
+    pub fn fleet_free(&self) -> ApiResult<()> {
+        match self.fleet.busy() {
+            Some(why) => Err(ApiError::conflict(why)),
+            None => Ok(()),
+        }
+    }
+
     /// Ok while writes to disk succeed; otherwise the 409 that refuses a
     /// write, naming the fault `/api/status` names.
     pub fn storage_writes(&self) -> ApiResult<()> {

@@ -54,6 +54,7 @@ pub async fn command(
     State(state): State<Shared>,
     JsonBody(c): JsonBody<TeleopCommand>,
 ) -> ApiResult<Json<TeleopAccepted>> {
+    state.fleet_free()?;
     state.robot_loop.command(Command::Teleop(c)).await??;
     Ok(Json(TeleopAccepted { ok: true, lease_ms: c.lease_s() * 1e3 }))
 }
