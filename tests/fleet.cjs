@@ -321,6 +321,32 @@ async function restInterplay(d) {
     ok(`${d.serial}: the e-stop showed in the state as eStop REMOTE`);
 }
 
+async function updatedOrder(d) {
+    // A base of one edge and a horizon; while the robot drives it, an update
+    // (same orderId, orderUpdateId 1, from the base's last node) releases the
+    // rest and extends it.
+    const p = (await api(d, "GET", "/api/status")).body.pose;
+    const [x, y] = [p.x_mm / 1000, p.y_mm / 1000];
+    const order = line([[x, y], [x, y + 0.04], [x, y + 0.08]], 0.02);
+    order.nodes[2].released = false;
+    order.edges[1].released = false;
+    const traversed = [];
+    mc.assignOrder({ manufacturer: MANUFACTURER, serialNumber: d.serial }, order, {
+        onOrderProcessed: () => {},
+        onNodeTraversed: (n) => traversed.push(n.nodeId),
+    });
+    await moved(d, await truth(d), 10);
+    const update = { orderId: order.orderId, orderUpdateId: 1,
+        nodes: [order.nodes[1], { ...order.nodes[2], released: true }, node("n3", 6, x, y + 0.12)],
+        edges: [{ ...order.edges[1], released: true }, edge("e3", 5, "n2", "n3", { maxSpeed: 0.02 })] };
+    const r = await assign(d.serial, update);
+    const all = traversed.concat(r.traversed).join(",");
+    const end = await truth(d);
+    const miss = Math.hypot(end.x_mm - x * 1000, end.y_mm - (y + 0.12) * 1000);
+    if (all !== "n0,n1,n2,n3" || r.error || miss > 5) fail(`${d.serial}: the updated order traversed ${all}, ended ${JSON.stringify(r.error)} ${miss.toFixed(1)} mm from n3`);
+    else ok(`${d.serial}: an update sent while driving the base extended it: nodes ${all}, ended ${miss.toFixed(1)} mm from n3`);
+}
+
 async function brokerRestart() {
     const orders = {};
     const processed = [];
@@ -370,7 +396,7 @@ async function main() {
     mc = new MasterController({ interfaceName: "uagv", transport: { brokerUrl: url, reconnectPeriod: 300 }, vdaVersion: "2.0.0" }, {});
     await mc.start();
     const t0 = Date.now();
-    await Promise.all([nurbsOrder(daemons.r1), globalOrder(daemons.r2), cancelledOrder(daemons.r3),
+    await Promise.all([nurbsOrder(daemons.r1).then(() => updatedOrder(daemons.r1)), globalOrder(daemons.r2), cancelledOrder(daemons.r3),
         pausedOrder(daemons.r4), restInterplay(daemons.r5)]);
     ok(`five orders at once through one broker: ${((Date.now() - t0) / 1000).toFixed(1)} s`);
     await brokerRestart();

@@ -267,35 +267,7 @@ async fn measure(b: &FleetBench, fleet: &Fleet, port: u16) -> anyhow::Result<Fle
     let duration = Duration::from_secs_f64(b.duration_s);
     let bare = std::thread::spawn(move || timer_baseline(Duration::from_millis(15), duration));
     let start = Instant::now();
-    let mut sent: HashMap<String, (usize, String)> = HashMap::new();
-    let mut orders = 0;
-    while start.elapsed() < duration {
-        for (serial, _, _) in &fleet.daemons {
-            let mut s = seen.lock().expect("lock");
-            let idle = match sent.get(serial) {
-                None => true,
-                Some((_, end)) => s.last_node.get(serial) == Some(end) && !s.waiting.contains_key(serial),
-            };
-            let Some(&from) = s.position.get(serial).filter(|_| idle) else { continue };
-            let k = sent.get(serial).map_or(0, |(k, _)| k + 1);
-            let to = if k % 2 == 0 { (from.0 + LEG_M, from.1) } else { (from.0 - LEG_M, from.1) };
-            s.waiting.insert(serial.clone(), (Instant::now(), from));
-            s.accepting.insert(serial.clone(), Instant::now());
-            s.last_node.remove(serial);
-            drop(s);
-            client
-                .publish(
-                    format!("uagv/v2/{MANUFACTURER}/{serial}/order"),
-                    QoS::AtMostOnce,
-                    false,
-                    order_json(serial, k, from, to),
-                )
-                .await?;
-            sent.insert(serial.clone(), (k, "b".into()));
-            orders += 1;
-        }
-        tokio::time::sleep(Duration::from_millis(20)).await;
-    }
+    let orders = drive_orders(&client, fleet, &seen, duration).await?;
     let wall = start.elapsed().as_secs_f64();
     let daemon_cpu: Vec<f64> =
         pids.iter().zip(&cpu0).map(|(&p, c0)| 100.0 * (cpu_s(p) - c0) / wall).collect();
@@ -333,6 +305,53 @@ async fn measure(b: &FleetBench, fleet: &Fleet, port: u16) -> anyhow::Result<Fle
         loop_jitter_p99_ms: (jitter[jitter.len() / 2], jitter[jitter.len() - 1]),
         bare_jitter_p99_ms: bare.p99_jitter,
     })
+}
+
+/// Sends each vehicle its next order as soon as its last one has ended,
+/// back and forth along map x, until `duration` has passed; the orders sent.
+async fn drive_orders(
+    client: &AsyncClient,
+    fleet: &Fleet,
+    seen: &Mutex<Seen>,
+    duration: Duration,
+) -> anyhow::Result<usize> {
+    let start = Instant::now();
+    let mut sent: HashMap<String, (usize, String)> = HashMap::new();
+    let mut orders = 0;
+    while start.elapsed() < duration {
+        for (serial, _, _) in &fleet.daemons {
+            // The next order for this vehicle, if its last one has ended (the lock released before sending).
+            let next = {
+                let mut s = seen.lock().expect("lock");
+                let idle = match sent.get(serial) {
+                    None => true,
+                    Some((_, end)) => s.last_node.get(serial) == Some(end) && !s.waiting.contains_key(serial),
+                };
+                let from = s.position.get(serial).copied().filter(|_| idle);
+                from.map(|from| {
+                    let k = sent.get(serial).map_or(0, |(k, _)| k + 1);
+                    let dx = if k.is_multiple_of(2) { LEG_M } else { -LEG_M };
+                    s.waiting.insert(serial.clone(), (Instant::now(), from));
+                    s.accepting.insert(serial.clone(), Instant::now());
+                    s.last_node.remove(serial);
+                    (k, from, (from.0 + dx, from.1))
+                })
+            };
+            let Some((k, from, to)) = next else { continue };
+            client
+                .publish(
+                    format!("uagv/v2/{MANUFACTURER}/{serial}/order"),
+                    QoS::AtMostOnce,
+                    false,
+                    order_json(serial, k, from, to),
+                )
+                .await?;
+            sent.insert(serial.clone(), (k, "b".into()));
+            orders += 1;
+        }
+        tokio::time::sleep(Duration::from_millis(20)).await;
+    }
+    Ok(orders)
 }
 
 /// Where the broker binary is: `mosquitto` on the PATH or in /usr/sbin.

@@ -9,9 +9,9 @@ pub struct FleetArgs {
     /// Fleet sizes, comma-separated (each a fresh broker and fresh daemons).
     #[arg(long, value_delimiter = ',', default_value = "5,10,20")]
     daemons: Vec<usize>,
-    /// How long each fleet is measured, s (60: the daemons' jitter window
-    /// is their last 4000 ticks, 60 s).
-    #[arg(long, default_value_t = 60.0)]
+    /// How long each fleet is measured, s (65: the daemons' jitter window,
+    /// their last 4000 ticks or 60 s, then lies inside it).
+    #[arg(long, default_value_t = 65.0)]
     duration_s: f64,
 }
 

@@ -43,6 +43,9 @@ pub struct Cli {
     serve: serve::ServeOptions,
 }
 
+// `Serve` holds every daemon option (with the fleet's, over 500 bytes); the
+// command is parsed once, so boxing it would buy nothing.
+#[allow(clippy::large_enum_variant)]
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Run the daemon: the robot (or the embedded twin), the API and the web UI.

@@ -9,6 +9,7 @@
 //!   mwr's millimetres and degrees, and back.
 //! - [`nurbs`]: an edge's NURBS trajectory, sampled into the polyline a run drives.
 //! - [`legs`]: an edge as the runs that drive it.
+//! - `check`: an order's graph and fields checked, an instant action's parameters read.
 //! - [`order`]: an order's graph checked and cut into legs, one run per
 //!   edge; updates, cancel, pause and the instant actions.
 //! - [`report`]: `state`, `visualization` and the `factsheet`.
@@ -18,6 +19,7 @@
 //! the one `vda-5050-lib` (the master controller the tests drive mwr with)
 //! implements.
 
+mod check;
 pub mod clock;
 pub mod frame;
 pub mod legs;

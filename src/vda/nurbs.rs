@@ -105,8 +105,9 @@ impl Nurbs {
                 let i = j + k - p;
                 let den = self.knots[i + p + 1 - r] - self.knots[i];
                 let a = if den > 0.0 { (u - self.knots[i]) / den } else { 0.0 };
-                for c in 0..3 {
-                    d[j][c] = (1.0 - a) * d[j - 1][c] + a * d[j][c];
+                let prev = d[j - 1];
+                for (c, p) in d[j].iter_mut().zip(prev) {
+                    *c = (1.0 - a) * p + a * *c;
                 }
             }
         }

@@ -153,3 +153,56 @@ pub fn factsheet(
         "agvGeometry": {"wheelDefinitions": [wheel(a, -b), wheel(a, b), wheel(-a, -b), wheel(-a, b)]}
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_state_says_the_battery_the_e_stop_and_the_faults_in_the_standards_words() {
+        let v = Vehicle::new(MapFrame::default());
+        let r = RobotView {
+            pose: Pose { pos: Vec2::new(1000.0, 0.0), heading_rad: 0.0 },
+            battery_mv: Some(11_100.0),
+            estop: true,
+            faults: vec!["the e-stop is latched".into(), "mouse 2 is not reporting".into()],
+            ..RobotView::default()
+        };
+        let s = state(&v, &r, BatteryRange::default());
+        assert_eq!(s.battery_state.battery_charge, 50.0);
+        assert_eq!(s.battery_state.battery_voltage, Some(11.1));
+        assert_eq!(s.safety_state.e_stop, "REMOTE");
+        assert_eq!(s.errors.len(), 2);
+        assert!(s.errors.iter().all(|e| e.error_level == "FATAL"));
+        assert_eq!(s.errors[1].error_description, "mouse 2 is not reporting");
+        assert!((s.agv_position.x - 1.0).abs() < 1e-12 && s.agv_position.map_id == "map");
+        let json = serde_json::to_value(&s).unwrap();
+        assert_eq!(json["safetyState"]["eStop"], "REMOTE", "the standard's spelling");
+        assert!(json["agvPosition"]["positionInitialized"].as_bool().unwrap());
+        let quiet = state(&v, &RobotView::default(), BatteryRange::default());
+        assert_eq!((quiet.safety_state.e_stop, quiet.battery_state.battery_charge), ("NONE", 0.0));
+    }
+
+    #[test]
+    fn the_factsheet_describes_four_mecanum_wheels_from_the_robot() {
+        let robot = RobotDescription::default();
+        let f = factsheet(&robot, 30.0, 0.015);
+        assert_eq!(f["typeSpecification"]["agvKinematic"], "OMNI");
+        let wheels = f["agvGeometry"]["wheelDefinitions"].as_array().unwrap();
+        assert_eq!(wheels.len(), 4);
+        assert!(wheels.iter().all(|w| w["type"] == "MECANUM"));
+        // Wheel 1 is front-right: forward (+x) and to the right (−y) in the vehicle's frame.
+        assert!(
+            wheels[0]["position"]["x"].as_f64().unwrap() > 0.0
+                && wheels[0]["position"]["y"].as_f64().unwrap() < 0.0
+        );
+        assert_eq!(f["physicalParameters"]["speedMax"], robot.v_max_mm_s / 1000.0);
+        let actions: Vec<&str> = f["protocolFeatures"]["agvActions"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["actionType"].as_str().unwrap())
+            .collect();
+        assert_eq!(actions, INSTANT_ACTIONS);
+    }
+}

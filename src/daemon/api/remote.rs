@@ -31,7 +31,13 @@ async fn ask(state: &Shared, c: Command) -> Result<(), String> {
 impl RobotControl for Remote {
     fn teleop(&self, c: TeleopCommand) -> Reply<()> {
         let s = self.0.clone();
-        Box::pin(async move { ask(&s, Command::Teleop(c)).await })
+        Box::pin(async move {
+            // A fleet order drives: Foxglove waits as REST does.
+            if let Some(why) = s.fleet.busy() {
+                return Err(why);
+            }
+            ask(&s, Command::Teleop(c)).await
+        })
     }
 
     fn stop_teleop(&self) -> Reply<()> {
