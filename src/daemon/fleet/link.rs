@@ -51,6 +51,7 @@ pub fn connection_json(identity: &Identity, header_id: u32, state: &'static str)
 pub fn options(broker: &Broker, identity: &Identity, client_id: String) -> MqttOptions {
     let mut o = MqttOptions::new(client_id, broker.host.clone(), broker.port);
     o.set_keep_alive(Duration::from_secs(KEEP_ALIVE_S));
+    login(&mut o, broker);
     o.set_max_packet_size(MAX_PACKET, MAX_PACKET);
     o.set_last_will(LastWill::new(
         identity.topic("connection"),
@@ -59,6 +60,13 @@ pub fn options(broker: &Broker, identity: &Identity, client_id: String) -> MqttO
         true,
     ));
     o
+}
+
+/// The broker's user name and password, if the URL gave them.
+fn login(o: &mut MqttOptions, broker: &Broker) {
+    if let Some(c) = &broker.credentials {
+        o.set_credentials(c.user.clone(), c.password.clone());
+    }
 }
 
 /// A connected client and its event loop.
@@ -151,6 +159,7 @@ pub async fn identity_taken(broker: &Broker, identity: &Identity) -> Result<Opti
     let id = format!("mwr-check-{}-{}", identity.serial, std::process::id());
     let mut o = MqttOptions::new(id, broker.host.clone(), broker.port);
     o.set_max_packet_size(MAX_PACKET, MAX_PACKET);
+    login(&mut o, broker);
     let (client, mut events) = AsyncClient::new(o, 10);
     let topic = identity.topic("connection");
     let look = async {

@@ -44,6 +44,23 @@ pub struct Broker {
     pub host: String,
     /// TCP port.
     pub port: u16,
+    /// User name and password, from `mqtt://USER:PASSWORD@HOST:PORT`.
+    pub credentials: Option<Credentials>,
+}
+
+/// A broker's user name and password; the password is never shown.
+#[derive(Clone, PartialEq, Eq)]
+pub struct Credentials {
+    /// The user name.
+    pub user: String,
+    /// The password.
+    pub password: String,
+}
+
+impl std::fmt::Debug for Credentials {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:***", self.user)
+    }
 }
 
 impl std::fmt::Display for Broker {
@@ -59,6 +76,18 @@ impl Broker {
             format!("--mqtt {url:?}: give the broker as mqtt://HOST:PORT (TLS is not supported)")
         })?;
         let rest = rest.trim_end_matches('/');
+        // `USER:PASSWORD@` first; errors show the address without the password.
+        let (credentials, rest) = match rest.rsplit_once('@') {
+            Some((user, rest)) => {
+                let (user, password) = user.split_once(':').unwrap_or((user, ""));
+                (Some(Credentials { user: user.into(), password: password.into() }), rest)
+            }
+            None => (None, rest),
+        };
+        let url = match &credentials {
+            Some(c) => format!("mqtt://{}:***@{rest}", c.user),
+            None => url.to_string(),
+        };
         let port_of = |p: &str| {
             p.parse::<u16>().map_err(|_| format!("--mqtt {url:?}: the port {p:?} is not a port number"))
         };
@@ -74,7 +103,7 @@ impl Broker {
         if host.is_empty() || host.contains('/') {
             return Err(format!("--mqtt {url:?}: no host; give the broker as mqtt://HOST:PORT"));
         }
-        Ok(Self { host, port })
+        Ok(Self { host, port, credentials })
     }
 }
 
@@ -97,7 +126,7 @@ pub struct FleetStatus {
     pub connects: u64,
     /// Messages received.
     pub messages_in: u64,
-    /// Messages published.
+    /// Messages handed to the link: sent, or queued while the broker is away.
     pub messages_out: u64,
     /// Messages dropped because the link's queue was full (the broker away).
     pub messages_dropped: u64,
@@ -153,8 +182,14 @@ mod tests {
     fn a_broker_is_mqtt_host_port() {
         assert_eq!(
             Broker::parse("mqtt://127.0.0.1:1884").unwrap(),
-            Broker { host: "127.0.0.1".into(), port: 1884 }
+            Broker { host: "127.0.0.1".into(), port: 1884, credentials: None }
         );
+        let b = Broker::parse("mqtt://robot7:s3cret@broker.lan:1883").unwrap();
+        assert_eq!(b.credentials, Some(Credentials { user: "robot7".into(), password: "s3cret".into() }));
+        assert_eq!(b.host, "broker.lan");
+        assert!(!b.to_string().contains("s3cret") && !format!("{b:?}").contains("s3cret"), "{b} {b:?}");
+        let e = Broker::parse("mqtt://robot7:s3cret@broker.lan:x").unwrap_err();
+        assert!(!e.contains("s3cret") && e.contains("robot7:***@"), "{e}");
         assert_eq!(Broker::parse("mqtt://broker.lan").unwrap().port, 1883);
         assert_eq!(Broker::parse("tcp://[::1]:1883").unwrap().host, "::1");
         assert!(Broker::parse("mqtts://x:8883").unwrap_err().contains("mqtt://HOST:PORT"));
