@@ -115,12 +115,10 @@ pub(super) fn check(o: &Order, frame: &MapFrame) -> Result<(), (&'static str, St
         if let Some(v) = e.max_speed.filter(|v| !(v.is_finite() && *v > 0.0)) {
             return r(format!("edge {}: maxSpeed {v} is not a positive speed", e.edge_id));
         }
-        if let Some(t) = &e.trajectory {
-            let cps: Vec<(f64, f64, f64)> =
-                t.control_points.iter().map(|c| (c.x, c.y, c.weight.unwrap_or(1.0))).collect();
-            if let Err(why) = super::nurbs::Nurbs::new(t.degree, &t.knot_vector, &cps) {
-                return r(format!("edge {}: {why}", e.edge_id));
-            }
+        if let Some(t) = &e.trajectory
+            && let Err(why) = super::nurbs::Nurbs::of(t)
+        {
+            return r(format!("edge {}: {why}", e.edge_id));
         }
     }
     Ok(())

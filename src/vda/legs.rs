@@ -102,9 +102,7 @@ pub fn edge_points(frame: &MapFrame, edge: &Edge, from: &Node, to: &Node) -> Res
     match &edge.trajectory {
         None => Ok(vec![position(frame, from), position(frame, to)]),
         Some(t) => {
-            let cps: Vec<(f64, f64, f64)> =
-                t.control_points.iter().map(|c| (c.x, c.y, c.weight.unwrap_or(1.0))).collect();
-            let curve = Nurbs::new(t.degree, &t.knot_vector, &cps).map_err(|e| e.to_string())?;
+            let curve = Nurbs::of(t).map_err(|e| e.to_string())?;
             Ok(curve
                 .sample(SAMPLE_M, MAX_SAMPLES)
                 .into_iter()

@@ -22,6 +22,19 @@ pub struct Header {
     pub serial_number: String,
 }
 
+impl Header {
+    /// The header of message `header_id` of a topic, stamped now.
+    pub fn now(header_id: u32, manufacturer: &str, serial_number: &str) -> Self {
+        Self {
+            header_id,
+            timestamp: super::clock::iso8601(super::clock::unix_now_s()),
+            version: super::VERSION.into(),
+            manufacturer: manufacturer.into(),
+            serial_number: serial_number.into(),
+        }
+    }
+}
+
 /// An action (on a node, an edge, or instant).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(rename_all = "camelCase")]

@@ -83,6 +83,13 @@ impl Nurbs {
         Ok(Self { degree: p, knots: knots.to_vec(), points: hom })
     }
 
+    /// An edge's `trajectory` (a control point without a weight weighs 1).
+    pub fn of(t: &super::messages::Trajectory) -> Result<Self, NurbsError> {
+        let cps: Vec<(f64, f64, f64)> =
+            t.control_points.iter().map(|c| (c.x, c.y, c.weight.unwrap_or(1.0))).collect();
+        Self::new(t.degree, &t.knot_vector, &cps)
+    }
+
     /// The parameter range the curve is defined on.
     pub fn domain(&self) -> (f64, f64) {
         (self.knots[self.degree], self.knots[self.points.len()])

@@ -24,6 +24,8 @@ use crate::geometry::Pose;
 /// How far the first node of a new order may be from the robot when it
 /// gives no `allowedDeviationXy`, m.
 pub const START_DEVIATION_M: f64 = 0.1;
+/// The warnings an order's rejection leaves, until an order is taken.
+const REJECTIONS: [&str; 4] = ["validationError", "orderError", "orderUpdateError", "noRouteError"];
 /// Action states kept (the oldest go first).
 const MAX_ACTION_STATES: usize = 64;
 
@@ -85,9 +87,8 @@ pub struct Robot {
 pub struct Vehicle {
     /// Where the world sits in the fleet's map.
     pub frame: MapFrame,
+    /// The current order, kept once it ends (the state names the last one).
     order: Option<Active>,
-    /// The last order's id and update (kept after it ends).
-    last_ids: (String, u32),
     last_node: (String, u32),
     paused: bool,
     /// A leg's run is driving (between `Drive` and `leg_ended`).
@@ -126,7 +127,6 @@ impl Vehicle {
         Self {
             frame,
             order: None,
-            last_ids: (String::new(), 0),
             last_node: (String::new(), 0),
             paused: false,
             running: false,
@@ -142,10 +142,15 @@ impl Vehicle {
         self.order.as_ref().filter(|o| o.active()).map(|o| o.id.as_str())
     }
 
+    /// Drops the warnings of these types.
+    fn clear(&mut self, kinds: &[&str]) {
+        self.errors.retain(|e| !kinds.contains(&e.error_type.as_str()));
+    }
+
     /// A message that could not be read at all: a `validationError` until
     /// an order is taken.
     pub fn malformed(&mut self, topic: &str, why: String) {
-        self.errors.retain(|e| e.error_type != "validationError");
+        self.clear(&["validationError"]);
         self.errors.push(warning("validationError", vec![reference("topic", topic)], why));
     }
 
@@ -165,12 +170,7 @@ impl Vehicle {
     pub fn order(&mut self, o: Order, now: Pose, busy: Option<String>) -> Vec<Effect> {
         let refs = order_refs(&o);
         let reject = |me: &mut Self, kind: &str, why: String| {
-            me.errors.retain(|e| {
-                !matches!(
-                    e.error_type.as_str(),
-                    "validationError" | "orderError" | "orderUpdateError" | "noRouteError"
-                )
-            });
+            me.clear(&REJECTIONS);
             me.errors.push(warning(kind, refs.clone(), why));
             Vec::new()
         };
@@ -204,7 +204,9 @@ impl Vehicle {
             return reject(self, "orderError", format!("mwr cannot take order {} now: {why}", o.order_id));
         }
         let first = &o.nodes[0];
-        let p = first.node_position.as_ref().expect("checked");
+        let Some(p) = first.node_position.as_ref() else {
+            return reject(self, "orderError", format!("node {} has no nodePosition", first.node_id));
+        };
         let here = self.frame.to_map(now);
         let d = ((here.x_m - p.x).powi(2) + (here.y_m - p.y).powi(2)).sqrt();
         let allowed = p.allowed_deviation_xy.unwrap_or(START_DEVIATION_M).max(1e-3);
@@ -218,13 +220,8 @@ impl Vehicle {
                 ),
             );
         }
-        self.errors.retain(|e| {
-            !matches!(
-                e.error_type.as_str(),
-                "validationError" | "orderError" | "orderUpdateError" | "noRouteError" | "noOrderToCancel"
-            )
-        });
-        self.last_ids = (o.order_id.clone(), o.order_update_id);
+        self.clear(&REJECTIONS);
+        self.clear(&["noOrderToCancel"]);
         self.last_node = (first.node_id.clone(), first.sequence_id);
         self.order = Some(Active {
             id: o.order_id,
@@ -267,10 +264,8 @@ impl Vehicle {
         a.edges.truncate(end);
         a.edges.extend(o.edges);
         a.update = o.order_update_id;
-        self.last_ids.1 = a.update;
-        self.errors.retain(|e| {
-            !matches!(e.error_type.as_str(), "orderUpdateError" | "validationError" | "orderError")
-        });
+        // An update comes from where the robot is: a `noRouteError` stays.
+        self.clear(&REJECTIONS[..3]);
         self.next()
     }
 
@@ -456,8 +451,9 @@ impl Vehicle {
             None => (Vec::new(), Vec::new()),
         };
         OrderState {
-            order_id: self.last_ids.0.clone(),
-            order_update_id: self.last_ids.1,
+            // The order is kept once it ends: the state names the last one.
+            order_id: self.order.as_ref().map_or_else(String::new, |a| a.id.clone()),
+            order_update_id: self.order.as_ref().map_or(0, |a| a.update),
             last_node_id: self.last_node.0.clone(),
             last_node_sequence_id: self.last_node.1,
             node_states,

@@ -20,7 +20,7 @@ use super::state::Shared;
 use super::status::loop_status;
 use crate::control::goto::{Target, arrival};
 use crate::control::run::RunConfig;
-use crate::daemon::storage::{self, StorageMsg};
+use crate::daemon::storage;
 use crate::geometry::{Pose, Vec2};
 use crate::partial::Partial;
 use crate::supervisor::Command;
@@ -132,21 +132,6 @@ async fn drive_to(state: &Shared, target: Target, config: Partial<RunConfig>) ->
     let p = loop_status(state)?.status.pose;
     let from = Pose { pos: Vec2::new(p.x_mm, p.y_mm), heading_rad: p.heading_deg.to_radians() };
     let (points, shape) = target.route(from);
-    let path = shape.build(&points).map_err(|e| ApiError::invalid(format!("{}: {e}", target.describe())))?;
-    let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    let shape = serde_json::to_string(&shape).unwrap_or_default();
-    let (name, length_mm) = (target.describe(), path.length_mm());
-    let path_id = state
-        .db
-        .ask(|reply| StorageMsg::SavePath {
-            name,
-            points,
-            preset: None,
-            shape,
-            length_mm,
-            purpose: Some("goto"),
-            reply,
-        })
-        .await?;
+    let path_id = super::paths::store_route(state, target.describe(), &points, &shape, "goto").await?;
     start_run(state, path_id, config, arrival).await
 }

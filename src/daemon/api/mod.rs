@@ -23,7 +23,7 @@ mod goto;
 pub mod guard;
 mod heavy;
 mod limits;
-mod paths;
+pub(crate) mod paths;
 mod remote;
 pub mod robot;
 pub(crate) mod runs;

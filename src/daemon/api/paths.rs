@@ -243,6 +243,34 @@ pub fn rebuild(record: &PathRecord) -> Result<Path, crate::control::path::PathEr
     Shape { smooth: record.smooth, heading: record.heading.clone() }.build(&pts)
 }
 
+/// Stores the path through `points` as `shape` builds it, for a run
+/// (`purpose`: a go-to's, a fleet order's; such paths are not listed);
+/// its id. A path that cannot be built is a 422 that names `name`.
+pub(crate) async fn store_route(
+    state: &Shared,
+    name: String,
+    points: &[Vec2],
+    shape: &Shape,
+    purpose: &'static str,
+) -> ApiResult<i64> {
+    let path = shape.build(points).map_err(|e| ApiError::invalid(format!("{name}: {e}")))?;
+    let length_mm = path.length_mm();
+    let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
+    let shape = serde_json::to_string(shape).unwrap_or_default();
+    Ok(state
+        .db
+        .ask(|reply| StorageMsg::SavePath {
+            name,
+            points,
+            preset: None,
+            shape,
+            length_mm,
+            purpose: Some(purpose),
+            reply,
+        })
+        .await?)
+}
+
 /// List paths (without their points).
 #[utoipa::path(get, path = "/api/paths", tag = "paths", operation_id = "list_paths",
     responses((status = 200, description = "every stored path", body = PathList)))]

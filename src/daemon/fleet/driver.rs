@@ -15,8 +15,7 @@ use super::link::{Inbound, connection_json};
 use super::{Door, FleetConfig};
 use crate::control::run::RunConfig;
 use crate::daemon::api::Shared;
-use crate::daemon::api::error::{ApiError, ApiResult};
-use crate::daemon::storage::StorageMsg;
+use crate::daemon::api::error::ApiResult;
 use crate::geometry::{Pose, Vec2};
 use crate::partial::Partial;
 use crate::status::{LoopStatus, RunPhase};
@@ -134,13 +133,7 @@ impl Driver {
     /// Publishes `body` under a fresh header on `sub`.
     fn publish(&mut self, sub: &'static str, body: &impl Serialize, qos: QoS, retain: bool) {
         let id = self.header_ids.entry(sub).or_insert(0);
-        let header = Header {
-            header_id: *id,
-            timestamp: crate::vda::clock::iso8601(crate::vda::clock::unix_now_s()),
-            version: crate::vda::VERSION.into(),
-            manufacturer: self.cfg.identity.manufacturer.clone(),
-            serial_number: self.cfg.identity.serial.clone(),
-        };
+        let header = Header::now(*id, &self.cfg.identity.manufacturer, &self.cfg.identity.serial);
         *id = id.wrapping_add(1);
         let bytes = serde_json::to_vec(&Stamped { header: &header, body }).unwrap_or_default();
         self.send(sub, bytes, qos, retain);
@@ -258,9 +251,9 @@ impl Driver {
             }
             return;
         }
-        let now = (s.status.estop, s.status.faults.clone(), s.status.run.state == RunPhase::Running);
-        if now != self.said {
-            self.said = now;
+        let (estop, driving) = (s.status.estop, s.status.run.state == RunPhase::Running);
+        if (estop, driving) != (self.said.0, self.said.2) || s.status.faults != self.said.1 {
+            self.said = (estop, s.status.faults.clone(), driving);
             self.publish_state();
         }
     }
@@ -301,23 +294,8 @@ impl Driver {
 /// deviations as the arrival.
 async fn start_leg(app: &Shared, leg: &Leg, now: Pose) -> ApiResult<i64> {
     let (points, shape) = leg.route(now);
-    let path = shape.build(&points).map_err(|e| ApiError::invalid(format!("{}: {e}", leg.name)))?;
-    let length_mm = path.length_mm();
-    let points: Vec<[f64; 2]> = points.iter().map(|p| [p.x, p.y]).collect();
-    let shape = serde_json::to_string(&shape).unwrap_or_default();
-    let name = leg.name.clone();
-    let path_id = app
-        .db
-        .ask(|reply| StorageMsg::SavePath {
-            name,
-            points,
-            preset: None,
-            shape,
-            length_mm,
-            purpose: Some("vda5050"),
-            reply,
-        })
-        .await?;
+    let path_id =
+        crate::daemon::api::paths::store_route(app, leg.name.clone(), &points, &shape, "vda5050").await?;
     let leg = leg.clone();
     crate::daemon::api::runs::start_run(app, path_id, Partial::default(), move |d| RunConfig {
         speed_mm_s: leg.max_speed_mm_s.unwrap_or(d.speed_mm_s),

@@ -34,13 +34,7 @@ pub const KEEP_ALIVE_S: u64 = 5;
 
 /// A `connection` message, as the body of the last will or a publication.
 pub fn connection_json(identity: &Identity, header_id: u32, state: &'static str) -> Vec<u8> {
-    let header = Header {
-        header_id,
-        timestamp: crate::vda::clock::iso8601(crate::vda::clock::unix_now_s()),
-        version: crate::vda::VERSION.into(),
-        manufacturer: identity.manufacturer.clone(),
-        serial_number: identity.serial.clone(),
-    };
+    let header = Header::now(header_id, &identity.manufacturer, &identity.serial);
     serde_json::to_vec(&Stamped { header: &header, body: &Connection { connection_state: state } })
         .unwrap_or_default()
 }
